@@ -1,0 +1,46 @@
+cmake_minimum_required(VERSION 3.25)
+project(dq VERSION 0.1.0 LANGUAGES C CXX)
+
+# ---- build settings ---------------------------------------------------------
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(DQ_NATIVE "Compile with -march=native" ON)
+option(DQ_BUILD_TESTS "Build the test suite" ON)
+option(DQ_BUILD_BENCH "Build the benchmarks" ON)
+if(DQ_NATIVE)
+  add_compile_options(-march=native)
+endif()
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+
+# ---- dependencies (each names its Debian package when missing) -------------
+include(cmake/DqDependencies.cmake)
+
+# ---- version / build facts --------------------------------------------------
+include(cmake/DqVersion.cmake)
+
+# ---- the tree ---------------------------------------------------------------
+# Every module folder defines a library target dq_<module>; see lib/CMakeLists.txt.
+add_subdirectory(lib)
+add_subdirectory(data_formats)
+foreach(dir trainers deploy)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()
+add_subdirectory(cli)
+
+if(DQ_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(DQ_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

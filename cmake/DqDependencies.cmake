@@ -1,0 +1,98 @@
+# Finds every dependency; on failure stops with the Debian package to install.
+# scripts/install-deps.sh installs all of them.
+
+macro(dq_require found_var package)
+  if(NOT ${found_var})
+    message(FATAL_ERROR
+      "dq: missing dependency: install the Debian package '${package}' "
+      "(or run: sudo scripts/install-deps.sh)")
+  endif()
+endmacro()
+
+find_package(Threads REQUIRED)
+
+find_package(Eigen3 3.4 QUIET NO_MODULE)
+dq_require(Eigen3_FOUND libeigen3-dev)
+
+find_package(ZLIB QUIET)
+dq_require(ZLIB_FOUND zlib1g-dev)
+
+find_package(PNG QUIET)
+dq_require(PNG_FOUND libpng-dev)
+
+find_package(fmt QUIET)
+dq_require(fmt_FOUND libfmt-dev)
+
+find_package(nlohmann_json 3 QUIET)
+dq_require(nlohmann_json_FOUND nlohmann-json3-dev)
+
+find_package(CLI11 QUIET)
+dq_require(CLI11_FOUND libcli11-dev)
+
+find_package(yaml-cpp QUIET)
+dq_require(yaml-cpp_FOUND libyaml-cpp-dev)
+
+# MPI must come before PCL: VTK's exported targets fail to configure otherwise.
+find_package(MPI QUIET COMPONENTS CXX)
+dq_require(MPI_CXX_FOUND "libopenmpi-dev openmpi-bin")
+
+find_package(OpenCV QUIET COMPONENTS core imgproc imgcodecs videoio)
+dq_require(OpenCV_FOUND libopencv-dev)
+
+find_package(PCL 1.12 QUIET COMPONENTS common filters)
+dq_require(PCL_FOUND libpcl-dev)
+
+find_package(Ceres QUIET)
+dq_require(Ceres_FOUND libceres-dev)
+
+find_package(NLopt QUIET)
+dq_require(NLopt_FOUND libnlopt-cxx-dev)
+
+find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse)
+find_library(CHOLMOD_LIBRARY cholmod)
+if(CHOLMOD_INCLUDE_DIR AND CHOLMOD_LIBRARY)
+  set(SuiteSparse_FOUND TRUE)
+endif()
+dq_require(SuiteSparse_FOUND libsuitesparse-dev)
+
+find_package(assimp QUIET)
+dq_require(assimp_FOUND libassimp-dev)
+
+find_path(MUJOCO_INCLUDE_DIR mujoco/mujoco.h)
+find_library(MUJOCO_LIBRARY mujoco)
+if(MUJOCO_INCLUDE_DIR AND MUJOCO_LIBRARY)
+  set(MuJoCo_FOUND TRUE)
+  add_library(dq::mujoco UNKNOWN IMPORTED)
+  set_target_properties(dq::mujoco PROPERTIES
+    IMPORTED_LOCATION ${MUJOCO_LIBRARY}
+    INTERFACE_INCLUDE_DIRECTORIES ${MUJOCO_INCLUDE_DIR})
+endif()
+dq_require(MuJoCo_FOUND libmujoco-dev)
+
+find_package(OpenGL QUIET COMPONENTS EGL OpenGL)
+if(OpenGL_EGL_FOUND)
+  set(DQ_EGL_FOUND TRUE)
+endif()
+dq_require(DQ_EGL_FOUND "libegl-dev libgl-dev")
+
+find_library(MODBUS_LIBRARY modbus)
+find_path(MODBUS_INCLUDE_DIR modbus.h PATH_SUFFIXES modbus)
+if(MODBUS_LIBRARY AND MODBUS_INCLUDE_DIR)
+  set(Modbus_FOUND TRUE)
+  add_library(dq::modbus UNKNOWN IMPORTED)
+  set_target_properties(dq::modbus PROPERTIES
+    IMPORTED_LOCATION ${MODBUS_LIBRARY}
+    INTERFACE_INCLUDE_DIRECTORIES ${MODBUS_INCLUDE_DIR})
+endif()
+dq_require(Modbus_FOUND libmodbus-dev)
+
+if(DQ_BUILD_TESTS)
+  find_package(GTest QUIET)
+  dq_require(GTest_FOUND "libgtest-dev libgmock-dev")
+  find_package(Python3 QUIET COMPONENTS Interpreter)
+  dq_require(Python3_FOUND "python3 python3-numpy")
+endif()
+if(DQ_BUILD_BENCH)
+  find_package(benchmark QUIET)
+  dq_require(benchmark_FOUND libbenchmark-dev)
+endif()

@@ -1,0 +1,151 @@
+#include "data_formats/npy.h"
+
+#include <cstring>
+#include <fmt/format.h>
+
+#include "core/error.h"
+#include "core/fs.h"
+
+namespace dq::npy {
+namespace {
+
+size_t dtype_size(const std::string& d) {
+  if (d.size() < 3) return 0;
+  char kind = d[1];
+  if (kind != 'f' && kind != 'i' && kind != 'u' && kind != 'b') return 0;
+  try {
+    return std::stoul(d.substr(2));
+  } catch (...) {
+    return 0;
+  }
+}
+
+// Value of 'key' in the header dict literal: returns the raw text after "'key':".
+std::string dict_value(const std::string& h, const std::string& key, const std::string& name) {
+  auto p = h.find("'" + key + "'");
+  if (p == std::string::npos) throw Error(name, "npy header has no '" + key + "'");
+  p = h.find(':', p);
+  if (p == std::string::npos) throw Error(name, "malformed npy header");
+  ++p;
+  while (p < h.size() && h[p] == ' ') ++p;
+  return h.substr(p);
+}
+
+}  // namespace
+
+int64_t Array::size() const {
+  int64_t n = 1;
+  for (auto s : shape) n *= s;
+  return n;
+}
+size_t Array::item_size() const { return dtype_size(dtype); }
+
+Array parse(const std::string& b, const std::string& name) {
+  if (b.size() < 10 || std::memcmp(b.data(), "\x93NUMPY", 6) != 0) throw Error(name, "not a .npy file (bad magic)");
+  int major = static_cast<uint8_t>(b[6]);
+  size_t hlen, hstart;
+  if (major == 1) {
+    hlen = static_cast<uint8_t>(b[8]) | (static_cast<uint8_t>(b[9]) << 8);
+    hstart = 10;
+  } else if (major == 2 || major == 3) {
+    if (b.size() < 12) throw Error(name, "truncated .npy header");
+    hlen = 0;
+    for (int i = 0; i < 4; ++i) hlen |= static_cast<size_t>(static_cast<uint8_t>(b[8 + i])) << (8 * i);
+    hstart = 12;
+  } else {
+    throw Error(name, fmt::format("unsupported .npy format version {}", major));
+  }
+  if (hstart + hlen > b.size()) throw Error(name, "truncated .npy header");
+  std::string h = b.substr(hstart, hlen);
+  Array a;
+  std::string d = dict_value(h, "descr", name);
+  if (d.empty() || d[0] != '\'') throw Error(name, "npy descr is not a simple dtype (structured arrays unsupported)");
+  a.dtype = d.substr(1, d.find('\'', 1) - 1);
+  if (a.dtype.size() >= 1 && a.dtype[0] == '>') throw Error(name, "big-endian .npy arrays are not supported");
+  if (a.dtype.size() >= 1 && a.dtype[0] == '=') a.dtype[0] = '<';
+  if (!dtype_size(a.dtype)) throw Error(name, "unsupported npy dtype '" + a.dtype + "'");
+  std::string fo = dict_value(h, "fortran_order", name);
+  if (fo.rfind("True", 0) == 0) throw Error(name, "Fortran-ordered .npy arrays are not supported");
+  std::string sh = dict_value(h, "shape", name);
+  auto lp = sh.find('('), rp = sh.find(')');
+  if (lp == std::string::npos || rp == std::string::npos) throw Error(name, "malformed npy shape");
+  std::string inner = sh.substr(lp + 1, rp - lp - 1);
+  size_t pos = 0;
+  while (pos < inner.size()) {
+    while (pos < inner.size() && (inner[pos] == ' ' || inner[pos] == ',')) ++pos;
+    if (pos >= inner.size()) break;
+    size_t end = pos;
+    while (end < inner.size() && std::isdigit(static_cast<unsigned char>(inner[end]))) ++end;
+    if (end == pos) throw Error(name, "malformed npy shape '" + inner + "'");
+    a.shape.push_back(std::stoll(inner.substr(pos, end - pos)));
+    pos = end;
+  }
+  size_t need = static_cast<size_t>(a.size()) * a.item_size();
+  size_t off = hstart + hlen;
+  if (b.size() - off < need)
+    throw Error(name, fmt::format("truncated .npy data: need {} bytes, have {}", need, b.size() - off));
+  a.data.assign(b.begin() + off, b.begin() + off + need);
+  return a;
+}
+
+Array load(const std::string& path) { return parse(fs::read_file(path), path); }
+
+std::string serialize(const Array& a) {
+  // numpy writes "()" for 0-D, "(3,)" for 1-D and "(2, 3)" for 2-D.
+  std::string shape = "(";
+  for (size_t i = 0; i < a.shape.size(); ++i) shape += (i ? ", " : "") + std::to_string(a.shape[i]);
+  if (a.shape.size() == 1) shape += ",";
+  shape += ")";
+  std::string h = "{'descr': '" + a.dtype + "', 'fortran_order': False, 'shape': " + shape + ", }";
+  size_t total = 10 + h.size() + 1;
+  size_t pad = (64 - total % 64) % 64;
+  h += std::string(pad, ' ') + "\n";
+  std::string out = "\x93NUMPY";
+  out += '\x01';
+  out += '\x00';
+  out += static_cast<char>(h.size() & 0xff);
+  out += static_cast<char>((h.size() >> 8) & 0xff);
+  out += h;
+  out.append(reinterpret_cast<const char*>(a.data.data()), a.data.size());
+  return out;
+}
+
+void save(const std::string& path, const Array& a) { fs::atomic_write(path, serialize(a), false); }
+
+std::vector<double> to_doubles(const Array& a, const std::string& name) {
+  std::vector<double> v(static_cast<size_t>(a.size()));
+  const uint8_t* p = a.data.data();
+  char kind = a.dtype[1];
+  size_t sz = a.item_size();
+  for (size_t i = 0; i < v.size(); ++i, p += sz) {
+    if (kind == 'f' && sz == 4) { float f; std::memcpy(&f, p, 4); v[i] = f; }
+    else if (kind == 'f' && sz == 8) { std::memcpy(&v[i], p, 8); }
+    else if (kind == 'i' && sz == 1) { v[i] = static_cast<int8_t>(*p); }
+    else if (kind == 'i' && sz == 2) { int16_t x; std::memcpy(&x, p, 2); v[i] = x; }
+    else if (kind == 'i' && sz == 4) { int32_t x; std::memcpy(&x, p, 4); v[i] = x; }
+    else if (kind == 'i' && sz == 8) { int64_t x; std::memcpy(&x, p, 8); v[i] = static_cast<double>(x); }
+    else if ((kind == 'u' || kind == 'b') && sz == 1) { v[i] = *p; }
+    else if (kind == 'u' && sz == 2) { uint16_t x; std::memcpy(&x, p, 2); v[i] = x; }
+    else if (kind == 'u' && sz == 4) { uint32_t x; std::memcpy(&x, p, 4); v[i] = x; }
+    else if (kind == 'u' && sz == 8) { uint64_t x; std::memcpy(&x, p, 8); v[i] = static_cast<double>(x); }
+    else throw Error(name, "cannot convert npy dtype '" + a.dtype + "' to numbers");
+  }
+  return v;
+}
+
+template <class T>
+static Array from_vec(const std::vector<T>& v, std::vector<int64_t> shape, const char* dtype) {
+  Array a;
+  a.dtype = dtype;
+  a.shape = std::move(shape);
+  DQ_CHECK(static_cast<size_t>(a.size()) == v.size());
+  a.data.resize(v.size() * sizeof(T));
+  std::memcpy(a.data.data(), v.data(), a.data.size());
+  return a;
+}
+
+Array from_doubles(const std::vector<double>& v, std::vector<int64_t> shape) { return from_vec(v, std::move(shape), "<f8"); }
+Array from_floats(const std::vector<float>& v, std::vector<int64_t> shape) { return from_vec(v, std::move(shape), "<f4"); }
+Array from_int32(const std::vector<int32_t>& v, std::vector<int64_t> shape) { return from_vec(v, std::move(shape), "<i4"); }
+
+}  // namespace dq::npy

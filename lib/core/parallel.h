@@ -1,0 +1,24 @@
+// dq/core: the one parallel-for. A process-wide pool sized by set_num_threads()
+// (the CLI's --threads, else env DQ_THREADS, else the hardware concurrency).
+// Work is split into contiguous static ranges, so a kernel that writes disjoint rows per
+// range is deterministic. Runs inline when there is one thread, one range, or when called
+// from inside a pool worker (no nested parallelism).
+#pragma once
+#include <cstdint>
+#include <functional>
+
+namespace dq {
+
+void set_num_threads(int n);  // n <= 0: default
+int num_threads();
+
+// Calls fn(begin, end) over a partition of [0, n) into at most num_threads() ranges of
+// at least `grain` items each. Blocks until all ranges are done; rethrows the first
+// exception thrown by fn.
+void parallel_for(int64_t n, int64_t grain, const std::function<void(int64_t, int64_t)>& fn);
+
+// Same partition rule, exposed so callers can size per-range scratch: the number of
+// ranges parallel_for(n, grain, ...) will use.
+int64_t parallel_ranges(int64_t n, int64_t grain);
+
+}  // namespace dq

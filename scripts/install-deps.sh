@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Installs every package dq needs to build, test and run, by Debian package name.
+# Idempotent; run as root on Debian 12 (bookworm). Usage: scripts/install-deps.sh
+set -euo pipefail
+
+PACKAGES=(
+  # toolchain
+  build-essential cmake pkg-config git
+  # numerics and geometry
+  libeigen3-dev libceres-dev libnlopt-cxx-dev libsuitesparse-dev
+  # perception
+  libopencv-dev libpcl-dev
+  # meshes and simulation; EGL surfaceless Mesa for offscreen rendering
+  libassimp-dev libmujoco-dev libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri
+  # distributed training
+  libopenmpi-dev openmpi-bin
+  # formatting, CLI, JSON, YAML, hardware protocol
+  libfmt-dev libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libmodbus-dev
+  # images and compression
+  libpng-dev zlib1g-dev
+  # tests and benchmarks
+  libgtest-dev libgmock-dev libbenchmark-dev python3 python3-numpy python3-pil
+)
+
+if [ "$(id -u)" -ne 0 ]; then
+  echo "install-deps: error: must run as root (apt-get install)" >&2
+  exit 1
+fi
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#PACKAGES[@]} packages already installed"
+  exit 0
+fi
+
+echo "install-deps: installing ${#missing[@]} packages: ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+apt-get update -qq
+apt-get install -y -qq --no-install-recommends "${missing[@]}"
+echo "install-deps: done"

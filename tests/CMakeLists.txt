@@ -1,0 +1,27 @@
+# Tests mirror the source tree: tests/<module>/<unit>_test.cc, one binary per file,
+# each registered with CTest under "<module>.<unit>". Shared helpers in tests/testing/.
+add_library(dq_testing STATIC testing/testing.cc)
+target_include_directories(dq_testing PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/lib)
+target_link_libraries(dq_testing PUBLIC GTest::gtest dq_core)
+target_compile_definitions(dq_testing PUBLIC DQ_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# dq_add_test(<module> <unit> LIBS <targets...> [LABELS <labels...>] [TIMEOUT s])
+function(dq_add_test module unit)
+  cmake_parse_arguments(T "" "TIMEOUT" "LIBS;LABELS" ${ARGN})
+  set(target test_${module}_${unit})
+  add_executable(${target} ${CMAKE_CURRENT_SOURCE_DIR}/${unit}_test.cc)
+  target_link_libraries(${target} PRIVATE dq_testing GTest::gtest_main ${T_LIBS})
+  add_test(NAME ${module}.${unit} COMMAND ${target})
+  if(NOT T_TIMEOUT)
+    set(T_TIMEOUT 300)
+  endif()
+  set_tests_properties(${module}.${unit} PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${module};${T_LABELS}"
+                       ENVIRONMENT "DQ_PROGRESS_INTERVAL=0;DQ_THREADS=2")
+endfunction()
+
+file(GLOB _dirs LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*)
+foreach(d ${_dirs})
+  if(IS_DIRECTORY ${d} AND EXISTS ${d}/CMakeLists.txt)
+    add_subdirectory(${d})
+  endif()
+endforeach()

@@ -1,0 +1,1 @@
+dq_add_test(core hash LIBS dq_core)

@@ -1,0 +1,33 @@
+// Shared test helpers: temporary directories, running dq in-process, source paths.
+#pragma once
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace dq::testing {
+
+// A fresh empty directory under the system temp dir, removed when the object dies
+// (kept if env DQ_KEEP_TEST_DIRS is set, for debugging).
+class TempDir {
+ public:
+  explicit TempDir(const std::string& tag = "dq");
+  ~TempDir();
+  const std::filesystem::path& path() const { return path_; }
+  std::filesystem::path operator/(const std::string& s) const { return path_ / s; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+// Path of a file in the source tree (e.g. "sample_data").
+std::filesystem::path source_path(const std::string& rel);
+
+struct CliResult {
+  int code;
+  std::string out, err;
+};
+// Runs `dq args...` in-process (dq::cli::run), capturing stdout and stderr.
+// Only for test binaries that link the dq_cli object library.
+CliResult run_dq(const std::vector<std::string>& args);
+
+}  // namespace dq::testing
