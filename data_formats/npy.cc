@@ -149,3 +149,48 @@ Array from_floats(const std::vector<float>& v, std::vector<int64_t> shape) { ret
 Array from_int32(const std::vector<int32_t>& v, std::vector<int64_t> shape) { return from_vec(v, std::move(shape), "<i4"); }
 
 }  // namespace dq::npy
+
+#include "core/hash.h"
+
+namespace dq::npy {
+namespace {
+void le16(std::string& s, uint32_t v) { s += static_cast<char>(v & 0xff); s += static_cast<char>((v >> 8) & 0xff); }
+void le32(std::string& s, uint32_t v) { le16(s, v & 0xffff); le16(s, v >> 16); }
+}  // namespace
+
+std::string serialize_npz(const std::vector<std::pair<std::string, Array>>& arrays) {
+  std::string out, central;
+  // DOS date/time of 1980-01-01 00:00 keeps archives reproducible.
+  const uint32_t dos_time = 0, dos_date = (0 << 9) | (1 << 5) | 1;
+  for (const auto& [name, arr] : arrays) {
+    std::string data = serialize(arr);
+    std::string fname = name + ".npy";
+    if (out.size() + data.size() > 0xFFFF0000ull) throw Error(name, "archive would exceed 4 GiB (ZIP64 unsupported)");
+    uint32_t crc = crc32(data.data(), data.size());
+    uint32_t offset = static_cast<uint32_t>(out.size());
+    le32(out, 0x04034b50); le16(out, 20); le16(out, 0); le16(out, 0);  // stored
+    le16(out, dos_time); le16(out, dos_date);
+    le32(out, crc); le32(out, static_cast<uint32_t>(data.size())); le32(out, static_cast<uint32_t>(data.size()));
+    le16(out, static_cast<uint32_t>(fname.size())); le16(out, 0);
+    out += fname;
+    out += data;
+    le32(central, 0x02014b50); le16(central, 20); le16(central, 20); le16(central, 0); le16(central, 0);
+    le16(central, dos_time); le16(central, dos_date);
+    le32(central, crc); le32(central, static_cast<uint32_t>(data.size())); le32(central, static_cast<uint32_t>(data.size()));
+    le16(central, static_cast<uint32_t>(fname.size())); le16(central, 0); le16(central, 0); le16(central, 0); le16(central, 0);
+    le32(central, 0); le32(central, offset);
+    central += fname;
+  }
+  uint32_t cd_offset = static_cast<uint32_t>(out.size());
+  out += central;
+  le32(out, 0x06054b50); le16(out, 0); le16(out, 0);
+  le16(out, static_cast<uint32_t>(arrays.size())); le16(out, static_cast<uint32_t>(arrays.size()));
+  le32(out, static_cast<uint32_t>(central.size())); le32(out, cd_offset); le16(out, 0);
+  return out;
+}
+
+void save_npz(const std::string& path, const std::vector<std::pair<std::string, Array>>& arrays) {
+  fs::atomic_write(path, serialize_npz(arrays), false);
+}
+
+}  // namespace dq::npy

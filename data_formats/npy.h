@@ -29,3 +29,10 @@ Array from_floats(const std::vector<float>& v, std::vector<int64_t> shape);     
 Array from_int32(const std::vector<int32_t>& v, std::vector<int64_t> shape);    // "<i4"
 
 }  // namespace dq::npy
+
+namespace dq::npy {
+// A .npz archive (what np.savez writes: an uncompressed ZIP of "<name>.npy" members).
+// Archives over 4 GiB are refused (no ZIP64).
+std::string serialize_npz(const std::vector<std::pair<std::string, Array>>& arrays);
+void save_npz(const std::string& path, const std::vector<std::pair<std::string, Array>>& arrays);
+}  // namespace dq::npy

@@ -1,8 +1,8 @@
 # Tests mirror the source tree: tests/<module>/<unit>_test.cc, one binary per file,
 # each registered with CTest under "<module>.<unit>". Shared helpers in tests/testing/.
-add_library(dq_testing STATIC testing/testing.cc)
+add_library(dq_testing STATIC testing/testing.cc testing/episodes.cc)
 target_include_directories(dq_testing PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/lib)
-target_link_libraries(dq_testing PUBLIC GTest::gtest dq_core)
+target_link_libraries(dq_testing PUBLIC GTest::gtest dq_core dq_episode)
 target_compile_definitions(dq_testing PUBLIC DQ_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # dq_add_test(<module> <unit> LIBS <targets...> [LABELS <labels...>] [TIMEOUT s])
@@ -21,6 +21,10 @@ endfunction()
 
 file(GLOB _dirs LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*)
 foreach(d ${_dirs})
+  get_filename_component(_m ${d} NAME)
+  if(_m IN_LIST DQ_SKIP_MODULES)
+    continue()
+  endif()
   if(IS_DIRECTORY ${d} AND EXISTS ${d}/CMakeLists.txt)
     add_subdirectory(${d})
   endif()

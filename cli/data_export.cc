@@ -1,0 +1,129 @@
+// dq data export: low-dim data of a dataset to a numpy .npz bundle or CSV.
+#include <cstdio>
+#include <fstream>
+#include <memory>
+
+#include <fmt/format.h>
+
+#include "cli/command.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/log.h"
+#include "core/progress.h"
+#include "data_formats/episode.h"
+#include "data_formats/npy.h"
+
+namespace dq::cli {
+namespace {
+
+struct Opts {
+  std::string dir, out, format, task, split = "", part = "train";
+};
+
+int run_export(const Opts& o) {
+  auto ds = episode::Dataset::open(o.dir);
+  std::vector<std::string> names;
+  if (!o.split.empty()) names = ds.split(o.split, o.part);
+  else for (const auto& e : ds.episodes()) names.push_back(e.name);
+  std::string format = o.format;
+  if (format.empty()) format = o.out.ends_with(".csv") ? "csv" : "npz";
+  if (format != "csv" && format != "npz") throw UsageError("--format must be npz or csv");
+
+  std::vector<int32_t> ep_index, seq;
+  std::vector<double> t, tcp, hand, action_tcp, action_hand, joints;
+  std::vector<int32_t> clutch, buttons;
+  std::vector<std::string> ep_names;
+  int arm_dof = -1;
+  Progress prog("export", static_cast<int64_t>(names.size()), "episodes");
+  std::string csv;
+  for (const auto& name : names) {
+    auto ep = episode::Episode::open(ds.dir() / name);
+    if (!o.task.empty() && ep.meta().task != o.task) { prog.advance(); continue; }
+    if (arm_dof < 0) arm_dof = ep.meta().arm_dof;
+    if (ep.meta().arm_dof != arm_dof)
+      throw Error(ep.dir().string(), fmt::format("arm_dof {} differs from earlier episodes ({})", ep.meta().arm_dof, arm_dof));
+    int32_t ei = static_cast<int32_t>(ep_names.size());
+    ep_names.push_back(name);
+    for (const auto& f : ep.frames()) {
+      ep_index.push_back(ei);
+      seq.push_back(static_cast<int32_t>(f.seq));
+      t.push_back(f.t);
+      tcp.insert(tcp.end(), f.tcp.begin(), f.tcp.end());
+      joints.insert(joints.end(), f.joints.begin(), f.joints.end());
+      hand.insert(hand.end(), f.hand.begin(), f.hand.end());
+      action_tcp.insert(action_tcp.end(), f.action_tcp.begin(), f.action_tcp.end());
+      action_hand.insert(action_hand.end(), f.action_hand.begin(), f.action_hand.end());
+      clutch.push_back(f.clutch);
+      buttons.push_back(static_cast<int32_t>(f.buttons));
+    }
+    prog.advance();
+  }
+  prog.finish();
+  if (ep_names.empty()) throw Error(o.dir, "no episodes to export" + (o.task.empty() ? "" : " for task '" + o.task + "'"));
+  const int64_t n = static_cast<int64_t>(t.size());
+  if (format == "npz") {
+    std::string names_blob;
+    size_t width = 1;
+    for (auto& s : ep_names) width = std::max(width, s.size());
+    npy::Array names_arr;
+    names_arr.dtype = "|u1";
+    names_arr.shape = {static_cast<int64_t>(ep_names.size()), static_cast<int64_t>(width)};
+    names_arr.data.assign(ep_names.size() * width, 0);
+    for (size_t i = 0; i < ep_names.size(); ++i) std::copy(ep_names[i].begin(), ep_names[i].end(), names_arr.data.begin() + i * width);
+    npy::save_npz(o.out, {{"episode", npy::from_int32(ep_index, {n})},
+                          {"seq", npy::from_int32(seq, {n})},
+                          {"t", npy::from_doubles(t, {n})},
+                          {"tcp", npy::from_doubles(tcp, {n, 7})},
+                          {"joints", npy::from_doubles(joints, {n, arm_dof})},
+                          {"hand", npy::from_doubles(hand, {n, episode::kHandDof})},
+                          {"action_tcp", npy::from_doubles(action_tcp, {n, 7})},
+                          {"action_hand", npy::from_doubles(action_hand, {n, episode::kHandDof})},
+                          {"clutch", npy::from_int32(clutch, {n})},
+                          {"buttons", npy::from_int32(buttons, {n})},
+                          {"episode_names", names_arr}});
+  } else {
+    std::string s = "episode,seq,t,x,y,z,qw,qx,qy,qz";
+    for (int j = 0; j < arm_dof; ++j) s += fmt::format(",joint{}", j);
+    for (auto* h : episode::kHandJointNames) s += fmt::format(",hand_{}", h);
+    s += ",action_x,action_y,action_z,action_qw,action_qx,action_qy,action_qz";
+    for (auto* h : episode::kHandJointNames) s += fmt::format(",action_hand_{}", h);
+    s += ",clutch,buttons\n";
+    for (int64_t i = 0; i < n; ++i) {
+      s += fmt::format("{},{},{:.9g}", ep_names[ep_index[i]], seq[i], t[i]);
+      for (int k = 0; k < 7; ++k) s += fmt::format(",{:.9g}", tcp[i * 7 + k]);
+      for (int k = 0; k < arm_dof; ++k) s += fmt::format(",{:.9g}", joints[i * arm_dof + k]);
+      for (int k = 0; k < 6; ++k) s += fmt::format(",{:.9g}", hand[i * 6 + k]);
+      for (int k = 0; k < 7; ++k) s += fmt::format(",{:.9g}", action_tcp[i * 7 + k]);
+      for (int k = 0; k < 6; ++k) s += fmt::format(",{:.9g}", action_hand[i * 6 + k]);
+      s += fmt::format(",{},{}\n", clutch[i], buttons[i]);
+    }
+    fs::atomic_write(o.out, s, false);
+  }
+  log::info("wrote {} frames of {} episodes to {}", n, ep_names.size(), o.out);
+  return 0;
+}
+
+CommandSpec spec() {
+  return {"data export",
+          "Export low-dim data (poses, joints, hand, actions, clutch) to .npz or CSV",
+          "The .npz holds one array per field, frames of all episodes stacked, with 'episode'\n"
+          "(index into 'episode_names', a uint8 matrix of names) and 'seq' per frame:\n"
+          "  d = np.load('out.npz'); d['hand'].shape == (frames, 6)\n"
+          "CSV has one row per frame with a header. Hand values are radians in ROHand order.",
+          {"dq data export sample_data/pick_place -o lowdim.npz", "dq data export dataset/ --split default --part val -o val.csv"},
+          [](CLI::App& app) {
+            auto o = std::make_shared<Opts>();
+            app.add_option("dataset", o->dir, "Dataset directory")->required();
+            app.add_option("-o,--out", o->out, "Output file (.npz or .csv)")->required();
+            app.add_option("--format", o->format, "npz or csv (default: from the file name)");
+            app.add_option("--task", o->task, "Only episodes of this task");
+            app.add_option("--split", o->split, "Only episodes of this split (see dq data split)");
+            app.add_option("--part", o->part, "Part of the split: train or val")->capture_default_str();
+            return [o] { return run_export(*o); };
+          }};
+}
+
+DQ_REGISTER_COMMAND(spec());
+
+}  // namespace
+}  // namespace dq::cli

@@ -1,0 +1,180 @@
+// Writer/reader round trip, random access, input checks, versioning, derived data, datasets.
+#include "data_formats/episode.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "data_formats/npy.h"
+#include "tests/testing/episodes.h"
+#include "tests/testing/testing.h"
+
+namespace dq::episode {
+namespace {
+
+using dq::testing::TempDir;
+
+void expect_frame_eq(const Frame& a, const Frame& b) {
+  EXPECT_EQ(a.seq, b.seq);
+  EXPECT_EQ(a.t, b.t);
+  EXPECT_EQ(a.tcp, b.tcp);
+  EXPECT_EQ(a.joints, b.joints);
+  EXPECT_EQ(a.hand, b.hand);
+  EXPECT_EQ(a.action_tcp, b.action_tcp);
+  EXPECT_EQ(a.action_hand, b.action_hand);
+  EXPECT_EQ(a.clutch, b.clutch);
+  EXPECT_EQ(a.buttons, b.buttons);
+  EXPECT_EQ(a.cam_mask, b.cam_mask);
+}
+
+TEST(Episode, RoundTripLowdimAndImages) {
+  TempDir tmp;
+  auto written = dq::testing::write_synthetic_episode(tmp / "ep", 12, 2, 5);
+  Episode ep = Episode::open(tmp / "ep");
+  EXPECT_TRUE(ep.closed());
+  EXPECT_TRUE(ep.problems().empty());
+  ASSERT_EQ(ep.num_frames(), 12);
+  EXPECT_EQ(ep.meta().task, "pick_place");
+  ASSERT_EQ(ep.meta().cameras.size(), 2u);
+  auto want_meta = dq::testing::synthetic_meta(2);
+  EXPECT_EQ(ep.meta().cameras[1].K, want_meta.cameras[1].K);
+  EXPECT_EQ(ep.meta().cameras[1].base_T_cam, want_meta.cameras[1].base_T_cam);
+  EXPECT_EQ(ep.meta().cameras[1].serial, "test-1");
+  EXPECT_DOUBLE_EQ(ep.meta().cameras[0].depth_scale, 0.001);
+  EXPECT_EQ(ep.annotations().outcome, "success");
+  ASSERT_EQ(ep.annotations().phases.size(), 2u);
+  EXPECT_EQ(ep.annotations().phases[0].frame, 6);
+  for (int64_t i = 0; i < 12; ++i) expect_frame_eq(ep.frame(i), written[i]);
+  // Random access to images: frame 7, camera 1, bit-exact.
+  auto want = dq::testing::synthetic_images(7, want_meta, 5);
+  auto got = ep.images(7, 1);
+  ASSERT_FALSE(got.color.empty());
+  EXPECT_EQ(cv::norm(got.color, want[1].color, cv::NORM_INF), 0);
+  EXPECT_EQ(cv::norm(got.depth, want[1].depth, cv::NORM_INF), 0);
+  EXPECT_EQ(ep.hand_states().rows(), 12);
+  EXPECT_DOUBLE_EQ(ep.hand_states()(3, 2), written[3].hand[2]);
+  EXPECT_NEAR(ep.duration(), written[11].t - written[0].t, 1e-12);
+}
+
+TEST(Episode, FramesWithoutImages) {
+  TempDir tmp;
+  auto meta = dq::testing::synthetic_meta(2);
+  Writer w(tmp / "ep", meta);
+  w.append(dq::testing::synthetic_frame(0));  // no images at all
+  w.append(dq::testing::synthetic_frame(1), dq::testing::synthetic_images(1, meta));
+  w.close({});
+  Episode ep = Episode::open(tmp / "ep");
+  ASSERT_EQ(ep.num_frames(), 2);
+  EXPECT_EQ(ep.frame(0).cam_mask, 0u);
+  EXPECT_TRUE(ep.images(0, 0).color.empty());
+  EXPECT_EQ(ep.frame(1).cam_mask, 3u);
+  EXPECT_FALSE(ep.images(1, 0).depth.empty());
+}
+
+TEST(Writer, RefusesBadInput) {
+  TempDir tmp;
+  auto meta = dq::testing::synthetic_meta(2);
+  Writer w(tmp / "ep", meta);
+  auto f = dq::testing::synthetic_frame(0);
+  w.append(f, dq::testing::synthetic_images(0, meta));
+  auto same_t = dq::testing::synthetic_frame(1);
+  same_t.t = f.t;
+  EXPECT_THROW(w.append(same_t), Error);
+  auto nan = dq::testing::synthetic_frame(1);
+  nan.tcp[2] = std::nan("");
+  EXPECT_THROW(w.append(nan), Error);
+  auto short_joints = dq::testing::synthetic_frame(1);
+  short_joints.joints.pop_back();
+  EXPECT_THROW(w.append(short_joints), Error);
+  auto imgs = dq::testing::synthetic_images(1, meta);
+  imgs[0].color = cv::Mat(10, 10, CV_8UC3);
+  EXPECT_THROW(w.append(dq::testing::synthetic_frame(1), imgs), Error);
+  imgs = dq::testing::synthetic_images(1, meta);
+  imgs.pop_back();
+  EXPECT_THROW(w.append(dq::testing::synthetic_frame(1), imgs), Error);
+  // Nothing refused was committed.
+  EXPECT_EQ(w.frames_written(), 1);
+  w.close({});
+  EXPECT_EQ(Episode::open(tmp / "ep").num_frames(), 1);
+  // An existing episode is never overwritten.
+  EXPECT_THROW(Writer(tmp / "ep", meta), Error);
+}
+
+TEST(Episode, NewerSchemaRefusedWithClearMessage) {
+  TempDir tmp;
+  dq::testing::write_synthetic_episode(tmp / "ep", 2);
+  auto j = nlohmann::json::parse(fs::read_file(tmp / "ep" / "meta.json"));
+  j["schema_version"] = kSchemaVersion + 1;
+  fs::atomic_write(tmp / "ep" / "meta.json", j.dump());
+  try {
+    Episode::open(tmp / "ep");
+    FAIL() << "newer schema accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("newer than this dq supports"), std::string::npos) << e.what();
+    EXPECT_NE(e.where().find("meta.json"), std::string::npos);
+  }
+}
+
+TEST(Episode, DerivedDataRecordsItsSourceAndDetectsStaleness) {
+  TempDir tmp;
+  dq::testing::write_synthetic_episode(tmp / "ep", 4);
+  Episode ep = Episode::open(tmp / "ep");
+  auto arr = npy::from_int32({3, 1, 4, 1}, {4});
+  write_derived(ep, "hand_code", npy::serialize(arr), {{"quantizer", "q1"}});
+  EXPECT_TRUE(has_derived(ep, "hand_code"));
+  auto back = npy::parse(read_derived(ep, "hand_code"), "hand_code");
+  EXPECT_EQ(npy::to_doubles(back, ""), (std::vector<double>{3, 1, 4, 1}));
+  auto j = nlohmann::json::parse(fs::read_file(tmp / "ep" / "derived" / "hand_code.json"));
+  EXPECT_EQ(j["derived_from"]["content_hash"], ep.content_hash());
+  EXPECT_EQ(j["provenance"]["quantizer"], "q1");
+  // Changing the episode (here: its annotations) makes the derived data stale.
+  fs::atomic_write(tmp / "ep" / "annotations.json", R"({"outcome":"failure"})");
+  Episode changed = Episode::open(tmp / "ep");
+  EXPECT_THROW(read_derived(changed, "hand_code"), Error);
+  EXPECT_THROW(read_derived(changed, "missing"), Error);
+}
+
+TEST(HandUnits, RohandConversions) {
+  EXPECT_NEAR(rohand_angle_to_rad(9000), M_PI / 2, 1e-12);
+  EXPECT_NEAR(rohand_angle_to_rad(-4500), -M_PI / 4, 1e-12);
+  EXPECT_EQ(rad_to_rohand_angle(M_PI / 2), 9000);
+  EXPECT_EQ(rad_to_rohand_angle(rohand_angle_to_rad(1234)), 1234);
+  const auto& rot = rohand_default_ranges()[5];
+  EXPECT_EQ(rad_to_rohand_position(0.0, rot), 0);
+  EXPECT_EQ(rad_to_rohand_position(M_PI / 2, rot), 65535);
+  EXPECT_EQ(rad_to_rohand_position(10.0, rot), 65535);  // clamped
+  EXPECT_NEAR(rohand_position_to_rad(32768, rot), M_PI / 4, 1e-4);
+}
+
+TEST(Dataset, IndexScanSplitAndFingerprint) {
+  TempDir tmp;
+  dq::testing::write_synthetic_episode(tmp / "ep_000000", 3, 2, 0, "success");
+  dq::testing::write_synthetic_episode(tmp / "ep_000001", 5, 2, 1, "failure");
+  dq::testing::write_synthetic_episode(tmp / "ep_000002", 4, 2, 2, "success", "pour");
+  auto ds = Dataset::open(tmp.path());
+  ASSERT_EQ(ds.episodes().size(), 3u);
+  EXPECT_EQ(ds.episodes()[1].frames, 5);
+  EXPECT_EQ(ds.episodes()[1].outcome, "failure");
+  EXPECT_EQ(ds.episodes()[2].task, "pour");
+  EXPECT_EQ(Dataset::next_episode_name(tmp.path()), "ep_000003");
+  std::string fp = ds.fingerprint();
+  Dataset::write_index(tmp.path());
+  auto indexed = Dataset::open(tmp.path());
+  EXPECT_EQ(indexed.episodes()[1].frames, 5);
+  EXPECT_EQ(indexed.fingerprint(), fp);
+  // A stale index is ignored: add an episode after indexing.
+  dq::testing::write_synthetic_episode(tmp / "ep_000003", 2);
+  EXPECT_EQ(Dataset::open(tmp.path()).episodes().size(), 4u);
+  EXPECT_NE(Dataset::open(tmp.path()).fingerprint(), fp);
+  EXPECT_THROW(ds.split("default", "train"), Error);
+  EXPECT_THROW(Dataset::open(tmp / "nope"), Error);
+  EXPECT_THROW(Dataset::open(tmp / "ep_000000"), Error);  // an episode, not a dataset
+}
+
+}  // namespace
+}  // namespace dq::episode
