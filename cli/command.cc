@@ -136,6 +136,7 @@ int run(const std::vector<std::string>& argv_in) {
     // Find the deepest subcommand named, for the error prefix.
     std::string where = "dq";
     CLI::App* cur = b.app.get();
+    size_t used = 0;
     for (const auto& a : args) {
       CLI::App* next = nullptr;
       try {
@@ -145,10 +146,22 @@ int run(const std::vector<std::string>& argv_in) {
       if (!next) break;
       where += " " + a;
       cur = next;
+      ++used;
     }
     if (show_version) {
       std::printf("%s\n", build_facts().c_str());
       return kExitOk;
+    }
+    if (!cur->get_subcommands({}).empty()) {  // a command group: `dq data`, `dq data bogus`
+      if (used < args.size() && !args[used].empty() && args[used][0] != '-') {
+        std::fprintf(stderr, "%s: error: unknown command '%s' (try '%s --help')\n", where.c_str(),
+                     args[used].c_str(), where.c_str());
+      } else if (used == args.size() && used > 0) {
+        std::fputs(cur->help().c_str(), stdout);
+      } else {
+        std::fprintf(stderr, "%s: error: %s (try '%s --help')\n", where.c_str(), e.what(), where.c_str());
+      }
+      return kExitUsage;
     }
     std::fprintf(stderr, "%s: error: %s (try '%s --help')\n", where.c_str(), e.what(), where.c_str());
     return kExitUsage;
