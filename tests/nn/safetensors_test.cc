@@ -1,0 +1,143 @@
+// safetensors reader/writer: exact bytes of a small file (checked by hand against the
+// format spec), round trips, damaged files, and module checkpoints with mismatch reports.
+#include <gtest/gtest.h>
+
+#include <cstring>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "data_formats/safetensors.h"
+#include "nn/checkpoint.h"
+#include "nn/layers.h"
+#include "tests/testing/testing.h"
+
+namespace dq {
+namespace {
+
+TEST(Safetensors, ExactBytes) {
+  safetensors::File f;
+  float v[2] = {1.0f, -2.0f};
+  f.tensors["a"] = safetensors::from_floats(v, {2});
+  std::string b = safetensors::serialize(f);
+  std::string header = R"({"a":{"dtype":"F32","shape":[2],"data_offsets":[0,8]}})";  // 54 chars
+  ASSERT_EQ(header.size(), 54u);
+  header += "  ";  // padded with spaces to 56, a multiple of 8
+  std::string expect(8, '\0');
+  expect[0] = 56;
+  expect += header;
+  expect += std::string("\x00\x00\x80\x3f\x00\x00\x00\xc0", 8);  // 1.0f, -2.0f little-endian
+  EXPECT_EQ(b, expect);
+}
+
+TEST(Safetensors, RoundTripWithMetadataAndDtypes) {
+  safetensors::File f;
+  f.metadata["format"] = "pt";
+  float v[6] = {1, 2, 3, 4, 5, 6};
+  f.tensors["w"] = safetensors::from_floats(v, {2, 3});
+  safetensors::Entry e;
+  e.dtype = "I64";
+  e.shape = {2};
+  int64_t iv[2] = {7, -8};
+  e.data.assign(reinterpret_cast<char*>(iv), 16);
+  f.tensors["idx"] = e;
+  auto g = safetensors::parse(safetensors::serialize(f), "mem");
+  EXPECT_EQ(g.metadata.at("format"), "pt");
+  EXPECT_EQ(g.tensors.at("w").shape, (std::vector<int64_t>{2, 3}));
+  EXPECT_EQ(safetensors::to_floats(g.tensors.at("w"), "w"), std::vector<float>(v, v + 6));
+  EXPECT_EQ(g.tensors.at("idx").data, e.data);
+}
+
+TEST(Safetensors, RejectsDamagedFiles) {
+  safetensors::File f;
+  float v[2] = {1, 2};
+  f.tensors["a"] = safetensors::from_floats(v, {2});
+  std::string good = safetensors::serialize(f);
+  EXPECT_THROW(safetensors::parse(good.substr(0, 5), "x"), Error);            // no length
+  EXPECT_THROW(safetensors::parse(good.substr(0, 30), "x"), Error);           // header cut
+  EXPECT_THROW(safetensors::parse(good.substr(0, good.size() - 4), "x"), Error);  // data cut
+  std::string bad = good;
+  bad[9] = '[';  // not an object
+  EXPECT_THROW(safetensors::parse(bad, "x"), Error);
+  std::string wrong = good;
+  auto pos = wrong.find("[2]");
+  wrong.replace(pos, 3, "[3]");  // shape does not match the bytes
+  try {
+    safetensors::parse(wrong, "file.safetensors");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), "file.safetensors");
+    EXPECT_NE(std::string(e.what()).find("'a'"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Checkpoint, SaveLoadRoundTripAndMismatchReport) {
+  testing::TempDir dir("dq-ckpt");
+  std::string path = (dir / "m.safetensors").string();
+  Rng r1(1), r2(2);
+  nn::MLP a({3, 8, 2}, nn::Activation::kRelu, r1);
+  nn::MLP b({3, 8, 2}, nn::Activation::kRelu, r2);
+  nn::save_safetensors(a, path, {{"note", "x"}});
+  auto meta = nn::load_safetensors(b, path);
+  EXPECT_EQ(meta.at("note"), "x");
+  auto pa = a.named_parameters(), pb = b.named_parameters();
+  for (size_t i = 0; i < pa.size(); ++i) EXPECT_EQ(pa[i].second.value().vec(), pb[i].second.value().vec());
+
+  nn::BatchNorm bn(4);
+  bn.running_mean.fill(3.0f);
+  nn::save_safetensors(bn, path);
+  nn::BatchNorm bn2(4);
+  nn::load_safetensors(bn2, path);
+  EXPECT_EQ(bn2.running_mean[2], 3.0f);
+
+  Rng r3(3);
+  nn::MLP c({3, 16, 2}, nn::Activation::kRelu, r3);  // different hidden size
+  nn::save_safetensors(a, path);
+  try {
+    nn::load_safetensors(c, path);
+    FAIL() << "mismatch not reported";
+  } catch (const Error& e) {
+    std::string m = e.what();
+    EXPECT_NE(m.find("'layers.0.weight' has shape [8, 3], expected [16, 3]"), std::string::npos) << m;
+    EXPECT_NE(m.find("'layers.1.weight' has shape [2, 8], expected [2, 16]"), std::string::npos) << m;
+  }
+  nn::Linear lin(3, 8, r3);
+  try {
+    nn::load_safetensors(lin, path);
+    FAIL();
+  } catch (const Error& e) {
+    std::string m = e.what();
+    EXPECT_NE(m.find("missing 'weight'"), std::string::npos) << m;
+    EXPECT_NE(m.find("unexpected 'layers.0.bias'"), std::string::npos) << m;
+  }
+}
+
+// The Python side reads the file with json + numpy only (no safetensors package needed).
+TEST(Checkpoint, ReadableFromPython) {
+  testing::TempDir dir("dq-ckpt-py");
+  std::string path = (dir / "m.safetensors").string();
+  Rng r(4);
+  nn::Linear lin(2, 3, r);
+  nn::save_safetensors(lin, path);
+  std::string py = dir / "read.py";
+  fs::atomic_write(py, R"(
+import json, struct, sys
+import numpy as np
+b = open(sys.argv[1], 'rb').read()
+n = struct.unpack('<Q', b[:8])[0]
+h = json.loads(b[8:8 + n])
+e = h['weight']
+s, t = e['data_offsets']
+w = np.frombuffer(b[8 + n + s:8 + n + t], dtype='<f4').reshape(e['shape'])
+print(e['dtype'], w.shape, '%.6f' % w.sum())
+)");
+  std::string cmd = std::string(DQ_PYTHON) + " " + py + " " + path + " > " + (dir / "out.txt").string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  double s = 0;
+  for (float v : lin.weight.value().vec()) s += v;
+  char want[64];
+  std::snprintf(want, sizeof want, "F32 (3, 2) %.6f\n", s);
+  EXPECT_EQ(fs::read_file(dir / "out.txt"), want);
+}
+
+}  // namespace
+}  // namespace dq

@@ -1,0 +1,1 @@
+dq_add_test(optim optim LIBS dq_optim)
