@@ -1,0 +1,61 @@
+// Scripted operators: a segment executor (minimum-jerk motion between goals computed when
+// each segment starts, from what the operator sees) and one plan builder per task.
+#pragma once
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "sim/operator.h"
+
+namespace dq::sim::internal {
+
+struct Segment {
+  std::string name;
+  double duration = 1.0;  // s
+  // Goal TCP pose, computed when the segment starts (start = the TCP command then).
+  std::function<Pose(const Cell&, const Pose& start)> goal;
+  std::optional<HandShape> hand;  // glove shape reached at the end of the segment
+  bool clutch = true;             // false: a pause (arm holds, controller repositioned)
+  std::function<void(const Cell&)> on_start;
+};
+
+class SegmentOperator : public ScriptedOperator {
+ public:
+  SegmentOperator(const Cell& cell, Rng rng);
+  TeleopInput act(const Cell& cell, const TeleopMapper& mapper) override;
+  bool finished() const override { return finished_; }
+  nlohmann::json style() const override { return style_; }
+  void add(Segment s);
+  Rng& rng() { return rng_; }
+  nlohmann::json& style_json() { return style_; }
+  void set_speed(double v) { speed_ = v; }
+
+ private:
+  Rng rng_;
+  double dt_;
+  std::vector<Segment> plan_;
+  size_t next_ = 0;
+  bool active_ = false, finished_ = false;
+  Segment cur_;
+  double t_ = 0;
+  Pose start_, goal_, controller_, ctrl_start_, comfort_;
+  HandShape hand_{}, hand_start_{};
+  Eigen::Vector3d tremor_ = Eigen::Vector3d::Zero();
+  std::array<double, kHandDof> glove_noise_{};
+  double speed_ = 0.14;
+  double tremor_sigma_ = 0.001, glove_sigma_ = 0.01;
+  nlohmann::json style_ = nlohmann::json::object();
+};
+
+// TCP orientation for a top grasp: fingers forward along `yaw`, tilted `pitch_down` rad
+// below horizontal, palm facing down.
+Pose grasp_pose(const Eigen::Vector3d& p, double yaw, double pitch_down);
+double travel_time(Rng& rng, const Eigen::Vector3d& a, const Eigen::Vector3d& b, double speed_lo, double speed_hi,
+                   double min_s);
+
+std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng);
+std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const Cell& cell, Rng rng);
+std::unique_ptr<ScriptedOperator> make_open_oven_operator(const Task& task, const Cell& cell, Rng rng);
+
+}  // namespace dq::sim::internal

@@ -1,0 +1,103 @@
+// Scripted pick_place demonstrations: reach over the toy with the palm down, descend,
+// close the hand somewhere between a pinch and a power grasp, lift, carry over the bin
+// (sometimes pausing the arm with the clutch on the way), lower, release, retreat.
+#include <cmath>
+#include <numbers>
+
+#include "sim/internal/operators.h"
+
+namespace dq::sim::internal {
+
+std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng) {
+  auto op = std::make_unique<SegmentOperator>(cell, rng.split());
+  Rng& r = op->rng();
+  const auto layout = task.layout();
+  const int toy = cell.body("toy");
+  const int bin = cell.body("bin");
+  const bool is_box = layout["toy"]["shape"] == "box";
+  // Style of this demo.
+  const double pitch = r.uniform(0.0, 12.0) * std::numbers::pi / 180;
+  const double above = r.uniform(0.07, 0.13);
+  const double pinch_w = r.uniform(0.0, 1.0);  // 0 = power grasp .. 1 = pinch
+  const double closure = r.uniform(0.78, 1.0);
+  const double thumb_pre = r.uniform(0.72, 0.95);
+  const double speed = r.uniform(0.10, 0.18);
+  const bool pause_on_way = r.uniform() < 0.45;
+  const Eigen::Vector2d grasp_off(r.normal(0, 0.003), r.normal(0, 0.003));
+  const double grasp_dz = r.uniform(0.002, 0.010);
+  const Eigen::Vector2d place_off(r.normal(0, 0.012), r.normal(0, 0.012));
+  const double release_h = r.uniform(0.085, 0.11);
+  HandShape grasp = shapes::blend(shapes::power(), shapes::pinch(), pinch_w);
+  for (int i = 0; i < kHandDof - 1; ++i) grasp[i] = std::clamp(grasp[i] * closure + r.normal(0, 0.03), 0.0, 1.0);
+  grasp[5] = std::clamp(grasp[5] + r.normal(0, 0.04), 0.0, 1.0);
+  HandShape pre = shapes::open(thumb_pre);
+  pre[0] = r.uniform(0.05, 0.3);  // thumb already half flexed, out of the table's way
+  for (int i = 1; i < 5; ++i) pre[i] = std::clamp(pre[i] + r.uniform(0.0, 0.15), 0.0, 1.0);
+  HandShape release = shapes::open(thumb_pre);
+  for (int i = 0; i < 5; ++i) release[i] = std::clamp(release[i] + r.uniform(0.0, 0.12), 0.0, 1.0);
+  op->style_json() = {{"pitch_deg", pitch * 180 / std::numbers::pi}, {"approach_height", above},
+                      {"pinch_weight", pinch_w},  {"closure", closure},
+                      {"speed", speed},           {"pause_on_way", pause_on_way},
+                      {"grasp_glove", grasp}};
+
+  auto toy_yaw = [=](const Cell& c) {
+    if (!is_box) return 0.0;
+    Eigen::Matrix3d R = body_state::quat(c, toy).toRotationMatrix();
+    double yaw = std::atan2(R(1, 0), R(0, 0));
+    // The box's faces repeat every 90 degrees: pick the one closest to straight ahead.
+    while (yaw > std::numbers::pi / 4) yaw -= std::numbers::pi / 2;
+    while (yaw < -std::numbers::pi / 4) yaw += std::numbers::pi / 2;
+    return yaw;
+  };
+  const double yaw_noise = r.normal(0, 0.08);
+  const double carry_yaw = r.normal(0, 0.12);
+  auto over_toy = [=](const Cell& c, double dz) {
+    Eigen::Vector3d p = body_state::pos(c, toy);
+    p.x() += grasp_off.x();
+    p.y() += grasp_off.y();
+    p.z() += dz;
+    return grasp_pose(p, toy_yaw(c) + yaw_noise, pitch);
+  };
+
+  op->add({"react", r.uniform(0.3, 0.8), nullptr, pre});
+  op->add({"reach", 0, [=](const Cell& c, const Pose&) { return over_toy(c, above); }, pre});
+  op->add({"descend", r.uniform(1.0, 1.6), [=](const Cell& c, const Pose&) { return over_toy(c, grasp_dz); }, pre});
+  op->add({"close", r.uniform(0.6, 1.1), nullptr, grasp});
+  op->add({"settle", r.uniform(0.2, 0.5), nullptr, grasp});
+  const double lift = r.uniform(0.10, 0.14);
+  op->add({"lift", r.uniform(1.0, 1.5),
+           [=](const Cell&, const Pose& s) {
+             Pose g = s;
+             g.p.z() += lift;
+             return g;
+           },
+           grasp});
+  if (pause_on_way) op->add({"pause", r.uniform(0.4, 1.0), nullptr, grasp, false});
+  const double carry_h = r.uniform(0.13, 0.17);
+  op->add({"carry", 0,
+           [=](const Cell& c, const Pose&) {
+             Eigen::Vector3d b = body_state::pos(c, bin);
+             return grasp_pose({b.x() + place_off.x(), b.y() + place_off.y(), carry_h}, carry_yaw, pitch);
+           },
+           grasp});
+  op->add({"lower", r.uniform(0.7, 1.1),
+           [=](const Cell&, const Pose& s) {
+             Pose g = s;
+             g.p.z() = release_h;
+             return g;
+           },
+           grasp});
+  op->add({"release", r.uniform(0.5, 0.9), nullptr, release});
+  op->add({"retreat", r.uniform(0.8, 1.2),
+           [=](const Cell&, const Pose& s) {
+             Pose g = s;
+             g.p.z() += 0.10;
+             return g;
+           },
+           release});
+  op->add({"done", 0.6, nullptr, release});
+  op->set_speed(speed);
+  return op;
+}
+
+}  // namespace dq::sim::internal

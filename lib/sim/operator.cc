@@ -1,0 +1,128 @@
+#include "sim/operator.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <numbers>
+#include <optional>
+
+#include "core/error.h"
+#include "sim/internal/operators.h"
+
+namespace dq::sim {
+
+namespace shapes {
+// Glove-space shapes: thumb flexion, index, middle, ring, little, thumb rotation.
+HandShape open(double thumb_rot) { return {0.08, 0.05, 0.05, 0.05, 0.05, thumb_rot}; }
+HandShape power() { return {0.95, 0.95, 0.95, 0.95, 0.95, 0.85}; }
+HandShape pinch() { return {0.95, 0.90, 0.80, 0.40, 0.30, 0.92}; }
+HandShape hook() { return {0.10, 0.62, 0.62, 0.62, 0.62, 0.10}; }
+HandShape index_press() { return {0.80, 0.02, 0.92, 0.92, 0.92, 0.65}; }
+HandShape blend(const HandShape& a, const HandShape& b, double w) {
+  HandShape r;
+  for (int i = 0; i < kHandDof; ++i) r[i] = (1 - w) * a[i] + w * b[i];
+  return r;
+}
+}  // namespace shapes
+
+namespace internal {
+
+namespace {
+double min_jerk(double s) {
+  s = std::clamp(s, 0.0, 1.0);
+  return s * s * s * (10 - 15 * s + 6 * s * s);
+}
+}  // namespace
+
+SegmentOperator::SegmentOperator(const Cell& cell, Rng rng) : rng_(rng), dt_(1.0 / cell.options().control_hz) {
+  // Where the person holds the controller in the tracking frame: somewhere in front of them.
+  controller_.p = {rng_.uniform(-0.1, 0.1), rng_.uniform(0.15, 0.35), rng_.uniform(0.95, 1.15)};
+  controller_.q = exp_rotation({rng_.normal(0, 0.1), rng_.normal(0, 0.1), rng_.normal(0, 0.3)});
+  comfort_ = controller_;
+  tremor_sigma_ = rng_.uniform(0.0006, 0.0018);
+  glove_sigma_ = rng_.uniform(0.004, 0.012);
+  hand_ = shapes::open(rng_.uniform(0.55, 0.8));
+}
+
+void SegmentOperator::add(Segment s) { plan_.push_back(std::move(s)); }
+
+TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
+  TeleopInput in;
+  // Start the next segment when the current one is over.
+  while (!active_ || t_ >= cur_.duration) {
+    if (next_ >= plan_.size()) {
+      finished_ = true;
+      break;
+    }
+    cur_ = plan_[next_++];
+    active_ = true;
+    t_ = 0;
+    start_ = cell.tcp_command();
+    goal_ = cur_.goal ? cur_.goal(cell, start_) : start_;
+    if (cur_.duration <= 0) {
+      // Travel at the person's pace: distance over speed, with a floor for short moves.
+      double rot = rotation_error(start_.q, goal_.q).norm();
+      cur_.duration = std::max(0.8, std::max((goal_.p - start_.p).norm() / speed_, rot / 0.9));
+    }
+    hand_start_ = hand_;
+    ctrl_start_ = controller_;
+    if (cur_.on_start) cur_.on_start(cell);
+  }
+  t_ += dt_;
+  const double s = finished_ ? 1.0 : min_jerk(t_ / std::max(cur_.duration, 1e-6));
+  // Hand: smooth, continuous motion toward the segment's shape.
+  if (cur_.hand)
+    for (int i = 0; i < kHandDof; ++i) hand_[i] = hand_start_[i] + s * ((*cur_.hand)[i] - hand_start_[i]);
+  for (int i = 0; i < kHandDof; ++i) {
+    glove_noise_[i] = 0.85 * glove_noise_[i] + 0.15 * rng_.normal(0, glove_sigma_) * 2.5;
+    in.glove[i] = std::clamp(hand_[i] + glove_noise_[i], 0.0, 1.0);
+  }
+  // Arm: the desired TCP pose along the segment, expressed as a controller pose through the
+  // mapper's references (a person sees the robot and moves their hand accordingly).
+  Pose desired;
+  desired.p = start_.p + s * (goal_.p - start_.p);
+  desired.q = start_.q.slerp(s, goal_.q);
+  for (int i = 0; i < 3; ++i) tremor_[i] = 0.8 * tremor_[i] + 0.2 * rng_.normal(0, tremor_sigma_) * 3.0;
+  if (!cur_.clutch || finished_) {
+    // Paused: the arm holds; the person brings the controller back to a comfortable pose.
+    in.clutch = false;
+    controller_.p = ctrl_start_.p + s * (comfort_.p - ctrl_start_.p);
+    controller_.q = ctrl_start_.q.slerp(s, comfort_.q);
+  } else {
+    in.clutch = true;
+    if (mapper.engaged()) {
+      const Pose& cr = mapper.controller_reference();
+      const Pose& tr = mapper.tcp_reference();
+      controller_.p = cr.p + (desired.p - tr.p) + tremor_;
+      controller_.q = (desired.q * tr.q.conjugate() * cr.q).normalized();
+    }
+    // Not yet engaged: pressing the button now makes the current controller pose the
+    // reference; the arm starts from where it is.
+  }
+  in.controller = controller_;
+  return in;
+}
+
+Pose grasp_pose(const Eigen::Vector3d& p, double yaw, double pitch_down) {
+  Pose g;
+  g.p = p;
+  g.q = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
+                           Eigen::AngleAxisd(std::numbers::pi / 2 + pitch_down, Eigen::Vector3d::UnitY()));
+  return g;
+}
+
+double travel_time(Rng& rng, const Eigen::Vector3d& a, const Eigen::Vector3d& b, double speed_lo, double speed_hi,
+                   double min_s) {
+  return std::max(min_s, (b - a).norm() / rng.uniform(speed_lo, speed_hi));
+}
+
+}  // namespace internal
+
+std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng) {
+  if (task.name() == "pick_place") return internal::make_pick_place_operator(task, cell, rng);
+  if (task.name() == "open_jar") return internal::make_open_jar_operator(task, cell, rng);
+  if (task.name() == "open_oven") return internal::make_open_oven_operator(task, cell, rng);
+  throw dq::Error("no scripted operator for task '" + task.name() + "'");
+}
+
+}  // namespace dq::sim

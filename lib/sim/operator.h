@@ -1,0 +1,47 @@
+// dq/sim: the scripted operator — a stand-in for a person at the teleop rig. It watches
+// the scene (the simulator's object poses, as a person's eyes would), and drives the robot
+// only through TeleopInput: a controller pose with the clutch button, and six glove
+// channels. Its demonstrations vary like a person's: approach offsets and angles, speed
+// and pauses, and above all hand closure; fingers move smoothly and continuously between
+// grasp shapes (pinch, power grasp, hook, index press), so hand states form continuous
+// clusters the way glove data does.
+#pragma once
+#include <array>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/rng.h"
+#include "sim/cell.h"
+#include "sim/task.h"
+#include "sim/teleop.h"
+
+namespace dq::sim {
+
+// Glove-space hand shapes (0 open .. 1 bent, ROHand order).
+using HandShape = std::array<double, kHandDof>;
+namespace shapes {
+HandShape open(double thumb_rot);
+HandShape power();
+HandShape pinch();
+HandShape hook();
+HandShape index_press();
+HandShape blend(const HandShape& a, const HandShape& b, double w);
+}  // namespace shapes
+
+class ScriptedOperator {
+ public:
+  virtual ~ScriptedOperator() = default;
+  // Called once per control tick with the current state; returns the teleop input.
+  virtual TeleopInput act(const Cell& cell, const TeleopMapper& mapper) = 0;
+  // The plan is exhausted (the operator thinks it is done).
+  virtual bool finished() const = 0;
+  // What the operator did differently in this demo (for the episode's metadata).
+  virtual nlohmann::json style() const = 0;
+};
+
+// The scripted operator for a task (seeded: the same seed gives the same demo).
+std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng);
+
+}  // namespace dq::sim

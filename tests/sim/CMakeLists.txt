@@ -1,0 +1,1 @@
+dq_add_test(sim ik LIBS dq_sim)
