@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <exception>
 #include <fmt/format.h>
 
 #include "core/log.h"
@@ -35,7 +36,16 @@ Progress::Progress(std::string label, int64_t total, std::string unit)
   start_ = last_draw_ = std::chrono::steady_clock::now();
 }
 
-Progress::~Progress() { finish(); }
+Progress::~Progress() {
+  // Unwinding from an error: the error message is what matters; no summary line.
+  if (std::uncaught_exceptions() > 0) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!finished_ && enabled_ && tty_) std::fprintf(stderr, "\r\033[K");
+    finished_ = true;
+    return;
+  }
+  finish();
+}
 
 double Progress::elapsed_seconds() const {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
