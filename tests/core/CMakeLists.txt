@@ -1,1 +1,5 @@
 dq_add_test(core hash LIBS dq_core)
+dq_add_test(core parallel LIBS dq_core)
+dq_add_test(core rng LIBS dq_core)
+dq_add_test(core progress LIBS dq_core)
+dq_add_test(core provenance LIBS dq_core)
