@@ -14,8 +14,8 @@ namespace dq::sim {
 namespace shapes {
 // Glove-space shapes: thumb flexion, index, middle, ring, little, thumb rotation.
 HandShape open(double thumb_rot) { return {0.08, 0.05, 0.05, 0.05, 0.05, thumb_rot}; }
-HandShape power() { return {0.95, 0.95, 0.95, 0.95, 0.95, 0.85}; }
-HandShape pinch() { return {0.95, 0.90, 0.80, 0.40, 0.30, 0.92}; }
+HandShape power() { return {0.95, 0.95, 0.95, 0.95, 0.95, 0.93}; }
+HandShape pinch() { return {0.95, 0.90, 0.85, 0.50, 0.40, 0.97}; }
 HandShape hook() { return {0.10, 0.62, 0.62, 0.62, 0.62, 0.10}; }
 HandShape index_press() { return {0.80, 0.02, 0.92, 0.92, 0.92, 0.65}; }
 HandShape blend(const HandShape& a, const HandShape& b, double w) {

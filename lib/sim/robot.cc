@@ -64,7 +64,7 @@ std::string robot_default_xml() {
       <joint damping="0.04" armature="0.002" limited="true"/>
       <geom type="capsule" contype="1" conaffinity="1" condim="4" friction="1.3 0.02 0.001"
             solref="0.004 1" solimp="0.95 0.99 0.001" group="1" material="hand_dark"/>
-      <position ctrllimited="true" forcelimited="true" forcerange="-1.2 1.2" kp="3"/>
+      <position ctrllimited="true" forcelimited="true" forcerange="-1.0 1.0" kp="3"/>
     </default>)";
 }
 
@@ -88,7 +88,7 @@ std::string robot_body_xml(bool wrist_camera) {
                 <geom name="hand_mount" class="hand" type="cylinder" size="0.032 0.015" pos="0 0 0.015" material="arm_blue"/>
                 <geom name="palm" class="hand" type="box" size="0.012 0.042 0.045" pos="0 0 0.075"/>
                 <geom name="palm_pad" class="hand" type="box" size="0.002 0.038 0.040" pos="0.013 0 0.078" material="hand_pad"/>
-                <site name="tcp" pos="0.045 0.006 0.135" size="0.006" group="4" rgba="1 0 0 1"/>
+                <site name="tcp" pos="0.048 0.006 0.135" size="0.006" group="4" rgba="1 0 0 1"/>
 )";
   if (wrist_camera)
     hand += R"(                <camera name="wrist" pos="0.045 0 0.01" xyaxes="0 1 0 0.94 0 -0.34" fovy="58"/>
@@ -107,7 +107,7 @@ std::string robot_body_xml(bool wrist_camera) {
                         f.name, f.y, f.l1, f.l2);
   }
   hand += R"(
-                <body name="thumb_base" pos="0.014 0.022 0.055">
+                <body name="thumb_base" pos="0.014 -0.002 0.055">
                   <joint name="thumb_rot" class="hand" axis="0 0 -1" range="0 1.5708"/>
                   <geom name="thumb_meta_geom" class="hand" fromto="0 0 0 0 0.020 0.008" size="0.010"/>
                   <body name="thumb_prox_link" pos="0 0.020 0.008" euler="0.6 0 0">

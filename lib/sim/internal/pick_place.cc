@@ -53,7 +53,7 @@ class PickPlace : public Task {
     s.worldbody += fmt::format(
         "    <body name=\"toy\" pos=\"{:.4f} {:.4f} {:.4f}\" euler=\"0 0 {:.4f}\">\n"
         "      <freejoint name=\"toy_free\"/>\n"
-        "      <geom name=\"toy_geom\" {} material=\"toy\" mass=\"0.06\" condim=\"4\" friction=\"1.0 0.02 0.001\"/>\n"
+        "      <geom name=\"toy_geom\" {} material=\"toy\" mass=\"0.06\" condim=\"6\" friction=\"1.0 0.02 0.004\"/>\n"
         "    </body>\n",
         toy_xy_[0], toy_xy_[1], size_[2] + 0.001, toy_yaw_, geom);
     const double o = kBinInner + kBinThick;

@@ -20,7 +20,7 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
   const double above = r.uniform(0.07, 0.13);
   const double pinch_w = r.uniform(0.0, 1.0);  // 0 = power grasp .. 1 = pinch
   const double closure = r.uniform(0.78, 1.0);
-  const double thumb_pre = r.uniform(0.72, 0.95);
+  const double thumb_pre = r.uniform(0.85, 1.0);
   const double speed = r.uniform(0.10, 0.18);
   const bool pause_on_way = r.uniform() < 0.45;
   const Eigen::Vector2d grasp_off(r.normal(0, 0.003), r.normal(0, 0.003));
