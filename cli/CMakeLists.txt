@@ -3,6 +3,11 @@
 # subcommands in-process (dq::cli::run) with the same registrations.
 file(GLOB DQ_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 list(REMOVE_ITEM DQ_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.cc)
+# Development aid: leave subcommand files out of this build, e.g. -DDQ_SKIP_CLI="collect;train".
+set(DQ_SKIP_CLI "" CACHE STRING "Subcommand files (basenames) to leave out of this build")
+foreach(c ${DQ_SKIP_CLI})
+  list(REMOVE_ITEM DQ_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/${c}.cc)
+endforeach()
 add_library(dq_cli OBJECT ${DQ_CLI_SOURCES})
 target_include_directories(dq_cli PUBLIC ${PROJECT_SOURCE_DIR})
 # Every library module the subcommands use; modules that do not exist yet are skipped.

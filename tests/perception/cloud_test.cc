@@ -1,0 +1,57 @@
+#include "perception/cloud.h"
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "tests/perception/scene.h"
+
+namespace dq::perception {
+namespace {
+
+TEST(Backproject, PinholeGeometryAndColour) {
+  episode::CameraInfo c;
+  c.name = "c";
+  c.width = 4;
+  c.height = 3;
+  c.K = {100, 0, 1.5, 0, 200, 1.0, 0, 0, 1};
+  cv::Mat depth(3, 4, CV_16UC1, cv::Scalar(0)), color(3, 4, CV_8UC3, cv::Scalar(0, 0, 0));
+  depth.at<uint16_t>(2, 3) = 1500;  // u=3, v=2, 1.5 m
+  color.at<cv::Vec3b>(2, 3) = cv::Vec3b(255, 0, 51);  // BGR
+  depth.at<uint16_t>(0, 0) = 50;  // 5 cm: closer than min depth, dropped
+  PointCloud p = backproject(depth, color, c);
+  ASSERT_EQ(p.size(), 1);
+  EXPECT_FLOAT_EQ(p.xyz(0, 0), (3 - 1.5f) / 100 * 1.5f);
+  EXPECT_FLOAT_EQ(p.xyz(0, 1), (2 - 1.0f) / 200 * 1.5f);
+  EXPECT_FLOAT_EQ(p.xyz(0, 2), 1.5f);
+  EXPECT_FLOAT_EQ(p.rgb(0, 0), 0.2f);  // R
+  EXPECT_FLOAT_EQ(p.rgb(0, 2), 1.0f);  // B
+  EXPECT_THROW(backproject(cv::Mat(2, 2, CV_16UC1), cv::Mat(), c), Error);
+}
+
+TEST(EpisodeCloud, TwoCamerasMergeOntoTheSamePlaneInTheBaseFrame) {
+  using testing::look_at_camera;
+  auto a = look_at_camera("a", {1.0, -0.6, 0.7}, {0.3, 0, 0}, 64, 48);
+  auto b = look_at_camera("b", {-0.4, 0.7, 0.9}, {0.3, 0, 0}, 64, 48);
+  std::vector<PointCloud> parts;
+  for (auto* c : {&a, &b}) {
+    cv::Mat d, col;
+    testing::render_plane(*c, &d, &col);
+    PointCloud p = backproject(d, col, *c);
+    ASSERT_GT(p.size(), 1000);
+    transform_in_place(p, c->base_T_cam);
+    parts.push_back(p);
+  }
+  PointCloud all = concat(parts);
+  // Every point lies on z = 0 up to the 1 mm depth quantisation (scaled by the slant).
+  EXPECT_LT(all.xyz.col(2).cwiseAbs().maxCoeff(), 0.004f);
+  Box box;
+  box.min = {0.0f, -0.2f, -0.01f};
+  box.max = {0.6f, 0.2f, 0.01f};
+  PointCloud c = crop(all, box);
+  EXPECT_GT(c.size(), 0);
+  EXPECT_LT(c.size(), all.size());
+  for (int64_t i = 0; i < c.size(); ++i) EXPECT_TRUE(box.contains(c.xyz.row(i).transpose()));
+}
+
+}  // namespace
+}  // namespace dq::perception
