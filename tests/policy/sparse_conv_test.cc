@@ -1,0 +1,233 @@
+// Sparse convolution against a dense 3D convolution over the same voxels (written out here
+// with plain loops), for submanifold and strided kernels; kernel-map invariants; and
+// finite-difference gradients of sparse_conv and sparse_sum_pool.
+#include <gtest/gtest.h>
+
+#include <map>
+#include <set>
+
+#include "autograd/gradcheck.h"
+#include "autograd/ops.h"
+#include "core/error.h"
+#include "core/parallel.h"
+#include "core/rng.h"
+#include "policy/sparse.h"
+
+namespace dq::policy {
+namespace {
+
+using ag::VarD;
+
+// Random distinct sites in [lo, hi)^3 for each of `batches` batch entries.
+std::vector<int32_t> random_sites(int n_per_batch, int batches, int lo, int hi, uint64_t seed) {
+  Rng rng(seed);
+  std::vector<int32_t> c;
+  for (int b = 0; b < batches; ++b) {
+    std::set<std::array<int32_t, 3>> seen;
+    while (static_cast<int>(seen.size()) < n_per_batch) {
+      std::array<int32_t, 3> p;
+      for (auto& v : p) v = lo + static_cast<int32_t>(rng.below(hi - lo));
+      if (seen.insert(p).second) c.insert(c.end(), {b, p[0], p[1], p[2]});
+    }
+  }
+  return c;
+}
+
+TensorD rand_t(const Shape& s, uint64_t seed) {
+  Rng rng(seed);
+  TensorD t(s);
+  for (int64_t i = 0; i < t.numel(); ++i) t[i] = rng.uniform(-1, 1);
+  return t;
+}
+
+// Dense reference: scatter the sites into a dense grid per batch (zeros elsewhere), run a
+// plain dense 3D convolution with the kernel anchored as MinkowskiEngine does (offsets
+// {-1,0,1} around the output for kernel 3, {0,1} for kernel 2, {0} for kernel 1, scaled by the
+// input stride), and read the result at the output sites.
+std::vector<double> dense_conv(const CoordSet& in, const TensorD& x, const TensorD& w, int kernel,
+                               const CoordSet& out) {
+  int64_t Cin = x.size(1), Cout = w.size(2);
+  int s = in.stride();
+  // Dense grid over the bounding box of the input, in units of the input stride.
+  int lo[3] = {INT32_MAX, INT32_MAX, INT32_MAX}, hi[3] = {INT32_MIN, INT32_MIN, INT32_MIN};
+  int B = 0;
+  for (int64_t i = 0; i < in.size(); ++i) {
+    const int32_t* p = in.coord(i);
+    B = std::max(B, p[0] + 1);
+    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a + 1] / s), hi[a] = std::max(hi[a], p[a + 1] / s);
+  }
+  int pad = 2;
+  int dim[3];
+  for (int a = 0; a < 3; ++a) lo[a] -= pad, dim[a] = hi[a] - lo[a] + 1 + pad;
+  auto cell = [&](int b, int gx, int gy, int gz) -> int64_t {
+    if (gx < 0 || gy < 0 || gz < 0 || gx >= dim[0] || gy >= dim[1] || gz >= dim[2]) return -1;
+    return ((int64_t(b) * dim[0] + gx) * dim[1] + gy) * dim[2] + gz;
+  };
+  std::vector<double> grid(int64_t(B) * dim[0] * dim[1] * dim[2] * Cin, 0.0);
+  for (int64_t i = 0; i < in.size(); ++i) {
+    const int32_t* p = in.coord(i);
+    int64_t c = cell(p[0], p[1] / s - lo[0], p[2] / s - lo[1], p[3] / s - lo[2]);
+    for (int64_t ch = 0; ch < Cin; ++ch) grid[c * Cin + ch] = x[i * Cin + ch];
+  }
+  int first = kernel == 3 ? -1 : 0;
+  std::vector<double> y(out.size() * Cout, 0.0);
+  for (int64_t o = 0; o < out.size(); ++o) {
+    const int32_t* p = out.coord(o);
+    int k = 0;
+    for (int dx = first; dx < first + kernel; ++dx)
+      for (int dy = first; dy < first + kernel; ++dy)
+        for (int dz = first; dz < first + kernel; ++dz, ++k) {
+          int64_t c = cell(p[0], p[1] / s + dx - lo[0], p[2] / s + dy - lo[1], p[3] / s + dz - lo[2]);
+          if (c < 0) continue;
+          for (int64_t ci = 0; ci < Cin; ++ci)
+            for (int64_t co = 0; co < Cout; ++co)
+              y[o * Cout + co] += grid[c * Cin + ci] * w[(k * Cin + ci) * Cout + co];
+        }
+  }
+  return y;
+}
+
+void check_against_dense(int in_stride, int kernel, bool strided, uint64_t seed) {
+  auto sites = random_sites(60, 2, -6, 6, seed);
+  for (size_t i = 0; i < sites.size(); ++i)
+    if (i % 4) sites[i] *= in_stride;
+  auto in = std::make_shared<CoordSet>(sites, in_stride);
+  CoordSetPtr out = strided ? downsample(*in) : in;
+  auto map = make_kernel_map(*in, *out, kernel);
+  const int64_t Cin = 3, Cout = 4;
+  TensorD x = rand_t(Shape{in->size(), Cin}, seed + 1);
+  TensorD w = rand_t(Shape{int64_t(kernel * kernel * kernel), Cin, Cout}, seed + 2);
+  VarD y = sparse_conv(VarD(x), VarD(w), map);
+  std::vector<double> ref = dense_conv(*in, x, w, kernel, *out);
+  ASSERT_EQ(y.numel(), static_cast<int64_t>(ref.size()));
+  for (size_t i = 0; i < ref.size(); ++i) ASSERT_NEAR(y.value()[i], ref[i], 1e-12) << "element " << i;
+}
+
+TEST(SparseConv, SubmanifoldMatchesDense) {
+  check_against_dense(1, 3, false, 11);
+  check_against_dense(4, 3, false, 12);  // at tensor stride 4 the offsets scale by 4
+}
+
+TEST(SparseConv, StridedMatchesDense) {
+  check_against_dense(1, 3, true, 21);
+  check_against_dense(1, 2, true, 22);
+  check_against_dense(2, 3, true, 23);
+  check_against_dense(1, 1, true, 24);
+}
+
+TEST(SparseConv, DownsampleCoordinates) {
+  CoordSet in({0, 3, -1, 0, 0, 2, -2, 1, 1, 3, -1, 0, 0, -3, 5, 7}, 1);
+  auto d = downsample(in);
+  EXPECT_EQ(d->stride(), 2);
+  // floor(c / 2) * 2, sorted by (batch, x, y, z), duplicates merged.
+  EXPECT_EQ(d->coords(), (std::vector<int32_t>{0, -4, 4, 6, 0, 2, -2, 0, 1, 2, -2, 0}));
+  auto d2 = downsample(*d);
+  EXPECT_EQ(d2->stride(), 4);
+  EXPECT_EQ(d2->coords(), (std::vector<int32_t>{0, -4, 4, 4, 0, 0, -4, 0, 1, 0, -4, 0}));
+}
+
+TEST(SparseConv, KernelMapInvariants) {
+  auto in = std::make_shared<CoordSet>(random_sites(200, 2, -8, 8, 3), 1);
+  auto map = make_kernel_map(*in, *in, 3);
+  // Submanifold: the centre offset maps every site to itself.
+  EXPECT_EQ(map->start[14] - map->start[13], in->size());
+  for (int k = 0; k < map->volume; ++k) {
+    std::set<int32_t> outs, ins;
+    for (int64_t j = map->start[k]; j < map->start[k + 1]; ++j) {
+      outs.insert(map->out_idx[j]);
+      ins.insert(map->in_idx[j]);
+      if (j > map->start[k]) {
+        EXPECT_LT(map->out_idx[j - 1], map->out_idx[j]);
+        EXPECT_LT(map->t_in[j - 1], map->t_in[j]);
+      }
+    }
+    // Each output gets at most one input per offset and vice versa.
+    EXPECT_EQ(static_cast<int64_t>(outs.size()), map->start[k + 1] - map->start[k]);
+    EXPECT_EQ(static_cast<int64_t>(ins.size()), map->start[k + 1] - map->start[k]);
+    // Offset k and its mirror 26 - k hold the same pairs, transposed.
+    EXPECT_EQ(map->start[k + 1] - map->start[k], map->start[27 - k] - map->start[26 - k]);
+  }
+}
+
+TEST(SparseConv, BadInput) {
+  EXPECT_THROW(CoordSet({0, 1, 2}, 1), Error);
+  EXPECT_THROW(CoordSet({0, 1, 2, 3, 0, 1, 2, 3}, 1), Error);  // duplicate
+  EXPECT_THROW(CoordSet({0, 1, 2, 3}, 2), Error);              // not on the stride
+  EXPECT_THROW(CoordSet({0, 40000, 2, 3}, 1), Error);          // out of range
+  CoordSet a({0, 1, 2, 3}, 1);
+  EXPECT_THROW(make_kernel_map(a, a, 4), Error);
+  auto map = make_kernel_map(a, a, 3);
+  EXPECT_THROW(sparse_conv(VarD(TensorD::zeros(Shape{2, 3})), VarD(TensorD::zeros(Shape{27, 3, 1})), map), Error);
+  EXPECT_THROW(sparse_conv(VarD(TensorD::zeros(Shape{1, 3})), VarD(TensorD::zeros(Shape{27, 2, 1})), map), Error);
+}
+
+TEST(SparseConv, ThreadCountDoesNotChangeResults) {
+  auto in = std::make_shared<CoordSet>(random_sites(3000, 2, -20, 20, 9), 1);
+  auto map = make_kernel_map(*in, *in, 3);
+  Tensor x(Shape{in->size(), 16}), w(Shape{27, 16, 8});
+  Rng rng(4);
+  for (int64_t i = 0; i < x.numel(); ++i) x[i] = float(rng.uniform(-1, 1));
+  for (int64_t i = 0; i < w.numel(); ++i) w[i] = float(rng.uniform(-1, 1));
+  auto run = [&](int threads, Tensor& gx, Tensor& gw) {
+    set_num_threads(threads);
+    ag::Var xv(x.clone(), true), wv(w.clone(), true);
+    ag::Var y = sparse_conv(xv, wv, map);
+    ag::Var l = ag::sum(ag::mul(y, y));
+    l.backward();
+    gx = xv.grad();
+    gw = wv.grad();
+    return y.value();
+  };
+  Tensor gx1, gw1, gx2, gw2;
+  Tensor y1 = run(1, gx1, gw1), y2 = run(2, gx2, gw2);
+  set_num_threads(0);
+  EXPECT_EQ(y1.vec(), y2.vec());
+  EXPECT_EQ(gx1.vec(), gx2.vec());
+  EXPECT_EQ(gw1.vec(), gw2.vec());
+}
+
+TEST(SparseConvGrad, Submanifold) {
+  auto in = std::make_shared<CoordSet>(random_sites(25, 2, -3, 3, 31), 1);
+  auto map = make_kernel_map(*in, *in, 3);
+  auto f = [&](const std::vector<VarD>& v) { return sparse_conv(v[0], v[1], map); };
+  auto r = ag::grad_check(f, {rand_t(Shape{in->size(), 3}, 1), rand_t(Shape{27, 3, 2}, 2)}, 1e-6, 1e-6);
+  EXPECT_TRUE(r.ok) << r.max_error << " " << r.worst;
+  EXPECT_GT(r.checked, 0);
+}
+
+TEST(SparseConvGrad, Strided) {
+  for (int kernel : {1, 2, 3}) {
+    auto in = std::make_shared<CoordSet>(random_sites(25, 2, -3, 3, 40 + kernel), 1);
+    auto out = downsample(*in);
+    auto map = make_kernel_map(*in, *out, kernel);
+    auto f = [&](const std::vector<VarD>& v) { return sparse_conv(v[0], v[1], map); };
+    auto r = ag::grad_check(f, {rand_t(Shape{in->size(), 2}, 3), rand_t(Shape{map->volume, 2, 3}, 4)}, 1e-6, 1e-6);
+    EXPECT_TRUE(r.ok) << "kernel " << kernel << ": " << r.max_error << " " << r.worst;
+  }
+}
+
+TEST(SparseConvGrad, SumPool) {
+  auto in = std::make_shared<CoordSet>(random_sites(30, 2, -3, 3, 51), 1);
+  auto out = downsample(*in);
+  auto map = make_kernel_map(*in, *out, 2);
+  // Each input lands in exactly one pooled output.
+  EXPECT_EQ(map->pairs(), in->size());
+  auto f = [&](const std::vector<VarD>& v) { return sparse_sum_pool(v[0], map); };
+  auto r = ag::grad_check(f, {rand_t(Shape{in->size(), 3}, 5)}, 1e-6, 1e-6);
+  EXPECT_TRUE(r.ok) << r.max_error << " " << r.worst;
+  // Forward against a direct sum.
+  TensorD x = rand_t(Shape{in->size(), 3}, 6);
+  VarD y = sparse_sum_pool(VarD(x), map);
+  std::vector<double> ref(out->size() * 3, 0.0);
+  for (int64_t i = 0; i < in->size(); ++i) {
+    const int32_t* p = in->coord(i);
+    auto fl = [](int v) { return v >= 0 ? v / 2 * 2 : -((-v + 1) / 2) * 2; };
+    int64_t o = out->find(p[0], fl(p[1]), fl(p[2]), fl(p[3]));
+    ASSERT_GE(o, 0);
+    for (int c = 0; c < 3; ++c) ref[o * 3 + c] += x[i * 3 + c];
+  }
+  for (size_t i = 0; i < ref.size(); ++i) EXPECT_NEAR(y.value()[i], ref[i], 1e-12);
+}
+
+}  // namespace
+}  // namespace dq::policy
