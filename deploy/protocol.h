@@ -1,0 +1,81 @@
+// deploy: evaluation protocols (`dq eval`) and their result tables.
+//
+// A protocol (YAML) names the task, the trials (20 by default), the seeds that randomise the
+// object placement, the phases scored, the step limit and the policies compared:
+//
+//   task: pick_place
+//   trials: 20
+//   seed_start: 1000          # or seeds: [1000, 1001, ...] (one per trial)
+//   phases: [grasp, place]
+//   max_steps: 300
+//   policies:
+//     - {name: DQ-RISE, ckpt: runs/code}
+//     - {name: RISE, ckpt: runs/raw}
+//
+// Each trial's outcome is one JSON file, <out>/trials/<policy>/trial_<k>.json, written
+// atomically when the trial ends; an interrupted protocol resumes by skipping trials whose file
+// exists. The summary (Markdown and CSV) is laid out like the paper's Table I: success % per
+// phase and the average, with 95% Wilson intervals.
+#pragma once
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace dq::deploy {
+
+struct PolicyEntry {
+  std::string name, ckpt;
+  nlohmann::json options = nlohmann::json::object();  // e.g. ensemble mode, replan interval
+};
+
+struct Protocol {
+  std::string task;
+  int trials = 20;
+  std::vector<uint64_t> seeds;  // one per trial
+  std::vector<std::string> phases;
+  int max_steps = 300;
+  std::vector<PolicyEntry> policies;
+  std::string backend = "sim";
+};
+
+Protocol load_protocol(const std::string& path);  // throws dq::Error naming the file and key
+Protocol parse_protocol(const std::string& yaml_text, const std::string& where);
+
+struct TrialResult {
+  std::string policy;
+  int trial = 0;
+  uint64_t seed = 0;
+  std::vector<std::pair<std::string, bool>> phases;  // in protocol order
+  int steps = 0;
+  nlohmann::json extra = nlohmann::json::object();  // latency summary, episode path, notes
+};
+
+std::filesystem::path trial_path(const std::filesystem::path& out, const std::string& policy, int trial);
+void write_trial(const std::filesystem::path& out, const TrialResult& r);
+// Trials already recorded (for resume), in (policy, trial) order.
+std::vector<TrialResult> read_trials(const std::filesystem::path& out, const Protocol& p);
+
+struct Interval {
+  double low, high;
+};
+// Wilson score interval for k successes in n trials (z = 1.96 for 95%).
+Interval wilson_interval(int k, int n, double z = 1.959963984540054);
+
+struct SummaryCell {
+  int successes = 0, trials = 0;
+  double rate() const { return trials ? static_cast<double>(successes) / trials : 0.0; }
+  Interval ci() const { return wilson_interval(successes, trials); }
+};
+struct Summary {
+  std::vector<std::string> policies, phases;
+  std::vector<std::vector<SummaryCell>> cells;  // [policy][phase]
+  std::vector<double> average;                  // mean of the phase rates per policy
+};
+Summary summarize(const Protocol& p, const std::vector<TrialResult>& results);
+std::string summary_markdown(const Summary& s, const std::string& task);
+std::string summary_csv(const Summary& s);
+
+}  // namespace dq::deploy
