@@ -1,0 +1,1 @@
+dq_add_test(trainers policy_data LIBS dq_trainers)

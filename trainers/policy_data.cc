@@ -1,0 +1,306 @@
+#include "trainers/policy_data.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Geometry>
+#include <fmt/format.h>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/geometry.h"
+#include "core/hash.h"
+#include "core/log.h"
+#include "core/progress.h"
+#include "data_formats/npy.h"
+#include "perception/voxel.h"
+#include "quant/reindex.h"
+
+namespace dq::trainers {
+
+using nlohmann::json;
+namespace stdfs = std::filesystem;
+
+HandScheme parse_hand_scheme(const std::string& s) {
+  if (s == "raw") return HandScheme::kRaw;
+  if (s == "separate") return HandScheme::kSeparate;
+  if (s == "classify") return HandScheme::kClassify;
+  if (s == "code") return HandScheme::kCode;
+  throw UsageError("--hand must be raw, separate, classify or code (got '" + s + "')");
+}
+
+const char* to_string(HandScheme s) {
+  switch (s) {
+    case HandScheme::kRaw: return "raw";
+    case HandScheme::kSeparate: return "separate";
+    case HandScheme::kClassify: return "classify";
+    case HandScheme::kCode: return "code";
+  }
+  return "?";
+}
+
+bool uses_codes(HandScheme s) { return s == HandScheme::kClassify || s == HandScheme::kCode; }
+
+int action_dim(HandScheme s) {
+  switch (s) {
+    case HandScheme::kRaw:
+    case HandScheme::kSeparate: return 9 + 6;
+    case HandScheme::kCode: return 9 + 1;
+    case HandScheme::kClassify: return 9;
+  }
+  return 9;
+}
+
+json Normalization::to_json() const {
+  auto v = [](const auto& m) {
+    std::vector<double> out(m.data(), m.data() + m.size());
+    return out;
+  };
+  return {{"xyz_min", v(xyz_min)}, {"xyz_max", v(xyz_max)}, {"hand_min", v(hand_min)}, {"hand_max", v(hand_max)},
+          {"num_codes", num_codes}};
+}
+
+Normalization Normalization::from_json(const json& j, const std::string& where) {
+  Normalization n;
+  try {
+    auto a = j.at("xyz_min").get<std::vector<double>>(), b = j.at("xyz_max").get<std::vector<double>>();
+    auto c = j.at("hand_min").get<std::vector<double>>(), d = j.at("hand_max").get<std::vector<double>>();
+    if (a.size() != 3 || b.size() != 3 || c.size() != 6 || d.size() != 6) throw Error(where, "normalisation has wrong sizes");
+    n.xyz_min = Eigen::Vector3d(a.data());
+    n.xyz_max = Eigen::Vector3d(b.data());
+    n.hand_min = Eigen::Matrix<double, 6, 1>(c.data());
+    n.hand_max = Eigen::Matrix<double, 6, 1>(d.data());
+    n.num_codes = j.at("num_codes").get<int>();
+  } catch (const json::exception& e) {
+    throw Error(where, std::string("bad normalisation: ") + e.what());
+  }
+  return n;
+}
+
+PolicyDataset PolicyDataset::open(const PolicyDataConfig& cfg) {
+  if (cfg.horizon < 1) throw UsageError("horizon must be >= 1");
+  if (cfg.action_source != "command" && cfg.action_source != "state")
+    throw UsageError("action source must be 'command' or 'state'");
+  auto ds = episode::Dataset::open(cfg.dataset);
+  std::vector<std::string> names;
+  if (!cfg.split.empty()) names = ds.split(cfg.split, cfg.part);
+  else
+    for (const auto& e : ds.episodes()) names.push_back(e.name);
+  PolicyDataset out;
+  out.cfg_ = cfg;
+  Sha256 fp;
+  Progress prog("clouds", static_cast<int64_t>(names.size()), "episodes");
+  int64_t built = 0;
+  for (const auto& name : names) {
+    auto ep = episode::Episode::open(ds.dir() / name);
+    prog.advance();
+    if (!cfg.task.empty() && ep.meta().task != cfg.task) continue;
+    if (cfg.successful_only && ep.annotations().outcome != "success") continue;
+    if (ep.num_frames() < 2) continue;
+    Ep e;
+    e.name = name;
+    e.frames = ep.frames();
+    bool b = false;
+    e.clouds = perception::load_or_build_clouds(ep, cfg.cloud, cfg.build_cache, &b);
+    built += b;
+    if (uses_codes(cfg.hand)) {
+      if (!episode::has_derived(ep, cfg.hand_label))
+        throw Error((ep.dir() / "derived" / (cfg.hand_label + ".npy")).string(),
+                    "no re-indexed hand codes: run 'dq reindex' on this dataset first (needed by --hand " +
+                        std::string(to_string(cfg.hand)) + ")");
+      auto arr = npy::parse(episode::read_derived(ep, cfg.hand_label), cfg.hand_label);
+      auto v = npy::to_doubles(arr, cfg.hand_label);
+      if (static_cast<int64_t>(v.size()) != ep.num_frames())
+        throw Error((ep.dir() / "derived" / (cfg.hand_label + ".npy")).string(),
+                    fmt::format("{} labels for {} frames", v.size(), ep.num_frames()));
+      for (double x : v) {
+        if (x < 0 || x != std::floor(x)) throw Error(cfg.hand_label, "hand labels must be non-negative code indices");
+        e.codes.push_back(static_cast<int>(x));
+        out.num_codes_ = std::max(out.num_codes_, static_cast<int>(x) + 1);
+      }
+      auto dj = json::parse(fs::read_file(ep.dir() / "derived" / (cfg.hand_label + ".json")));
+      int k = dj.value("provenance", json::object()).value("num_states", 0);
+      out.num_codes_ = std::max(out.num_codes_, k);
+    }
+    fp.update(name + "=" + ep.content_hash() + "\n");
+    int ei = static_cast<int>(out.episodes_.size());
+    for (int f = 0; f + 1 < ep.num_frames(); ++f) out.index_.push_back({ei, f});
+    out.episodes_.push_back(std::move(e));
+  }
+  prog.finish();
+  if (built) log::info("built the cloud cache of {} episodes", built);
+  if (out.index_.empty())
+    throw Error(cfg.dataset, "no training samples (check --task, --split, and that episodes are marked success)");
+  out.fingerprint_ = fp.hex();
+  return out;
+}
+
+Sample PolicyDataset::sample(size_t i) const {
+  auto [ei, f] = index_.at(i);
+  const Ep& e = episodes_[ei];
+  const int H = cfg_.horizon;
+  const int nf = static_cast<int>(e.frames.size());
+  Sample s;
+  s.cloud = e.clouds.frame(f);
+  s.pos.resize(H, 3);
+  s.rot.resize(H);
+  s.hand.resize(H, 6);
+  for (int h = 0; h < H; ++h) {
+    // command: the actions commanded at f, f+1, ...; state: the poses reached at f+1, f+2, ...
+    int k = cfg_.action_source == "command" ? std::min(f + h, nf - 1) : std::min(f + 1 + h, nf - 1);
+    const auto& fr = e.frames[k];
+    const auto& pose = cfg_.action_source == "command" ? fr.action_tcp : fr.tcp;
+    s.pos.row(h) << pose[0], pose[1], pose[2];
+    s.rot[h] = geom::quat_to_matrix({pose[3], pose[4], pose[5], pose[6]});
+    for (int j = 0; j < 6; ++j) s.hand(h, j) = fr.action_hand[j];
+    if (!e.codes.empty()) s.code.push_back(e.codes[k]);
+  }
+  return s;
+}
+
+Normalization PolicyDataset::compute_normalization(double margin) const {
+  Normalization n;
+  n.xyz_min.setConstant(1e18);
+  n.xyz_max.setConstant(-1e18);
+  n.hand_min.setConstant(1e18);
+  n.hand_max.setConstant(-1e18);
+  for (const auto& e : episodes_)
+    for (const auto& fr : e.frames) {
+      const auto& pose = cfg_.action_source == "command" ? fr.action_tcp : fr.tcp;
+      for (int k = 0; k < 3; ++k) {
+        n.xyz_min[k] = std::min(n.xyz_min[k], pose[k]);
+        n.xyz_max[k] = std::max(n.xyz_max[k], pose[k]);
+      }
+      for (int j = 0; j < 6; ++j) {
+        n.hand_min[j] = std::min(n.hand_min[j], fr.action_hand[j]);
+        n.hand_max[j] = std::max(n.hand_max[j], fr.action_hand[j]);
+      }
+    }
+  n.xyz_min.array() -= margin;
+  n.xyz_max.array() += margin;
+  // A degenerate axis (no motion) gets a 1 cm range so normalisation stays finite.
+  for (int k = 0; k < 3; ++k)
+    if (n.xyz_max[k] - n.xyz_min[k] < 0.01) {
+      double c = 0.5 * (n.xyz_max[k] + n.xyz_min[k]);
+      n.xyz_min[k] = c - 0.005;
+      n.xyz_max[k] = c + 0.005;
+    }
+  n.num_codes = num_codes_;
+  return n;
+}
+
+int64_t PolicyDataset::max_cloud_size() const {
+  int64_t m = 0;
+  for (const auto& e : episodes_)
+    for (int64_t i = 0; i < e.clouds.num_frames(); ++i) m = std::max(m, e.clouds.offsets[i + 1] - e.clouds.offsets[i]);
+  return m;
+}
+
+namespace {
+
+Eigen::Vector3f rgb_to_hsv(const Eigen::Vector3f& c) {
+  float mx = c.maxCoeff(), mn = c.minCoeff(), d = mx - mn, h = 0;
+  if (d > 1e-12f) {
+    if (mx == c[0]) h = std::fmod((c[1] - c[2]) / d, 6.0f);
+    else if (mx == c[1]) h = (c[2] - c[0]) / d + 2;
+    else h = (c[0] - c[1]) / d + 4;
+    h /= 6.0f;
+    if (h < 0) h += 1;
+  }
+  return {h, mx > 0 ? d / mx : 0.0f, mx};
+}
+
+Eigen::Vector3f hsv_to_rgb(const Eigen::Vector3f& hsv) {
+  float h = hsv[0] * 6, s = hsv[1], v = hsv[2];
+  int i = static_cast<int>(std::floor(h)) % 6;
+  float f = h - std::floor(h), p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
+  switch (i < 0 ? i + 6 : i) {
+    case 0: return {v, t, p};
+    case 1: return {q, v, p};
+    case 2: return {p, v, t};
+    case 3: return {p, q, v};
+    case 4: return {t, p, v};
+    default: return {v, p, q};
+  }
+}
+
+}  // namespace
+
+void augment(Sample& s, const AugmentConfig& cfg, Rng& rng) {
+  if (!cfg.enabled) return;
+  // Rigid transform about the centroid: rotation Rz Ry Rx with angles in [-r, r], translation in [-t, t].
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  if (s.cloud.size() > 0) c = s.cloud.xyz.colwise().mean().transpose().cast<double>();
+  const double r = cfg.rotation_deg * M_PI / 180;
+  Eigen::Matrix3d R = (Eigen::AngleAxisd(rng.uniform(-r, r), Eigen::Vector3d::UnitZ()) *
+                       Eigen::AngleAxisd(rng.uniform(-r, r), Eigen::Vector3d::UnitY()) *
+                       Eigen::AngleAxisd(rng.uniform(-r, r), Eigen::Vector3d::UnitX()))
+                          .toRotationMatrix();
+  Eigen::Vector3d t(rng.uniform(-cfg.translation, cfg.translation), rng.uniform(-cfg.translation, cfg.translation),
+                    rng.uniform(-cfg.translation, cfg.translation));
+  Eigen::Matrix3f Rf = R.cast<float>();
+  Eigen::RowVector3f cf = c.transpose().cast<float>(), tf = t.transpose().cast<float>();
+  s.cloud.xyz = ((s.cloud.xyz.rowwise() - cf) * Rf.transpose()).rowwise() + (cf + tf);
+  for (int h = 0; h < s.pos.rows(); ++h) {
+    s.pos.row(h) = (R * (s.pos.row(h).transpose() - c) + c + t).transpose();
+    s.rot[h] = R * s.rot[h];
+  }
+  // Colour jitter (torchvision ColorJitter factors; fixed order brightness, contrast, saturation, hue).
+  if (rng.uniform() < cfg.jitter_prob && s.cloud.size() > 0) {
+    float b = static_cast<float>(rng.uniform(std::max(0.0, 1 - cfg.jitter[0]), 1 + cfg.jitter[0]));
+    float ct = static_cast<float>(rng.uniform(std::max(0.0, 1 - cfg.jitter[1]), 1 + cfg.jitter[1]));
+    float sat = static_cast<float>(rng.uniform(std::max(0.0, 1 - cfg.jitter[2]), 1 + cfg.jitter[2]));
+    float hue = static_cast<float>(rng.uniform(-cfg.jitter[3], cfg.jitter[3]));
+    auto& rgb = s.cloud.rgb;
+    rgb = (rgb * b).cwiseMin(1.0f).cwiseMax(0.0f);
+    Eigen::VectorXf grey = rgb.col(0) * 0.299f + rgb.col(1) * 0.587f + rgb.col(2) * 0.114f;
+    float mean_grey = grey.mean();
+    rgb = ((rgb.array() - mean_grey) * ct + mean_grey).matrix().cwiseMin(1.0f).cwiseMax(0.0f);
+    grey = rgb.col(0) * 0.299f + rgb.col(1) * 0.587f + rgb.col(2) * 0.114f;
+    for (int64_t i = 0; i < s.cloud.size(); ++i) {
+      Eigen::Vector3f px = rgb.row(i).transpose();
+      px = (px.array() - grey[i]) * sat + grey[i];
+      px = px.cwiseMin(1.0f).cwiseMax(0.0f);
+      Eigen::Vector3f hsv = rgb_to_hsv(px);
+      hsv[0] = std::fmod(hsv[0] + hue + 1.0f, 1.0f);
+      rgb.row(i) = hsv_to_rgb(hsv).transpose();
+    }
+  }
+}
+
+EncodedSample encode(const Sample& s, const Normalization& n, HandScheme scheme, float voxel_size, bool* out_of_range) {
+  EncodedSample e;
+  perception::VoxelCloud v = perception::voxelize(s.cloud, voxel_size);
+  e.coords.assign(v.coords.data(), v.coords.data() + v.coords.size());
+  e.feats.resize(v.size(), 6);
+  e.feats.leftCols<3>() = v.xyz;
+  e.feats.rightCols<3>() = perception::imagenet_normalize(v.rgb);
+  const int H = static_cast<int>(s.pos.rows());
+  e.action.resize(H, action_dim(scheme));
+  bool oor = false;
+  for (int h = 0; h < H; ++h) {
+    for (int k = 0; k < 3; ++k) {
+      double x = (s.pos(h, k) - n.xyz_min[k]) / (n.xyz_max[k] - n.xyz_min[k]) * 2 - 1;
+      oor |= x < -1.0001 || x > 1.0001;
+      e.action(h, k) = static_cast<float>(x);
+    }
+    auto r6 = geom::matrix_to_6d(s.rot[h]);
+    for (int k = 0; k < 6; ++k) e.action(h, 3 + k) = static_cast<float>(r6[k]);
+    if (scheme == HandScheme::kRaw || scheme == HandScheme::kSeparate) {
+      for (int j = 0; j < 6; ++j) {
+        double range = n.hand_max[j] - n.hand_min[j];
+        double x = range > 1e-9 ? (s.hand(h, j) - n.hand_min[j]) / range * 2 - 1 : 0.0;
+        oor |= x < -1.0001 || x > 1.0001;
+        e.action(h, 9 + j) = static_cast<float>(x);
+      }
+    } else {
+      if (static_cast<int>(s.code.size()) != H) throw Error("sample has no hand codes");
+      if (scheme == HandScheme::kCode) e.action(h, 9) = static_cast<float>(quant::index_to_scaled(s.code[h], n.num_codes));
+      e.hand_class.push_back(s.code[h]);
+    }
+  }
+  if (out_of_range) *out_of_range = oor;
+  return e;
+}
+
+}  // namespace dq::trainers

@@ -1,0 +1,118 @@
+// trainers: the policy's training data. A sample is one observation frame of one episode:
+// its voxelised cloud (merged cameras, base frame, from the episode's cloud cache) and the
+// chunk of the next `horizon` actions, padded with the last action at the episode's end
+// (RISE's padding). The arm action is the commanded TCP pose (or, with action_source "state",
+// the measured pose of the following frames, as RISE trains); the hand part depends on the
+// scheme: the 6 commanded joints (raw, separate) or the re-indexed hand-state code written by
+// `dq reindex` (code, classify).
+//
+// Encoding for the network: TCP xyz normalised to [-1, 1] by the min/max of the training
+// actions (widened by a margin when augmenting), rotation as 6-D (core/geometry.h), hand joints
+// normalised to [-1, 1] per joint, the code as its index scaled to [-1, 1] (code) or as a class
+// (classify). Point features are the voxel's xyz and its ImageNet-normalised rgb.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+#include "core/rng.h"
+#include "data_formats/episode.h"
+#include "perception/cache.h"
+
+namespace dq::trainers {
+
+enum class HandScheme { kRaw, kSeparate, kClassify, kCode };
+HandScheme parse_hand_scheme(const std::string& s);  // throws dq::UsageError
+const char* to_string(HandScheme s);
+bool uses_codes(HandScheme s);
+
+struct PolicyDataConfig {
+  std::string dataset;
+  std::string split, part = "train";  // split name (dq data split) and part; empty = all episodes
+  std::string task;                   // only this task; empty = all
+  bool successful_only = true;        // leave out episodes not marked success
+  perception::CloudConfig cloud;
+  int horizon = 20;
+  HandScheme hand = HandScheme::kCode;
+  std::string hand_label = "hand_index";  // derived data holding the per-frame code index
+  std::string action_source = "command";  // "command" (action_tcp) or "state" (next tcp)
+  bool build_cache = true;
+};
+
+// Normalisation statistics, computed from the training data and stored with the checkpoint.
+struct Normalization {
+  Eigen::Vector3d xyz_min, xyz_max;
+  Eigen::Matrix<double, 6, 1> hand_min, hand_max;
+  int num_codes = 0;
+  nlohmann::json to_json() const;
+  static Normalization from_json(const nlohmann::json& j, const std::string& where);
+};
+
+struct Sample {
+  perception::PointCloud cloud;        // base frame, voxel means; rgb 0..1
+  Eigen::Matrix<double, Eigen::Dynamic, 3> pos;  // horizon x 3
+  std::vector<Eigen::Matrix3d> rot;              // horizon rotations
+  Eigen::Matrix<double, Eigen::Dynamic, 6> hand; // horizon x 6 (raw schemes)
+  std::vector<int> code;                         // horizon (code schemes)
+};
+
+struct AugmentConfig {
+  bool enabled = false;
+  double translation = 0.2;   // uniform in [-t, t] per axis (m)
+  double rotation_deg = 30;   // uniform in [-r, r] per axis, about the cloud centroid
+  double jitter_prob = 0.2;   // colour jitter (brightness, contrast, saturation, hue)
+  std::array<double, 4> jitter = {0.4, 0.4, 0.2, 0.1};
+};
+
+// The network's view of a sample.
+struct EncodedSample {
+  std::vector<int32_t> coords;  // 3 per voxel (x, y, z), units of voxel_size
+  Eigen::Matrix<float, Eigen::Dynamic, 6, Eigen::RowMajor> feats;  // xyz + normalised rgb
+  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> action;  // horizon x action_dim
+  std::vector<int> hand_class;  // horizon (classify)
+};
+
+// Action size per scheme: 9 arm (xyz + 6-D) plus 6 (raw, separate), 1 (code) or 0 (classify).
+int action_dim(HandScheme s);
+
+class PolicyDataset {
+ public:
+  // Opens the episodes, builds/loads their cloud caches (progress shown), and checks the hand
+  // labels for code schemes (refusing clearly without `dq reindex` output).
+  static PolicyDataset open(const PolicyDataConfig& cfg);
+  size_t size() const { return index_.size(); }
+  size_t num_episodes() const { return episodes_.size(); }
+  Sample sample(size_t i) const;
+  // Statistics over every sample's actions (and the codes' count).
+  Normalization compute_normalization(double xyz_margin = 0.0) const;
+  const PolicyDataConfig& config() const { return cfg_; }
+  // Largest voxel count of any observation (for the token-cap range check).
+  int64_t max_cloud_size() const;
+  std::string fingerprint() const { return fingerprint_; }
+
+ private:
+  struct Ep {
+    std::string name;
+    std::vector<episode::Frame> frames;
+    perception::EpisodeClouds clouds;
+    std::vector<int> codes;  // per frame, code schemes
+  };
+  PolicyDataConfig cfg_;
+  std::vector<Ep> episodes_;
+  std::vector<std::pair<int, int>> index_;  // (episode, frame)
+  int num_codes_ = 0;
+  std::string fingerprint_;
+};
+
+// Random rigid transform about the cloud centroid and colour jitter, applied to cloud and actions.
+void augment(Sample& s, const AugmentConfig& cfg, Rng& rng);
+
+// Voxelises (merging points that now share a voxel) and normalises. Warns once via the
+// returned flag when actions fall outside the normalisation range.
+EncodedSample encode(const Sample& s, const Normalization& n, HandScheme scheme, float voxel_size,
+                     bool* out_of_range = nullptr);
+
+}  // namespace dq::trainers
