@@ -1,0 +1,1 @@
+dq_add_test(quant rvq LIBS dq_trainers dq_quant)
