@@ -1,0 +1,145 @@
+#include "policy/unet1d.h"
+
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "core/error.h"
+
+namespace dq::policy {
+
+ConvTranspose1d::ConvTranspose1d(int64_t in, int64_t out, int kernel, int s, int p, Rng& rng) : stride(s), padding(p) {
+  double bound = 1.0 / std::sqrt(double(out * kernel));
+  weight = register_parameter("weight", nn::uniform_tensor({in, out, int64_t(kernel)}, bound, rng));
+  bias = register_parameter("bias", nn::uniform_tensor({out}, bound, rng));
+}
+
+Conv1dBlock::Conv1dBlock(int64_t in, int64_t out, int kernel, int groups, Rng& rng)
+    : conv(in, out, kernel, rng, 1, kernel / 2), norm(groups, out) {
+  register_module("block.0", &conv);
+  register_module("block.1", &norm);
+}
+
+ConditionalResidualBlock1D::ConditionalResidualBlock1D(int64_t in, int64_t out, int64_t cond_dim, int kernel,
+                                                       int groups, Rng& rng)
+    : block0(in, out, kernel, groups, rng),
+      block1(out, out, kernel, groups, rng),
+      cond_encoder(cond_dim, 2 * out, rng),
+      out_channels(out) {
+  register_module("blocks.0", &block0);
+  register_module("blocks.1", &block1);
+  register_module("cond_encoder.1", &cond_encoder);
+  if (in != out) {
+    residual_conv = std::make_unique<nn::Conv1d>(in, out, 1, rng);
+    register_module("residual_conv", residual_conv.get());
+  }
+}
+
+Var ConditionalResidualBlock1D::forward(const Var& x, const Var& cond) const {
+  int64_t B = x.size(0), C = out_channels;
+  Var h = block0.forward(x);
+  Var e = cond_encoder.forward(ag::mish(cond));  // [B, 2C]
+  Var scale = ag::reshape(ag::slice(e, 1, 0, C), Shape{B, C, 1});
+  Var bias = ag::reshape(ag::slice(e, 1, C, 2 * C), Shape{B, C, 1});
+  h = ag::add(ag::mul(scale, h), bias);
+  h = block1.forward(h);
+  return ag::add(h, residual_conv ? residual_conv->forward(x) : x);
+}
+
+Tensor sinusoidal_step_embedding(const std::vector<int>& t, int dim) {
+  if (dim < 4 || dim % 2) throw Error(fmt::format("step embedding: dim must be even and >= 4, got {}", dim));
+  int h = dim / 2;
+  double f = std::log(10000.0) / (h - 1);
+  Tensor e(Shape{static_cast<int64_t>(t.size()), dim});
+  for (size_t b = 0; b < t.size(); ++b)
+    for (int i = 0; i < h; ++i) {
+      double v = t[b] * std::exp(-f * i);
+      e[b * dim + i] = static_cast<float>(std::sin(v));
+      e[b * dim + h + i] = static_cast<float>(std::cos(v));
+    }
+  return e;
+}
+
+ConditionalUnet1D::ConditionalUnet1D(int64_t input_dim, int64_t global_cond_dim, const UnetConfig& c, Rng& rng)
+    : c_(c),
+      input_dim_(input_dim),
+      step_l1_(c.step_embed_dim, 4 * c.step_embed_dim, rng),
+      step_l2_(4 * c.step_embed_dim, c.step_embed_dim, rng) {
+  if (c.down_dims.empty() || input_dim < 1)
+    throw Error(fmt::format("ConditionalUnet1D: need down dims and input_dim >= 1 (got {} dims, input {})",
+                            c.down_dims.size(), input_dim));
+  for (int d : c.down_dims)
+    if (d % c.n_groups) throw Error(fmt::format("ConditionalUnet1D: width {} not divisible by {} groups", d, c.n_groups));
+  register_module("diffusion_step_encoder.1", &step_l1_);
+  register_module("diffusion_step_encoder.3", &step_l2_);
+  int64_t cond = c.step_embed_dim + global_cond_dim;
+  int K = c.kernel_size, G = c.n_groups;
+  std::vector<int64_t> dims = {input_dim};
+  dims.insert(dims.end(), c.down_dims.begin(), c.down_dims.end());
+  size_t n = c.down_dims.size();
+  for (size_t i = 0; i < n; ++i) {
+    Level l;
+    l.res1 = std::make_unique<ConditionalResidualBlock1D>(dims[i], dims[i + 1], cond, K, G, rng);
+    l.res2 = std::make_unique<ConditionalResidualBlock1D>(dims[i + 1], dims[i + 1], cond, K, G, rng);
+    if (i + 1 < n) l.down = std::make_unique<nn::Conv1d>(dims[i + 1], dims[i + 1], 3, rng, 2, 1);
+    down_.push_back(std::move(l));
+    auto& r = down_.back();
+    register_module(fmt::format("down_modules.{}.0", i), r.res1.get());
+    register_module(fmt::format("down_modules.{}.1", i), r.res2.get());
+    if (r.down) register_module(fmt::format("down_modules.{}.2.conv", i), r.down.get());
+  }
+  int64_t mid = dims.back();
+  mid1_ = std::make_unique<ConditionalResidualBlock1D>(mid, mid, cond, K, G, rng);
+  mid2_ = std::make_unique<ConditionalResidualBlock1D>(mid, mid, cond, K, G, rng);
+  register_module("mid_modules.0", mid1_.get());
+  register_module("mid_modules.1", mid2_.get());
+  // Up path over reversed(in_out[1:]): (dims[i], dims[i+1]) for i = n-1 .. 1.
+  for (size_t j = 0; j + 1 < n; ++j) {
+    size_t i = n - 1 - j;
+    int64_t din = dims[i], dout = dims[i + 1];
+    Level l;
+    l.res1 = std::make_unique<ConditionalResidualBlock1D>(2 * dout, din, cond, K, G, rng);
+    l.res2 = std::make_unique<ConditionalResidualBlock1D>(din, din, cond, K, G, rng);
+    bool last = j + 1 >= n;  // as Diffusion Policy: is_last = ind >= len(in_out) - 1, never true here
+    if (!last) l.up = std::make_unique<ConvTranspose1d>(din, din, 4, 2, 1, rng);
+    up_.push_back(std::move(l));
+    auto& r = up_.back();
+    register_module(fmt::format("up_modules.{}.0", j), r.res1.get());
+    register_module(fmt::format("up_modules.{}.1", j), r.res2.get());
+    if (r.up) register_module(fmt::format("up_modules.{}.2.conv", j), r.up.get());
+  }
+  final_block_ = std::make_unique<Conv1dBlock>(dims[1], dims[1], K, G, rng);
+  final_conv_ = std::make_unique<nn::Conv1d>(dims[1], input_dim, 1, rng);
+  register_module("final_conv.0", final_block_.get());
+  register_module("final_conv.1", final_conv_.get());
+}
+
+Var ConditionalUnet1D::forward(const Var& sample, const std::vector<int>& timesteps, const Var& global_cond) const {
+  if (sample.dim() != 3 || sample.size(2) != input_dim_ || static_cast<int64_t>(timesteps.size()) != sample.size(0))
+    throw Error(fmt::format("ConditionalUnet1D: sample {} with {} timesteps for input dim {}", sample.shape().str(),
+                            timesteps.size(), input_dim_));
+  int64_t T = sample.size(1);
+  if (T % (int64_t(1) << (c_.down_dims.size() - 1)))
+    throw Error(fmt::format("ConditionalUnet1D: horizon {} not divisible by 2^{}", T, c_.down_dims.size() - 1));
+  Var temb(sinusoidal_step_embedding(timesteps, c_.step_embed_dim));
+  Var g = step_l2_.forward(ag::mish(step_l1_.forward(temb)));
+  if (global_cond.defined()) g = ag::concat(std::vector<Var>{g, global_cond}, 1);
+  Var x = ag::transpose(sample, 1, 2);  // [B, A, T]
+  std::vector<Var> skips;
+  for (auto& l : down_) {
+    x = l.res2->forward(l.res1->forward(x, g), g);
+    skips.push_back(x);
+    if (l.down) x = l.down->forward(x);
+  }
+  x = mid2_->forward(mid1_->forward(x, g), g);
+  for (auto& l : up_) {
+    x = ag::concat(std::vector<Var>{x, skips.back()}, 1);
+    skips.pop_back();
+    x = l.res2->forward(l.res1->forward(x, g), g);
+    if (l.up) x = l.up->forward(x);
+  }
+  x = final_conv_->forward(final_block_->forward(x));
+  return ag::transpose(x, 1, 2);
+}
+
+}  // namespace dq::policy
