@@ -1,1 +1,6 @@
 dq_add_test(sim ik LIBS dq_sim)
+dq_add_test(sim task LIBS dq_sim)
+dq_add_test(sim camera LIBS dq_sim)
+dq_add_test(sim operator LIBS dq_sim)
+dq_add_test(sim collect LIBS dq_sim dq_cli)
+target_sources(test_sim_collect PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)

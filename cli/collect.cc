@@ -1,0 +1,308 @@
+// dq collect: record demonstrations. --backend sim runs the MuJoCo cell with the scripted
+// operator (the only backend available without the hardware).
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <ctime>
+#include <filesystem>
+#include <cstdio>
+#include <cstring>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "cli/command.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/log.h"
+#include "core/progress.h"
+#include "core/provenance.h"
+#include "data_formats/episode.h"
+#include "sim/episode_runner.h"
+#include "sim/task.h"
+
+namespace dq::cli {
+namespace {
+
+namespace stdfs = std::filesystem;
+
+struct Opts {
+  std::string backend = "sim", task, op = "scripted", out;
+  int episodes = 1, jobs = 1, width = 640, height = 480, png_level = 1;
+  uint64_t seed = 0;
+  double control_hz = 10, time_limit = 0;
+  bool video = false, wrist = false, raycast = false, no_images = false;
+};
+
+struct EpisodeJob {
+  int index;
+  uint64_t seed;
+  std::string name;
+};
+
+struct Outcome {
+  std::string name, outcome;
+  int64_t frames = 0;
+  std::vector<bool> phases;
+};
+
+// Video of one episode: every camera's color side by side, one frame per control tick.
+class VideoSink {
+ public:
+  VideoSink(const stdfs::path& base, double fps) : base_(base), fps_(fps) {}
+  void add(const std::vector<episode::CameraFrame>& images) {
+    if (images.empty()) return;
+    std::vector<cv::Mat> colors;
+    for (auto& im : images) colors.push_back(im.color);
+    cv::Mat row;
+    cv::hconcat(colors, row);
+    if (!writer_.isOpened() && !png_) {
+      std::string path = base_.string() + ".mp4";
+      writer_.open(path, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps_, row.size());
+      if (!writer_.isOpened()) png_ = true;  // no MP4 encoder here: fall back to a PNG strip
+    }
+    if (png_) {
+      if (count_++ % 10 == 0) strip_.push_back(row);  // one frame per second at 10 Hz
+    } else {
+      writer_.write(row);
+    }
+  }
+  void finish() {
+    if (writer_.isOpened()) writer_.release();
+    if (png_ && !strip_.empty()) {
+      cv::Mat s;
+      cv::vconcat(strip_, s);
+      cv::imwrite(base_.string() + ".png", s);
+    }
+  }
+
+ private:
+  stdfs::path base_;
+  double fps_;
+  cv::VideoWriter writer_;
+  bool png_ = false;
+  int64_t count_ = 0;
+  std::vector<cv::Mat> strip_;
+};
+
+Outcome record_one(const Opts& o, const EpisodeJob& job, bool parallel_encode) {
+  sim::EpisodeConfig cfg;
+  cfg.task = o.task;
+  cfg.seed = job.seed;
+  cfg.control_hz = o.control_hz;
+  cfg.width = o.width;
+  cfg.height = o.height;
+  cfg.wrist_camera = o.wrist;
+  cfg.render = !o.no_images;
+  cfg.allow_egl = !o.raycast;
+  cfg.time_limit = o.time_limit;
+  sim::EpisodeRunner runner(cfg);
+  episode::Meta meta = runner.meta();
+  meta.start_time_unix = static_cast<double>(std::time(nullptr));
+  episode::WriterOptions wo;
+  wo.png_compression = o.png_level;
+  wo.encode_in_parallel = parallel_encode;
+  episode::Writer writer(stdfs::path(o.out) / job.name, meta, wo);
+  std::unique_ptr<VideoSink> video;
+  if (o.video && cfg.render) {
+    fs::make_dirs(stdfs::path(o.out) / "videos");
+    video = std::make_unique<VideoSink>(stdfs::path(o.out) / "videos" / job.name, o.control_hz);
+  }
+  auto res = runner.run([&](const episode::Frame& f, const std::vector<episode::CameraFrame>& images) {
+    writer.append(f, images);
+    if (video) video->add(images);
+  });
+  writer.close(runner.annotations(res));
+  if (video) video->finish();
+  Outcome out{job.name, res.outcome, res.frames, {}};
+  for (auto& p : res.phases) out.phases.push_back(p.success);
+  return out;
+}
+
+std::string encode(const Outcome& r) {
+  std::string ph;
+  for (bool b : r.phases) ph += b ? '1' : '0';
+  return fmt::format("{} {} {} {}\n", r.name, r.outcome, r.frames, ph.empty() ? "-" : ph);
+}
+
+Outcome decode(const std::string& line) {
+  Outcome r;
+  char name[256], outcome[64], ph[64];
+  long long frames = 0;
+  if (std::sscanf(line.c_str(), "%255s %63s %lld %63s", name, outcome, &frames, ph) == 4) {
+    r.name = name;
+    r.outcome = outcome;
+    r.frames = frames;
+    if (std::string(ph) != "-")
+      for (char c : std::string(ph)) r.phases.push_back(c == '1');
+  }
+  return r;
+}
+
+int run_collect(const Opts& o) {
+  if (o.backend != "sim")
+    throw UsageError(fmt::format("--backend {}: only 'sim' is available here (the real rig needs the hardware drivers)",
+                                 o.backend));
+  if (o.op != "scripted") throw UsageError(fmt::format("--operator {}: the sim backend has only 'scripted'", o.op));
+  auto probe = sim::make_task(o.task);  // validates the name (UsageError lists the tasks)
+  if (o.width < 16 || o.height < 16 || o.width > 1920 || o.height > 1080)
+    throw UsageError(fmt::format("--resolution {}x{}: must be between 16x16 and 1920x1080", o.width, o.height));
+  fs::make_dirs(o.out);
+  // Episode names continue an existing dataset.
+  std::string first = episode::Dataset::next_episode_name(o.out);
+  int base = std::stoi(first.substr(first.find('_') + 1));
+  std::vector<EpisodeJob> jobs;
+  for (int i = 0; i < o.episodes; ++i) jobs.push_back({i, o.seed + static_cast<uint64_t>(i), fmt::format("ep_{:06d}", base + i)});
+  const int nproc = std::max(1, std::min(o.jobs, o.episodes));
+  log::info("recording {} {} episode(s) (seeds {}..{}) into {} with {} process(es)", o.episodes, o.task, o.seed,
+            o.seed + o.episodes - 1, o.out, nproc);
+
+  Progress progress("collect " + o.task, o.episodes, "episodes");
+  std::vector<Outcome> results;
+  int ok = 0;
+  auto account = [&](const Outcome& r) {
+    results.push_back(r);
+    ok += r.outcome == "success";
+    progress.advance();
+    progress.set_status(fmt::format("{} ok / {} done", ok, results.size()));
+    if (r.outcome != "success") log::verbose("{}: {}", r.name, r.outcome);
+  };
+
+  if (nproc == 1) {
+    for (const auto& j : jobs) account(record_one(o, j, true));
+  } else {
+    // One child process per worker (each with its own MuJoCo and EGL context); children
+    // report finished episodes over a pipe.
+    int fds[2];
+    if (::pipe(fds) != 0) throw Error(fmt::format("pipe: {}", std::strerror(errno)));
+    std::vector<pid_t> pids;
+    for (int w = 0; w < nproc; ++w) {
+      std::fflush(nullptr);
+      pid_t pid = ::fork();
+      if (pid < 0) throw Error(fmt::format("fork: {}", std::strerror(errno)));
+      if (pid == 0) {
+        ::close(fds[0]);
+        int code = 0;
+        try {
+          for (size_t i = w; i < jobs.size(); i += nproc) {
+            std::string line = encode(record_one(o, jobs[i], false));
+            if (::write(fds[1], line.data(), line.size()) < 0) code = 1;
+          }
+        } catch (const Error& e) {
+          std::fprintf(stderr, "%s: error: %s\n", log::prefix().c_str(), e.message().c_str());
+          code = 1;
+        } catch (const std::exception& e) {
+          std::fprintf(stderr, "%s: error: %s\n", log::prefix().c_str(), e.what());
+          code = 1;
+        }
+        ::close(fds[1]);
+        std::fflush(nullptr);
+        ::_exit(code);
+      }
+      pids.push_back(pid);
+    }
+    ::close(fds[1]);
+    std::string buf;
+    char chunk[4096];
+    for (;;) {
+      ssize_t n = ::read(fds[0], chunk, sizeof(chunk));
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) break;
+      buf.append(chunk, static_cast<size_t>(n));
+      for (size_t nl; (nl = buf.find('\n')) != std::string::npos;) {
+        account(decode(buf.substr(0, nl)));
+        buf.erase(0, nl + 1);
+      }
+    }
+    ::close(fds[0]);
+    int failed_workers = 0;
+    for (pid_t p : pids) {
+      int st = 0;
+      while (::waitpid(p, &st, 0) < 0 && errno == EINTR) {
+      }
+      if (!WIFEXITED(st) || WEXITSTATUS(st) != 0) ++failed_workers;
+    }
+    if (failed_workers)
+      throw Error(o.out, fmt::format("{} of {} worker processes failed; {} of {} episodes recorded", failed_workers,
+                                     nproc, results.size(), o.episodes));
+  }
+  progress.finish();
+
+  episode::Dataset::write_index(o.out);
+  // Per-phase success over this run.
+  auto names = probe->phases();
+  std::vector<int> phase_ok(names.size(), 0);
+  for (auto& r : results)
+    for (size_t i = 0; i < r.phases.size() && i < names.size(); ++i) phase_ok[i] += r.phases[i];
+  nlohmann::json summary = {{"task", o.task},       {"episodes", o.episodes}, {"seed", o.seed},
+                            {"success", ok},        {"backend", o.backend},  {"operator", o.op},
+                            {"resolution", {o.width, o.height}}, {"control_hz", o.control_hz}};
+  std::string phase_line;
+  for (size_t i = 0; i < names.size(); ++i) {
+    summary["phases"][names[i]] = phase_ok[i];
+    phase_line += fmt::format("{}{} {}/{}", phase_line.empty() ? "" : ", ", names[i], phase_ok[i], results.size());
+  }
+  write_provenance(o.out, {}, {{"collect", summary}});
+  log::info("{}: {}/{} successful ({}); failed demos are kept with outcome 'failure'", o.out, ok, results.size(),
+            phase_line);
+  return kExitOk;
+}
+
+CommandSpec spec() {
+  std::string tasks;
+  for (auto& t : sim::task_names()) tasks += (tasks.empty() ? "" : ", ") + t;
+  return {"collect",
+          "Record demonstrations (sim: MuJoCo cell driven by a scripted teleoperator)",
+          "Records episodes in the shared episode format into DIR (continuing its numbering):\n"
+          "two global RGB-D cameras like D415s (optionally a wrist camera) with their true\n"
+          "intrinsics and extrinsics, arm joints and TCP pose, hand joints (rad, ROHand order),\n"
+          "commanded TCP and hand targets, the clutch button, and per-phase success detected\n"
+          "automatically (annotations.json). Episode i uses seed S+i, so a run is reproducible.\n"
+          "A failed demonstration is kept and marked 'failure'. Tasks: " +
+              tasks +
+              ".\n--jobs runs episodes in parallel processes; --video writes DIR/videos/<episode>.mp4\n"
+              "(a PNG strip if no MP4 encoder is available).",
+          {"dq collect --backend sim --task pick_place --operator scripted --episodes 50 --seed 0 --out data/pick",
+           "dq collect --task pick_place --episodes 10 --resolution 320x240 --video --jobs 2 --out sample_data/pick_place"},
+          [](CLI::App& app) {
+            auto o = std::make_shared<Opts>();
+            auto res = std::make_shared<std::string>("640x480");
+            app.add_option("--backend", o->backend, "Where to record: sim")->capture_default_str();
+            app.add_option("--task", o->task, "Task to demonstrate")->required();
+            app.add_option("--operator", o->op, "Who operates: scripted")->capture_default_str();
+            app.add_option("-n,--episodes", o->episodes, "Number of episodes")->check(CLI::Range(1, 1000000))->capture_default_str();
+            app.add_option("--seed", o->seed, "Seed of the first episode (episode i uses seed+i)")->capture_default_str();
+            app.add_option("-o,--out", o->out, "Dataset directory (created if missing)")->required();
+            app.add_option("-j,--jobs", o->jobs, "Episodes recorded in parallel processes")->check(CLI::Range(1, 256))->capture_default_str();
+            app.add_flag("--video", o->video, "Also write an MP4 (or PNG strip) per episode under DIR/videos/");
+            app.add_option("--resolution", *res, "Camera resolution WxH")->capture_default_str();
+            app.add_flag("--wrist-camera", o->wrist, "Add the wrist camera (D435-like)");
+            app.add_option("--control-hz", o->control_hz, "Control/recording rate (10-20 Hz)")->check(CLI::Range(10.0, 20.0))->capture_default_str();
+            app.add_option("--time-limit", o->time_limit, "Override the task's time limit (s)");
+            app.add_flag("--raycast", o->raycast, "Render with mj_ray instead of the EGL offscreen renderer");
+            app.add_flag("--no-images", o->no_images, "Record low-dim data only (no cameras)");
+            app.add_option("--png-level", o->png_level, "PNG compression level 0-9")->check(CLI::Range(0, 9))->capture_default_str();
+            return [o, res] {
+              int w = 0, h = 0;
+              char x = 0;
+              if (std::sscanf(res->c_str(), "%d%c%d", &w, &x, &h) != 3 || (x != 'x' && x != 'X'))
+                throw UsageError(fmt::format("--resolution '{}': expected WxH, e.g. 640x480", *res));
+              o->width = w;
+              o->height = h;
+              return run_collect(*o);
+            };
+          }};
+}
+
+DQ_REGISTER_COMMAND(spec());
+
+}  // namespace
+}  // namespace dq::cli

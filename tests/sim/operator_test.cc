@@ -1,0 +1,110 @@
+// The teleop mapping (clutch semantics) and the scripted operator: it succeeds on a few
+// seeds, records failures as failures, and varies its hand closure between demos.
+#include "sim/operator.h"
+
+#include <gtest/gtest.h>
+
+#include "sim/episode_runner.h"
+#include "sim/teleop.h"
+
+namespace dq::sim {
+namespace {
+
+TEST(Teleop, ClutchHoldsAndResumesWithoutJump) {
+  TeleopMapper m;
+  Pose cmd;
+  cmd.p = {0.4, 0.0, 0.3};
+  TeleopInput in;
+  in.controller.p = {1.0, 2.0, 3.0};
+  in.clutch = true;
+  Pose t = m.arm_target(in, cmd);  // engage: no motion yet
+  EXPECT_NEAR((t.p - cmd.p).norm(), 0, 1e-12);
+  in.controller.p += Eigen::Vector3d(0.05, 0, 0);
+  t = m.arm_target(in, cmd);
+  EXPECT_NEAR((t.p - Eigen::Vector3d(0.45, 0, 0.3)).norm(), 0, 1e-12);
+  cmd = t;
+  // Pause: the controller moves, the arm holds.
+  in.clutch = false;
+  in.controller.p += Eigen::Vector3d(-0.3, 0.2, 0);
+  t = m.arm_target(in, cmd);
+  EXPECT_NEAR((t.p - cmd.p).norm(), 0, 1e-12);
+  // Resume: the current controller pose is the new reference -> no jump.
+  in.clutch = true;
+  t = m.arm_target(in, cmd);
+  EXPECT_NEAR((t.p - cmd.p).norm(), 0, 1e-12);
+  in.controller.p += Eigen::Vector3d(0, 0, -0.02);
+  in.controller.q = exp_rotation({0, 0, 0.3}) * in.controller.q;
+  t = m.arm_target(in, cmd);
+  EXPECT_NEAR((t.p - (cmd.p + Eigen::Vector3d(0, 0, -0.02))).norm(), 0, 1e-12);
+  EXPECT_NEAR(rotation_error(cmd.q, t.q).z(), 0.3, 1e-9);
+}
+
+TEST(Teleop, GloveChannelsMapToHandRanges) {
+  TeleopInput in;
+  in.glove = {0, 0.5, 1, 1.5, -1, 1};
+  auto h = TeleopMapper().hand_target(in);
+  const auto& r = hand_joint_ranges();
+  EXPECT_DOUBLE_EQ(h[0], r[0].lo);
+  EXPECT_DOUBLE_EQ(h[1], 0.5 * (r[1].lo + r[1].hi));
+  EXPECT_DOUBLE_EQ(h[3], r[3].hi);  // clamped
+  EXPECT_DOUBLE_EQ(h[4], r[4].lo);
+  EXPECT_DOUBLE_EQ(h[5], r[5].hi);
+}
+
+EpisodeResult run(uint64_t seed, std::vector<episode::Frame>* frames, double limit = 0) {
+  EpisodeConfig cfg;
+  cfg.task = "pick_place";
+  cfg.seed = seed;
+  cfg.render = false;
+  cfg.time_limit = limit;
+  EpisodeRunner r(cfg);
+  return r.run([&](const episode::Frame& f, const std::vector<episode::CameraFrame>&) {
+    if (frames) frames->push_back(f);
+  });
+}
+
+TEST(ScriptedOperator, PickPlaceSucceedsOnSeveralSeeds) {
+  int ok = 0;
+  for (uint64_t seed : {0, 1, 2}) {
+    auto r = run(seed, nullptr);
+    EXPECT_EQ(r.phases.size(), 2u);
+    if (r.success) {
+      ++ok;
+      EXPECT_EQ(r.outcome, "success");
+      EXPECT_TRUE(r.phases[0].success && r.phases[1].success);
+      EXPECT_LT(r.phases[0].frame, r.phases[1].frame);
+    }
+  }
+  EXPECT_EQ(ok, 3);
+}
+
+TEST(ScriptedOperator, TimeoutIsRecordedAsFailure) {
+  auto r = run(0, nullptr, 2.0);  // far too short to finish
+  EXPECT_FALSE(r.success);
+  EXPECT_EQ(r.outcome, "failure");
+  EXPECT_FALSE(r.phases[1].success);
+}
+
+TEST(ScriptedOperator, HandClosureVariesSmoothlyBetweenDemos) {
+  std::vector<double> closure;
+  bool any_pause = false;
+  for (uint64_t seed : {3, 4, 5, 6}) {
+    std::vector<episode::Frame> fr;
+    run(seed, &fr, 8.0);
+    double mx = 0, max_step = 0;
+    for (size_t i = 0; i < fr.size(); ++i) {
+      mx = std::max(mx, fr[i].action_hand[1]);
+      if (i) max_step = std::max(max_step, std::abs(fr[i].action_hand[1] - fr[i - 1].action_hand[1]));
+      any_pause |= fr[i].clutch == 0;
+    }
+    closure.push_back(mx);
+    EXPECT_LT(max_step, 0.6) << "index finger jumped (rad per tick)";
+  }
+  double lo = *std::min_element(closure.begin(), closure.end());
+  double hi = *std::max_element(closure.begin(), closure.end());
+  EXPECT_GT(hi - lo, 0.05) << "every demo closed the hand the same way";
+  (void)any_pause;
+}
+
+}  // namespace
+}  // namespace dq::sim

@@ -1,0 +1,116 @@
+// Task success detectors, checked on constructed states.
+#include "sim/task.h"
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+
+#include "sim/cell.h"
+#include "sim/teleop.h"
+
+namespace dq::sim {
+namespace {
+
+struct Scene {
+  std::unique_ptr<Task> task;
+  std::unique_ptr<Cell> cell;
+  explicit Scene(const std::string& name, uint64_t seed = 2) {
+    task = make_task(name);
+    Rng rng(seed, 1);
+    SceneSpec s = task->build(rng);
+    CellOptions o;
+    o.cameras.clear();
+    cell = std::make_unique<Cell>(s, o);
+    task->bind(*cell);
+    cell->reset(arm_home(), {}, 0.3);
+  }
+  // Moves a free body to p (identity orientation) and lets it settle.
+  void place_free(const std::string& joint, const Eigen::Vector3d& p, double settle) {
+    const mjModel* m = cell->model();
+    int j = cell->joint(joint);
+    double* q = cell->data()->qpos + m->jnt_qposadr[j];
+    q[0] = p.x(), q[1] = p.y(), q[2] = p.z(), q[3] = 1, q[4] = q[5] = q[6] = 0;
+    double* v = cell->data()->qvel + m->jnt_dofadr[j];
+    for (int i = 0; i < 6; ++i) v[i] = 0;
+    mj_forward(m, cell->data());
+    cell->step_physics(static_cast<int>(settle / m->opt.timestep));
+  }
+};
+
+TEST(Tasks, KnownNamesAndUnknownName) {
+  for (const auto& n : task_names()) {
+    auto t = make_task(n);
+    EXPECT_EQ(t->name(), n);
+    EXPECT_GE(t->phases().size(), 2u);
+    EXPECT_GT(t->time_limit(), 0);
+  }
+  EXPECT_THROW(make_task("juggle"), dq::UsageError);
+}
+
+TEST(Tasks, LayoutDependsOnSeed) {
+  auto a = make_task("pick_place"), b = make_task("pick_place"), c = make_task("pick_place");
+  Rng ra(1, 1), rb(1, 1), rc(2, 1);
+  a->build(ra), b->build(rb), c->build(rc);
+  EXPECT_EQ(a->layout(), b->layout());
+  EXPECT_NE(a->layout(), c->layout());
+}
+
+TEST(PickPlace, InitialStateReachesNoPhase) {
+  Scene s("pick_place");
+  EXPECT_FALSE(s.task->phase_condition(0, *s.cell));
+  EXPECT_FALSE(s.task->phase_condition(1, *s.cell));
+}
+
+TEST(PickPlace, ToyRestingInBinIsPlacedButNotGrasped) {
+  Scene s("pick_place");
+  Eigen::Vector3d bin = body_state::pos(*s.cell, s.cell->body("bin"));
+  s.place_free("toy_free", bin + Eigen::Vector3d(0.01, -0.01, 0.06), 1.0);
+  EXPECT_TRUE(s.task->phase_condition(1, *s.cell));
+  EXPECT_FALSE(s.task->phase_condition(0, *s.cell));  // nobody holds it
+  // In order: place cannot count before grasp.
+  PhaseTracker tr(*s.task);
+  for (int k = 0; k < 10; ++k) tr.update(*s.cell, k);
+  EXPECT_EQ(tr.reached(), 0);
+}
+
+TEST(PickPlace, ToyNextToBinOrFallingIsNotPlaced) {
+  Scene s("pick_place");
+  Eigen::Vector3d bin = body_state::pos(*s.cell, s.cell->body("bin"));
+  s.place_free("toy_free", bin + Eigen::Vector3d(0.0, -0.13, 0.05), 1.0);  // on the table beside it
+  EXPECT_FALSE(s.task->phase_condition(1, *s.cell));
+  s.place_free("toy_free", bin + Eigen::Vector3d(0.0, 0.0, 0.30), 0.05);  // still in the air
+  EXPECT_FALSE(s.task->phase_condition(1, *s.cell));
+  EXPECT_FALSE(s.task->phase_condition(0, *s.cell));  // lifted, but not by the hand
+}
+
+TEST(PickPlace, ToyHeldByTheHandAboveTheTableIsGrasped) {
+  Scene s("pick_place");
+  Cell& c = *s.cell;
+  int toy = c.body("toy");
+  Eigen::Vector3d p = body_state::pos(c, toy);
+  Pose g;
+  g.q = Eigen::Quaterniond(Eigen::AngleAxisd(3.14159265 / 2, Eigen::Vector3d::UnitY()));
+  g.p = p + Eigen::Vector3d(0, 0, 0.005);
+  Pose above = g;
+  above.p.z() += 0.12;
+  auto drive = [&](const Pose& target, const std::array<double, 6>& glove, int n) {
+    std::array<double, 6> h;
+    for (int i = 0; i < 6; ++i) h[i] = glove_to_rad(i, glove[i]);
+    for (int k = 0; k < n; ++k) {
+      c.command_tcp(target);
+      c.command_hand(h);
+      c.step();
+    }
+  };
+  const std::array<double, 6> open = {0.1, 0.05, 0.05, 0.05, 0.05, 0.95}, grip = {0.95, 0.9, 0.9, 0.9, 0.9, 0.95};
+  drive(above, open, 30);
+  drive(g, open, 25);
+  EXPECT_FALSE(s.task->phase_condition(0, c));
+  drive(g, grip, 15);
+  drive(above, grip, 20);
+  EXPECT_TRUE(s.task->phase_condition(0, c)) << s.task->state(c).dump();
+  EXPECT_FALSE(s.task->phase_condition(1, c));
+}
+
+}  // namespace
+}  // namespace dq::sim
