@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
+#include "core/log.h"
 #include "optim/optim.h"
 #include "quant/kmeans.h"
 
@@ -49,6 +50,110 @@ void init_codebooks_kmeans(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xnorm
   }
 }
 
+namespace {
+// The latent sum of codes for every combined code, [K, E].
+Tensor code_grid(quant::ResidualVQVAE& m) {
+  const auto& cfg = m.config();
+  const int K = cfg.num_states(), L = cfg.layers, E = cfg.latent_dim;
+  Tensor grid = Tensor::zeros(Shape{K, E});
+  for (int k = 0; k < K; ++k) {
+    auto lc = m.split(k);
+    for (int l = 0; l < L; ++l)
+      for (int j = 0; j < E; ++j) grid[k * E + j] += m.codebooks()[l].value()[lc[l] * E + j];
+  }
+  return grid;
+}
+
+// Makes every code combination reachable by the residual quantizer: the latent sum of
+// its codes must quantize back to it (layer 0 must pick its own code first). Shrinks the
+// deeper codebooks until that holds (at most 20 halvings). Returns the shrink factor.
+double ensure_reachable(quant::ResidualVQVAE& m) {
+  ag::NoGrad ng;
+  const int K = m.config().num_states(), L = m.config().layers;
+  double factor = 1;
+  for (int attempt = 0; attempt < 20; ++attempt) {
+    Tensor grid = code_grid(m);
+    IndexTensor back = m.encode_latent(grid);
+    bool ok = true;
+    for (int k = 0; k < K && ok; ++k) ok = m.combine(back.data() + k * L) == k;
+    if (ok) break;
+    for (int l = 1; l < L; ++l) {
+      Var cb = m.codebooks()[l];
+      cb.mutable_value().arr() *= 0.7f;
+    }
+    factor *= 0.7;
+  }
+  return factor;
+}
+
+// Trains encoder and decoder so that state s(i) maps to the grid point of code target[i]
+// and back (mse both ways), `steps` Adam steps on random batches.
+void warm_start(quant::ResidualVQVAE& m, const Eigen::MatrixXd& s, const std::vector<int64_t>& target, int steps,
+                double lr, Rng& rng) {
+  const int E = m.config().latent_dim;
+  ensure_reachable(m);
+  Tensor grid = code_grid(m);
+  std::vector<Var> params = m.encoder().parameters();
+  for (auto& v : m.decoder().parameters()) params.push_back(v);
+  optim::Adam adam(params, lr);
+  const int64_t n = s.rows(), d = s.cols();
+  const int64_t bs = std::min<int64_t>(256, n);
+  for (int step = 0; step < steps; ++step) {
+    Tensor xb(Shape{bs, d}), zb(Shape{bs, E});
+    for (int64_t i = 0; i < bs; ++i) {
+      int64_t row = static_cast<int64_t>(rng.below(n));
+      for (int64_t j = 0; j < d; ++j) xb[i * d + j] = static_cast<float>(s(row, j));
+      std::copy_n(grid.data() + target[row] * E, E, zb.data() + i * E);
+    }
+    adam.zero_grad();
+    Var loss = ag::add(ag::mse_loss(m.encoder().forward(Var(xb)), Var(zb)),
+                       ag::mse_loss(m.decoder().forward(Var(zb)), Var(xb)));
+    loss.backward();
+    adam.step();
+  }
+}
+
+// Lloyd iterations in state space from the given centres; an empty cluster takes the
+// point farthest from its centre. Returns the assignment.
+std::vector<int64_t> lloyd(const Eigen::MatrixXd& s, Eigen::MatrixXd& centers, int iters) {
+  const int64_t n = s.rows();
+  const int K = static_cast<int>(centers.rows());
+  std::vector<int64_t> a(n, 0);
+  Eigen::VectorXd dist(n);
+  for (int it = 0; it <= iters; ++it) {
+    for (int64_t i = 0; i < n; ++i) {
+      double best = INFINITY;
+      for (int k = 0; k < K; ++k) {
+        double dd = (s.row(i) - centers.row(k)).squaredNorm();
+        if (dd < best) {
+          best = dd;
+          a[i] = k;
+        }
+      }
+      dist[i] = best;
+    }
+    if (it == iters) break;
+    Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(K, s.cols());
+    std::vector<int64_t> cnt(K, 0);
+    for (int64_t i = 0; i < n; ++i) {
+      sum.row(a[i]) += s.row(i);
+      ++cnt[a[i]];
+    }
+    for (int k = 0; k < K; ++k) {
+      if (cnt[k]) {
+        centers.row(k) = sum.row(k) / static_cast<double>(cnt[k]);
+      } else {
+        Eigen::Index far;
+        dist.maxCoeff(&far);
+        centers.row(k) = s.row(far);
+        dist[far] = 0;
+      }
+    }
+  }
+  return a;
+}
+}  // namespace
+
 void init_from_kmeans_states(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xnorm, int sample, int warm_steps,
                              double lr, Rng& rng) {
   const auto& cfg = m.config();
@@ -73,33 +178,32 @@ void init_from_kmeans_states(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xno
     float* p = cb.mutable_value().data();
     for (int i = 0; i < C * E; ++i) p[i] = static_cast<float>(rng.normal() * std::pow(0.5, l));
   }
-  Tensor grid = Tensor::zeros(Shape{K, E});
-  for (int k = 0; k < K; ++k) {
-    auto lc = m.split(k);
-    for (int l = 0; l < L; ++l)
-      for (int j = 0; j < E; ++j) grid[k * E + j] += m.codebooks()[l].value()[lc[l] * E + j];
-  }
   // Warm start: the encoder maps each state to its cluster's grid point and the decoder
   // maps grid points back to the states.
-  std::vector<Var> params = m.encoder().parameters();
-  for (auto& v : m.decoder().parameters()) params.push_back(v);
-  optim::Adam adam(params, lr);
-  const int64_t n = s.rows(), d = s.cols();
-  const int64_t bs = std::min<int64_t>(256, n);
-  for (int step = 0; step < warm_steps; ++step) {
-    Tensor xb(Shape{bs, d}), zb(Shape{bs, E});
-    for (int64_t i = 0; i < bs; ++i) {
-      int64_t row = static_cast<int64_t>(rng.below(n));
-      for (int64_t j = 0; j < d; ++j) xb[i * d + j] = static_cast<float>(s(row, j));
-      int64_t k = code_of_cluster[km.assignment[row]];
-      std::copy_n(grid.data() + k * E, E, zb.data() + i * E);
-    }
-    adam.zero_grad();
-    Var loss = ag::add(ag::mse_loss(m.encoder().forward(Var(xb)), Var(zb)),
-                       ag::mse_loss(m.decoder().forward(Var(zb)), Var(xb)));
-    loss.backward();
-    adam.step();
+  std::vector<int64_t> target(s.rows());
+  for (int64_t i = 0; i < s.rows(); ++i) target[i] = code_of_cluster[km.assignment[i]];
+  warm_start(m, s, target, warm_steps, lr, rng);
+}
+
+int reseed_combined_codes(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xnorm, int sample, int steps, double lr,
+                          Rng& rng) {
+  Eigen::MatrixXd s = sample_rows(xnorm, sample, rng);
+  std::vector<int64_t> target;
+  int dead = 0;
+  {
+    ag::NoGrad ng;
+    Eigen::MatrixXd centers = quant::to_matrix(m.decode_all());
+    std::vector<int64_t> cur = m.encode_combined(quant::to_tensor(s));
+    std::vector<int64_t> cnt(centers.rows(), 0);
+    for (auto c : cur) ++cnt[c];
+    dead = static_cast<int>(std::count(cnt.begin(), cnt.end(), 0));
+    if (dead == 0) return 0;
+    // Lloyd in state space from the decoded states: unused codes take the worst-served
+    // states, and every state is assigned to its nearest decoded state.
+    target = lloyd(s, centers, 5);
   }
+  warm_start(m, s, target, steps, lr, rng);
+  return dead;
 }
 
 QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xnorm,
@@ -122,10 +226,12 @@ QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::Matrix
   std::vector<int64_t> perm(n);
   std::iota(perm.begin(), perm.end(), 0);
   int reseed_until = opt.reseed_until >= 0 ? opt.reseed_until : static_cast<int>(opt.epochs * 0.9);
-  std::vector<int64_t> usage(static_cast<size_t>(L) * C);
+  std::vector<int64_t> usage(static_cast<size_t>(L) * C), combined(m.config().num_states());
+  int last_combined = -1000000;
   for (int ep = 0; ep < opt.epochs; ++ep) {
     for (int64_t i = n - 1; i > 0; --i) std::swap(perm[i], perm[rng.below(i + 1)]);
     std::fill(usage.begin(), usage.end(), 0);
+    std::fill(combined.begin(), combined.end(), 0);
     double sl = 0, sr = 0, sv = 0;
     quant::ResidualVQVAE::Output last;
     for (int64_t b0 = 0; b0 < n; b0 += opt.batch) {
@@ -141,6 +247,7 @@ QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::Matrix
       sr += o.recon_loss.item() * bn;
       sv += o.vq_loss.item() * bn;
       for (int64_t i = 0; i < bn * L; ++i) ++usage[(i % L) * C + o.codes[i]];
+      for (int64_t i = 0; i < bn; ++i) ++combined[m.combine(o.codes.data() + i * L)];
       last = std::move(o);
     }
     st.epoch_loss.push_back(sl / n);
@@ -174,6 +281,16 @@ QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::Matrix
           ++st.reseeded;
         }
       }
+    }
+    // Code combinations no state uses: re-seed them in state space (see reseed_combined_codes).
+    bool unused = std::count(combined.begin(), combined.end(), 0) > 0;
+    if (opt.reseed_dead && unused && ep < reseed_until && ep - last_combined >= opt.reseed_interval &&
+        n >= m.config().num_states()) {
+      int dead = reseed_combined_codes(m, xnorm, opt.init_sample, opt.reseed_steps, 1e-3, rng);
+      st.reseeded += dead;
+      log::verbose("epoch {}: {} unused code combinations re-seeded", ep, dead);
+      st.combined_reseeds += dead > 0;
+      last_combined = ep;
     }
     if (on_epoch) on_epoch(ep, st.epoch_loss.back());
   }

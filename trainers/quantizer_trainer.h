@@ -26,12 +26,15 @@ struct QuantizerTrainOptions {
   int warm_steps = 2000;     // warm-start steps of "kmeans-states"
   bool reseed_dead = true;   // a code unused for a whole epoch moves onto a badly-quantized residual
   int reseed_until = -1;     // last epoch that may re-seed (-1: 90% of the epochs)
+  int reseed_interval = 20;  // epochs between re-seeds of unused code combinations
+  int reseed_steps = 1000;   // warm-start steps of such a re-seed
 };
 
 struct QuantizerTrainStats {
   std::vector<double> epoch_loss, epoch_recon, epoch_vq;  // per epoch, mean over rows
   int64_t steps = 0;
-  int64_t reseeded = 0;  // dead codes re-seeded in total
+  int64_t reseeded = 0;  // dead codes (per layer) and unused combinations re-seeded in total
+  int64_t combined_reseeds = 0;  // times unused combinations were re-seeded
   double seconds = 0;
 };
 
@@ -41,6 +44,13 @@ void init_codebooks_kmeans(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xnorm
 // Initialisation "kmeans-states" (see QuantizerTrainOptions::init).
 void init_from_kmeans_states(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xnorm, int sample, int warm_steps,
                              double lr, Rng& rng);
+
+// Re-seeds unused code combinations: Lloyd iterations in state space starting from the
+// current decoded states (an unused code takes the worst-served states), then a warm start
+// of encoder and decoder towards that assignment. Returns the number of unused codes found
+// (0: nothing done).
+int reseed_combined_codes(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xnorm, int sample, int steps, double lr,
+                          Rng& rng);
 
 // Trains m on normalised states (rows). on_epoch(epoch, loss) is called after each epoch.
 QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xnorm,

@@ -194,8 +194,12 @@ ResidualVQVAE::Output ResidualVQVAE::forward(const Tensor& xt) {
 
 IndexTensor ResidualVQVAE::encode(const Tensor& x) const {
   ag::NoGrad ng;
-  Tensor r = encoder_->forward(Var(x)).value().clone();
-  int64_t n = x.size(0), e = cfg_.latent_dim;
+  return encode_latent(encoder_->forward(Var(x)).value());
+}
+
+IndexTensor ResidualVQVAE::encode_latent(const Tensor& z) const {
+  Tensor r = z.clone();
+  int64_t n = z.size(0), e = cfg_.latent_dim;
   IndexTensor codes(Shape{n, cfg_.layers});
   for (int l = 0; l < cfg_.layers; ++l) {
     IndexTensor idx = nearest(r, l);

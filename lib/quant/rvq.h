@@ -67,6 +67,8 @@ class ResidualVQVAE : public nn::Module {
   // Without grad: per-layer codes [N, L] and the combined code of each row.
   IndexTensor encode(const Tensor& x) const;
   std::vector<int64_t> encode_combined(const Tensor& x) const;
+  // Residual quantization of latents z [N, E] (no encoder): per-layer codes [N, L].
+  IndexTensor encode_latent(const Tensor& z) const;
   // Decoded states of every combined code, [K, D], normalised units.
   Tensor decode_all() const;
   // Nearest code of each row of r [N, E] in codebook l.
