@@ -217,19 +217,29 @@ void Cell::command_tcp(const Pose& target_in) {
   Pose cmd;
   cmd.p = tcp_cmd_.p + dp;
   cmd.q = (exp_rotation(dr) * tcp_cmd_.q).normalized();
-  IkResult r = ik_->solve(cmd, q_cmd_, q_rest_);
-  // Joint velocity limits: scale the whole joint step uniformly (keeps the path straight).
+  // Solve; if the joint step would exceed the velocity limits, shorten the Cartesian step
+  // (keeping the TCP on its straight path) rather than scaling joints off the path.
   const auto& vl = arm_velocity_limits();
+  IkResult r;
   double scale = 1.0;
-  for (int i = 0; i < kArmDof; ++i) {
-    double step = std::abs(r.q[i] - q_cmd_[i]);
-    if (step > vl[i] * dt) scale = std::min(scale, vl[i] * dt / step);
+  Pose step_cmd = cmd;
+  for (int attempt = 0; attempt < 5; ++attempt) {
+    r = ik_->solve(step_cmd, q_cmd_, q_rest_);
+    scale = 1.0;
+    for (int i = 0; i < kArmDof; ++i) {
+      double step = std::abs(r.q[i] - q_cmd_[i]);
+      if (step > vl[i] * dt) scale = std::min(scale, vl[i] * dt / step);
+    }
+    if (scale >= 1.0) break;
+    double a = std::pow(0.5, attempt + 1);
+    step_cmd.p = tcp_cmd_.p + a * (cmd.p - tcp_cmd_.p);
+    step_cmd.q = tcp_cmd_.q.slerp(a, cmd.q);
   }
   q_prev_ = q_cmd_;
   for (int i = 0; i < kArmDof; ++i) q_cmd_[i] = q_cmd_[i] + scale * (r.q[i] - q_cmd_[i]);
   last_ik_ = r;
   // What the controller will actually reach: the forward kinematics of the joint command.
-  tcp_cmd_ = (scale < 1.0 || !r.converged) ? ik_->fk(q_cmd_) : cmd;
+  tcp_cmd_ = (scale < 1.0 || !r.converged) ? ik_->fk(q_cmd_) : step_cmd;
 }
 
 void Cell::command_hand(const std::array<double, kHandDof>& rad) {

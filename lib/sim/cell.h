@@ -30,7 +30,7 @@ struct CellOptions {
   double control_hz = 10.0;  // control rate
   std::vector<CameraSpec> cameras = default_cameras(640, 480, false);
   double max_lin_speed = 0.25;  // TCP rate limit (m/s)
-  double max_ang_speed = 1.2;   // TCP rate limit (rad/s); also at most pi/16 per command
+  double max_ang_speed = 1.8;   // TCP rate limit (rad/s); also at most pi/16 per command
   double max_finger_speed = 3.0;  // hand joint rate limit (rad/s)
   bool allow_egl = true;        // false: ray-cast cameras
 };

@@ -14,11 +14,11 @@ namespace dq::sim {
 struct IkOptions {
   int max_iterations = 60;
   double damping = 0.03;          // lambda of the damped pseudo-inverse
-  double tol_pos = 2e-4;          // m
-  double tol_rot = 2e-3;          // rad
+  double tol_pos = 4e-4;          // m
+  double tol_rot = 4e-3;          // rad
   double max_step = 0.15;         // rad, per iteration and joint
   double limit_margin = 0.02;     // rad kept away from every joint limit
-  double null_gain = 0.05;        // pull toward the rest posture in the null space
+  double null_gain = 0.02;        // pull toward the rest posture in the null space
   double rot_weight = 0.5;        // metres per radian in the error norm
 };
 

@@ -3,6 +3,8 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <numbers>
 #include <optional>
 
@@ -50,6 +52,11 @@ TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
   TeleopInput in;
   // Start the next segment when the current one is over.
   while (!active_ || t_ >= cur_.duration) {
+    // A person keeps moving until the robot is where they wanted it (up to a timeout).
+    if (active_ && cur_.goal && cur_.clutch && t_ < cur_.duration + 2.5) {
+      const Pose& c = cell.tcp_command();
+      if ((c.p - goal_.p).norm() > 0.006 || rotation_error(c.q, goal_.q).norm() > 0.05) break;
+    }
     if (next_ >= plan_.size()) {
       finished_ = true;
       break;
@@ -67,6 +74,7 @@ TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
     hand_start_ = hand_;
     ctrl_start_ = controller_;
     if (cur_.on_start) cur_.on_start(cell);
+    if (std::getenv("DQ_SIM_TRACE")) std::fprintf(stderr, "segment %s T=%.2f start %.3f %.3f %.3f goal %.3f %.3f %.3f\n", cur_.name.c_str(), cur_.duration, start_.p.x(), start_.p.y(), start_.p.z(), goal_.p.x(), goal_.p.y(), goal_.p.z());
   }
   t_ += dt_;
   const double s = finished_ ? 1.0 : min_jerk(t_ / std::max(cur_.duration, 1e-6));

@@ -49,7 +49,7 @@ const std::array<JointRange, kHandDof>& hand_joint_ranges() {
 }
 
 const std::array<double, kArmDof>& arm_home() {
-  static const std::array<double, kArmDof> q = {0.0, 0.35, 0.0, 1.55, 0.0, 1.24, 0.0};
+  static const std::array<double, kArmDof> q = {0.0, 0.35, 0.0, 1.55, 0.0, -1.24, 0.0};
   return q;
 }
 
@@ -149,7 +149,7 @@ std::string robot_body_xml(bool wrist_camera) {
                 <geom class="arm" fromto="0 0 0 0 0 {f2:.4f}" size="0.04"/>
                 <body name="arm_link6" pos="0 0 {f2:.4f}">
                   <inertial pos="0 0 0.03" mass="1.0" diaginertia="0.004 0.004 0.002"/>
-                  <joint name="arm_j6" class="arm" axis="0 1 0" range="{r5}"/>
+                  <joint name="arm_j6" class="arm" axis="0 -1 0" range="{r5}"/>
                   <geom class="arm" fromto="0 -0.048 0 0 0.048 0" size="0.042" material="arm_blue"/>
                   <body name="arm_link7" pos="0 0 0">
                     <inertial pos="0 0 0.04" mass="0.6" diaginertia="0.002 0.002 0.001"/>
