@@ -2,6 +2,8 @@ add_library(dq_policy
   diffusion.cc
   sparse.cc
   internal/sparse_conv.cc
+  internal/sparse_norm.cc
+  internal/activations.cc
   encoder.cc
   transformer.cc
   unet1d.cc

@@ -10,6 +10,13 @@
 
 namespace dq::policy {
 
+namespace {
+// BatchNorm (+ ReLU) over the sites with the module's parameters and running statistics.
+Var bn(nn::BatchNorm& m, const Var& x, bool relu) {
+  return sparse_batch_norm(x, m.weight, m.bias, m.running_mean, m.running_var, m.training(), m.momentum, m.eps, relu);
+}
+}  // namespace
+
 SparseConv3d::SparseConv3d(int64_t in, int64_t out, int k, int s, Rng& rng, bool with_bias) : kernel(k), stride(s) {
   if (k < 1 || k > 3 || (s != 1 && s != 2) || (s == 1 && k == 2))
     throw Error(fmt::format("SparseConv3d: unsupported kernel {} stride {}", k, s));
@@ -47,14 +54,14 @@ SparseBasicBlock::SparseBasicBlock(int64_t in, int64_t planes, int stride, doubl
 
 SparseTensor SparseBasicBlock::forward(const SparseTensor& x, SparseContext& ctx) {
   SparseTensor h = conv1.forward(x, ctx);
-  h.feats = ag::relu(norm1.forward(h.feats));
+  h.feats = bn(norm1, h.feats, true);
   h = conv2.forward(h, ctx);
-  h.feats = norm2.forward(h.feats);
+  h.feats = bn(norm2, h.feats, false);
   Var res = x.feats;
   if (down_conv) {
     SparseTensor d = down_conv->forward(x, ctx);
     if (d.coords != h.coords) throw Error("SparseBasicBlock: downsample branch produced different sites");
-    res = down_norm->forward(d.feats);
+    res = bn(*down_norm, d.feats, false);
   }
   h.feats = ag::relu(ag::add(h.feats, res));
   return h;
@@ -79,7 +86,7 @@ SparseResNet::SparseResNet(const EncoderConfig& c, Rng& rng)
 
 SparseTensor SparseResNet::forward(const SparseTensor& x, SparseContext& ctx) {
   SparseTensor h = conv1_.forward(x, ctx);
-  h.feats = ag::relu(bn1_.forward(h.feats));
+  h.feats = bn(bn1_, h.feats, true);
   CoordSetPtr pooled = ctx.downsample(h.coords);
   h = {pooled, sparse_sum_pool(h.feats, ctx.kernel_map(h.coords, pooled, 2))};
   for (auto& b : blocks_) h = b->forward(h, ctx);

@@ -94,6 +94,15 @@ ag::VarT<T> sparse_conv(const ag::VarT<T>& x, const ag::VarT<T>& w, const Kernel
 template <class T>
 ag::VarT<T> sparse_sum_pool(const ag::VarT<T>& x, const KernelMapPtr& map);
 
+// Batch norm over the sites: x [N, C] normalised per channel with batch statistics
+// (training; running stats updated with PyTorch's momentum convention, unbiased variance) or
+// the running statistics (eval), then w · x̂ + b, then ReLU when `relu`. Deterministic and
+// independent of the thread count (fixed-chunk sums in double). w and b are required.
+template <class T>
+ag::VarT<T> sparse_batch_norm(const ag::VarT<T>& x, const ag::VarT<T>& w, const ag::VarT<T>& b,
+                              TensorT<T>& running_mean, TensorT<T>& running_var, bool training, double momentum,
+                              double eps, bool relu);
+
 // A sparse tensor: coordinates (shared) and features [n, C].
 struct SparseTensor {
   CoordSetPtr coords;

@@ -38,7 +38,7 @@ ConditionalResidualBlock1D::ConditionalResidualBlock1D(int64_t in, int64_t out, 
 Var ConditionalResidualBlock1D::forward(const Var& x, const Var& cond) const {
   int64_t B = x.size(0), C = out_channels;
   Var h = block0.forward(x);
-  Var e = cond_encoder.forward(ag::mish(cond));  // [B, 2C]
+  Var e = cond_encoder.forward(fast_mish(cond));  // [B, 2C]
   Var scale = ag::reshape(ag::slice(e, 1, 0, C), Shape{B, C, 1});
   Var bias = ag::reshape(ag::slice(e, 1, C, 2 * C), Shape{B, C, 1});
   h = ag::add(ag::mul(scale, h), bias);
@@ -122,7 +122,7 @@ Var ConditionalUnet1D::forward(const Var& sample, const std::vector<int>& timest
   if (T % (int64_t(1) << (c_.down_dims.size() - 1)))
     throw Error(fmt::format("ConditionalUnet1D: horizon {} not divisible by 2^{}", T, c_.down_dims.size() - 1));
   Var temb(sinusoidal_step_embedding(timesteps, c_.step_embed_dim));
-  Var g = step_l2_.forward(ag::mish(step_l1_.forward(temb)));
+  Var g = step_l2_.forward(fast_mish(step_l1_.forward(temb)));
   if (global_cond.defined()) g = ag::concat(std::vector<Var>{g, global_cond}, 1);
   Var x = ag::transpose(sample, 1, 2);  // [B, A, T]
   std::vector<Var> skips;

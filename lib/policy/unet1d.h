@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "nn/layers.h"
+#include "policy/ops.h"
 
 namespace dq::policy {
 
@@ -39,7 +40,7 @@ class ConvTranspose1d : public nn::Module {
 class Conv1dBlock : public nn::Module {
  public:
   Conv1dBlock(int64_t in, int64_t out, int kernel, int groups, Rng& rng);
-  Var forward(const Var& x) const { return ag::mish(norm.forward(conv.forward(x))); }
+  Var forward(const Var& x) const { return fast_mish(norm.forward(conv.forward(x))); }
   nn::Conv1d conv;
   nn::GroupNorm norm;
 };

@@ -9,7 +9,9 @@
 #include <set>
 
 #include "core/error.h"
+#include "autograd/gradcheck.h"
 #include "policy/encoder.h"
+#include "policy/ops.h"
 #include "policy/transformer.h"
 #include "policy/unet1d.h"
 
@@ -58,6 +60,24 @@ double fd_check(nn::Module& m, const std::function<Var()>& f, int per_param = 6,
     }
   }
   return worst;
+}
+
+TEST(FastMish, MatchesEngineMishAndGradient) {
+  Tensor x(Shape{200});
+  for (int i = 0; i < 200; ++i) x[i] = -30.0f + 0.3f * i;
+  Var a = fast_mish(Var(x)), b = ag::mish(Var(x));
+  for (int i = 0; i < 200; ++i) EXPECT_NEAR(a.value()[i], b.value()[i], 1e-5 * std::max(1.0f, std::abs(x[i]))) << x[i];
+  TensorD xd(Shape{41});
+  for (int i = 0; i < 41; ++i) xd[i] = -8.0 + 0.4 * i + 0.013;
+  auto r = ag::grad_check([](const std::vector<ag::VarD>& v) { return fast_mish(v[0]); }, {xd}, 1e-6, 1e-7);
+  EXPECT_TRUE(r.ok) << r.max_error << " " << r.worst;
+  // Large inputs: identity, derivative 1.
+  TensorD big(Shape{3});
+  big[0] = 25;
+  big[1] = 60;
+  big[2] = -60;
+  auto r2 = ag::grad_check([](const std::vector<ag::VarD>& v) { return fast_mish(v[0]); }, {big}, 1e-6, 1e-7);
+  EXPECT_TRUE(r2.ok) << r2.max_error << " " << r2.worst;
 }
 
 TEST(PositionalEncoding, MatchesFormula) {

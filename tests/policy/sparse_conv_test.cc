@@ -229,5 +229,60 @@ TEST(SparseConvGrad, SumPool) {
   for (size_t i = 0; i < ref.size(); ++i) EXPECT_NEAR(y.value()[i], ref[i], 1e-12);
 }
 
+TEST(SparseBatchNorm, MatchesDefinitionAndEngine) {
+  TensorD x = rand_t(Shape{3000, 5}, 61);
+  for (int64_t i = 0; i < x.numel(); ++i) x[i] = 3 * x[i] + 0.5 * (i % 5);
+  TensorD w = rand_t(Shape{5}, 62), b = rand_t(Shape{5}, 63);
+  TensorD rm = TensorD::zeros(Shape{5}), rv = TensorD::full(Shape{5}, 1.0);
+  TensorD rm2 = rm.clone(), rv2 = rv.clone();
+  VarD y = sparse_batch_norm(VarD(x), VarD(w), VarD(b), rm, rv, true, 0.02, 1e-5, false);
+  VarD ref = ag::batch_norm(VarD(x), VarD(w), VarD(b), rm2, rv2, true, 0.02, 1e-5);
+  for (int64_t i = 0; i < y.numel(); ++i) ASSERT_NEAR(y.value()[i], ref.value()[i], 1e-9);
+  for (int c = 0; c < 5; ++c) {
+    EXPECT_NEAR(rm[c], rm2[c], 1e-12);
+    EXPECT_NEAR(rv[c], rv2[c], 1e-12);
+  }
+  VarD yr = sparse_batch_norm(VarD(x), VarD(w), VarD(b), rm, rv, false, 0.02, 1e-5, true);
+  VarD refr = ag::relu(ag::batch_norm(VarD(x), VarD(w), VarD(b), rm, rv, false, 0.02, 1e-5));
+  for (int64_t i = 0; i < yr.numel(); ++i) ASSERT_NEAR(yr.value()[i], refr.value()[i], 1e-9);
+  TensorD one = TensorD::zeros(Shape{1, 5});
+  EXPECT_THROW(sparse_batch_norm(VarD(one), VarD(w), VarD(b), rm, rv, true, 0.1, 1e-5, false), Error);
+}
+
+TEST(SparseBatchNorm, ThreadCountDoesNotChangeResults) {
+  Tensor x(Shape{5000, 16});
+  Rng rng(3);
+  for (int64_t i = 0; i < x.numel(); ++i) x[i] = float(rng.uniform(-2, 2));
+  auto run = [&](int threads, Tensor& gx) {
+    set_num_threads(threads);
+    Tensor rm = Tensor::zeros(Shape{16}), rv = Tensor::full(Shape{16}, 1.0f);
+    ag::Var xv(x.clone(), true), w(Tensor::full(Shape{16}, 1.5f), true), b(Tensor::zeros(Shape{16}), true);
+    ag::Var y = sparse_batch_norm(xv, w, b, rm, rv, true, 0.1, 1e-5, true);
+    ag::sum(ag::mul(y, y)).backward();
+    gx = xv.grad();
+    return y.value();
+  };
+  Tensor g1, g2;
+  Tensor y1 = run(1, g1), y2 = run(2, g2);
+  set_num_threads(0);
+  EXPECT_EQ(y1.vec(), y2.vec());
+  EXPECT_EQ(g1.vec(), g2.vec());
+}
+
+TEST(SparseBatchNormGrad, TrainEvalRelu) {
+  for (bool training : {true, false})
+    for (bool relu : {false, true}) {
+      TensorD rm = rand_t(Shape{4}, 70), rv = TensorD::full(Shape{4}, 0.7);
+      auto f = [&](const std::vector<VarD>& v) {
+        TensorD m = rm.clone(), s = rv.clone();  // keep the statistics fixed between evaluations
+        return sparse_batch_norm(v[0], v[1], v[2], m, s, training, 0.1, 1e-5, relu);
+      };
+      TensorD x = rand_t(Shape{37, 4}, 71);
+      // Keep pre-activation values away from the ReLU kink.
+      auto r = ag::grad_check(f, {x, rand_t(Shape{4}, 72), rand_t(Shape{4}, 73)}, 1e-6, 1e-5);
+      EXPECT_TRUE(r.ok) << "training " << training << " relu " << relu << ": " << r.max_error << " " << r.worst;
+    }
+}
+
 }  // namespace
 }  // namespace dq::policy

@@ -1,0 +1,214 @@
+// RISE policy benchmarks on a synthetic 18,000-voxel scene at 5 mm (a 0.61 m table plane
+// and three 8 cm boxes): training samples/s (forward + backward + AdamW step) for the
+// `small` and `default` configs, with the achieved FLOP rate as a share of the machine's
+// GEMM peak (a plain Eigen GEMM measured in the same run on all threads), and inference
+// latency for one observation (encoder once + 20 DDIM steps of the UNet).
+//   ./build/bench/dq_bench_policy
+//   ./build/bench/dq_bench_policy --benchmark_filter=Infer
+// Figures are reported in issue notes, never asserted.
+#include <benchmark/benchmark.h>
+
+#include <array>
+#include <chrono>
+#include <set>
+
+#include <Eigen/Core>
+
+#include "core/parallel.h"
+#include "optim/optim.h"
+#include "policy/policy.h"
+
+namespace {
+
+using namespace dq;
+using namespace dq::policy;
+
+// Table plane (122 x 122 voxels at z = 0) and three boxes (16 x 16 x 12 voxels, top and four
+// sides), about 18,000 voxels; features xyz (metres) + rgb.
+Cloud synthetic_scene(int variant) {
+  std::set<std::array<int32_t, 3>> s;
+  for (int x = -61; x < 61; ++x)
+    for (int y = -61; y < 61; ++y) s.insert({x, y, 0});
+  const int bx[3] = {-40 + variant, 5, 25}, by[3] = {-30, 20 + variant, -35};
+  for (int b = 0; b < 3; ++b)
+    for (int x = 0; x < 16; ++x)
+      for (int y = 0; y < 16; ++y)
+        for (int z = 1; z <= 12; ++z) {
+          bool surface = z == 12 || x == 0 || x == 15 || y == 0 || y == 15;
+          if (surface) s.insert({bx[b] + x, by[b] + y, z});
+        }
+  Cloud c;
+  for (auto& p : s) {
+    c.coords.insert(c.coords.end(), p.begin(), p.end());
+    float r = p[2] > 0 ? 0.8f : -0.3f;
+    c.feats.insert(c.feats.end(), {p[0] * 0.005f, p[1] * 0.005f, p[2] * 0.005f, r, -r, 0.1f});
+  }
+  return c;
+}
+
+// Plain Eigen GEMM peak: n x n x n float, rows split over the threads (each thread one
+// contiguous block of C's rows). GFLOP/s.
+double gemm_peak() {
+  static double peak = [] {
+    const int n = 1536;
+    Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n), c(n, n);
+    using RM = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    RM ar = a, br = b, cr(n, n);
+    auto run = [&] {
+      dq::parallel_for(n, 64, [&](int64_t s, int64_t e) {
+        cr.middleRows(s, e - s).noalias() = ar.middleRows(s, e - s) * br;
+      });
+    };
+    run();
+    double best = 0;
+    for (int rep = 0; rep < 5; ++rep) {
+      auto t0 = std::chrono::steady_clock::now();
+      run();
+      double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      best = std::max(best, 2.0 * n * n * n / dt / 1e9);
+    }
+    benchmark::DoNotOptimize(cr.data());
+    return best;
+  }();
+  return peak;
+}
+
+// Forward FLOPs of the policy for one batch (multiply-adds x 2, GEMM-like work only):
+// sparse convolutions from the actual kernel maps, transformer projections / attention /
+// FFN, UNet convolutions and linears for one denoiser evaluation.
+double forward_flops(const PolicyConfig& c, const std::vector<Cloud>& clouds, int unet_evals_per_sample) {
+  double f = 0;
+  const auto& e = c.encoder;
+  int64_t tokens = 0;
+  for (const Cloud& cl : clouds) {
+    std::vector<int32_t> co;
+    for (int64_t i = 0; i < cl.size(); ++i) co.insert(co.end(), {0, cl.coords[3 * i], cl.coords[3 * i + 1], cl.coords[3 * i + 2]});
+    auto s1 = std::make_shared<CoordSet>(co, 1);
+    f += 2.0 * make_kernel_map(*s1, *s1, e.conv1_kernel)->pairs() * e.in_channels * e.init_dim;
+    CoordSetPtr cur = downsample(*s1);  // sum pool
+    int64_t in = e.init_dim;
+    for (int p : e.planes) {
+      CoordSetPtr nx = downsample(*cur);
+      f += 2.0 * make_kernel_map(*cur, *nx, 3)->pairs() * in * p;
+      f += 2.0 * make_kernel_map(*nx, *nx, 3)->pairs() * p * p;
+      f += 2.0 * make_kernel_map(*cur, *nx, 1)->pairs() * in * p;
+      in = p;
+      cur = nx;
+    }
+    f += 2.0 * cur->size() * in * e.out_channels;
+    tokens += std::min<int64_t>(cur->size(), e.max_tokens);
+  }
+  const auto& t = c.transformer;
+  double d = t.d_model, L = double(tokens) / clouds.size(), B = double(clouds.size());
+  double enc = 2 * L * (4 * d * d) + 2 * 2 * L * L * d + 2 * 2 * L * d * t.dim_feedforward;
+  double dec = 2 * (4 * d * d) + 2 * (2 * d * d + 2 * L * d * d) + 2 * 2 * L * d + 2 * 2 * d * t.dim_feedforward;
+  f += B * (t.encoder_layers * enc + t.decoder_layers * dec);
+  // UNet (one evaluation per sample).
+  const auto& u = c.unet;
+  auto conv = [](double cin, double cout, double k, double len) { return 2 * cin * cout * k * len; };
+  double cond = u.step_embed_dim + d, T = c.horizon, K = u.kernel_size;
+  std::vector<double> dims = {double(c.diffusion_dim())};
+  for (int v : u.down_dims) dims.push_back(v);
+  double un = 2 * u.step_embed_dim * 4.0 * u.step_embed_dim * 2;
+  auto res = [&](double cin, double cout, double len) {
+    return conv(cin, cout, K, len) + conv(cout, cout, K, len) + 2 * cond * 2 * cout + (cin != cout ? conv(cin, cout, 1, len) : 0);
+  };
+  double len = T;
+  size_t n = u.down_dims.size();
+  for (size_t i = 0; i < n; ++i) {
+    un += res(dims[i], dims[i + 1], len) + res(dims[i + 1], dims[i + 1], len);
+    if (i + 1 < n) un += conv(dims[i + 1], dims[i + 1], 3, len / 2), len /= 2;
+  }
+  un += 2 * res(dims.back(), dims.back(), len);
+  for (size_t j = 0; j + 1 < n; ++j) {
+    size_t i = n - 1 - j;
+    un += res(2 * dims[i + 1], dims[i], len) + res(dims[i], dims[i], len) + conv(dims[i], dims[i], 4, len);
+    len *= 2;
+  }
+  un += conv(dims[1], dims[1], K, T) + conv(dims[1], dims[0], 1, T);
+  int heads = c.hand == HandScheme::kSeparate ? 2 : 1;
+  f += B * unet_evals_per_sample * heads * un;
+  return f;
+}
+
+void run_train(benchmark::State& state, const PolicyConfig& cfg) {
+  const int B = static_cast<int>(state.range(0));
+  Rng init(233);
+  Policy policy(cfg, init);
+  policy.train();
+  Batch batch;
+  batch.arm = Tensor(Shape{B, cfg.horizon, cfg.arm_dim});
+  batch.hand = Tensor(Shape{B, cfg.horizon, 1});
+  Rng data(1);
+  for (int i = 0; i < B; ++i) batch.clouds.push_back(synthetic_scene(i % 4));
+  for (int64_t i = 0; i < batch.arm.numel(); ++i) batch.arm[i] = static_cast<float>(data.uniform(-1, 1));
+  for (int64_t i = 0; i < batch.hand.numel(); ++i) batch.hand[i] = static_cast<float>(data.uniform(-1, 1));
+  optim::AdamW opt(policy.parameters(), 3e-4, 0.95, 0.999, 1e-8, 1e-6);
+  Rng rng(2);
+  auto step = [&] {
+    opt.zero_grad();
+    LossTerms l = policy.compute_loss(batch, rng);
+    l.total.backward();
+    opt.step();
+    return l;
+  };
+  LossTerms warm = step();  // warm the buffer pool
+  for (auto _ : state) benchmark::DoNotOptimize(step().arm);
+  double flops = 3 * forward_flops(cfg, batch.clouds, 1);  // forward + backward ≈ 3x forward
+  double per_iter = state.iterations() > 0 ? 1.0 : 0.0;
+  state.counters["samples/s"] = benchmark::Counter(B * per_iter, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["GFLOP/s"] = benchmark::Counter(flops / 1e9 * per_iter, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["gemm_peak_GFLOP/s"] = gemm_peak();
+  state.counters["params_M"] = policy.num_parameters() / 1e6;
+  state.counters["voxels"] = static_cast<double>(batch.clouds[0].size());
+  state.counters["tokens"] = static_cast<double>(warm.tokens) / B;
+  state.counters["dropped_sites"] = static_cast<double>(warm.dropped_sites) / B;
+}
+
+// The achieved share of peak is GFLOP/s divided by gemm_peak_GFLOP/s (printed separately,
+// since Google Benchmark's rate counters are computed after the run).
+void BM_TrainSmall(benchmark::State& s) { run_train(s, PolicyConfig::small()); }
+void BM_TrainDefault(benchmark::State& s) { run_train(s, PolicyConfig::rise_default()); }
+
+void run_infer(benchmark::State& state, const PolicyConfig& cfg) {
+  Rng init(233);
+  Policy policy(cfg, init);
+  policy.eval();
+  std::vector<Cloud> obs = {synthetic_scene(0)};
+  Rng rng(3);
+  policy.predict(obs, rng);
+  for (auto _ : state) benchmark::DoNotOptimize(policy.predict(obs, rng).arm.data());
+  state.counters["GFLOP/s"] = benchmark::Counter(
+      forward_flops(cfg, obs, cfg.diffusion.num_inference_steps) / 1e9, benchmark::Counter::kIsIterationInvariantRate);
+}
+void BM_InferSmall(benchmark::State& s) { run_infer(s, PolicyConfig::small()); }
+void BM_InferDefault(benchmark::State& s) { run_infer(s, PolicyConfig::rise_default()); }
+
+// Parts of inference for the default config: the encoder + transformer readout, and one
+// UNet denoiser evaluation.
+void BM_DefaultReadout(benchmark::State& state) {
+  PolicyConfig cfg = PolicyConfig::rise_default();
+  Rng init(233);
+  Policy policy(cfg, init);
+  policy.eval();
+  std::vector<Cloud> obs = {synthetic_scene(0)};
+  Rng rng(3);
+  ag::NoGrad ng;
+  for (auto _ : state) benchmark::DoNotOptimize(policy.readout(obs, rng).value().data());
+}
+
+void BM_GemmPeak(benchmark::State& state) {
+  for (auto _ : state) benchmark::DoNotOptimize(gemm_peak());
+  state.counters["GFLOP/s"] = gemm_peak();
+}
+
+BENCHMARK(BM_GemmPeak)->Iterations(1);
+BENCHMARK(BM_TrainSmall)->Arg(8)->Unit(benchmark::kMillisecond)->MinTime(3);
+BENCHMARK(BM_TrainDefault)->Arg(8)->Unit(benchmark::kMillisecond)->MinTime(3);
+BENCHMARK(BM_InferSmall)->Unit(benchmark::kMillisecond)->MinTime(2);
+BENCHMARK(BM_InferDefault)->Unit(benchmark::kMillisecond)->MinTime(2);
+BENCHMARK(BM_DefaultReadout)->Unit(benchmark::kMillisecond)->MinTime(1);
+
+}  // namespace
+
+BENCHMARK_MAIN();
