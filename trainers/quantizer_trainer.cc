@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <numeric>
+#include <tuple>
 
 #include <Eigen/SVD>
 
@@ -161,25 +162,45 @@ void init_from_kmeans_states(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xno
   Eigen::MatrixXd s = sample_rows(xnorm, sample, rng);
   if (s.rows() < K) throw Error(fmt::format("quantizer init: {} states for {} codes", s.rows(), K));
   auto km = quant::kmeans(s, K, rng, 2, 50);
-  // Clusters ordered along the first principal axis of their centres get consecutive
-  // combined codes, so clusters sharing a layer-0 code are neighbours.
-  Eigen::MatrixXd cc = km.centers.rowwise() - km.centers.colwise().mean();
+  // Embed the centres in the latent space geometry-preserving: the first min(D, E) principal
+  // axes of the centres (zero-padded when E > D).
+  const int64_t D = s.cols();
+  Eigen::RowVectorXd mu = km.centers.colwise().mean();
+  Eigen::MatrixXd cc = km.centers.rowwise() - mu;
   Eigen::JacobiSVD<Eigen::MatrixXd> svd(cc, Eigen::ComputeThinV);
-  Eigen::VectorXd proj = cc * svd.matrixV().col(0);
-  std::vector<int> rank(K);
-  std::iota(rank.begin(), rank.end(), 0);
-  std::sort(rank.begin(), rank.end(), [&](int a, int b) { return proj[a] < proj[b]; });
-  std::vector<int64_t> code_of_cluster(K);
-  for (int r = 0; r < K; ++r) code_of_cluster[rank[r]] = r;
-  // Codebooks: random directions, each layer at half the scale of the previous one, so the
-  // K sums are distinct and layer l + 1 refines layer l.
+  int64_t keep = std::min<int64_t>(std::min<int64_t>(D, E), svd.matrixV().cols());
+  Eigen::MatrixXd emb = Eigen::MatrixXd::Zero(K, E);
+  emb.leftCols(keep) = cc * svd.matrixV().leftCols(keep);
+  // Residual k-means of the embedded centres gives codebooks whose sums approximate them;
+  // every cluster then takes a distinct code combination, cheapest first.
+  Eigen::MatrixXd r = emb;
   for (int l = 0; l < L; ++l) {
-    Var cb = m.codebooks()[l];
-    float* p = cb.mutable_value().data();
-    for (int i = 0; i < C * E; ++i) p[i] = static_cast<float>(rng.normal() * std::pow(0.5, l));
+    Eigen::MatrixXd cb = r.rows() >= C ? quant::kmeans(r, C, rng, 4, 50).centers : Eigen::MatrixXd::Zero(C, E);
+    if (l > 0) cb *= 0.9;  // keep the sums reachable (layer 0 decides first)
+    Var v = m.codebooks()[l];
+    v.mutable_value().mat(C, E) = cb.cast<float>();
+    for (int64_t i = 0; i < r.rows(); ++i) {
+      Eigen::Index best;
+      (cb.rowwise() - r.row(i)).rowwise().squaredNorm().minCoeff(&best);
+      r.row(i) -= cb.row(best);
+    }
   }
-  // Warm start: the encoder maps each state to its cluster's grid point and the decoder
-  // maps grid points back to the states.
+  ensure_reachable(m);
+  Tensor grid = code_grid(m);
+  Eigen::MatrixXd g = quant::to_matrix(grid);
+  std::vector<std::tuple<double, int, int>> cost;  // (distance, cluster, code)
+  for (int c = 0; c < K; ++c)
+    for (int k = 0; k < K; ++k) cost.emplace_back((emb.row(c) - g.row(k)).squaredNorm(), c, k);
+  std::sort(cost.begin(), cost.end());
+  std::vector<int64_t> code_of_cluster(K, -1);
+  std::vector<bool> taken(K, false);
+  for (auto& [dist, c, k] : cost)
+    if (code_of_cluster[c] < 0 && !taken[k]) {
+      code_of_cluster[c] = k;
+      taken[k] = true;
+    }
+  // Warm start: the encoder maps each state to its cluster's code point and the decoder maps
+  // code points back to the states.
   std::vector<int64_t> target(s.rows());
   for (int64_t i = 0; i < s.rows(); ++i) target[i] = code_of_cluster[km.assignment[i]];
   warm_start(m, s, target, warm_steps, lr, rng);

@@ -27,7 +27,7 @@ struct QuantizerTrainOptions {
   bool reseed_dead = true;   // a code unused for a whole epoch moves onto a badly-quantized residual
   int reseed_until = -1;     // last epoch that may re-seed (-1: 90% of the epochs)
   int reseed_interval = 20;  // epochs between re-seeds of unused code combinations
-  int reseed_steps = 1000;   // warm-start steps of such a re-seed
+  int reseed_steps = 500;    // warm-start steps of such a re-seed
 };
 
 struct QuantizerTrainStats {

@@ -128,3 +128,26 @@ TEST(KMeans, FindsSeparatedClustersAndCountsDistinct) {
 
 }  // namespace
 }  // namespace dq::quant
+
+namespace dq::quant {
+namespace {
+TEST(Rvq, TrainingIsDeterministicGivenTheSeed) {
+  auto run = [] {
+    Rng data(2);
+    Eigen::MatrixXd x(600, 6);
+    for (int i = 0; i < x.rows(); ++i)
+      for (int j = 0; j < 6; ++j) x(i, j) = data.uniform(0, 1) + (i % 16) * 0.1 * (j == i % 6);
+    Normalizer n = Normalizer::fit(x);
+    Rng rng(9);
+    RvqConfig cfg;
+    ResidualVQVAE m(cfg, rng);
+    trainers::QuantizerTrainOptions opt;
+    opt.epochs = 5;
+    opt.warm_steps = 50;
+    trainers::train_quantizer(m, n.apply(x), opt, rng);
+    return m.decode_all().vec();
+  };
+  EXPECT_EQ(run(), run());
+}
+}  // namespace
+}  // namespace dq::quant

@@ -1,0 +1,1 @@
+dq_add_test(tensor tensor LIBS dq_tensor)
