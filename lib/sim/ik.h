@@ -18,7 +18,7 @@ struct IkOptions {
   double tol_rot = 4e-3;          // rad
   double max_step = 0.15;         // rad, per iteration and joint
   double limit_margin = 0.02;     // rad kept away from every joint limit
-  double null_gain = 0.02;        // pull toward the rest posture in the null space
+  double null_gain = 0.08;        // pull toward the rest posture in the null space
   double rot_weight = 0.5;        // metres per radian in the error norm
 };
 

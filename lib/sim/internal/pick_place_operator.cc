@@ -33,8 +33,9 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
   HandShape pre = shapes::open(thumb_pre);
   pre[0] = r.uniform(0.05, 0.3);  // thumb already half flexed, out of the table's way
   for (int i = 1; i < 5; ++i) pre[i] = std::clamp(pre[i] + r.uniform(0.0, 0.15), 0.0, 1.0);
-  HandShape release = shapes::open(thumb_pre);
-  for (int i = 0; i < 5; ++i) release[i] = std::clamp(release[i] + r.uniform(0.0, 0.12), 0.0, 1.0);
+  // Release: fingers open wide and the thumb swings back out of opposition.
+  HandShape release = shapes::open(thumb_pre - r.uniform(0.25, 0.45));
+  for (int i = 1; i < 5; ++i) release[i] = std::clamp(release[i] + r.uniform(-0.05, 0.08), 0.0, 1.0);
   op->style_json() = {{"pitch_deg", pitch * 180 / std::numbers::pi}, {"approach_height", above},
                       {"pinch_weight", pinch_w},  {"closure", closure},
                       {"speed", speed},           {"pause_on_way", pause_on_way},
