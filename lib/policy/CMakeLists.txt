@@ -4,6 +4,7 @@ add_library(dq_policy
   internal/sparse_conv.cc
   internal/sparse_norm.cc
   internal/activations.cc
+  internal/dense_ops.cc
   encoder.cc
   transformer.cc
   unet1d.cc

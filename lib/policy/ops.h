@@ -12,3 +12,19 @@ template <class T>
 ag::VarT<T> fast_mish(const ag::VarT<T>& x);
 
 }  // namespace dq::policy
+
+namespace dq::policy {
+
+// Same semantics as ag::conv1d (x [N, Cin, L], w [Cout, Cin, K], optional bias [Cout]); the
+// forward product uses a packing-free kernel when N · Lout is small (batch-1 inference of the
+// UNet), otherwise Eigen; backward uses Eigen GEMMs.
+template <class T>
+ag::VarT<T> conv1d(const ag::VarT<T>& x, const ag::VarT<T>& w, const ag::VarT<T>& b, int stride, int padding);
+
+// Same semantics as ag::linear (x [..., in], w [out, in], optional b [out]); the forward
+// product uses the packing-free kernel when there are few rows (FiLM and step-embedding
+// layers), otherwise Eigen.
+template <class T>
+ag::VarT<T> linear(const ag::VarT<T>& x, const ag::VarT<T>& w, const ag::VarT<T>& b);
+
+}  // namespace dq::policy

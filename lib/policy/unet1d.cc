@@ -8,6 +8,11 @@
 
 namespace dq::policy {
 
+namespace {
+Var conv(const nn::Conv1d& c, const Var& x) { return policy::conv1d(x, c.weight, c.bias, c.stride, c.padding); }
+Var lin(const nn::Linear& l, const Var& x) { return policy::linear(x, l.weight, l.bias); }
+}  // namespace
+
 ConvTranspose1d::ConvTranspose1d(int64_t in, int64_t out, int kernel, int s, int p, Rng& rng) : stride(s), padding(p) {
   double bound = 1.0 / std::sqrt(double(out * kernel));
   weight = register_parameter("weight", nn::uniform_tensor({in, out, int64_t(kernel)}, bound, rng));
@@ -38,12 +43,12 @@ ConditionalResidualBlock1D::ConditionalResidualBlock1D(int64_t in, int64_t out, 
 Var ConditionalResidualBlock1D::forward(const Var& x, const Var& cond) const {
   int64_t B = x.size(0), C = out_channels;
   Var h = block0.forward(x);
-  Var e = cond_encoder.forward(fast_mish(cond));  // [B, 2C]
+  Var e = policy::linear(fast_mish(cond), cond_encoder.weight, cond_encoder.bias);  // [B, 2C]
   Var scale = ag::reshape(ag::slice(e, 1, 0, C), Shape{B, C, 1});
   Var bias = ag::reshape(ag::slice(e, 1, C, 2 * C), Shape{B, C, 1});
   h = ag::add(ag::mul(scale, h), bias);
   h = block1.forward(h);
-  return ag::add(h, residual_conv ? residual_conv->forward(x) : x);
+  return ag::add(h, residual_conv ? conv(*residual_conv, x) : x);
 }
 
 Tensor sinusoidal_step_embedding(const std::vector<int>& t, int dim) {
@@ -122,14 +127,14 @@ Var ConditionalUnet1D::forward(const Var& sample, const std::vector<int>& timest
   if (T % (int64_t(1) << (c_.down_dims.size() - 1)))
     throw Error(fmt::format("ConditionalUnet1D: horizon {} not divisible by 2^{}", T, c_.down_dims.size() - 1));
   Var temb(sinusoidal_step_embedding(timesteps, c_.step_embed_dim));
-  Var g = step_l2_.forward(fast_mish(step_l1_.forward(temb)));
+  Var g = lin(step_l2_, fast_mish(lin(step_l1_, temb)));
   if (global_cond.defined()) g = ag::concat(std::vector<Var>{g, global_cond}, 1);
   Var x = ag::transpose(sample, 1, 2);  // [B, A, T]
   std::vector<Var> skips;
   for (auto& l : down_) {
     x = l.res2->forward(l.res1->forward(x, g), g);
     skips.push_back(x);
-    if (l.down) x = l.down->forward(x);
+    if (l.down) x = conv(*l.down, x);
   }
   x = mid2_->forward(mid1_->forward(x, g), g);
   for (auto& l : up_) {
@@ -138,7 +143,7 @@ Var ConditionalUnet1D::forward(const Var& sample, const std::vector<int>& timest
     x = l.res2->forward(l.res1->forward(x, g), g);
     if (l.up) x = l.up->forward(x);
   }
-  x = final_conv_->forward(final_block_->forward(x));
+  x = conv(*final_conv_, final_block_->forward(x));
   return ag::transpose(x, 1, 2);
 }
 

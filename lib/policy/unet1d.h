@@ -40,7 +40,9 @@ class ConvTranspose1d : public nn::Module {
 class Conv1dBlock : public nn::Module {
  public:
   Conv1dBlock(int64_t in, int64_t out, int kernel, int groups, Rng& rng);
-  Var forward(const Var& x) const { return fast_mish(norm.forward(conv.forward(x))); }
+  Var forward(const Var& x) const {
+    return fast_mish(norm.forward(policy::conv1d(x, conv.weight, conv.bias, conv.stride, conv.padding)));
+  }
   nn::Conv1d conv;
   nn::GroupNorm norm;
 };

@@ -80,6 +80,49 @@ TEST(FastMish, MatchesEngineMishAndGradient) {
   EXPECT_TRUE(r2.ok) << r2.max_error << " " << r2.worst;
 }
 
+TensorD rand_d(const Shape& s, uint64_t seed) {
+  Rng rng(seed);
+  TensorD t(s);
+  for (int64_t i = 0; i < t.numel(); ++i) t[i] = rng.uniform(-1, 1);
+  return t;
+}
+
+// policy::conv1d / policy::linear equal the engine's ops on both the packing-free path (few
+// output columns) and the Eigen path, and pass finite-difference checks on both.
+TEST(DenseOps, Conv1dMatchesEngineAndGradients) {
+  struct Case { int64_t N, Cin, L, Cout, K; int stride, pad; };
+  for (Case c : {Case{1, 5, 20, 10, 5, 1, 2}, Case{2, 3, 9, 7, 3, 2, 1}, Case{8, 6, 20, 9, 5, 1, 2},
+                 Case{1, 33, 10, 6, 1, 1, 0}}) {
+    TensorD x = rand_d(Shape{c.N, c.Cin, c.L}, 1), w = rand_d(Shape{c.Cout, c.Cin, c.K}, 2), b = rand_d(Shape{c.Cout}, 3);
+    ag::VarD a = policy::conv1d(ag::VarD(x), ag::VarD(w), ag::VarD(b), c.stride, c.pad);
+    ag::VarD r = ag::conv1d(ag::VarD(x), ag::VarD(w), ag::VarD(b), c.stride, c.pad);
+    ASSERT_EQ(a.shape(), r.shape());
+    for (int64_t i = 0; i < a.numel(); ++i) ASSERT_NEAR(a.value()[i], r.value()[i], 1e-12);
+    auto f = [&](const std::vector<ag::VarD>& v) { return policy::conv1d(v[0], v[1], v[2], c.stride, c.pad); };
+    auto res = ag::grad_check(f, {x, w, b}, 1e-6, 1e-6);
+    EXPECT_TRUE(res.ok) << "N " << c.N << ": " << res.max_error << " " << res.worst;
+  }
+  // Without bias, float path agrees with the engine too.
+  Rng rng(5);
+  Tensor xf = rand_t(Shape{1, 64, 20}, rng), wf = rand_t(Shape{128, 64, 5}, rng);
+  Var a = policy::conv1d(Var(xf), Var(wf), Var(), 1, 2), r = ag::conv1d(Var(xf), Var(wf), Var(), 1, 2);
+  for (int64_t i = 0; i < a.numel(); ++i) ASSERT_NEAR(a.value()[i], r.value()[i], 1e-4);
+}
+
+TEST(DenseOps, LinearMatchesEngineAndGradients) {
+  for (int64_t R : {1, 3, 70}) {
+    TensorD x = rand_d(Shape{R, 19}, 4), w = rand_d(Shape{13, 19}, 5), b = rand_d(Shape{13}, 6);
+    ag::VarD a = policy::linear(ag::VarD(x), ag::VarD(w), ag::VarD(b));
+    ag::VarD r = ag::linear(ag::VarD(x), ag::VarD(w), ag::VarD(b));
+    for (int64_t i = 0; i < a.numel(); ++i) ASSERT_NEAR(a.value()[i], r.value()[i], 1e-12);
+    auto f = [](const std::vector<ag::VarD>& v) { return policy::linear(v[0], v[1], v[2]); };
+    auto res = ag::grad_check(f, {x, w, b}, 1e-6, 1e-6);
+    EXPECT_TRUE(res.ok) << "R " << R << ": " << res.max_error << " " << res.worst;
+  }
+  EXPECT_THROW(policy::linear(ag::VarD(TensorD::zeros(Shape{2, 3})), ag::VarD(TensorD::zeros(Shape{4, 5})), ag::VarD()),
+               Error);
+}
+
 TEST(PositionalEncoding, MatchesFormula) {
   SparsePositionalEncoding pe(12, 800, 10000);
   std::vector<float> out(12);
