@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include "core/config.h"
 #include "core/error.h"
 #include "core/fs.h"
 
@@ -14,35 +15,6 @@ namespace dq::deploy {
 namespace stdfs = std::filesystem;
 using nlohmann::json;
 
-namespace {
-json yaml_to_json(const YAML::Node& n) {
-  if (n.IsMap()) {
-    json j = json::object();
-    for (const auto& kv : n) j[kv.first.as<std::string>()] = yaml_to_json(kv.second);
-    return j;
-  }
-  if (n.IsSequence()) {
-    json j = json::array();
-    for (const auto& v : n) j.push_back(yaml_to_json(v));
-    return j;
-  }
-  if (n.IsScalar()) {
-    std::string s = n.Scalar();
-    try {
-      size_t pos;
-      long long i = std::stoll(s, &pos);
-      if (pos == s.size()) return i;
-      double d = std::stod(s, &pos);
-      if (pos == s.size()) return d;
-    } catch (...) {
-    }
-    if (s == "true") return true;
-    if (s == "false") return false;
-    return s;
-  }
-  return nullptr;
-}
-}  // namespace
 
 Protocol parse_protocol(const std::string& text, const std::string& where) {
   YAML::Node root;
@@ -91,7 +63,7 @@ Protocol parse_protocol(const std::string& text, const std::string& where) {
       if (!names.insert(e.name).second) throw Error(where, "policy name '" + e.name + "' repeats");
       for (const auto& kv : pol) {
         std::string k = kv.first.as<std::string>();
-        if (k != "name" && k != "ckpt") e.options[k] = yaml_to_json(kv.second);
+        if (k != "name" && k != "ckpt") e.options[k] = config::parse_yaml(YAML::Dump(kv.second), where);
       }
       p.policies.push_back(e);
     }

@@ -21,24 +21,6 @@ namespace dq::trainers {
 using nlohmann::json;
 namespace stdfs = std::filesystem;
 
-HandScheme parse_hand_scheme(const std::string& s) {
-  if (s == "raw") return HandScheme::kRaw;
-  if (s == "separate") return HandScheme::kSeparate;
-  if (s == "classify") return HandScheme::kClassify;
-  if (s == "code") return HandScheme::kCode;
-  throw UsageError("--hand must be raw, separate, classify or code (got '" + s + "')");
-}
-
-const char* to_string(HandScheme s) {
-  switch (s) {
-    case HandScheme::kRaw: return "raw";
-    case HandScheme::kSeparate: return "separate";
-    case HandScheme::kClassify: return "classify";
-    case HandScheme::kCode: return "code";
-  }
-  return "?";
-}
-
 bool uses_codes(HandScheme s) { return s == HandScheme::kClassify || s == HandScheme::kCode; }
 
 int action_dim(HandScheme s) {
@@ -83,7 +65,8 @@ PolicyDataset PolicyDataset::open(const PolicyDataConfig& cfg) {
     throw UsageError("action source must be 'command' or 'state'");
   auto ds = episode::Dataset::open(cfg.dataset);
   std::vector<std::string> names;
-  if (!cfg.split.empty()) names = ds.split(cfg.split, cfg.part);
+  if (!cfg.episodes.empty()) names = cfg.episodes;
+  else if (!cfg.split.empty()) names = ds.split(cfg.split, cfg.part);
   else
     for (const auto& e : ds.episodes()) names.push_back(e.name);
   PolicyDataset out;
@@ -107,7 +90,7 @@ PolicyDataset PolicyDataset::open(const PolicyDataConfig& cfg) {
       if (!episode::has_derived(ep, cfg.hand_label))
         throw Error((ep.dir() / "derived" / (cfg.hand_label + ".npy")).string(),
                     "no re-indexed hand codes: run 'dq reindex' on this dataset first (needed by --hand " +
-                        std::string(to_string(cfg.hand)) + ")");
+                        std::string(policy::hand_scheme_name(cfg.hand)) + ")");
       auto arr = npy::parse(episode::read_derived(ep, cfg.hand_label), cfg.hand_label);
       auto v = npy::to_doubles(arr, cfg.hand_label);
       if (static_cast<int64_t>(v.size()) != ep.num_frames())

@@ -21,17 +21,18 @@
 #include "core/rng.h"
 #include "data_formats/episode.h"
 #include "perception/cache.h"
+#include "policy/policy.h"
 
 namespace dq::trainers {
 
-enum class HandScheme { kRaw, kSeparate, kClassify, kCode };
-HandScheme parse_hand_scheme(const std::string& s);  // throws dq::UsageError
-const char* to_string(HandScheme s);
+// The schemes are the policy's (policy/policy.h): raw, separate, classify, code.
+using policy::HandScheme;
 bool uses_codes(HandScheme s);
 
 struct PolicyDataConfig {
   std::string dataset;
   std::string split, part = "train";  // split name (dq data split) and part; empty = all episodes
+  std::vector<std::string> episodes;  // explicit episode names (overrides split)
   std::string task;                   // only this task; empty = all
   bool successful_only = true;        // leave out episodes not marked success
   perception::CloudConfig cloud;

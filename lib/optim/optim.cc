@@ -157,6 +157,16 @@ void Ema::update() {
   for (size_t i = 0; i < params_.size(); ++i) shadow_[i].arr() = d * shadow_[i].arr() + (1 - d) * params_[i].value().arr();
 }
 
+void Ema::load_state(const std::vector<Tensor>& shadow, int64_t updates) {
+  if (shadow.size() != shadow_.size())
+    throw Error(fmt::format("Ema: {} averaged tensors given, {} parameters", shadow.size(), shadow_.size()));
+  for (size_t i = 0; i < shadow.size(); ++i) {
+    check_same_shape(shadow[i].shape(), shadow_[i].shape(), "Ema::load_state");
+    shadow_[i] = shadow[i].clone();
+  }
+  t_ = updates;
+}
+
 void Ema::copy_to(const std::vector<Var>& params) const {
   if (params.size() != shadow_.size())
     throw Error(fmt::format("Ema: {} parameters given, {} averaged", params.size(), shadow_.size()));

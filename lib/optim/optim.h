@@ -92,6 +92,9 @@ class Ema {
   void copy_to(const std::vector<Var>& params) const;
   const std::vector<Tensor>& shadow() const { return shadow_; }
   double current_decay() const;
+  // Number of update() calls so far, and restoring both for checkpoint/resume.
+  int64_t updates() const { return t_; }
+  void load_state(const std::vector<Tensor>& shadow, int64_t updates);
 
  private:
   std::vector<Var> params_;

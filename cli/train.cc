@@ -1,0 +1,76 @@
+// dq train: train the RISE policy with one of the paper's four hand-action schemes.
+#include <cstdio>
+#include <memory>
+
+#include <fmt/format.h>
+
+#include "cli/command.h"
+#include "core/error.h"
+#include "core/log.h"
+#include "trainers/policy_trainer.h"
+
+namespace dq::cli {
+namespace {
+
+struct Opts {
+  trainers::TrainOptions t;
+  int epochs = 0, batch = 0;
+  double lr = 0;
+  bool print_config = false;
+};
+
+int run_train(Opts& o) {
+  if (o.epochs > 0) o.t.overrides.push_back("train.epochs=" + std::to_string(o.epochs));
+  if (o.batch > 0) o.t.overrides.push_back("train.batch_size=" + std::to_string(o.batch));
+  if (o.lr > 0) o.t.overrides.push_back("train.lr=" + std::to_string(o.lr));
+  if (o.print_config) {
+    std::printf("%s\n", trainers::resolve_train_config(o.t).dump(2).c_str());
+    return 0;
+  }
+  if (o.t.resume.empty() && o.t.data.empty()) throw UsageError("--data is required (or --resume RUN)");
+  auto s = trainers::train_policy(o.t);
+  log::info("trained {} epochs: loss {:.4f} -> {:.4f}{}, {:.1f} samples/s", s.epochs_run, s.first_loss, s.last_loss,
+            s.last_val > 0 ? fmt::format(", validation {:.4f}", s.last_val) : std::string(), s.samples_per_second);
+  return 0;
+}
+
+CommandSpec spec() {
+  return {"train",
+          "Train the RISE diffusion policy (schemes: code, raw, separate, classify)",
+          "Point clouds of the episodes' cameras (merged in the base frame, cropped, voxelised, cached as\n"
+          "derived data) -> sparse ResNet encoder -> transformer -> diffusion head(s) predicting a chunk of\n"
+          "arm actions (TCP xyz + 6-D rotation) with the hand part of the scheme:\n"
+          "  code      DQ-RISE: arm + the re-indexed hand code in one diffusion (needs --quant after dq reindex)\n"
+          "  raw       RISE: arm + the 6 hand joints in one diffusion\n"
+          "  separate  RISE-S: arm and hand from two diffusion heads\n"
+          "  classify  DQ-RISE-C: arm diffusion, then a classifier over the K codes (needs --quant)\n"
+          "--config small (CPU budget) or default (the RISE sizes), or a YAML file like\n"
+          "trainers/configs/small.yaml; --set section.key=value overrides any key (see --print-config).\n"
+          "Writes RUN/policy.safetensors + run.json (what dq deploy loads), loss.csv/png, checkpoints/;\n"
+          "--resume RUN continues from the last checkpoint with the same loss curve.",
+          {"dq train --data sample_data/pick_place --quant out/quant --hand code --out out/run --epochs 20",
+           "dq train --resume out/run --epochs 40"},
+          [](CLI::App& app) {
+            auto o = std::make_shared<Opts>();
+            app.add_option("--data", o->t.data, "Dataset directory");
+            app.add_option("--quant", o->t.quant, "Quantizer folder (dq quantize + dq reindex), for code/classify");
+            app.add_option("--hand", o->t.hand, "Hand scheme: code, raw, separate, classify")->capture_default_str();
+            app.add_option("-o,--out", o->t.out, "Run folder to create");
+            app.add_option("--resume", o->t.resume, "Continue this run folder from its last checkpoint");
+            app.add_option("--config", o->t.config, "small, default, or a YAML file")->capture_default_str();
+            app.add_option("--set", o->t.overrides, "Override a config key: section.key=value (repeatable)");
+            app.add_option("--split", o->t.split, "Split name (dq data split) for train/val; default: hold out data.val_fraction");
+            app.add_option("--task", o->t.task, "Only episodes of this task");
+            app.add_option("--epochs", o->epochs, "Shortcut for --set train.epochs=N");
+            app.add_option("--batch-size", o->batch, "Shortcut for --set train.batch_size=N");
+            app.add_option("--lr", o->lr, "Shortcut for --set train.lr=X");
+            app.add_flag("--print-config", o->print_config, "Print the resolved configuration and exit");
+            app.add_option("--stop-after", o->t.stop_after_epochs, "Stop (checkpointed) after N epochs of this process; --resume continues");
+            return [o] { return run_train(*o); };
+          }};
+}
+
+DQ_REGISTER_COMMAND(spec());
+
+}  // namespace
+}  // namespace dq::cli

@@ -1,0 +1,89 @@
+#include "core/config.h"
+
+#include <fmt/format.h>
+#include <yaml-cpp/yaml.h>
+
+#include "core/error.h"
+#include "core/fs.h"
+
+namespace dq::config {
+
+using nlohmann::json;
+
+namespace {
+
+json to_json(const YAML::Node& n) {
+  if (n.IsMap()) {
+    json j = json::object();
+    for (const auto& kv : n) j[kv.first.as<std::string>()] = to_json(kv.second);
+    return j;
+  }
+  if (n.IsSequence()) {
+    json j = json::array();
+    for (const auto& v : n) j.push_back(to_json(v));
+    return j;
+  }
+  if (n.IsScalar()) {
+    const std::string& s = n.Scalar();
+    if (n.Tag() == "!" || n.Tag() == "tag:yaml.org,2002:str") return s;  // quoted: a string
+    if (s == "true" || s == "True") return true;
+    if (s == "false" || s == "False") return false;
+    if (s == "null" || s == "~") return nullptr;
+    try {
+      size_t pos = 0;
+      long long i = std::stoll(s, &pos);
+      if (pos == s.size()) return i;
+      double d = std::stod(s, &pos);
+      if (pos == s.size()) return d;
+    } catch (...) {
+    }
+    return s;
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+json parse_yaml(const std::string& text, const std::string& where) {
+  try {
+    return to_json(YAML::Load(text));
+  } catch (const YAML::Exception& e) {
+    throw Error(fmt::format("{}:{}", where, e.mark.line + 1), "invalid YAML: " + e.msg);
+  }
+}
+
+json load_yaml(const std::string& path) { return parse_yaml(fs::read_file(path), path); }
+
+void apply_overrides(json& j, const std::vector<std::string>& overrides, bool must_exist) {
+  for (const auto& o : overrides) {
+    auto eq = o.find('=');
+    if (eq == std::string::npos || eq == 0) throw UsageError("override must be key=value (got '" + o + "')");
+    std::string key = o.substr(0, eq);
+    json value = parse_yaml(o.substr(eq + 1), "override " + key);
+    json* cur = &j;
+    size_t start = 0;
+    for (;;) {
+      size_t dot = key.find('.', start);
+      std::string part = key.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
+      if (cur->is_null() && !must_exist) *cur = json::object();
+      if (!cur->is_object()) throw UsageError("override " + key + ": '" + part + "' is not inside a section");
+      if (must_exist && !cur->contains(part)) throw UsageError("override " + key + ": unknown key '" + part + "'");
+      cur = &(*cur)[part];
+      if (dot == std::string::npos) break;
+      start = dot + 1;
+    }
+    *cur = value;
+  }
+}
+
+void check_keys(const json& j, const json& schema, const std::string& where, const std::string& prefix) {
+  if (!j.is_object() || !schema.is_object()) return;
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    std::string name = prefix.empty() ? it.key() : prefix + "." + it.key();
+    if (!schema.contains(it.key())) throw Error(where, "unknown key '" + name + "'");
+    if (it.value().is_object() && schema[it.key()].is_object() && !schema[it.key()].empty())
+      check_keys(it.value(), schema[it.key()], where, name);
+  }
+}
+
+}  // namespace dq::config

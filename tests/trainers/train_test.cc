@@ -1,0 +1,122 @@
+// dq train end to end on tiny synthetic episodes: the loss falls, checkpoints and run.json are
+// written, a resumed run reproduces the loss curve of an uninterrupted one, bad inputs refused.
+#include "trainers/policy_trainer.h"
+
+#include <gtest/gtest.h>
+
+#include <fmt/format.h>
+
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "policy/policy.h"
+#include "tests/perception/scene.h"
+#include "tests/testing/testing.h"
+
+namespace dq::trainers {
+namespace {
+
+namespace stdfs = std::filesystem;
+
+void write_dataset(const stdfs::path& ds, int episodes) {
+  for (int e = 0; e < episodes; ++e) {
+    episode::Meta m;
+    m.task = "t";
+    m.cameras = {perception::testing::look_at_camera("a", {1.0, -0.6, 0.7}, {0.3, 0, 0}, 32, 24),
+                 perception::testing::look_at_camera("b", {-0.4, 0.7, 0.9}, {0.3, 0, 0}, 32, 24)};
+    episode::Writer w(ds / fmt::format("ep_{:06d}", e), m);
+    std::vector<episode::CameraFrame> imgs(2);
+    for (int c = 0; c < 2; ++c) perception::testing::render_plane(m.cameras[c], &imgs[c].depth, &imgs[c].color);
+    for (int i = 0; i < 8; ++i) {
+      episode::Frame f;
+      f.t = 0.1 * i;
+      f.joints.assign(7, 0.0);
+      f.action_tcp = {0.3 + 0.02 * i, 0.01 * e, 0.2 - 0.01 * i, 1, 0, 0, 0};
+      f.tcp = f.action_tcp;
+      for (int j = 0; j < 6; ++j) f.action_hand[j] = 0.1 * i;
+      w.append(f, imgs);
+    }
+    episode::Annotations a;
+    a.outcome = "success";
+    w.close(a);
+  }
+}
+
+TrainOptions tiny(const stdfs::path& ds, const stdfs::path& out, int epochs) {
+  TrainOptions o;
+  o.data = ds.string();
+  o.out = out.string();
+  o.hand = "raw";
+  o.overrides = {"train.epochs=" + std::to_string(epochs), "train.batch_size=4", "train.warmup_steps=2",
+                 "train.lr=0.001", "train.save_every=2", "data.horizon=4", "data.voxel_size=0.02",
+                 "data.val_fraction=0.25", "augment.enabled=false",
+                 "policy.encoder.init_dim=8", "policy.encoder.planes=[8, 16]", "policy.encoder.out_channels=32",
+                 "policy.transformer.d_model=32", "policy.transformer.heads=4", "policy.transformer.encoder_layers=1",
+                 "policy.transformer.dim_feedforward=64", "policy.transformer.dropout=0.0",
+                 "policy.unet.down_dims=[64]", "policy.unet.n_groups=4", "policy.unet.step_embed_dim=16"};
+  return o;
+}
+
+TEST(Train, LossFallsAndRunFolderIsComplete) {
+  dq::testing::TempDir tmp;
+  write_dataset(tmp / "ds", 3);
+  auto s = train_policy(tiny(tmp / "ds", tmp / "run", 60));
+  EXPECT_EQ(s.epochs_run, 60);
+  EXPECT_LT(s.last_loss, 0.6 * s.first_loss) << s.first_loss << " -> " << s.last_loss;
+  for (const char* f : {"run.json", "train_config.json", "provenance.json", "policy.safetensors", "policy.json", "loss.csv",
+                        "loss.png", "checkpoints/epoch_0059/state.safetensors"})
+    EXPECT_TRUE(stdfs::exists(tmp / "run" / f)) << f;
+  auto run = nlohmann::json::parse(fs::read_file(tmp / "run" / "run.json"));
+  EXPECT_EQ(run["hand"], "raw");
+  EXPECT_NEAR(run["normalization"]["xyz_max"][0].get<double>(), 0.44, 1e-9);
+  auto p = policy::Policy::load((tmp / "run" / "policy.safetensors").string());
+  EXPECT_EQ(p->config().horizon, 4);
+}
+
+TEST(Train, ResumeGivesTheSameLossCurve) {
+  dq::testing::TempDir tmp;
+  write_dataset(tmp / "ds", 3);
+  train_policy(tiny(tmp / "ds", tmp / "full", 4));
+  auto part = tiny(tmp / "ds", tmp / "part", 4);
+  part.stop_after_epochs = 1;  // interrupted after epoch 0 (checkpointed), resumed twice
+  train_policy(part);
+  TrainOptions r;
+  r.resume = (tmp / "part").string();
+  r.stop_after_epochs = 2;
+  train_policy(r);
+  r.stop_after_epochs = 0;
+  train_policy(r);
+  EXPECT_EQ(fs::read_file(tmp / "part" / "loss.csv"), fs::read_file(tmp / "full" / "loss.csv"));
+  EXPECT_TRUE(fs::read_file(tmp / "part" / "policy.safetensors") == fs::read_file(tmp / "full" / "policy.safetensors"))
+      << "final weights differ";
+}
+
+TEST(Train, RefusesBadInputs) {
+  dq::testing::TempDir tmp;
+  write_dataset(tmp / "ds", 2);
+  auto o = tiny(tmp / "ds", tmp / "run", 1);
+  o.hand = "code";
+  EXPECT_THROW(train_policy(o), UsageError);  // code needs --quant
+  o.quant = (tmp / "noquant").string();
+  fs::make_dirs(o.quant);
+  try {
+    train_policy(o);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("dq reindex"), std::string::npos) << e.what();
+  }
+  o = tiny(tmp / "ds", tmp / "run2", 1);
+  o.overrides.push_back("train.bogus=1");
+  EXPECT_THROW(train_policy(o), UsageError);
+  o = tiny(tmp / "ds", tmp / "run3", 1);
+  train_policy(o);
+  EXPECT_THROW(train_policy(o), Error);  // run folder exists
+  TrainOptions r;
+  r.resume = (tmp / "run3").string();
+  r.overrides = {"train.lr=1"};
+  EXPECT_THROW(train_policy(r), UsageError);  // a resume cannot change the configuration
+}
+
+}  // namespace
+}  // namespace dq::trainers

@@ -1,0 +1,484 @@
+#include "trainers/policy_trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include <fmt/format.h>
+
+#include "core/config.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/hash.h"
+#include "core/log.h"
+#include "core/parallel.h"
+#include "core/progress.h"
+#include "core/provenance.h"
+#include "core/rng.h"
+#include "data_formats/safetensors.h"
+#include "nn/checkpoint.h"
+#include "optim/optim.h"
+#include "policy/policy.h"
+#include "quant/reindex.h"
+#include "trainers/plots.h"
+#include "trainers/policy_data.h"
+
+namespace dq::trainers {
+
+namespace stdfs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Random streams: one generator per (purpose, epoch, step or sample), so the draws do not
+// depend on how far a previous process got (resume) or on thread scheduling.
+Rng stream(uint64_t seed, uint64_t purpose, uint64_t a, uint64_t b = 0) {
+  Rng r(seed * 0x9E3779B97F4A7C15ULL + purpose, a * 0x100000001B3ULL + b);
+  return r;
+}
+enum : uint64_t { kShuffle = 1, kAugment = 2, kStep = 3, kVal = 4, kSplit = 5, kInit = 6 };
+
+template <class T>
+T get(const json& j, const char* section, const char* key) {
+  try {
+    return j.at(section).at(key).get<T>();
+  } catch (const json::exception&) {
+    throw Error(std::string("config ") + section + "." + key, "missing or of the wrong type");
+  }
+}
+
+perception::CloudConfig cloud_config(const json& c) {
+  perception::CloudConfig cc;
+  cc.voxel_size = get<float>(c, "data", "voxel_size");
+  auto mn = get<std::vector<float>>(c, "data", "workspace_min"), mx = get<std::vector<float>>(c, "data", "workspace_max");
+  if (mn.size() != 3 || mx.size() != 3) throw Error("config data.workspace_min/max", "need 3 numbers each");
+  cc.workspace.min = {mn[0], mn[1], mn[2]};
+  cc.workspace.max = {mx[0], mx[1], mx[2]};
+  cc.backproject.min_depth_m = get<float>(c, "data", "min_depth_m");
+  cc.backproject.max_depth_m = get<float>(c, "data", "max_depth_m");
+  cc.backproject.stride = get<int>(c, "data", "stride");
+  if (!(cc.voxel_size > 0)) throw UsageError("data.voxel_size must be positive");
+  return cc;
+}
+
+AugmentConfig augment_config(const json& c) {
+  AugmentConfig a;
+  a.enabled = get<bool>(c, "augment", "enabled");
+  a.translation = get<double>(c, "augment", "translation");
+  a.rotation_deg = get<double>(c, "augment", "rotation_deg");
+  a.jitter_prob = get<double>(c, "augment", "jitter_prob");
+  auto j = get<std::vector<double>>(c, "augment", "jitter");
+  if (j.size() != 4) throw Error("config augment.jitter", "needs 4 numbers");
+  std::copy(j.begin(), j.end(), a.jitter.begin());
+  return a;
+}
+
+struct Prepared {
+  std::vector<policy::Cloud> clouds;
+  std::vector<float> arm, hand;
+  std::vector<int64_t> cls;
+  int oor = 0;
+};
+
+// Builds the network batch for samples idx[b..e) (augmenting with per-sample streams).
+policy::Batch make_batch(const PolicyDataset& data, const std::vector<size_t>& idx, size_t b, size_t e,
+                         const Normalization& norm, HandScheme scheme, float voxel, const AugmentConfig* aug, uint64_t seed,
+                         uint64_t epoch, int* out_of_range) {
+  const int64_t B = static_cast<int64_t>(e - b);
+  std::vector<EncodedSample> enc(static_cast<size_t>(B));
+  std::vector<char> oor(static_cast<size_t>(B), 0);
+  parallel_for(B, 1, [&](int64_t lo, int64_t hi) {
+    for (int64_t k = lo; k < hi; ++k) {
+      Sample s = data.sample(idx[b + k]);
+      if (aug) {
+        Rng r = stream(seed, kAugment, epoch, idx[b + k]);
+        augment(s, *aug, r);
+      }
+      bool o = false;
+      enc[k] = encode(s, norm, scheme, voxel, &o);
+      oor[k] = o;
+    }
+  });
+  policy::Batch batch;
+  const int64_t H = enc[0].action.rows();
+  std::vector<float> arm, hand;
+  std::vector<int64_t> cls;
+  int hand_dim = scheme == HandScheme::kCode ? 1 : (scheme == HandScheme::kClassify ? 0 : 6);
+  for (int64_t k = 0; k < B; ++k) {
+    policy::Cloud c;
+    c.coords = enc[k].coords;
+    c.feats.assign(enc[k].feats.data(), enc[k].feats.data() + enc[k].feats.size());
+    batch.clouds.push_back(std::move(c));
+    for (int64_t h = 0; h < H; ++h) {
+      for (int d = 0; d < 9; ++d) arm.push_back(enc[k].action(h, d));
+      for (int d = 0; d < hand_dim; ++d) hand.push_back(enc[k].action(h, 9 + d));
+      if (scheme == HandScheme::kClassify) cls.push_back(enc[k].hand_class[h]);
+    }
+    if (out_of_range) *out_of_range += oor[k];
+  }
+  batch.arm = Tensor::from(Shape{B, H, 9}, arm);
+  if (hand_dim) batch.hand = Tensor::from(Shape{B, H, hand_dim}, hand);
+  if (scheme == HandScheme::kClassify) batch.hand_class = IndexTensor::from(Shape{B, H}, cls);
+  return batch;
+}
+
+// Optimiser + EMA state as safetensors.
+void save_state(const std::string& path, const optim::Adam& opt, const std::vector<Tensor>* ema, const json& meta) {
+  safetensors::File f;
+  for (const auto& [name, t] : opt.state()) {
+    std::vector<int64_t> shape = t.shape().vec();
+    f.tensors["opt." + name] = safetensors::from_floats(t.data(), shape);
+  }
+  if (ema)
+    for (size_t i = 0; i < ema->size(); ++i) {
+      const Tensor& t = (*ema)[i];
+      std::vector<int64_t> shape = t.shape().vec();
+      f.tensors[fmt::format("ema.{}", i)] = safetensors::from_floats(t.data(), shape);
+    }
+  f.metadata["dq_train_state"] = meta.dump();
+  safetensors::save(path, f);
+}
+
+}  // namespace
+
+json resolve_train_config(const TrainOptions& opt) {
+  std::string where = opt.config;
+  json c;
+  if (opt.config == "small" || opt.config == "default") {
+    c = config::parse_yaml(builtin_config(opt.config), "config " + opt.config);
+    where = "built-in config " + opt.config;
+  } else {
+    if (!stdfs::exists(opt.config)) throw Error(opt.config, "config file not found (or use small / default)");
+    c = config::load_yaml(opt.config);
+  }
+  json schema = config::parse_yaml(builtin_config("small"), "schema");
+  schema["policy"] = json::object();  // free-form: validated by PolicyConfig::from_json
+  config::check_keys(c, schema, where);
+  // A file may leave sections out; they come from the preset it names.
+  json base = schema;
+  base.merge_patch(c);
+  // policy.* keys are validated by PolicyConfig::from_json (they may be absent from the file).
+  std::vector<std::string> strict, loose;
+  for (const auto& o : opt.overrides) (o.rfind("policy.", 0) == 0 ? loose : strict).push_back(o);
+  config::apply_overrides(base, strict, true);
+  config::apply_overrides(base, loose, false);
+  config::check_keys(base, schema, "--set");
+  if (base.value("preset", "") != "small" && base.value("preset", "") != "default")
+    throw Error(where, "preset must be small or default");
+  return base;
+}
+
+TrainSummary train_policy(const TrainOptions& opt_in) {
+  TrainOptions opt = opt_in;
+  json cfg;
+  json resume_state;
+  stdfs::path run = opt.out;
+  std::string resume_ckpt;
+  if (!opt.resume.empty()) {
+    run = opt.resume;
+    stdfs::path tc = run / "train_config.json";
+    if (!stdfs::exists(tc)) throw Error(tc.string(), "not a dq train run (no train_config.json)");
+    json saved = json::parse(fs::read_file(tc));
+    cfg = saved.at("config");
+    opt.data = saved.at("data").get<std::string>();
+    opt.quant = saved.value("quant", "");
+    opt.hand = saved.at("hand").get<std::string>();
+    opt.split = saved.value("split", "");
+    opt.task = saved.value("task", "");
+    // The only thing a resume may change is the number of epochs.
+    for (const auto& o : opt_in.overrides)
+      if (o.rfind("train.epochs=", 0) == 0) config::apply_overrides(cfg, {o});
+      else throw UsageError("--resume continues a run as configured; only --epochs / --set train.epochs may change");
+    // Latest checkpoint.
+    std::string best;
+    if (stdfs::is_directory(run / "checkpoints"))
+      for (const auto& e : stdfs::directory_iterator(run / "checkpoints"))
+        if (e.is_directory() && stdfs::exists(e.path() / "state.safetensors")) best = std::max(best, e.path().string());
+    if (best.empty()) throw Error((run / "checkpoints").string(), "no checkpoint to resume from");
+    resume_ckpt = best;
+  } else {
+    if (opt.out.empty()) throw UsageError("--out is required");
+    if (stdfs::exists(run) && !stdfs::is_empty(run))
+      throw Error(run.string(), "run folder exists and is not empty (use --resume to continue it)");
+    cfg = resolve_train_config(opt);
+  }
+  const HandScheme scheme = policy::parse_hand_scheme(opt.hand);
+  if (uses_codes(scheme) && opt.quant.empty())
+    throw UsageError(std::string("--hand ") + opt.hand + " needs --quant (the dq quantize folder, re-indexed by dq reindex)");
+  std::string quant_hash;
+  if (!opt.quant.empty()) {
+    stdfs::path rj = stdfs::path(opt.quant) / "reindex.json";
+    if (!stdfs::exists(rj)) throw Error(rj.string(), "missing: run 'dq reindex' on this quantizer first");
+    quant::HandCodebook::load(opt.quant);  // validates
+    quant_hash = sha256_file(rj.string());
+  }
+
+  // ---- data ----
+  const uint64_t seed = get<uint64_t>(cfg, "train", "seed");
+  PolicyDataConfig dc;
+  dc.dataset = opt.data;
+  dc.task = opt.task;
+  dc.cloud = cloud_config(cfg);
+  dc.horizon = get<int>(cfg, "data", "horizon");
+  dc.hand = scheme;
+  dc.action_source = get<std::string>(cfg, "data", "action_source");
+  dc.successful_only = get<bool>(cfg, "data", "successful_only");
+  auto ds = episode::Dataset::open(opt.data);
+  std::vector<std::string> train_eps, val_eps;
+  if (!opt.split.empty()) {
+    train_eps = ds.split(opt.split, "train");
+    val_eps = ds.split(opt.split, "val");
+  } else {
+    std::vector<std::string> all;
+    for (const auto& e : ds.episodes()) all.push_back(e.name);
+    Rng r = stream(seed, kSplit, 0);
+    for (size_t i = all.size(); i > 1; --i) std::swap(all[i - 1], all[r.below(i)]);
+    size_t n_val = static_cast<size_t>(std::lround(get<double>(cfg, "data", "val_fraction") * all.size()));
+    if (n_val >= all.size()) n_val = all.size() - 1;
+    val_eps.assign(all.begin(), all.begin() + n_val);
+    train_eps.assign(all.begin() + n_val, all.end());
+    std::sort(train_eps.begin(), train_eps.end());
+    std::sort(val_eps.begin(), val_eps.end());
+  }
+  if (!resume_ckpt.empty()) {  // the saved run fixes its episodes
+    json saved = json::parse(fs::read_file(run / "train_config.json"));
+    train_eps = saved.at("train_episodes").get<std::vector<std::string>>();
+    val_eps = saved.at("val_episodes").get<std::vector<std::string>>();
+  }
+  auto open_part = [&](const std::vector<std::string>& names) {
+    PolicyDataConfig c = dc;
+    c.episodes = names;
+    return PolicyDataset::open(c);
+  };
+  PolicyDataset train = open_part(train_eps);
+  std::unique_ptr<PolicyDataset> val;
+  if (!val_eps.empty()) {
+    try {
+      val = std::make_unique<PolicyDataset>(open_part(val_eps));
+    } catch (const Error& e) {
+      log::warn("no validation samples ({}); training without a validation loss", e.what());
+    }
+  }
+  const AugmentConfig aug = augment_config(cfg);
+  Normalization norm = train.compute_normalization(aug.enabled ? get<double>(cfg, "augment", "norm_margin") : 0.0);
+  if (uses_codes(scheme)) {
+    int k = quant::HandCodebook::load(opt.quant).num_states();
+    if (norm.num_codes > k) throw Error(opt.data, fmt::format("hand labels use {} codes, the quantizer has {}", norm.num_codes, k));
+    norm.num_codes = k;
+  }
+
+  // ---- model ----
+  policy::PolicyConfig pc = policy::PolicyConfig::by_name(cfg.at("preset").get<std::string>());
+  {
+    json pj = json::parse(pc.to_json());
+    pj.merge_patch(cfg.at("policy"));
+    pc = policy::PolicyConfig::from_json(pj.dump());
+  }
+  pc.hand = scheme;
+  pc.horizon = dc.horizon;
+  if (uses_codes(scheme)) pc.num_codes = norm.num_codes;
+  pc.validate();
+  Rng init = stream(seed, kInit, 0);
+  policy::Policy model(pc, init);
+  auto params = model.parameters();
+  const auto betas = get<std::vector<double>>(cfg, "train", "betas");
+  if (betas.size() != 2) throw Error("config train.betas", "needs 2 numbers");
+  optim::AdamW adam(params, get<double>(cfg, "train", "lr"), betas[0], betas[1], 1e-8, get<double>(cfg, "train", "weight_decay"));
+  const int epochs = get<int>(cfg, "train", "epochs");
+  const int64_t batch_size = get<int64_t>(cfg, "train", "batch_size");
+  if (epochs < 1 || batch_size < 1) throw UsageError("train.epochs and train.batch_size must be >= 1");
+  const int64_t steps_per_epoch = (static_cast<int64_t>(train.size()) + batch_size - 1) / batch_size;
+  const auto sched = optim::LrSchedule::cosine(get<double>(cfg, "train", "lr"), get<int64_t>(cfg, "train", "warmup_steps"),
+                                               steps_per_epoch * epochs, get<double>(cfg, "train", "min_lr"));
+  const double clip = get<double>(cfg, "train", "grad_clip");
+  const bool use_ema = get<bool>(cfg, "train", "ema");
+  std::unique_ptr<optim::Ema> ema;
+  if (use_ema) ema = std::make_unique<optim::Ema>(params, get<double>(cfg, "train", "ema_decay"));
+  const int save_every = std::max(1, get<int>(cfg, "train", "save_every"));
+  const int val_every = std::max(1, get<int>(cfg, "train", "val_every"));
+
+  // ---- run folder ----
+  fs::make_dirs(run / "checkpoints");
+  json history = json::array();
+  int start_epoch = 0;
+  int64_t step = 0;
+  if (resume_ckpt.empty()) {
+    json tc = {{"config", cfg},          {"data", opt.data},      {"quant", opt.quant},       {"hand", opt.hand},
+               {"split", opt.split},     {"task", opt.task},      {"train_episodes", train_eps},
+               {"val_episodes", val_eps}};
+    fs::atomic_write(run / "train_config.json", tc.dump(2) + "\n");
+    std::vector<InputRecord> inputs = {{"dataset", opt.data, ds.fingerprint()}};
+    if (!opt.quant.empty()) inputs.push_back({"quantizer", opt.quant, quant_hash});
+    write_provenance(run.string(), inputs, {{"training_samples", train.size()}});
+  } else {
+    nn::load_safetensors(model, (stdfs::path(resume_ckpt) / "policy.safetensors").string());
+    auto st = safetensors::load((stdfs::path(resume_ckpt) / "state.safetensors").string());
+    json meta = json::parse(st.metadata.at("dq_train_state"));
+    start_epoch = meta.at("epoch").get<int>() + 1;
+    step = meta.at("step").get<int64_t>();
+    history = meta.at("history");
+    std::map<std::string, Tensor> os;
+    for (const auto& [name, e] : st.tensors)
+      if (name.rfind("opt.", 0) == 0) os[name.substr(4)] = Tensor::from(Shape(e.shape), safetensors::to_floats(e, name));
+    adam.load_state(os, step);
+    if (ema) {
+      std::vector<Tensor> shadow;
+      for (size_t i = 0; i < params.size(); ++i) {
+        const auto& e = st.tensors.at(fmt::format("ema.{}", i));
+        shadow.push_back(Tensor::from(Shape(e.shape), safetensors::to_floats(e, "ema")));
+      }
+      ema->load_state(shadow, meta.at("ema_updates").get<int64_t>());
+    }
+    log::info("resuming {} from epoch {} (step {})", run.string(), start_epoch, step);
+  }
+  json runj = {{"schema", "dq.policy_run"},
+               {"hand", opt.hand},
+               {"normalization", norm.to_json()},
+               {"cloud", dc.cloud.to_json()},
+               {"horizon", dc.horizon},
+               {"action_source", dc.action_source},
+               {"quant", opt.quant},
+               {"quant_reindex_sha256", quant_hash},
+               {"task", opt.task},
+               {"weights", "policy.safetensors"}};
+  fs::atomic_write(run / "run.json", runj.dump(2) + "\n");
+
+  // Range checks: held-out actions outside the training range, clouds beyond the token cap.
+  if (val) {
+    int oor = 0;
+    for (size_t i = 0; i < val->size(); ++i) {
+      bool o = false;
+      encode(val->sample(i), norm, scheme, dc.cloud.voxel_size, &o);
+      oor += o;
+    }
+    if (oor) log::warn("{} of {} validation samples have actions outside the normalisation range", oor, val->size());
+  }
+  log::info("training {} ({} parameters) on {} samples from {} episodes; {} validation samples; {} steps/epoch",
+            policy::hand_scheme_name(scheme), model.num_parameters(), train.size(), train.num_episodes(),
+            val ? val->size() : 0, steps_per_epoch);
+
+  auto val_loss = [&]() -> double {
+    if (!val) return std::nan("");
+    model.eval();
+    ag::NoGrad ng;
+    std::vector<size_t> idx(val->size());
+    for (size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+    double sum = 0;
+    int64_t n = 0;
+    for (size_t b = 0; b < idx.size(); b += static_cast<size_t>(batch_size)) {
+      size_t e = std::min(idx.size(), b + static_cast<size_t>(batch_size));
+      auto batch = make_batch(*val, idx, b, e, norm, scheme, dc.cloud.voxel_size, nullptr, seed, 0, nullptr);
+      Rng r = stream(seed, kVal, b);
+      auto l = model.compute_loss(batch, r);
+      sum += l.total.item() * static_cast<double>(e - b);
+      n += static_cast<int64_t>(e - b);
+    }
+    model.train();
+    return sum / static_cast<double>(n);
+  };
+
+  auto save_weights = [&](const stdfs::path& path) {
+    if (ema) {
+      // Deploy weights are the EMA; training continues from the raw weights.
+      std::vector<Tensor> raw;
+      for (auto& p : params) raw.push_back(p.value().clone());
+      ema->copy_to(params);
+      model.save(path.string());
+      for (size_t i = 0; i < params.size(); ++i)
+        std::copy(raw[i].data(), raw[i].data() + raw[i].numel(), params[i].mutable_value().data());
+    } else {
+      model.save(path.string());
+    }
+  };
+
+  TrainSummary summary;
+  Progress prog("train", static_cast<int64_t>(epochs - start_epoch) * steps_per_epoch, "steps");
+  bool warned_tokens = false, warned_range = false;
+  auto t_start = std::chrono::steady_clock::now();
+  int64_t samples_seen = 0;
+  model.train();
+  for (int epoch = start_epoch; epoch < epochs; ++epoch) {
+    std::vector<size_t> order(train.size());
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    Rng sh = stream(seed, kShuffle, static_cast<uint64_t>(epoch));
+    for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[sh.below(i)]);
+    double loss_sum = 0, arm_sum = 0, hand_sum = 0;
+    for (int64_t s = 0; s < steps_per_epoch; ++s, ++step) {
+      size_t b = static_cast<size_t>(s * batch_size), e = std::min(order.size(), b + static_cast<size_t>(batch_size));
+      int oor = 0;
+      auto batch = make_batch(train, order, b, e, norm, scheme, dc.cloud.voxel_size, aug.enabled ? &aug : nullptr, seed,
+                              static_cast<uint64_t>(epoch), &oor);
+      if (oor && !warned_range) {
+        log::warn("training actions fall outside the normalisation range (augmentation beyond norm_margin?)");
+        warned_range = true;
+      }
+      adam.set_lr(sched.at(step));
+      adam.zero_grad();
+      Rng r = stream(seed, kStep, static_cast<uint64_t>(step));
+      auto l = model.compute_loss(batch, r);
+      if (l.dropped_sites > 0 && !warned_tokens) {
+        log::warn("clouds exceed the token cap: {} coarsest sites dropped in one batch (coarser voxels or a bigger cap?)",
+                  l.dropped_sites);
+        warned_tokens = true;
+      }
+      l.total.backward();
+      if (clip > 0) optim::clip_grad_norm(params, clip);
+      adam.step();
+      if (ema) ema->update();
+      double lv = l.total.item();
+      if (!std::isfinite(lv)) throw Error(run.string(), fmt::format("loss is not finite at epoch {} step {}", epoch, step));
+      loss_sum += lv * static_cast<double>(e - b);
+      arm_sum += l.arm * static_cast<double>(e - b);
+      hand_sum += l.hand * static_cast<double>(e - b);
+      samples_seen += static_cast<int64_t>(e - b);
+      prog.set_status(fmt::format("epoch {}/{} loss {:.4f}", epoch + 1, epochs, lv));
+      prog.advance();
+    }
+    double n = static_cast<double>(train.size());
+    json row = {{"epoch", epoch}, {"step", step}, {"lr", sched.at(step)}, {"loss", loss_sum / n},
+                {"arm", arm_sum / n}, {"hand", hand_sum / n}};
+    if ((epoch + 1) % val_every == 0 || epoch + 1 == epochs) row["val"] = val_loss();
+    history.push_back(row);
+    if (summary.epochs_run == 0 && start_epoch == 0) summary.first_loss = loss_sum / n;
+    summary.epochs_run++;
+    summary.last_loss = loss_sum / n;
+    if (row.contains("val") && row["val"].is_number()) summary.last_val = row["val"].get<double>();
+
+    // Loss curves (CSV + PNG) every epoch; checkpoints every save_every epochs and at the end.
+    std::string csv = "epoch,step,lr,loss,arm,hand,val\n";
+    Series tr{"train", {}}, va{"val", {}};
+    for (const auto& h : history) {
+      std::string v = h.contains("val") && h["val"].is_number() ? fmt::format("{:.6g}", h["val"].get<double>()) : "";
+      csv += fmt::format("{},{},{:.6g},{:.6g},{:.6g},{:.6g},{}\n", h["epoch"].get<int>(), h["step"].get<int64_t>(),
+                         h["lr"].get<double>(), h["loss"].get<double>(), h["arm"].get<double>(), h["hand"].get<double>(), v);
+      tr.y.push_back(h["loss"].get<double>());
+      if (!v.empty()) va.y.push_back(h["val"].get<double>());
+    }
+    fs::atomic_write(run / "loss.csv", csv, false);
+    std::vector<Series> series = {tr};
+    if (!va.y.empty() && va.y.size() == tr.y.size()) series.push_back(va);
+    save_panels((run / "loss.png").string(), {LinePanel{"policy training loss", "epoch", series, true}}, {});
+    const bool stopping = opt.stop_after_epochs > 0 && summary.epochs_run >= opt.stop_after_epochs;
+    if ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping) {
+      stdfs::path ck = run / "checkpoints" / fmt::format("epoch_{:04d}", epoch);
+      fs::make_dirs(ck);
+      model.save((ck / "policy.safetensors").string());
+      json meta = {{"epoch", epoch}, {"step", step}, {"history", history},
+                   {"ema_updates", ema ? ema->updates() : 0}};
+      save_state((ck / "state.safetensors").string(), adam, ema ? &ema->shadow() : nullptr, meta);
+      save_weights(run / "policy.safetensors");
+    }
+    if (stopping) {
+      if (epoch + 1 < epochs) log::info("stopping after {} epochs as asked; continue with --resume {}", summary.epochs_run, run.string());
+      break;
+    }
+  }
+  prog.finish();
+  double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  summary.samples_per_second = secs > 0 ? samples_seen / secs : 0;
+  return summary;
+}
+
+}  // namespace dq::trainers

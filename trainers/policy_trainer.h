@@ -1,0 +1,43 @@
+// trainers: training the RISE policy (`dq train`).
+//
+// A run folder holds: train_config.json (the resolved configuration), provenance.json,
+// run.json (what deploy needs: scheme, normalisation, cloud settings, quantizer), policy.safetensors
+// + policy.json (the latest weights; EMA weights when EMA is on), loss.csv and loss.png, and
+// checkpoints/epoch_NNNN/ with the full training state (weights, AdamW moments, EMA, epoch,
+// step, loss history). Every random draw derives from (seed, epoch, step, sample), so
+// `--resume RUN` continues with exactly the loss curve of a run that never stopped.
+#pragma once
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace dq::trainers {
+
+struct TrainOptions {
+  std::string data, quant, out, resume;
+  std::string config = "small";  // "small", "default", or a YAML file
+  std::string hand = "code";
+  std::string split, task;       // split name for train/val; task filter
+  std::vector<std::string> overrides;  // section.key=value
+  // Stop (after checkpointing) once this many epochs have run in this process, e.g. to fit a
+  // batch job's time limit; --resume continues the same schedule. 0 = run to train.epochs.
+  int stop_after_epochs = 0;
+};
+
+// The built-in configuration files ("small", "default") as YAML text.
+std::string builtin_config(const std::string& name);
+
+// The resolved configuration (built-in or file, then overrides, then validated).
+nlohmann::json resolve_train_config(const TrainOptions& opt);
+
+struct TrainSummary {
+  int epochs_run = 0;
+  double first_loss = 0, last_loss = 0, last_val = 0;
+  double samples_per_second = 0;
+};
+
+// Trains (or resumes) and writes the run folder. Throws dq::Error / dq::UsageError.
+TrainSummary train_policy(const TrainOptions& opt);
+
+}  // namespace dq::trainers
