@@ -1,7 +1,8 @@
 // Engine benchmarks: GEMM peak (plain Eigen, one core) vs linear forward+backward through
 // the autograd engine; conv1d, attention, LayerNorm; one quantizer training step.
 // Run: ./build/bench/dq_bench_engine  (threads: env DQ_THREADS, default all cores).
-// GFLOP/s is reported as the "GFLOPs" counter (rate).
+// GFLOP/s is reported as the "GFLOPs" counter, a rate over wall-clock time (UseRealTime), so
+// multithreaded kernels are not credited with the CPU time of their helper threads.
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Core>
@@ -38,7 +39,7 @@ void BM_EigenGemmPeak(benchmark::State& st) {
   }
   set_flops(st, 2.0 * n * n * n);
 }
-BENCHMARK(BM_EigenGemmPeak)->Arg(256)->Arg(512)->Arg(1024)->Arg(2048)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_EigenGemmPeak)->Arg(256)->Arg(512)->Arg(1024)->Arg(2048)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // linear(x [M, K], W [N, K], b) forward + backward (dx, dW, db): 6 M N K flops.
 void BM_LinearFwdBwd(benchmark::State& st) {
@@ -60,7 +61,7 @@ BENCHMARK(BM_LinearFwdBwd)
     ->Args({1024, 1024, 1024})
     ->Args({2048, 2048, 2048})
     ->Args({24000, 512, 2048})  // batch 240 x 100 tokens through the transformer FFN
-    ->Unit(benchmark::kMillisecond);
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // UNet1D-like conv: [240, 256, 20] -> 256 channels, kernel 5, padding 2.
 void BM_Conv1dFwdBwd(benchmark::State& st) {
@@ -75,7 +76,7 @@ void BM_Conv1dFwdBwd(benchmark::State& st) {
   }
   set_flops(st, 6.0 * N * C * C * K * L);
 }
-BENCHMARK(BM_Conv1dFwdBwd)->Args({240, 256, 20})->Args({240, 512, 10})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Conv1dFwdBwd)->Args({240, 256, 20})->Args({240, 512, 10})->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // Multi-head attention module (projections + fused attention), batch-first [B, L, 512], 8 heads,
 // half the batch with padded keys.
@@ -97,7 +98,7 @@ void BM_MultiheadAttentionFwdBwd(benchmark::State& st) {
   double att = 2.0 * B * L * L * E * 2;   // scores + weighted sum
   set_flops(st, 3 * (proj + att));
 }
-BENCHMARK(BM_MultiheadAttentionFwdBwd)->Args({16, 100})->Args({64, 100})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MultiheadAttentionFwdBwd)->Args({16, 100})->Args({64, 100})->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_LayerNormFwdBwd(benchmark::State& st) {
   const int64_t R = st.range(0), D = st.range(1);
@@ -111,7 +112,7 @@ void BM_LayerNormFwdBwd(benchmark::State& st) {
   }
   st.SetBytesProcessed(static_cast<int64_t>(st.iterations()) * R * D * 4 * 5);
 }
-BENCHMARK(BM_LayerNormFwdBwd)->Args({24000, 512})->Args({256, 128})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_LayerNormFwdBwd)->Args({24000, 512})->Args({256, 128})->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 // One residual VQ-VAE training step at the defaults (batch 256, 6-D states, K = 16):
 // forward, backward, Adam. 1500 epochs on 15,000 states = 88,500 of these.
@@ -131,7 +132,7 @@ void BM_QuantizerStep(benchmark::State& st) {
   }
   st.counters["steps_per_s"] = benchmark::Counter(1, benchmark::Counter::kIsIterationInvariantRate);
 }
-BENCHMARK(BM_QuantizerStep)->Args({128, 1})->Args({64, 2})->Args({128, 2})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_QuantizerStep)->Args({128, 1})->Args({64, 2})->Args({128, 2})->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 // Per-op overhead: a chain of tiny elementwise ops with backward.
 void BM_TinyOpOverhead(benchmark::State& st) {
@@ -144,7 +145,7 @@ void BM_TinyOpOverhead(benchmark::State& st) {
   }
   st.counters["ops_per_s"] = benchmark::Counter(102, benchmark::Counter::kIsIterationInvariantRate);
 }
-BENCHMARK(BM_TinyOpOverhead)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_TinyOpOverhead)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 }  // namespace
 
