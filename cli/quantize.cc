@@ -108,6 +108,8 @@ int run_quantize(Opts o) {
                              {"optimizer", "adam"},
                              {"steps", stats.steps},
                              {"reseeded_codes", stats.reseeded},
+                             {"combined_reseeds", stats.combined_reseeds},
+                             {"repair_epochs", stats.repair_epochs},
                              {"seconds", stats.seconds},
                              {"final_loss", stats.epoch_loss.empty() ? 0.0 : stats.epoch_loss.back()},
                              {"final_recon_loss", stats.epoch_recon.empty() ? 0.0 : stats.epoch_recon.back()}};
@@ -166,14 +168,14 @@ int run_quantize(Opts o) {
       "dq quantize report\n"
       "input            {} ({}, {} frames, {} joints)\n"
       "model            {} layers x {} codes = K {} hand states, latent {}, hidden {} x {}, {}\n"
-      "training         {} epochs, batch {}, Adam lr {}, beta {}, gamma {}, {:.1f} s ({} steps), {} dead codes re-seeded\n"
+      "training         {} epochs (+{} repair), batch {}, Adam lr {}, beta {}, gamma {}, {:.1f} s ({} steps), {} dead codes re-seeded\n"
       "codes used       {} of {}\n"
       "recon MSE        {:.6g} (through the codes, raw units squared)\n"
       "k-means bound    {:.6g} (best of {} k-means++ runs, K = {})\n"
       "ratio            {:.3f}\n"
       "per joint MSE   ",
       o.input, hs.kind, n, d, o.model.layers, o.model.codes, K, o.model.latent_dim, o.model.depth, o.model.hidden,
-      o.model.activation, o.train.epochs, o.train.batch, o.train.lr, o.model.beta, o.model.gamma, stats.seconds,
+      o.model.activation, o.train.epochs, stats.repair_epochs, o.train.batch, o.train.lr, o.model.beta, o.model.gamma, stats.seconds,
       stats.steps, stats.reseeded, used, K, mse, km.mse, o.kmeans_restarts, K, ratio);
   for (int64_t j = 0; j < d; ++j) txt += fmt::format(" {}={:.4g}", hs.joint_names[j], mse_joint[j]);
   txt += "\nusage            ";

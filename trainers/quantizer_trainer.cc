@@ -249,7 +249,7 @@ QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::Matrix
   int reseed_until = opt.reseed_until >= 0 ? opt.reseed_until : static_cast<int>(opt.epochs * 0.9);
   std::vector<int64_t> usage(static_cast<size_t>(L) * C), combined(m.config().num_states());
   int last_combined = -1000000;
-  for (int ep = 0; ep < opt.epochs; ++ep) {
+  auto train_epoch = [&](int ep, bool may_reseed) {
     for (int64_t i = n - 1; i > 0; --i) std::swap(perm[i], perm[rng.below(i + 1)]);
     std::fill(usage.begin(), usage.end(), 0);
     std::fill(combined.begin(), combined.end(), 0);
@@ -274,7 +274,7 @@ QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::Matrix
     st.epoch_loss.push_back(sl / n);
     st.epoch_recon.push_back(sr / n);
     st.epoch_vq.push_back(sv / n);
-    if (opt.reseed_dead && ep < reseed_until) {
+    if (may_reseed) {
       // Each dead code takes the residual (from the last batch) worst served by its code.
       for (int l = 0; l < L; ++l) {
         std::vector<int> dead;
@@ -305,15 +305,32 @@ QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::Matrix
     }
     // Code combinations no state uses: re-seed them in state space (see reseed_combined_codes).
     bool unused = std::count(combined.begin(), combined.end(), 0) > 0;
-    if (opt.reseed_dead && unused && ep < reseed_until && ep - last_combined >= opt.reseed_interval &&
-        n >= m.config().num_states()) {
+    if (may_reseed && unused && ep - last_combined >= opt.reseed_interval && n >= m.config().num_states()) {
       int dead = reseed_combined_codes(m, xnorm, opt.init_sample, opt.reseed_steps, 1e-3, rng);
       st.reseeded += dead;
       log::verbose("epoch {}: {} unused code combinations re-seeded", ep, dead);
       st.combined_reseeds += dead > 0;
       last_combined = ep;
     }
+  };
+  for (int ep = 0; ep < opt.epochs; ++ep) {
+    train_epoch(ep, opt.reseed_dead && ep < reseed_until);
     if (on_epoch) on_epoch(ep, st.epoch_loss.back());
+  }
+  // Codes can fall out of use again after the last re-seed: check on all the data, re-seed
+  // and fine-tune for a few epochs, a bounded number of times.
+  for (int attempt = 0; opt.reseed_dead && opt.epochs > 0 && attempt < opt.final_repairs; ++attempt) {
+    std::vector<int64_t> codes = m.encode_combined(quant::to_tensor(xnorm));
+    std::vector<int64_t> cnt(m.config().num_states(), 0);
+    for (auto c : codes) ++cnt[c];
+    int dead = static_cast<int>(std::count(cnt.begin(), cnt.end(), 0));
+    if (dead == 0 || n < m.config().num_states()) break;
+    st.reseeded += reseed_combined_codes(m, xnorm, opt.init_sample, opt.reseed_steps, 1e-3, rng);
+    ++st.combined_reseeds;
+    int tail = std::max(10, opt.epochs / 20);
+    log::verbose("{} code combinations unused after training: re-seeded, fine-tuning {} epochs", dead, tail);
+    for (int e = 0; e < tail; ++e) train_epoch(opt.epochs + st.repair_epochs + e, false);
+    st.repair_epochs += tail;
   }
   m.eval();
   st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

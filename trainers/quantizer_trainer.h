@@ -28,13 +28,17 @@ struct QuantizerTrainOptions {
   int reseed_until = -1;     // last epoch that may re-seed (-1: 90% of the epochs)
   int reseed_interval = 20;  // epochs between re-seeds of unused code combinations
   int reseed_steps = 500;    // warm-start steps of such a re-seed
+  // After the last epoch: while code combinations are unused on the data, re-seed them and
+  // fine-tune max(10, epochs / 20) epochs, at most this many times.
+  int final_repairs = 3;
 };
 
 struct QuantizerTrainStats {
-  std::vector<double> epoch_loss, epoch_recon, epoch_vq;  // per epoch, mean over rows
+  std::vector<double> epoch_loss, epoch_recon, epoch_vq;  // per epoch (incl. repair epochs), mean over rows
   int64_t steps = 0;
   int64_t reseeded = 0;  // dead codes (per layer) and unused combinations re-seeded in total
   int64_t combined_reseeds = 0;  // times unused combinations were re-seeded
+  int repair_epochs = 0;         // fine-tuning epochs after the last epoch (see final_repairs)
   double seconds = 0;
 };
 
