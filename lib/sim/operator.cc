@@ -3,12 +3,11 @@
 #include <fmt/format.h>
 
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <numbers>
 #include <optional>
 
 #include "core/error.h"
+#include "core/log.h"
 #include "sim/internal/operators.h"
 
 namespace dq::sim {
@@ -74,7 +73,8 @@ TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
     hand_start_ = hand_;
     ctrl_start_ = controller_;
     if (cur_.on_start) cur_.on_start(cell);
-    if (std::getenv("DQ_SIM_TRACE")) std::fprintf(stderr, "segment %s T=%.2f start %.3f %.3f %.3f goal %.3f %.3f %.3f\n", cur_.name.c_str(), cur_.duration, start_.p.x(), start_.p.y(), start_.p.z(), goal_.p.x(), goal_.p.y(), goal_.p.z());
+    dq::log::verbose("operator: segment {} ({:.2f} s) from [{:.3f} {:.3f} {:.3f}] to [{:.3f} {:.3f} {:.3f}]", cur_.name,
+                     cur_.duration, start_.p.x(), start_.p.y(), start_.p.z(), goal_.p.x(), goal_.p.y(), goal_.p.z());
   }
   t_ += dt_;
   const double s = finished_ ? 1.0 : min_jerk(t_ / std::max(cur_.duration, 1e-6));
@@ -129,7 +129,6 @@ double travel_time(Rng& rng, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
 std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng) {
   if (task.name() == "pick_place") return internal::make_pick_place_operator(task, cell, rng);
   if (task.name() == "open_jar") return internal::make_open_jar_operator(task, cell, rng);
-  if (task.name() == "open_oven") return internal::make_open_oven_operator(task, cell, rng);
   throw dq::Error("no scripted operator for task '" + task.name() + "'");
 }
 

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "sim/teleop.h"
 
 #include "sim/cell.h"
 #include "sim/teleop.h"
@@ -90,9 +91,9 @@ TEST(PickPlace, ToyHeldByTheHandAboveTheTableIsGrasped) {
   Eigen::Vector3d p = body_state::pos(c, toy);
   Pose g;
   g.q = Eigen::Quaterniond(Eigen::AngleAxisd(3.14159265 / 2, Eigen::Vector3d::UnitY()));
-  g.p = p + Eigen::Vector3d(0, 0, 0.005);
+  g.p = p + Eigen::Vector3d(0, 0, 0.006);
   Pose above = g;
-  above.p.z() += 0.12;
+  above.p.z() += 0.10;
   auto drive = [&](const Pose& target, const std::array<double, 6>& glove, int n) {
     std::array<double, 6> h;
     for (int i = 0; i < 6; ++i) h[i] = glove_to_rad(i, glove[i]);
@@ -102,7 +103,7 @@ TEST(PickPlace, ToyHeldByTheHandAboveTheTableIsGrasped) {
       c.step();
     }
   };
-  const std::array<double, 6> open = {0.1, 0.05, 0.05, 0.05, 0.05, 0.95}, grip = {0.95, 0.9, 0.9, 0.9, 0.9, 0.95};
+  const std::array<double, 6> open = {0.2, 0.1, 0.1, 0.1, 0.1, 0.9}, grip = {0.95, 0.9, 0.9, 0.9, 0.9, 0.93};
   drive(above, open, 30);
   drive(g, open, 25);
   EXPECT_FALSE(s.task->phase_condition(0, c));
@@ -110,6 +111,54 @@ TEST(PickPlace, ToyHeldByTheHandAboveTheTableIsGrasped) {
   drive(above, grip, 20);
   EXPECT_TRUE(s.task->phase_condition(0, c)) << s.task->state(c).dump();
   EXPECT_FALSE(s.task->phase_condition(1, c));
+}
+
+TEST(OpenJar, LidTurnedWithJarDownIsOpenLiftedJarIsNot) {
+  Scene s("open_jar");
+  Cell& c = *s.cell;
+  EXPECT_FALSE(s.task->phase_condition(0, c));  // nobody touches the lid
+  EXPECT_FALSE(s.task->phase_condition(1, c));
+  const mjModel* m = c.model();
+  double* lid = c.data()->qpos + m->jnt_qposadr[c.joint("lid_turn")];
+  double* lift = c.data()->qpos + m->jnt_qposadr[c.joint("jar_lift")];
+  *lid = 1.0;  // turned, but less than 90 degrees
+  mj_forward(m, c.data());
+  EXPECT_FALSE(s.task->phase_condition(1, c));
+  *lid = 1.8;
+  mj_forward(m, c.data());
+  EXPECT_TRUE(s.task->phase_condition(1, c));
+  *lift = 0.03;  // the jar came up with the lid: not opened the way the task asks
+  mj_forward(m, c.data());
+  EXPECT_FALSE(s.task->phase_condition(1, c));
+  *lift = 0;
+  *lid = -1.8;  // screwed the wrong way
+  mj_forward(m, c.data());
+  EXPECT_FALSE(s.task->phase_condition(1, c));
+}
+
+TEST(OpenJar, FingersOnTheLidHookIt) {
+  Scene s("open_jar");
+  Cell& c = *s.cell;
+  Eigen::Vector3d lid = body_state::pos(c, c.body("lid"));
+  Pose g;
+  g.q = Eigen::Quaterniond(Eigen::AngleAxisd(-0.8, Eigen::Vector3d::UnitZ()) *
+                           Eigen::AngleAxisd(3.14159265 / 2, Eigen::Vector3d::UnitY()));
+  g.p = lid + Eigen::Vector3d(0, 0, 0.018);
+  Pose above = g;
+  above.p.z() += 0.10;
+  auto drive = [&](const Pose& target, const std::array<double, 6>& glove, int n) {
+    std::array<double, 6> h;
+    for (int i = 0; i < 6; ++i) h[i] = glove_to_rad(i, glove[i]);
+    for (int k = 0; k < n; ++k) {
+      c.command_tcp(target);
+      c.command_hand(h);
+      c.step();
+    }
+  };
+  drive(above, {0.1, 0.05, 0.05, 0.05, 0.05, 0.95}, 30);
+  drive(g, {0.1, 0.05, 0.05, 0.05, 0.05, 0.95}, 25);
+  drive(g, {0.95, 0.95, 0.95, 0.95, 0.95, 0.95}, 15);
+  EXPECT_TRUE(s.task->phase_condition(0, c)) << s.task->state(c).dump();
 }
 
 }  // namespace
