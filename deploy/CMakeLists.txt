@@ -4,7 +4,7 @@ file(GLOB DQ_DEPLOY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc $
 add_library(dq_deploy ${DQ_DEPLOY_SOURCES})
 target_include_directories(dq_deploy PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/lib)
 target_link_libraries(dq_deploy PUBLIC dq_core dq_episode yaml-cpp)
-foreach(t dq_policy dq_perception dq_quant dq_sim dq_hw)
+foreach(t dq_policy dq_perception dq_quant dq_trainers dq_sim dq_hw)
   if(TARGET ${t})
     target_link_libraries(dq_deploy PUBLIC ${t})
   endif()

@@ -95,21 +95,33 @@ PointCloud concat(const std::vector<PointCloud>& clouds) {
   return out;
 }
 
+PointCloud frames_cloud(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
+                        const Box& workspace, const BackprojectOptions& opt, const std::vector<int>& cameras) {
+  if (frames.size() != infos.size())
+    throw Error(fmt::format("{} camera frames for {} cameras", frames.size(), infos.size()));
+  std::vector<int> cams = cameras;
+  if (cams.empty())
+    for (int c = 0; c < static_cast<int>(infos.size()); ++c)
+      if (infos[c].has_depth) cams.push_back(c);
+  std::vector<PointCloud> parts;
+  for (int c : cams) {
+    if (frames.at(c).depth.empty()) continue;
+    PointCloud p = backproject(frames[c].depth, frames[c].color, infos[c], opt);
+    transform_in_place(p, infos[c].base_T_cam);
+    parts.push_back(crop(p, workspace));
+  }
+  return concat(parts);
+}
+
 PointCloud episode_cloud(const episode::Episode& ep, int64_t frame, const Box& workspace, const BackprojectOptions& opt,
                          const std::vector<int>& cameras) {
+  std::vector<episode::CameraFrame> frames(ep.meta().cameras.size());
   std::vector<int> cams = cameras;
   if (cams.empty())
     for (int c = 0; c < static_cast<int>(ep.meta().cameras.size()); ++c)
       if (ep.meta().cameras[c].has_depth) cams.push_back(c);
-  std::vector<PointCloud> parts;
-  for (int c : cams) {
-    auto im = ep.images(frame, c);
-    if (im.depth.empty()) continue;
-    PointCloud p = backproject(im.depth, im.color, ep.meta().cameras[c], opt);
-    transform_in_place(p, ep.meta().cameras[c].base_T_cam);
-    parts.push_back(crop(p, workspace));
-  }
-  return concat(parts);
+  for (int c : cams) frames[c] = ep.images(frame, c);
+  return frames_cloud(frames, ep.meta().cameras, workspace, opt, cams);
 }
 
 }  // namespace dq::perception

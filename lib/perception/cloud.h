@@ -48,6 +48,11 @@ Eigen::Matrix4d to_matrix(const std::array<double, 16>& rowmajor);
 PointCloud crop(const PointCloud& cloud, const Box& box);
 PointCloud concat(const std::vector<PointCloud>& clouds);
 
+// Live frames (one per camera, as a backend delivers them) merged in the base frame and cropped.
+// cameras: indices into frames/infos to use; empty = every camera with depth.
+PointCloud frames_cloud(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
+                        const Box& workspace, const BackprojectOptions& opt = {}, const std::vector<int>& cameras = {});
+
 // All cameras of episode frame i merged in the base frame and cropped (the standard input).
 PointCloud episode_cloud(const episode::Episode& ep, int64_t frame, const Box& workspace,
                          const BackprojectOptions& opt = {}, const std::vector<int>& cameras = {});

@@ -1,0 +1,63 @@
+// deploy: a trained run (dq train's folder) as the control loop uses it: camera frames in,
+// a chunk of decoded actions out — absolute TCP poses in the base frame and hand joint targets.
+//
+// Hand decoding per scheme: code — the continuous code is kept for ensembling and only at
+// execution rounded to the nearest code, whose hand state is sent (the paper's run-time
+// projection); classify — the class probabilities are kept, the argmax code's state is sent;
+// raw / separate — the joints, un-normalised.
+#pragma once
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/rng.h"
+#include "data_formats/episode.h"
+#include "perception/cache.h"
+#include "policy/policy.h"
+#include "quant/reindex.h"
+#include "trainers/policy_data.h"
+
+namespace dq::deploy {
+
+struct DecodedChunk {
+  int horizon = 0;
+  // Per step: the vector that is ensembled — xyz (3), 6-D rotation (6), then the hand part:
+  // 6 joints (raw, separate), 1 continuous code (code) or K class probabilities (classify).
+  std::vector<double> values;  // horizon x ensemble_dim, row-major
+};
+
+struct StageTimes {
+  double cloud_ms = 0, inference_ms = 0;
+  int64_t points = 0, voxels = 0;
+};
+
+class PolicyRunner {
+ public:
+  // Loads <run>/run.json, <run>/policy.safetensors and, for code/classify, the quantizer's codebook.
+  explicit PolicyRunner(const std::string& run_dir);
+  const policy::PolicyConfig& config() const { return policy_->config(); }
+  policy::HandScheme scheme() const { return policy_->config().hand; }
+  int horizon() const { return policy_->config().horizon; }
+  int ensemble_dim() const { return ensemble_dim_; }
+  const perception::CloudConfig& cloud_config() const { return cloud_; }
+  const trainers::Normalization& normalization() const { return norm_; }
+
+  // Observation -> chunk. frames/infos as a backend delivers them.
+  void predict(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
+               Rng& rng, DecodedChunk* out, StageTimes* times = nullptr);
+  // Splits one ensembled vector into the command: TCP pose (x y z qw qx qy qz) and hand (rad);
+  // *code gets the executed code index (code / classify; -1 otherwise).
+  void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const;
+
+ private:
+  std::unique_ptr<policy::Policy> policy_;
+  trainers::Normalization norm_;
+  perception::CloudConfig cloud_;
+  std::unique_ptr<quant::HandCodebook> codebook_;
+  int ensemble_dim_ = 9;
+};
+
+}  // namespace dq::deploy

@@ -1,0 +1,64 @@
+// dq/hw: the robot as the control loop sees it — RGB-D cameras with timestamps, the arm's TCP
+// streamed in the base frame, the hand's joint targets — behind one interface, so `dq deploy`
+// and `dq eval` run the same code on the simulated cell and on real hardware.
+//
+// Threading: the control loop calls everything from one thread, except safe_stop(), which the
+// watchdog or a signal handler's thread may call at any time.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "data_formats/episode.h"
+
+namespace dq::hw {
+
+struct RobotState {
+  double stamp = 0;                           // seconds (backend clock)
+  std::array<double, 7> tcp{0, 0, 0, 1, 0, 0, 0};  // base frame, x y z qw qx qy qz
+  std::vector<double> joints;
+  std::array<double, episode::kHandDof> hand{};     // rad, ROHand order
+};
+
+class Backend {
+ public:
+  virtual ~Backend() = default;
+  virtual std::string name() const = 0;
+  // Metadata for recordings: cameras (intrinsics, extrinsics), robot, hand, control rate, task.
+  virtual episode::Meta describe() const = 0;
+  double control_hz() const { return describe().control_rate_hz; }
+
+  // Fills one frame per camera (buffers are reused between calls) and the capture time.
+  virtual void capture(std::vector<episode::CameraFrame>& frames, double* stamp) = 0;
+  virtual RobotState state() = 0;
+  // Targets for the coming control period: a TCP pose path (sub-steps sent in order; the last
+  // is the period's target) and the hand's joint targets.
+  virtual void command(const std::vector<std::array<double, 7>>& tcp_path, const std::array<double, 6>& hand) = 0;
+  // Waits for (real) or simulates (sim) the rest of the control period.
+  virtual void advance() = 0;
+  // Stops the arm where it is and holds it; idempotent; safe from any thread.
+  virtual void safe_stop() = 0;
+  virtual bool stopped() const = 0;
+
+  // Task outcome where the backend can judge it (simulation): the task's phases with their
+  // success so far, and whether the task is over (all phases, or its time limit).
+  virtual std::vector<episode::Phase> phases() const { return {}; }
+  virtual bool task_over() const { return false; }
+};
+
+struct SimBackendOptions {
+  std::string task = "pick_place";
+  uint64_t seed = 0;        // object placement
+  int width = 320, height = 240;
+  double control_hz = 10;
+  bool allow_egl = true;    // false: ray-cast cameras
+  double time_limit = 0;    // 0: the task's own
+};
+
+// The MuJoCo cell with a task; throws dq::Error when dq was built without lib/sim.
+std::unique_ptr<Backend> make_sim_backend(const SimBackendOptions& opt);
+bool have_sim_backend();
+
+}  // namespace dq::hw

@@ -1,0 +1,149 @@
+// The simulated backend: the MuJoCo cell of lib/sim driven through the Backend interface.
+#include <atomic>
+#include <mutex>
+
+#include "core/error.h"
+#include "hw/backend.h"
+
+#ifdef DQ_HAVE_SIM
+#include "sim/cell.h"
+#include "sim/episode_runner.h"
+#include "sim/task.h"
+#include "sim/teleop.h"
+#endif
+
+namespace dq::hw {
+
+#ifdef DQ_HAVE_SIM
+namespace {
+
+class SimBackend : public Backend {
+ public:
+  explicit SimBackend(const SimBackendOptions& o) : opt_(o) {
+    // The same construction as a scripted demonstration with this seed (sim/episode_runner.cc):
+    // the layout stream is (seed, 1), so trial k's objects are where demo k's were.
+    task_ = sim::make_task(o.task);
+    Rng layout_rng(o.seed, 1);
+    sim::SceneSpec scene = task_->build(layout_rng);
+    sim::CellOptions co;
+    co.control_hz = o.control_hz;
+    co.cameras = sim::default_cameras(o.width, o.height, false);
+    co.allow_egl = o.allow_egl;
+    cell_ = std::make_unique<sim::Cell>(scene, co);
+    task_->bind(*cell_);
+    std::array<double, sim::kHandDof> hand0{};
+    hand0[5] = sim::glove_to_rad(5, 0.6);
+    cell_->reset(sim::arm_home(), hand0, 0.4);
+    tracker_ = std::make_unique<sim::PhaseTracker>(*task_);
+    limit_ = o.time_limit > 0 ? o.time_limit : task_->time_limit();
+    infos_ = cell_->camera_infos();
+  }
+
+  std::string name() const override { return "sim"; }
+
+  episode::Meta describe() const override {
+    episode::Meta m;
+    m.task = task_->name();
+    m.operator_name = "policy";
+    m.source = "sim";
+    m.arm_dof = sim::kArmDof;
+    m.control_rate_hz = opt_.control_hz;
+    m.cameras = infos_;
+    m.notes = task_->description();
+    m.extra = {{"sim", {{"seed", opt_.seed}, {"time_limit", limit_}}}, {"layout", task_->layout()}};
+    return m;
+  }
+
+  void capture(std::vector<episode::CameraFrame>& frames, double* stamp) override {
+    auto r = cell_->render();
+    frames.resize(r.size());
+    for (size_t i = 0; i < r.size(); ++i) {
+      frames[i].color = r[i].color;
+      frames[i].depth = r[i].depth;
+    }
+    if (stamp) *stamp = cell_->time();
+  }
+
+  RobotState state() override {
+    RobotState s;
+    s.stamp = cell_->time();
+    s.tcp = cell_->tcp().to_array();
+    auto q = cell_->joints();
+    s.joints.assign(q.begin(), q.end());
+    s.hand = cell_->hand();
+    return s;
+  }
+
+  void command(const std::vector<std::array<double, 7>>& path, const std::array<double, 6>& hand) override {
+    if (stopped_) {
+      hold();
+      return;
+    }
+    if (path.empty()) return;
+    // Sub-steps share the control period; the cell's controller rate-limits each of them.
+    const int n = static_cast<int>(path.size());
+    const int substeps = cell_->substeps();
+    cell_->command_hand(hand);
+    pending_.assign(path.begin(), path.end());
+    per_target_ = std::max(1, substeps / n);
+  }
+
+  void advance() override {
+    if (stopped_) hold();
+    const int substeps = cell_->substeps();
+    int done = 0;
+    if (!stopped_ && !pending_.empty()) {
+      for (size_t i = 0; i < pending_.size(); ++i) {
+        cell_->command_tcp(sim::Pose::from_array(pending_[i]));
+        int n = i + 1 == pending_.size() ? substeps - done : per_target_;
+        cell_->step_physics(n);
+        done += n;
+      }
+      pending_.clear();
+    } else {
+      cell_->step_physics(substeps);
+    }
+    tracker_->update(*cell_, frame_++);
+  }
+
+  void safe_stop() override { stopped_ = true; }
+  bool stopped() const override { return stopped_; }
+
+  std::vector<episode::Phase> phases() const override {
+    std::vector<episode::Phase> out;
+    for (size_t i = 0; i < tracker_->names().size(); ++i)
+      out.push_back({tracker_->names()[i], tracker_->frames()[i] >= 0, tracker_->frames()[i]});
+    return out;
+  }
+  bool task_over() const override { return tracker_->all_reached() || cell_->time() >= limit_; }
+
+ private:
+  void hold() {
+    if (!held_) {
+      cell_->command_tcp(cell_->tcp());
+      held_ = true;
+    }
+  }
+  SimBackendOptions opt_;
+  std::unique_ptr<sim::Task> task_;
+  std::unique_ptr<sim::Cell> cell_;
+  std::unique_ptr<sim::PhaseTracker> tracker_;
+  std::vector<episode::CameraInfo> infos_;
+  std::vector<std::array<double, 7>> pending_;
+  int per_target_ = 1;
+  int64_t frame_ = 0;
+  double limit_ = 0;
+  std::atomic<bool> stopped_{false};
+  bool held_ = false;
+};
+
+}  // namespace
+
+std::unique_ptr<Backend> make_sim_backend(const SimBackendOptions& opt) { return std::make_unique<SimBackend>(opt); }
+#else
+std::unique_ptr<Backend> make_sim_backend(const SimBackendOptions&) {
+  throw Error("this dq was built without the simulator (lib/sim)");
+}
+#endif
+
+}  // namespace dq::hw
