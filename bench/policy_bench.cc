@@ -10,6 +10,7 @@
 
 #include <array>
 #include <chrono>
+#include <ctime>
 #include <set>
 
 #include <Eigen/Core>
@@ -22,6 +23,24 @@ namespace {
 
 using namespace dq;
 using namespace dq::policy;
+
+// Wall and whole-process CPU time around the timed loop. The machine is shared, so next to
+// the wall-clock rate we report the process CPU seconds per iteration: on two dedicated
+// cores a perfectly parallel run would take cpu / 2 of wall time ("*_2core" counters are
+// that optimistic bound; "cpu_util" = cpu / (threads · wall) shows how much of the cores
+// the run actually got).
+struct Clock {
+  std::chrono::steady_clock::time_point w0;
+  double c0;
+  static double cpu() {
+    timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+  }
+  Clock() : w0(std::chrono::steady_clock::now()), c0(cpu()) {}
+  double wall() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count(); }
+  double cpu_used() const { return cpu() - c0; }
+};
 
 // Table plane (122 x 122 voxels at z = 0) and three boxes (16 x 16 x 12 voxels, top and four
 // sides), about 18,000 voxels; features xyz (metres) + rgb.
@@ -153,33 +172,46 @@ void run_train(benchmark::State& state, const PolicyConfig& cfg) {
     return l;
   };
   LossTerms warm = step();  // warm the buffer pool
+  double peak = gemm_peak();
+  Clock clk;
   for (auto _ : state) benchmark::DoNotOptimize(step().arm);
+  double wall = clk.wall() / state.iterations(), cpu = clk.cpu_used() / state.iterations();
   double flops = 3 * forward_flops(cfg, batch.clouds, 1);  // forward + backward ≈ 3x forward
-  double per_iter = state.iterations() > 0 ? 1.0 : 0.0;
-  state.counters["samples/s"] = benchmark::Counter(B * per_iter, benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["GFLOP/s"] = benchmark::Counter(flops / 1e9 * per_iter, benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["gemm_peak_GFLOP/s"] = gemm_peak();
+  int th = num_threads();
+  state.counters["samples/s"] = B / wall;
+  state.counters["samples/s_2core"] = B / (cpu / th);
+  state.counters["cpu_util"] = cpu / (th * wall);
+  state.counters["GFLOP/s"] = flops / 1e9 / wall;
+  state.counters["GFLOP/s_2core"] = flops / 1e9 / (cpu / th);
+  state.counters["gemm_peak_GFLOP/s"] = peak;
+  state.counters["peak_share"] = flops / 1e9 / wall / peak;
+  state.counters["peak_share_2core"] = flops / 1e9 / (cpu / th) / peak;
   state.counters["params_M"] = policy.num_parameters() / 1e6;
   state.counters["voxels"] = static_cast<double>(batch.clouds[0].size());
   state.counters["tokens"] = static_cast<double>(warm.tokens) / B;
   state.counters["dropped_sites"] = static_cast<double>(warm.dropped_sites) / B;
 }
 
-// The achieved share of peak is GFLOP/s divided by gemm_peak_GFLOP/s (printed separately,
-// since Google Benchmark's rate counters are computed after the run).
 void BM_TrainSmall(benchmark::State& s) { run_train(s, PolicyConfig::small()); }
 void BM_TrainDefault(benchmark::State& s) { run_train(s, PolicyConfig::rise_default()); }
 
+// range(0) = 1: with Policy::prepare_inference() (half-precision UNet weights).
 void run_infer(benchmark::State& state, const PolicyConfig& cfg) {
   Rng init(233);
   Policy policy(cfg, init);
   policy.eval();
+  if (state.range(0)) policy.prepare_inference();
   std::vector<Cloud> obs = {synthetic_scene(0)};
   Rng rng(3);
   policy.predict(obs, rng);
+  Clock clk;
   for (auto _ : state) benchmark::DoNotOptimize(policy.predict(obs, rng).arm.data());
-  state.counters["GFLOP/s"] = benchmark::Counter(
-      forward_flops(cfg, obs, cfg.diffusion.num_inference_steps) / 1e9, benchmark::Counter::kIsIterationInvariantRate);
+  double wall = clk.wall() / state.iterations(), cpu = clk.cpu_used() / state.iterations();
+  int th = num_threads();
+  state.counters["ms"] = 1e3 * wall;
+  state.counters["ms_2core"] = 1e3 * cpu / th;
+  state.counters["cpu_util"] = cpu / (th * wall);
+  state.counters["GFLOP/s"] = forward_flops(cfg, obs, cfg.diffusion.num_inference_steps) / 1e9 / wall;
 }
 void BM_InferSmall(benchmark::State& s) { run_infer(s, PolicyConfig::small()); }
 void BM_InferDefault(benchmark::State& s) { run_infer(s, PolicyConfig::rise_default()); }
@@ -194,7 +226,10 @@ void BM_DefaultReadout(benchmark::State& state) {
   std::vector<Cloud> obs = {synthetic_scene(0)};
   Rng rng(3);
   ag::NoGrad ng;
+  Clock clk;
   for (auto _ : state) benchmark::DoNotOptimize(policy.readout(obs, rng).value().data());
+  state.counters["ms"] = 1e3 * clk.wall() / state.iterations();
+  state.counters["ms_2core"] = 1e3 * clk.cpu_used() / state.iterations() / num_threads();
 }
 
 void BM_GemmPeak(benchmark::State& state) {
@@ -202,12 +237,12 @@ void BM_GemmPeak(benchmark::State& state) {
   state.counters["GFLOP/s"] = gemm_peak();
 }
 
-BENCHMARK(BM_GemmPeak)->Iterations(1);
-BENCHMARK(BM_TrainSmall)->Arg(8)->Unit(benchmark::kMillisecond)->MinTime(3);
-BENCHMARK(BM_TrainDefault)->Arg(8)->Unit(benchmark::kMillisecond)->MinTime(3);
-BENCHMARK(BM_InferSmall)->Unit(benchmark::kMillisecond)->MinTime(2);
-BENCHMARK(BM_InferDefault)->Unit(benchmark::kMillisecond)->MinTime(2);
-BENCHMARK(BM_DefaultReadout)->Unit(benchmark::kMillisecond)->MinTime(1);
+BENCHMARK(BM_GemmPeak)->Iterations(1)->UseRealTime();
+BENCHMARK(BM_TrainSmall)->Arg(8)->Unit(benchmark::kMillisecond)->MinTime(3)->UseRealTime();
+BENCHMARK(BM_TrainDefault)->Arg(8)->Unit(benchmark::kMillisecond)->MinTime(3)->UseRealTime();
+BENCHMARK(BM_InferSmall)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2)->UseRealTime();
+BENCHMARK(BM_InferDefault)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2)->UseRealTime();
+BENCHMARK(BM_DefaultReadout)->Unit(benchmark::kMillisecond)->MinTime(1)->UseRealTime();
 
 }  // namespace
 

@@ -5,6 +5,7 @@ add_library(dq_policy
   internal/sparse_norm.cc
   internal/activations.cc
   internal/dense_ops.cc
+  internal/half_ops.cc
   encoder.cc
   transformer.cc
   unet1d.cc

@@ -2,6 +2,9 @@
 // side by side in internal/, each with a finite-difference test in tests/policy/).
 // The sparse-tensor ops (sparse_conv, sparse_sum_pool, sparse_batch_norm) are in sparse.h.
 #pragma once
+#include <cstdint>
+#include <vector>
+
 #include "autograd/var.h"
 
 namespace dq::policy {
@@ -26,5 +29,27 @@ ag::VarT<T> conv1d(const ag::VarT<T>& x, const ag::VarT<T>& w, const ag::VarT<T>
 // layers), otherwise Eigen.
 template <class T>
 ag::VarT<T> linear(const ag::VarT<T>& x, const ag::VarT<T>& w, const ag::VarT<T>& b);
+
+}  // namespace dq::policy
+
+namespace dq::policy {
+
+// ---- inference-only half-precision weights ------------------------------------------------
+// Batch-1 UNet inference streams every weight once per denoising step and is bound by
+// memory bandwidth; storing the weights as IEEE half precision halves those bytes. These are
+// forward-only kernels (no autograd node; call under ag::NoGrad), used by Policy::predict
+// after Policy::prepare_inference(). Products accumulate in float.
+struct HalfMatrix {
+  std::vector<uint16_t> data;  // rows x cols, row-major
+  int64_t rows = 0, cols = 0;
+};
+// True when the build has the F16C / AVX-512 conversions the kernels use.
+bool half_supported();
+// w viewed as [size(0), numel / size(0)].
+HalfMatrix to_half(const Tensor& w);
+// As conv1d (x [N, Cin, L], weight [Cout, Cin, K] stored as [Cout, Cin·K]); bias may be null.
+Tensor conv1d_half(const Tensor& x, const HalfMatrix& w, int64_t kernel, const Tensor* bias, int stride, int padding);
+// As linear (x [..., in], weight [out, in]); bias may be null.
+Tensor linear_half(const Tensor& x, const HalfMatrix& w, const Tensor* bias);
 
 }  // namespace dq::policy

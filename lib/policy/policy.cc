@@ -316,7 +316,20 @@ Var Policy::readout(const std::vector<Cloud>& clouds, Rng& rng, int64_t* tokens,
   return ag::reshape(hs, Shape{B, c_.transformer.d_model});
 }
 
+bool Policy::prepare_inference() {
+  if (!half_supported()) return false;
+  head_->prepare_half();
+  if (hand_head_) hand_head_->prepare_half();
+  return true;
+}
+
+void Policy::clear_inference_cache() {
+  head_->clear_half();
+  if (hand_head_) hand_head_->clear_half();
+}
+
 LossTerms Policy::compute_loss(const Batch& batch, Rng& rng) {
+  clear_inference_cache();
   const int64_t B = batch.size(), H = c_.horizon;
   auto check = [&](const Tensor& t, int64_t dim, const char* what) {
     if (!t.defined() || t.shape() != Shape{B, H, dim})

@@ -5,13 +5,32 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
+#include "policy/internal/small_gemm.h"
 
 namespace dq::policy {
 
 namespace {
-Var conv(const nn::Conv1d& c, const Var& x) { return policy::conv1d(x, c.weight, c.bias, c.stride, c.padding); }
-Var lin(const nn::Linear& l, const Var& x) { return policy::linear(x, l.weight, l.bias); }
+const HalfMatrix* find_half(const HalfCache* h, const Var& w) {
+  if (!h || ag::grad_enabled()) return nullptr;
+  auto it = h->find(w.node());
+  return it == h->end() ? nullptr : &it->second;
+}
+Var conv_op(const nn::Conv1d& c, const Var& x, const HalfCache* h = nullptr) {
+  const HalfMatrix* hw = find_half(h, c.weight);
+  if (hw && x.size(0) * x.size(2) <= internal::kSmallN)
+    return Var(conv1d_half(x.value(), *hw, c.weight.size(2), c.bias.defined() ? &c.bias.value() : nullptr, c.stride,
+                           c.padding));
+  return policy::conv1d(x, c.weight, c.bias, c.stride, c.padding);
+}
+Var lin(const nn::Linear& l, const Var& x, const HalfCache* h = nullptr) {
+  const HalfMatrix* hw = find_half(h, l.weight);
+  if (hw && x.numel() / l.in_features <= internal::kSmallN)
+    return Var(linear_half(x.value(), *hw, l.bias.defined() ? &l.bias.value() : nullptr));
+  return policy::linear(x, l.weight, l.bias);
+}
 }  // namespace
+
+Var Conv1dBlock::forward(const Var& x) const { return fast_mish(norm.forward(conv_op(conv, x, half))); }
 
 ConvTranspose1d::ConvTranspose1d(int64_t in, int64_t out, int kernel, int s, int p, Rng& rng) : stride(s), padding(p) {
   double bound = 1.0 / std::sqrt(double(out * kernel));
@@ -43,12 +62,12 @@ ConditionalResidualBlock1D::ConditionalResidualBlock1D(int64_t in, int64_t out, 
 Var ConditionalResidualBlock1D::forward(const Var& x, const Var& cond) const {
   int64_t B = x.size(0), C = out_channels;
   Var h = block0.forward(x);
-  Var e = policy::linear(fast_mish(cond), cond_encoder.weight, cond_encoder.bias);  // [B, 2C]
+  Var e = lin(cond_encoder, fast_mish(cond), half);  // [B, 2C]
   Var scale = ag::reshape(ag::slice(e, 1, 0, C), Shape{B, C, 1});
   Var bias = ag::reshape(ag::slice(e, 1, C, 2 * C), Shape{B, C, 1});
   h = ag::add(ag::mul(scale, h), bias);
   h = block1.forward(h);
-  return ag::add(h, residual_conv ? conv(*residual_conv, x) : x);
+  return ag::add(h, residual_conv ? conv_op(*residual_conv, x, half) : x);
 }
 
 Tensor sinusoidal_step_embedding(const std::vector<int>& t, int dim) {
@@ -127,14 +146,15 @@ Var ConditionalUnet1D::forward(const Var& sample, const std::vector<int>& timest
   if (T % (int64_t(1) << (c_.down_dims.size() - 1)))
     throw Error(fmt::format("ConditionalUnet1D: horizon {} not divisible by 2^{}", T, c_.down_dims.size() - 1));
   Var temb(sinusoidal_step_embedding(timesteps, c_.step_embed_dim));
-  Var g = lin(step_l2_, fast_mish(lin(step_l1_, temb)));
+  const HalfCache* hc = half_.empty() ? nullptr : &half_;
+  Var g = lin(step_l2_, fast_mish(lin(step_l1_, temb, hc)), hc);
   if (global_cond.defined()) g = ag::concat(std::vector<Var>{g, global_cond}, 1);
   Var x = ag::transpose(sample, 1, 2);  // [B, A, T]
   std::vector<Var> skips;
   for (auto& l : down_) {
     x = l.res2->forward(l.res1->forward(x, g), g);
     skips.push_back(x);
-    if (l.down) x = conv(*l.down, x);
+    if (l.down) x = conv_op(*l.down, x, hc);
   }
   x = mid2_->forward(mid1_->forward(x, g), g);
   for (auto& l : up_) {
@@ -143,8 +163,41 @@ Var ConditionalUnet1D::forward(const Var& sample, const std::vector<int>& timest
     x = l.res2->forward(l.res1->forward(x, g), g);
     if (l.up) x = l.up->forward(x);
   }
-  x = conv(*final_conv_, final_block_->forward(x));
+  x = conv_op(*final_conv_, final_block_->forward(x), hc);
   return ag::transpose(x, 1, 2);
+}
+
+}  // namespace dq::policy
+
+namespace dq::policy {
+
+void ConditionalUnet1D::set_half_pointers(const HalfCache* h) {
+  auto blk = [&](ConditionalResidualBlock1D* b) {
+    b->half = h;
+    b->block0.half = h;
+    b->block1.half = h;
+  };
+  for (auto& l : down_) blk(l.res1.get()), blk(l.res2.get());
+  for (auto& l : up_) blk(l.res1.get()), blk(l.res2.get());
+  blk(mid1_.get());
+  blk(mid2_.get());
+  final_block_->half = h;
+}
+
+void ConditionalUnet1D::prepare_half() {
+  half_.clear();
+  if (!half_supported()) return;
+  // Every conv / linear weight (the transposed-conv upsamplers keep the engine's op).
+  for (auto& [name, p] : named_parameters()) {
+    bool upsampler = name.rfind("up_modules.", 0) == 0 && name.find(".2.conv.") != std::string::npos;
+    if (p.dim() >= 2 && !upsampler) half_[p.node()] = to_half(p.value());
+  }
+  set_half_pointers(&half_);
+}
+
+void ConditionalUnet1D::clear_half() {
+  half_.clear();
+  set_half_pointers(nullptr);
 }
 
 }  // namespace dq::policy

@@ -11,6 +11,7 @@
 // blocks, ConvTranspose1d(4, stride 2, pad 1) except at the last level; final Conv1dBlock and a
 // 1×1 conv back to A channels. T must be divisible by 2^(levels - 1).
 #pragma once
+#include <map>
 #include <memory>
 #include <vector>
 
@@ -28,6 +29,9 @@ struct UnetConfig {
   int step_embed_dim = 256;
 };
 
+// Half-precision copies of weights for inference, keyed by the weight's graph node.
+using HalfCache = std::map<const void*, HalfMatrix>;
+
 // PyTorch ConvTranspose1d: weight [in, out, K], init U(±1/sqrt(out·K)).
 class ConvTranspose1d : public nn::Module {
  public:
@@ -40,11 +44,10 @@ class ConvTranspose1d : public nn::Module {
 class Conv1dBlock : public nn::Module {
  public:
   Conv1dBlock(int64_t in, int64_t out, int kernel, int groups, Rng& rng);
-  Var forward(const Var& x) const {
-    return fast_mish(norm.forward(policy::conv1d(x, conv.weight, conv.bias, conv.stride, conv.padding)));
-  }
+  Var forward(const Var& x) const;
   nn::Conv1d conv;
   nn::GroupNorm norm;
+  const HalfCache* half = nullptr;
 };
 
 class ConditionalResidualBlock1D : public nn::Module {
@@ -56,6 +59,7 @@ class ConditionalResidualBlock1D : public nn::Module {
   nn::Linear cond_encoder;
   std::unique_ptr<nn::Conv1d> residual_conv;
   int64_t out_channels;
+  const HalfCache* half = nullptr;
 };
 
 // Sinusoidal embedding of diffusion steps t (one per batch row) -> [B, dim]:
@@ -68,6 +72,12 @@ class ConditionalUnet1D : public nn::Module {
   // sample [B, T, input_dim], timesteps (B), global_cond [B, global_cond_dim] -> [B, T, input_dim].
   Var forward(const Var& sample, const std::vector<int>& timesteps, const Var& global_cond) const;
   int64_t input_dim() const { return input_dim_; }
+  // Inference: half-precision copies of every conv / linear weight, used when gradient
+  // recording is off and a product has few columns (batch-1 sampling). Weights changed
+  // after prepare_half() are not seen until it is called again; clear_half() drops them.
+  void prepare_half();
+  void clear_half();
+  bool has_half() const { return !half_.empty(); }
 
  private:
   struct Level {
@@ -82,6 +92,8 @@ class ConditionalUnet1D : public nn::Module {
   std::unique_ptr<ConditionalResidualBlock1D> mid1_, mid2_;
   std::unique_ptr<Conv1dBlock> final_block_;
   std::unique_ptr<nn::Conv1d> final_conv_;
+  HalfCache half_;
+  void set_half_pointers(const HalfCache* h);
 };
 
 }  // namespace dq::policy

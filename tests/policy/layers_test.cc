@@ -123,6 +123,24 @@ TEST(DenseOps, LinearMatchesEngineAndGradients) {
                Error);
 }
 
+TEST(DenseOps, HalfWeightKernelsMatchFloat) {
+  if (!half_supported()) GTEST_SKIP() << "build without F16C / AVX-512";
+  Rng rng(9);
+  Tensor x = rand_t(Shape{1, 37, 20}, rng), w = rand_t(Shape{70, 37, 5}, rng), b = rand_t(Shape{70}, rng);
+  Tensor y = conv1d_half(x, to_half(w), 5, &b, 1, 2);
+  Var r = policy::conv1d(Var(x), Var(w), Var(b), 1, 2);
+  ASSERT_EQ(y.shape(), r.shape());
+  for (int64_t i = 0; i < y.numel(); ++i) ASSERT_NEAR(y[i], r.value()[i], 2e-2) << i;
+  Tensor y2 = conv1d_half(x, to_half(w.clone().reshaped(Shape{70, 37 * 5})), 5, nullptr, 2, 1);
+  Var r2 = policy::conv1d(Var(x), Var(w), Var(), 2, 1);
+  for (int64_t i = 0; i < y2.numel(); ++i) ASSERT_NEAR(y2[i], r2.value()[i], 2e-2) << i;
+  Tensor xl = rand_t(Shape{3, 50}, rng), wl = rand_t(Shape{33, 50}, rng), bl = rand_t(Shape{33}, rng);
+  Tensor yl = linear_half(xl, to_half(wl), &bl);
+  Var rl = ag::linear(Var(xl), Var(wl), Var(bl));
+  for (int64_t i = 0; i < yl.numel(); ++i) ASSERT_NEAR(yl[i], rl.value()[i], 1e-2) << i;
+  EXPECT_THROW(linear_half(xl, to_half(w), nullptr), Error);
+}
+
 TEST(PositionalEncoding, MatchesFormula) {
   SparsePositionalEncoding pe(12, 800, 10000);
   std::vector<float> out(12);

@@ -247,6 +247,29 @@ TEST(PolicyTest, SaveLoadRoundTrip) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(PolicyTest, HalfPrecisionInferenceMatchesFloat) {
+  PolicyConfig c = tiny(HandScheme::kSeparate);
+  Rng init(21);
+  Policy p(c, init);
+  p.eval();
+  Batch b = make_batch(c, 1);
+  Rng r1(8), r2(8), r3(8);
+  Prediction f = p.predict(b.clouds, r1);
+  if (!p.prepare_inference()) GTEST_SKIP() << "build without F16C / AVX-512";
+  Prediction h = p.predict(b.clouds, r2);
+  double worst = 0;
+  for (int64_t i = 0; i < f.arm.numel(); ++i) worst = std::max(worst, double(std::abs(f.arm[i] - h.arm[i])));
+  for (int64_t i = 0; i < f.hand.numel(); ++i) worst = std::max(worst, double(std::abs(f.hand[i] - h.hand[i])));
+  EXPECT_LT(worst, 2e-2);
+  EXPECT_GT(worst, 0.0);  // the half path was really taken
+  // compute_loss drops the half copies: predictions are the float ones again (eval mode,
+  // so batch-norm statistics do not move).
+  Rng rl(1);
+  p.compute_loss(make_batch(c, 2), rl);
+  Prediction g = p.predict(b.clouds, r3);
+  EXPECT_EQ(g.arm.vec(), f.arm.vec());
+}
+
 TEST(PolicyTest, BadBatches) {
   PolicyConfig c = tiny(HandScheme::kCode);
   Rng init(1);
