@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
+#include "core/parallel.h"
 
 namespace dq::policy {
 namespace {
@@ -113,37 +114,44 @@ KernelMapPtr make_kernel_map(const CoordSet& in, const CoordSet& out, int kernel
   int32_t s = in.stride();
   m->start.assign(m->volume + 1, 0);
   std::vector<std::vector<int32_t>> ins(m->volume), outs(m->volume);
-  int k = 0;
-  for (int dx = lo; dx < lo + kernel; ++dx)
-    for (int dy = lo; dy < lo + kernel; ++dy)
-      for (int dz = lo; dz < lo + kernel; ++dz, ++k) {
-        for (int64_t o = 0; o < out.size(); ++o) {
-          const int32_t* p = out.coord(o);
-          int64_t i = in.find(p[0], p[1] + dx * s, p[2] + dy * s, p[3] + dz * s);
-          if (i >= 0) {
-            ins[k].push_back(static_cast<int32_t>(i));
-            outs[k].push_back(static_cast<int32_t>(o));
-          }
+  // Offsets are independent: each is built (and its transposed order sorted) by one task.
+  parallel_for(m->volume, 1, [&](int64_t k0, int64_t k1) {
+    for (int64_t k = k0; k < k1; ++k) {
+      int dx = lo + int(k / (kernel * kernel)), dy = lo + int(k / kernel % kernel), dz = lo + int(k % kernel);
+      auto& ik = ins[k];
+      auto& ok = outs[k];
+      ik.reserve(out.size());
+      ok.reserve(out.size());
+      for (int64_t o = 0; o < out.size(); ++o) {
+        const int32_t* p = out.coord(o);
+        int64_t i = in.find(p[0], p[1] + dx * s, p[2] + dy * s, p[3] + dz * s);
+        if (i >= 0) {
+          ik.push_back(static_cast<int32_t>(i));
+          ok.push_back(static_cast<int32_t>(o));
         }
       }
-  for (k = 0; k < m->volume; ++k) m->start[k + 1] = m->start[k] + static_cast<int64_t>(ins[k].size());
+    }
+  });
+  for (int k = 0; k < m->volume; ++k) m->start[k + 1] = m->start[k] + static_cast<int64_t>(ins[k].size());
   m->in_idx.resize(m->start.back());
   m->out_idx.resize(m->start.back());
   m->t_in.resize(m->start.back());
   m->t_out.resize(m->start.back());
-  std::vector<int32_t> perm;
-  for (k = 0; k < m->volume; ++k) {
-    int64_t b = m->start[k], n = static_cast<int64_t>(ins[k].size());
-    std::copy(ins[k].begin(), ins[k].end(), m->in_idx.begin() + b);
-    std::copy(outs[k].begin(), outs[k].end(), m->out_idx.begin() + b);
-    perm.resize(n);
-    std::iota(perm.begin(), perm.end(), 0);
-    std::sort(perm.begin(), perm.end(), [&](int32_t a, int32_t c) { return ins[k][a] < ins[k][c]; });
-    for (int64_t j = 0; j < n; ++j) {
-      m->t_in[b + j] = ins[k][perm[j]];
-      m->t_out[b + j] = outs[k][perm[j]];
+  parallel_for(m->volume, 1, [&](int64_t k0, int64_t k1) {
+    std::vector<int32_t> perm;
+    for (int64_t k = k0; k < k1; ++k) {
+      int64_t b = m->start[k], n = static_cast<int64_t>(ins[k].size());
+      std::copy(ins[k].begin(), ins[k].end(), m->in_idx.begin() + b);
+      std::copy(outs[k].begin(), outs[k].end(), m->out_idx.begin() + b);
+      perm.resize(n);
+      std::iota(perm.begin(), perm.end(), 0);
+      std::sort(perm.begin(), perm.end(), [&](int32_t a, int32_t c) { return ins[k][a] < ins[k][c]; });
+      for (int64_t j = 0; j < n; ++j) {
+        m->t_in[b + j] = ins[k][perm[j]];
+        m->t_out[b + j] = outs[k][perm[j]];
+      }
     }
-  }
+  });
   return m;
 }
 
