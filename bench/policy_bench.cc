@@ -25,10 +25,10 @@ using namespace dq;
 using namespace dq::policy;
 
 // Wall and whole-process CPU time around the timed loop. The machine is shared, so next to
-// the wall-clock rate we report the process CPU seconds per iteration: on two dedicated
-// cores a perfectly parallel run would take cpu / 2 of wall time ("*_2core" counters are
-// that optimistic bound; "cpu_util" = cpu / (threads · wall) shows how much of the cores
-// the run actually got).
+// the wall-clock rate we report the process CPU seconds per iteration: on dedicated cores a
+// perfectly parallel run would take cpu / threads of wall time ("*_if_dedicated" counters
+// are that optimistic bound; "cpu_util" = cpu / (threads · wall) shows how much of the
+// cores the run actually got).
 struct Clock {
   std::chrono::steady_clock::time_point w0;
   double c0;
@@ -179,13 +179,13 @@ void run_train(benchmark::State& state, const PolicyConfig& cfg) {
   double flops = 3 * forward_flops(cfg, batch.clouds, 1);  // forward + backward ≈ 3x forward
   int th = num_threads();
   state.counters["samples/s"] = B / wall;
-  state.counters["samples/s_2core"] = B / (cpu / th);
+  state.counters["samples/s_if_dedicated"] = B / (cpu / th);
   state.counters["cpu_util"] = cpu / (th * wall);
   state.counters["GFLOP/s"] = flops / 1e9 / wall;
-  state.counters["GFLOP/s_2core"] = flops / 1e9 / (cpu / th);
+  state.counters["GFLOP/s_if_dedicated"] = flops / 1e9 / (cpu / th);
   state.counters["gemm_peak_GFLOP/s"] = peak;
   state.counters["peak_share"] = flops / 1e9 / wall / peak;
-  state.counters["peak_share_2core"] = flops / 1e9 / (cpu / th) / peak;
+  state.counters["peak_share_if_dedicated"] = flops / 1e9 / (cpu / th) / peak;
   state.counters["params_M"] = policy.num_parameters() / 1e6;
   state.counters["voxels"] = static_cast<double>(batch.clouds[0].size());
   state.counters["tokens"] = static_cast<double>(warm.tokens) / B;
@@ -209,7 +209,7 @@ void run_infer(benchmark::State& state, const PolicyConfig& cfg) {
   double wall = clk.wall() / state.iterations(), cpu = clk.cpu_used() / state.iterations();
   int th = num_threads();
   state.counters["ms"] = 1e3 * wall;
-  state.counters["ms_2core"] = 1e3 * cpu / th;
+  state.counters["ms_if_dedicated"] = 1e3 * cpu / th;
   state.counters["cpu_util"] = cpu / (th * wall);
   state.counters["GFLOP/s"] = forward_flops(cfg, obs, cfg.diffusion.num_inference_steps) / 1e9 / wall;
 }
@@ -229,7 +229,7 @@ void BM_DefaultReadout(benchmark::State& state) {
   Clock clk;
   for (auto _ : state) benchmark::DoNotOptimize(policy.readout(obs, rng).value().data());
   state.counters["ms"] = 1e3 * clk.wall() / state.iterations();
-  state.counters["ms_2core"] = 1e3 * clk.cpu_used() / state.iterations() / num_threads();
+  state.counters["ms_if_dedicated"] = 1e3 * clk.cpu_used() / state.iterations() / num_threads();
 }
 
 void BM_GemmPeak(benchmark::State& state) {
