@@ -66,9 +66,15 @@ Cloud synthetic_scene(int variant) {
 }
 
 // Plain Eigen GEMM peak: n x n x n float, rows split over the threads (each thread one
-// contiguous block of C's rows). GFLOP/s.
-double gemm_peak() {
-  static double peak = [] {
+// contiguous block of C's rows). GFLOP/s by wall clock (first) and by process CPU time per
+// thread (second, the rate on dedicated cores).
+struct Peak {
+  double wall = 0, dedicated = 0;
+};
+Peak gemm_peak();
+double gemm_peak_wall() { return gemm_peak().wall; }
+Peak gemm_peak() {
+  static Peak peak = [] {
     const int n = 1536;
     Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n), c(n, n);
     using RM = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
@@ -79,12 +85,12 @@ double gemm_peak() {
       });
     };
     run();
-    double best = 0;
+    Peak best;
     for (int rep = 0; rep < 5; ++rep) {
-      auto t0 = std::chrono::steady_clock::now();
+      Clock c;
       run();
-      double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      best = std::max(best, 2.0 * n * n * n / dt / 1e9);
+      best.wall = std::max(best.wall, 2.0 * n * n * n / c.wall() / 1e9);
+      best.dedicated = std::max(best.dedicated, 2.0 * n * n * n / (c.cpu_used() / dq::num_threads()) / 1e9);
     }
     benchmark::DoNotOptimize(cr.data());
     return best;
@@ -172,7 +178,7 @@ void run_train(benchmark::State& state, const PolicyConfig& cfg) {
     return l;
   };
   LossTerms warm = step();  // warm the buffer pool
-  double peak = gemm_peak();
+  Peak peak = gemm_peak();
   Clock clk;
   for (auto _ : state) benchmark::DoNotOptimize(step().arm);
   double wall = clk.wall() / state.iterations(), cpu = clk.cpu_used() / state.iterations();
@@ -183,9 +189,10 @@ void run_train(benchmark::State& state, const PolicyConfig& cfg) {
   state.counters["cpu_util"] = cpu / (th * wall);
   state.counters["GFLOP/s"] = flops / 1e9 / wall;
   state.counters["GFLOP/s_if_dedicated"] = flops / 1e9 / (cpu / th);
-  state.counters["gemm_peak_GFLOP/s"] = peak;
-  state.counters["peak_share"] = flops / 1e9 / wall / peak;
-  state.counters["peak_share_if_dedicated"] = flops / 1e9 / (cpu / th) / peak;
+  state.counters["gemm_peak_GFLOP/s"] = peak.wall;
+  state.counters["gemm_peak_GFLOP/s_if_dedicated"] = peak.dedicated;
+  state.counters["peak_share"] = flops / 1e9 / wall / peak.wall;
+  state.counters["peak_share_if_dedicated"] = flops / 1e9 / (cpu / th) / peak.dedicated;
   state.counters["params_M"] = policy.num_parameters() / 1e6;
   state.counters["voxels"] = static_cast<double>(batch.clouds[0].size());
   state.counters["tokens"] = static_cast<double>(warm.tokens) / B;
@@ -233,8 +240,9 @@ void BM_DefaultReadout(benchmark::State& state) {
 }
 
 void BM_GemmPeak(benchmark::State& state) {
-  for (auto _ : state) benchmark::DoNotOptimize(gemm_peak());
-  state.counters["GFLOP/s"] = gemm_peak();
+  for (auto _ : state) benchmark::DoNotOptimize(gemm_peak_wall());
+  state.counters["GFLOP/s"] = gemm_peak().wall;
+  state.counters["GFLOP/s_if_dedicated"] = gemm_peak().dedicated;
 }
 
 BENCHMARK(BM_GemmPeak)->Iterations(1)->UseRealTime();
