@@ -8,6 +8,7 @@
 // downsample branch (1×1 conv stride s, no bias → BN) when the stride or width changes;
 // sum, ReLU. As in RISE, only the stem BN uses bn_momentum 0.02; the blocks' BNs keep
 // MinkowskiEngine's default 0.1 (block_bn_momentum). Total stride = 2^(1 + stages).
+// BatchNorm runs over the active sites (sparse_batch_norm, fused with the following ReLU).
 //
 // Tokens: the coarsest sites of each cloud, in (x, y, z) lexicographic order. A cloud with
 // more than max_tokens sites keeps max_tokens of them, evenly spaced in that order (site

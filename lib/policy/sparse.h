@@ -41,7 +41,7 @@ class CoordSet {
   const std::vector<int32_t>& coords() const { return c_; }
   // Row of (b, x, y, z), or -1.
   int64_t find(int32_t b, int32_t x, int32_t y, int32_t z) const;
-  // Number of distinct batch indices' sites per batch index 0..max.
+  // Sites per batch index 0..max.
   std::vector<int64_t> batch_counts() const;
 
  private:
