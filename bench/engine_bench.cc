@@ -132,7 +132,7 @@ void BM_QuantizerStep(benchmark::State& st) {
   }
   st.counters["steps_per_s"] = benchmark::Counter(1, benchmark::Counter::kIsIterationInvariantRate);
 }
-BENCHMARK(BM_QuantizerStep)->Args({128, 1})->Args({64, 2})->Args({128, 2})->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_QuantizerStep)->Args({128, 1})->Args({64, 1})->Args({64, 2})->Args({128, 2})->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 // Per-op overhead: a chain of tiny elementwise ops with backward.
 void BM_TinyOpOverhead(benchmark::State& st) {

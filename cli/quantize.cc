@@ -110,6 +110,8 @@ int run_quantize(Opts o) {
                              {"reseeded_codes", stats.reseeded},
                              {"combined_reseeds", stats.combined_reseeds},
                              {"repair_epochs", stats.repair_epochs},
+                             {"best_epoch", stats.best_epoch},
+                             {"eval_every", o.train.eval_every},
                              {"seconds", stats.seconds},
                              {"final_loss", stats.epoch_loss.empty() ? 0.0 : stats.epoch_loss.back()},
                              {"final_recon_loss", stats.epoch_recon.empty() ? 0.0 : stats.epoch_recon.back()}};
@@ -168,14 +170,14 @@ int run_quantize(Opts o) {
       "dq quantize report\n"
       "input            {} ({}, {} frames, {} joints)\n"
       "model            {} layers x {} codes = K {} hand states, latent {}, hidden {} x {}, {}\n"
-      "training         {} epochs (+{} repair), batch {}, Adam lr {}, beta {}, gamma {}, {:.1f} s ({} steps), {} dead codes re-seeded\n"
+      "training         {} epochs (+{} repair, kept epoch {}), batch {}, Adam lr {}, beta {}, gamma {}, {:.1f} s ({} steps), {} dead codes re-seeded\n"
       "codes used       {} of {}\n"
       "recon MSE        {:.6g} (through the codes, raw units squared)\n"
       "k-means bound    {:.6g} (best of {} k-means++ runs, K = {})\n"
       "ratio            {:.3f}\n"
       "per joint MSE   ",
       o.input, hs.kind, n, d, o.model.layers, o.model.codes, K, o.model.latent_dim, o.model.depth, o.model.hidden,
-      o.model.activation, o.train.epochs, stats.repair_epochs, o.train.batch, o.train.lr, o.model.beta, o.model.gamma, stats.seconds,
+      o.model.activation, o.train.epochs, stats.repair_epochs, stats.best_epoch, o.train.batch, o.train.lr, o.model.beta, o.model.gamma, stats.seconds,
       stats.steps, stats.reseeded, used, K, mse, km.mse, o.kmeans_restarts, K, ratio);
   for (int64_t j = 0; j < d; ++j) txt += fmt::format(" {}={:.4g}", hs.joint_names[j], mse_joint[j]);
   txt += "\nusage            ";
@@ -232,6 +234,8 @@ CommandSpec spec() {
             app.add_option("--seed", o->seed, "Random seed")->capture_default_str();
             app.add_option("--init", o->train.init, "Codebook init: kmeans-states, kmeans or random")->capture_default_str();
             app.add_option("--warm-steps", o->train.warm_steps, "Warm-start steps of kmeans-states init")->capture_default_str();
+            app.add_option("--eval-every", o->train.eval_every, "Score on all data every N epochs, keep the best (0: keep the last)")
+                ->capture_default_str();
             app.add_option("--kmeans-restarts", o->kmeans_restarts, "k-means runs for the report's bound")->capture_default_str();
             app.add_flag("--no-reseed", o->no_reseed, "Do not re-seed dead codes");
             app.add_flag("--force", o->force, "Replace an existing quantizer in the output folder");

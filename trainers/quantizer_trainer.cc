@@ -313,8 +313,36 @@ QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::Matrix
       last_combined = ep;
     }
   };
+  // The model is scored on all the data every eval_every epochs (codes used, then the MSE
+  // through the codes); the best scoring parameters are kept and restored at the end.
+  std::vector<Var> params = m.parameters();
+  std::vector<Tensor> best;
+  int best_used = -1;
+  double best_mse = INFINITY;
+  auto evaluate = [&](int ep) {
+    ag::NoGrad ng;
+    std::vector<int64_t> codes = m.encode_combined(quant::to_tensor(xnorm));
+    Eigen::MatrixXd dec = quant::to_matrix(m.decode_all());
+    std::vector<int64_t> cnt(dec.rows(), 0);
+    double se = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      ++cnt[codes[i]];
+      se += (xnorm.row(i) - dec.row(codes[i])).squaredNorm();
+    }
+    int used = static_cast<int>(std::count_if(cnt.begin(), cnt.end(), [](int64_t c) { return c > 0; }));
+    double mse = se / static_cast<double>(n * d);
+    if (used > best_used || (used == best_used && mse < best_mse)) {
+      best_used = used;
+      best_mse = mse;
+      st.best_epoch = ep;
+      best.clear();
+      for (auto& p : params) best.push_back(p.value().clone());
+    }
+    return used;
+  };
   for (int ep = 0; ep < opt.epochs; ++ep) {
     train_epoch(ep, opt.reseed_dead && ep < reseed_until);
+    if (opt.eval_every > 0 && ((ep + 1) % opt.eval_every == 0 || ep + 1 == opt.epochs)) evaluate(ep + 1);
     if (on_epoch) on_epoch(ep, st.epoch_loss.back());
   }
   // Codes can fall out of use again after the last re-seed: check on all the data, re-seed
@@ -325,13 +353,20 @@ QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::Matrix
     for (auto c : codes) ++cnt[c];
     int dead = static_cast<int>(std::count(cnt.begin(), cnt.end(), 0));
     if (dead == 0 || n < m.config().num_states()) break;
+    if (opt.eval_every > 0 && best_used == m.config().num_states()) break;  // the kept parameters use them all
     st.reseeded += reseed_combined_codes(m, xnorm, opt.init_sample, opt.reseed_steps, 1e-3, rng);
     ++st.combined_reseeds;
     int tail = std::max(10, opt.epochs / 20);
     log::verbose("{} code combinations unused after training: re-seeded, fine-tuning {} epochs", dead, tail);
     for (int e = 0; e < tail; ++e) train_epoch(opt.epochs + st.repair_epochs + e, false);
     st.repair_epochs += tail;
+    if (opt.eval_every > 0) evaluate(opt.epochs + st.repair_epochs);
   }
+  if (!best.empty())
+    for (size_t i = 0; i < params.size(); ++i) {
+      Var p = params[i];
+      std::copy_n(best[i].data(), best[i].numel(), p.mutable_value().data());
+    }
   m.eval();
   st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return st;

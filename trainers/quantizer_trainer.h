@@ -31,6 +31,10 @@ struct QuantizerTrainOptions {
   // After the last epoch: while code combinations are unused on the data, re-seed them and
   // fine-tune max(10, epochs / 20) epochs, at most this many times.
   int final_repairs = 3;
+  // Every eval_every epochs (and at the end) the model is scored on all the data: number of
+  // codes used, then MSE through the codes. The best scoring parameters are the result
+  // (0: the last parameters).
+  int eval_every = 10;
 };
 
 struct QuantizerTrainStats {
@@ -38,6 +42,7 @@ struct QuantizerTrainStats {
   int64_t steps = 0;
   int64_t reseeded = 0;  // dead codes (per layer) and unused combinations re-seeded in total
   int64_t combined_reseeds = 0;  // times unused combinations were re-seeded
+  int best_epoch = -1;           // epoch (counting repair epochs) of the parameters returned
   int repair_epochs = 0;         // fine-tuning epochs after the last epoch (see final_repairs)
   double seconds = 0;
 };

@@ -98,7 +98,7 @@ VarT<T> linear(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b) {
       }
       if (n.input(2)->requires_grad) {
         TensorT<T> gb(Shape{outf});
-        gb.mat(1, outf).row(0) = n.grad.mat(R, outf).colwise().sum();
+        internal::column_sums<T>(g, nullptr, R, outf, gb.data());
         n.accumulate(2, std::move(gb));
       }
     });
@@ -288,12 +288,12 @@ VarT<T> layer_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, double 
       }
       if (n.input(1)->requires_grad) {
         TensorT<T> gw(Shape{D});
-        gw.mat(1, D).row(0) = (n.grad.mat(R, D).array() * xhat.mat(R, D).array()).colwise().sum();
+        internal::column_sums<T>(g, h, R, D, gw.data());
         n.accumulate(1, std::move(gw));
       }
       if (n.input(2)->requires_grad) {
         TensorT<T> gb(Shape{D});
-        gb.mat(1, D).row(0) = n.grad.mat(R, D).colwise().sum();
+        internal::column_sums<T>(g, nullptr, R, D, gb.data());
         n.accumulate(2, std::move(gb));
       }
     });

@@ -25,7 +25,7 @@ struct RvqConfig {
   int layers = 2;       // L
   int codes = 4;        // C per layer
   int latent_dim = 8;   // E
-  int hidden = 128;     // width of the encoder/decoder hidden layers
+  int hidden = 64;      // width of the encoder/decoder hidden layers
   int depth = 1;        // hidden layers in each of encoder and decoder
   std::string activation = "relu";
   double beta = 1.67;   // codebook term ||sg[z_e] - z_q||^2

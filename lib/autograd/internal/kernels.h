@@ -168,6 +168,33 @@ TensorT<T> reduce_to(const TensorT<T>& g, const Shape& target) {
   return o;
 }
 
+// out[j] = sum_r a[r, j] (* b[r, j] when b is given), a and b row-major [R, D]. Rows are
+// summed in fixed blocks of 256 (in parallel), then the block sums in order: the result
+// does not depend on the thread count.
+template <class T>
+void column_sums(const T* a, const T* b, int64_t R, int64_t D, T* out) {
+  constexpr int64_t kBlock = 256;
+  int64_t nb = (R + kBlock - 1) / kBlock;
+  if (nb <= 1) {
+    std::fill(out, out + D, T(0));
+    for (int64_t r = 0; r < R; ++r)
+      for (int64_t j = 0; j < D; ++j) out[j] += b ? a[r * D + j] * b[r * D + j] : a[r * D + j];
+    return;
+  }
+  TensorT<T> part = TensorT<T>::zeros(Shape{nb, D});
+  T* pp = part.data();
+  pfor(nb, std::max<int64_t>(1, kElemGrain / std::max<int64_t>(kBlock * D, 1)), [&](int64_t s, int64_t e) {
+    for (int64_t q = s; q < e; ++q) {
+      T* o = pp + q * D;
+      for (int64_t r = q * kBlock; r < std::min(R, (q + 1) * kBlock); ++r)
+        for (int64_t j = 0; j < D; ++j) o[j] += b ? a[r * D + j] * b[r * D + j] : a[r * D + j];
+    }
+  });
+  std::copy(pp, pp + D, out);
+  for (int64_t q = 1; q < nb; ++q)
+    for (int64_t j = 0; j < D; ++j) out[j] += pp[q * D + j];
+}
+
 // C[M, N] (+)= op(A) op(B), all row-major; op(A) is [M, K] (A stored [K, M] if ta),
 // op(B) is [K, N] (B stored [N, K] if tb). Large products split C's rows over the pool.
 template <class T>
