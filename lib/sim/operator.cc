@@ -45,7 +45,10 @@ SegmentOperator::SegmentOperator(const Cell& cell, Rng rng) : rng_(rng), dt_(1.0
   hand_ = shapes::open(rng_.uniform(0.55, 0.8));
 }
 
-void SegmentOperator::add(Segment s) { plan_.push_back(std::move(s)); }
+int SegmentOperator::add(Segment s) {
+  plan_.push_back(std::move(s));
+  return static_cast<int>(plan_.size()) - 1;
+}
 
 TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
   TeleopInput in;
@@ -61,6 +64,13 @@ TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
       break;
     }
     cur_ = plan_[next_++];
+    if (cur_.retry_if && cur_.retry_from >= 0 && retries_left_ > 0 && cur_.retry_if(cell)) {
+      --retries_left_;
+      dq::log::verbose("operator: '{}' check failed, starting over at '{}'", cur_.name, plan_[cur_.retry_from].name);
+      style_["retries"] = style_.value("retries", 0) + 1;
+      next_ = static_cast<size_t>(cur_.retry_from);
+      continue;
+    }
     active_ = true;
     t_ = 0;
     start_ = cell.tcp_command();
@@ -68,7 +78,7 @@ TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
     if (cur_.duration <= 0) {
       // Travel at the person's pace: distance over speed, with a floor for short moves.
       double rot = rotation_error(start_.q, goal_.q).norm();
-      cur_.duration = std::max(0.8, std::max((goal_.p - start_.p).norm() / speed_, rot / 0.9));
+      cur_.duration = std::max(0.8, std::max((goal_.p - start_.p).norm() / (cur_.speed > 0 ? cur_.speed : speed_), rot / 0.9));
     }
     hand_start_ = hand_;
     ctrl_start_ = controller_;

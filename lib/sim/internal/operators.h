@@ -18,6 +18,12 @@ struct Segment {
   std::optional<HandShape> hand;  // glove shape reached at the end of the segment
   bool clutch = true;             // false: a pause (arm holds, controller repositioned)
   std::function<void(const Cell&)> on_start;
+  double speed = 0;  // m/s for duration <= 0 (0: the operator's pace)
+  // A person who sees things went wrong starts over: when this segment is due and
+  // retry_if holds, the plan continues at segment `retry_from` instead (a limited number of
+  // times per demo).
+  std::function<bool(const Cell&)> retry_if;
+  int retry_from = -1;
 };
 
 class SegmentOperator : public ScriptedOperator {
@@ -26,7 +32,9 @@ class SegmentOperator : public ScriptedOperator {
   TeleopInput act(const Cell& cell, const TeleopMapper& mapper) override;
   bool finished() const override { return finished_; }
   nlohmann::json style() const override { return style_; }
-  void add(Segment s);
+  // Appends a segment; returns its index (for retry_from).
+  int add(Segment s);
+  void set_max_retries(int n) { retries_left_ = n; }
   Rng& rng() { return rng_; }
   nlohmann::json& style_json() { return style_; }
   void set_speed(double v) { speed_ = v; }
@@ -36,6 +44,7 @@ class SegmentOperator : public ScriptedOperator {
   double dt_;
   std::vector<Segment> plan_;
   size_t next_ = 0;
+  int retries_left_ = 2;
   bool active_ = false, finished_ = false;
   Segment cur_;
   double t_ = 0;

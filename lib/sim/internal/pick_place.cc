@@ -34,9 +34,9 @@ class PickPlace : public Task {
     shape_ = rng.below(2) == 0 ? "box" : "cylinder";
     color_ = kColors[rng.below(std::size(kColors))];
     if (shape_ == "box") {
-      size_ = {rng.uniform(0.017, 0.023), rng.uniform(0.017, 0.023), rng.uniform(0.018, 0.026)};
+      size_ = {rng.uniform(0.016, 0.021), rng.uniform(0.016, 0.021), rng.uniform(0.018, 0.026)};
     } else {
-      double r = rng.uniform(0.018, 0.023);
+      double r = rng.uniform(0.016, 0.020);
       size_ = {r, r, rng.uniform(0.018, 0.026)};
     }
     toy_xy_ = {rng.uniform(0.42, 0.54), rng.uniform(-0.20, -0.02)};

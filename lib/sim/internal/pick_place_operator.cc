@@ -26,7 +26,7 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
   const Eigen::Vector2d grasp_off(r.normal(0, 0.003), r.normal(0, 0.003));
   const double grasp_dz = r.uniform(0.002, 0.010);
   const Eigen::Vector2d place_off(r.normal(0, 0.012), r.normal(0, 0.012));
-  const double release_h = r.uniform(0.085, 0.11);
+  const double release_h = r.uniform(0.055, 0.075);
   HandShape grasp = shapes::blend(shapes::power(), shapes::pinch(), pinch_w);
   for (int i = 0; i < kHandDof - 1; ++i) grasp[i] = std::clamp(grasp[i] * closure + r.normal(0, 0.03), 0.0, 1.0);
   grasp[5] = std::clamp(grasp[5] + r.normal(0, 0.04), 0.0, 1.0);
@@ -61,7 +61,7 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
   };
 
   op->add({"react", r.uniform(0.3, 0.8), nullptr, pre});
-  op->add({"reach", 0, [=](const Cell& c, const Pose&) { return over_toy(c, above); }, pre});
+  const int reach = op->add({"reach", 0, [=](const Cell& c, const Pose&) { return over_toy(c, above); }, pre});
   op->add({"descend", r.uniform(1.0, 1.6), [=](const Cell& c, const Pose&) { return over_toy(c, grasp_dz); }, pre});
   op->add({"close", r.uniform(0.6, 1.1), nullptr, grasp});
   op->add({"settle", r.uniform(0.2, 0.5), nullptr, grasp});
@@ -73,6 +73,13 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
              return g;
            },
            grasp});
+  // Did the toy come up with the hand? If not, open and try again.
+  const double toy_h = layout["toy"]["size"][2];
+  auto not_held = [=](const Cell& c) { return body_state::pos(c, toy).z() < toy_h + 0.03; };
+  Segment check{"check_grasp", 0.3, nullptr, grasp};
+  check.retry_if = not_held;
+  check.retry_from = reach;
+  op->add(check);
   if (pause_on_way) op->add({"pause", r.uniform(0.4, 1.0), nullptr, grasp, false});
   const double carry_h = r.uniform(0.13, 0.17);
   op->add({"carry", 0,
@@ -80,7 +87,11 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
              Eigen::Vector3d b = body_state::pos(c, bin);
              return grasp_pose({b.x() + place_off.x(), b.y() + place_off.y(), carry_h}, carry_yaw, pitch);
            },
-           grasp});
+           grasp, true, nullptr, speed * 0.75});
+  Segment check2{"check_carry", 0.2, nullptr, grasp};
+  check2.retry_if = not_held;  // dropped on the way
+  check2.retry_from = reach;
+  op->add(check2);
   op->add({"lower", r.uniform(0.7, 1.1),
            [=](const Cell&, const Pose& s) {
              Pose g = s;
@@ -89,6 +100,17 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
            },
            grasp});
   op->add({"release", r.uniform(0.5, 0.9), nullptr, release});
+  // Tip the fingers up a little so a toy caught on the fingertips drops off.
+  const double tip_up = r.uniform(0.25, 0.4);
+  op->add({"tip", r.uniform(0.5, 0.8),
+           [=](const Cell&, const Pose& s) {
+             Pose g = s;
+             Eigen::Vector3d axis = s.R().col(1);  // across the fingers
+             g.q = (exp_rotation(-tip_up * axis) * s.q).normalized();
+             g.p.z() += 0.01;
+             return g;
+           },
+           release});
   op->add({"retreat", r.uniform(0.8, 1.2),
            [=](const Cell&, const Pose& s) {
              Pose g = s;
