@@ -29,6 +29,7 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
   }
   policy_ = policy::Policy::load((stdfs::path(run_dir) / run.value("weights", "policy.safetensors")).string());
   policy_->eval();
+  policy_->prepare_inference();  // half-precision UNet weights for batch-1 inference
   norm_ = trainers::Normalization::from_json(run.at("normalization"), rj.string());
   cloud_ = perception::CloudConfig::from_json(run.at("cloud"), rj.string());
   if (policy::hand_scheme_name(scheme()) != run.value("hand", std::string()))
