@@ -205,7 +205,9 @@ CommandSpec spec() {
           "Train the residual VQ-VAE hand-state quantizer (K = codes^layers hand states)",
           "Input: a dq dataset (hand state of every frame of every selected episode), one episode, or a\n"
           "plain N x D .npy / .csv of hand states. States are normalised per joint (joints that never move\n"
-          "stay constant); codebooks start from k-means++ on the data; dead codes are re-seeded.\n"
+          "stay constant); codebooks start from k-means++ on the data (--init); dead codes and unused code\n"
+          "combinations are re-seeded; every --eval-every epochs the model is scored on all the data (codes\n"
+          "used, then MSE through the codes) and the best parameters are the result.\n"
           "Writes to the output folder: model.safetensors + model.json (normalisation, hyperparameters),\n"
           "codebook.npy/.json (the K decoded hand states), codes.npy (code of every input frame),\n"
           "report.txt/.json/.png (recon MSE per joint, code usage, k-means K-point bound, loss curve),\n"
