@@ -1,17 +1,20 @@
 #!/usr/bin/env bash
-# Quick start command 1: installs dependencies, builds, and runs the main job on the
-# bundled sample data (sample_data/), writing results under out/demo/.
-# Usage: scripts/demo.sh   (as root on Debian 12)
+# Quick start command 1: installs the dependencies, builds, and runs the main job on the bundled
+# sample data: check the recordings, then a reduced pipeline (quantize + reindex the hand states,
+# train DQ-RISE and RISE with the tiny demo configuration, evaluate both in simulation, write
+# the comparison table). Outputs under out/demo/. Usage: scripts/demo.sh   (as root, Debian 12)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/build.sh
-dq="${DQ_BUILD_DIR:-build}/cli/dq"
+export DQ="${DQ_BUILD_DIR:-build}/cli/dq"
 data=sample_data/pick_place
-out=out/demo
-mkdir -p "$out"
 
 echo "== dq data info $data"
-"$dq" data info "$data"
+"$DQ" data info "$data"
 echo "== dq data validate $data"
-"$dq" data validate "$data"
-echo "== done: outputs in $out"
+"$DQ" data validate "$data"
+
+scripts/pipeline.sh --data "$data" --out out/demo --config trainers/configs/demo.yaml \
+  --schemes "code raw" --epochs 4 --trials 4 --max-steps 150 --resolution 96x72 --jobs 2
+echo "== results (out/demo/eval/results.md):"
+cat out/demo/eval/results.md

@@ -5,8 +5,8 @@ preset: default          # policy sizes (policy/policy.h): small | default
 policy: {}               # overrides of policy.json fields, e.g. {transformer: {dropout: 0.0}}
 data:
   voxel_size: 0.005      # m
-  workspace_min: [0.05, -0.55, -0.02]   # crop box in the robot base frame (m)
-  workspace_max: [1.05, 0.55, 0.60]
+  workspace_min: [0.15, -0.45, -0.02]   # crop box in the robot base frame (m): the sim table area
+  workspace_max: [0.95, 0.45, 0.55]
   min_depth_m: 0.1
   max_depth_m: 3.0
   stride: 1              # use every stride-th depth pixel
