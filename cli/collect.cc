@@ -268,7 +268,8 @@ CommandSpec spec() {
           "automatically (annotations.json). Episode i uses seed S+i, so a run is reproducible.\n"
           "A failed demonstration is kept and marked 'failure'. Tasks: " +
               tasks +
-              ".\n--jobs runs episodes in parallel processes; --video writes DIR/videos/<episode>.mp4\n"
+              " (open_jar is experimental: its scripted\n"
+              "operator hooks the lid reliably but often slips while twisting).\n--jobs runs episodes in parallel processes; --video writes DIR/videos/<episode>.mp4\n"
               "(a PNG strip if no MP4 encoder is available).",
           {"dq collect --backend sim --task pick_place --operator scripted --episodes 50 --seed 0 --out data/pick",
            "dq collect --task pick_place --episodes 10 --resolution 320x240 --video --jobs 2 --out sample_data/pick_place"},

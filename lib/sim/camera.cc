@@ -17,13 +17,14 @@ namespace dq::sim {
 
 std::vector<CameraSpec> default_cameras(int width, int height, bool wrist) {
   std::vector<CameraSpec> v(2);
-  // Two D415s on tripods opposite the robot, looking back at the workspace from both sides.
+  // Two D415s on tripods opposite the robot, looking back at the workspace from both sides,
+  // 0.7-0.95 m from the objects (inside RISE's 1 m camera-frame crop).
   v[0].name = "global_left";
-  v[0].pos = {1.22, 0.50, 0.72};
-  v[0].target = {0.45, 0.02, 0.10};
+  v[0].pos = {0.98, 0.42, 0.56};
+  v[0].target = {0.47, 0.0, 0.06};
   v[1].name = "global_right";
-  v[1].pos = {1.22, -0.50, 0.72};
-  v[1].target = {0.45, -0.02, 0.10};
+  v[1].pos = {0.98, -0.42, 0.56};
+  v[1].target = {0.47, 0.0, 0.06};
   for (auto& c : v) {
     c.width = width;
     c.height = height;
