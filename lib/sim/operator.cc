@@ -63,6 +63,10 @@ TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
       finished_ = true;
       break;
     }
+    if (plan_[next_].end) {
+      finished_ = true;
+      break;
+    }
     cur_ = plan_[next_++];
     if (cur_.retry_if && cur_.retry_from >= 0 && retries_left_ > 0 && cur_.retry_if(cell)) {
       --retries_left_;

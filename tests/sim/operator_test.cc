@@ -51,9 +51,10 @@ TEST(Teleop, GloveChannelsMapToHandRanges) {
   EXPECT_DOUBLE_EQ(h[5], r[5].hi);
 }
 
-EpisodeResult run(uint64_t seed, std::vector<episode::Frame>* frames, double limit = 0) {
+EpisodeResult run(uint64_t seed, std::vector<episode::Frame>* frames, double limit = 0,
+                  const std::string& task = "pick_place") {
   EpisodeConfig cfg;
-  cfg.task = "pick_place";
+  cfg.task = task;
   cfg.seed = seed;
   cfg.render = false;
   cfg.time_limit = limit;
@@ -76,6 +77,22 @@ TEST(ScriptedOperator, PickPlaceSucceedsOnSeveralSeeds) {
     }
   }
   EXPECT_EQ(ok, 3);
+}
+
+TEST(ScriptedOperator, OpenJarHooksAndTwistsWithClutchRegrips) {
+  for (uint64_t seed : {0, 1}) {
+    std::vector<episode::Frame> fr;
+    auto r = run(seed, &fr, 0, "open_jar");
+    EXPECT_TRUE(r.success) << "seed " << seed << ": " << r.reason;
+    // The operator pauses the arm (clutch released) between twist strokes and re-engages.
+    bool paused = false, resumed = false;
+    for (const auto& f : fr) {
+      if (f.seq <= r.phases[0].frame) continue;
+      if (f.clutch == 0) paused = true;
+      if (paused && f.clutch == 1) resumed = true;
+    }
+    EXPECT_TRUE(resumed) << "seed " << seed;
+  }
 }
 
 TEST(ScriptedOperator, TimeoutIsRecordedAsFailure) {

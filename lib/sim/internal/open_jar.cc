@@ -25,7 +25,7 @@ class OpenJar : public Task {
     return "hook the lid with the fingers and twist it open, pressing down so the jar does not lift";
   }
   std::vector<std::string> phases() const override { return {"hook", "open"}; }
-  double time_limit() const override { return 35.0; }
+  double time_limit() const override { return 50.0; }
 
   SceneSpec build(Rng& rng) override {
     xy_ = {rng.uniform(0.44, 0.54), rng.uniform(-0.12, 0.10)};
@@ -87,6 +87,10 @@ class OpenJar : public Task {
 }  // namespace
 
 std::unique_ptr<Task> make_open_jar() { return std::make_unique<OpenJar>(); }
+
+namespace {
+void plan_fixup(SegmentOperator& op, int check, int regrasp) { op.set_retry_target(check, regrasp); }
+}  // namespace
 
 // Scripted open_jar: palm down over the lid, hook it with the fingers and thumb, press
 // down a little and twist counter-clockwise in two strokes, using the clutch in between to
@@ -154,6 +158,12 @@ std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const
   op->add({"twist", r.uniform(1.4, 2.0), twist(stroke1), grip});
   op->add({"regrip_controller", r.uniform(0.5, 0.9), nullptr, grip, false});
   op->add({"twist", r.uniform(1.2, 1.8), twist(stroke2), grip});
+  // Not open yet? Like a person: let go, turn the wrist back, take hold again, twist more.
+  const int lid_q = cell.model()->jnt_qposadr[cell.joint("lid_turn")];
+  const double want = r.uniform(1.75, 1.95);
+  Segment check{"check_open", 0.2, nullptr, grip};
+  check.retry_if = [=](const Cell& c) { return c.data()->qpos[lid_q] < want; };
+  const int check_i = op->add(check);
   op->add({"release", r.uniform(0.5, 0.8), nullptr, release});
   op->add({"retreat", r.uniform(0.8, 1.2),
            [=](const Cell&, const Pose& s) {
@@ -163,6 +173,40 @@ std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const
            },
            release});
   op->add({"done", 0.5, nullptr, release});
+  Segment end{"end", 0.0};
+  end.end = true;
+  op->add(end);
+  const int regrasp = op->add({"let_go", r.uniform(0.4, 0.6),
+                               [=](const Cell&, const Pose& s) {
+                                 Pose g = s;
+                                 g.p.z() += 0.03;
+                                 return g;
+                               },
+                               release});
+  const double back = r.uniform(0.8, 1.0);
+  op->add({"turn_back", r.uniform(1.0, 1.4), twist(-back), release});
+  op->add({"descend", r.uniform(0.5, 0.8),
+           [=](const Cell& c, const Pose& s) {
+             Pose g = s;
+             g.p.z() = lid_pos(c).z() + lid_top_off + grasp_dz;
+             return g;
+           },
+           pre});
+  op->add({"hook", r.uniform(0.6, 0.9), nullptr, grip});
+  op->add({"press", r.uniform(0.3, 0.5),
+           [=](const Cell&, const Pose& s) {
+             Pose g = s;
+             g.p.z() -= press;
+             return g;
+           },
+           grip});
+  op->add({"twist", r.uniform(1.2, 1.8), twist(back + 0.1), grip});
+  Segment again{"check_again", 0.05, nullptr, grip};
+  again.retry_if = [](const Cell&) { return true; };
+  again.retry_from = check_i;
+  op->add(again);
+  plan_fixup(*op, check_i, regrasp);
+  op->set_max_retries(11);
   (void)task;
   return op;
 }

@@ -24,6 +24,7 @@ struct Segment {
   // times per demo).
   std::function<bool(const Cell&)> retry_if;
   int retry_from = -1;
+  bool end = false;  // the plan ends here (segments after it are only reached by retries)
 };
 
 class SegmentOperator : public ScriptedOperator {
@@ -35,6 +36,7 @@ class SegmentOperator : public ScriptedOperator {
   // Appends a segment; returns its index (for retry_from).
   int add(Segment s);
   void set_max_retries(int n) { retries_left_ = n; }
+  void set_retry_target(int segment, int target) { plan_[segment].retry_from = target; }
   Rng& rng() { return rng_; }
   nlohmann::json& style_json() { return style_; }
   void set_speed(double v) { speed_ = v; }
