@@ -69,6 +69,7 @@ EpisodeResult EpisodeRunner::run(const FrameSink& sink) {
     auto hand_target = mapper_.hand_target(in);
     // Record the measured state at this tick with the commands issued at it.
     episode::Frame f;
+    f.seq = k;  // (the episode writer numbers frames itself; this is for other sinks)
     f.t = c.time();
     f.tcp = c.tcp().to_array();
     auto q = c.joints();
