@@ -125,7 +125,8 @@ episode::Annotations EpisodeRunner::annotations(const EpisodeResult& r) const {
   a.notes = r.reason;
   a.extra = {{"detector", "automatic (dq::sim task phase conditions)"},
              {"sim_time", r.sim_time},
-             {"final_state", task_->state(*cell_)}};
+             {"final_state", task_->state(*cell_)},
+             {"operator", op_->style()}};
   return a;
 }
 
