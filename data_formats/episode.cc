@@ -17,6 +17,7 @@
 #include "core/parallel.h"
 #include "core/provenance.h"
 #include "core/version.h"
+#include "data_formats/internal/png.h"
 #include "data_formats/internal/record.h"
 
 namespace dq::episode {
@@ -173,9 +174,11 @@ void Writer::append(const Frame& in, const std::vector<CameraFrame>& images) {
   const bool sync_frame = I.opt.sync == "frame";
   auto encode_range = [&](int64_t b, int64_t e) {
     for (int64_t k = b; k < e; ++k) {
-      std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, I.opt.png_compression};
-      if (!cv::imencode(".png", *jobs[k].img, I.encoded[k], params))
-        throw Error(jobs[k].path.string(), "PNG encoding failed");
+      try {
+        internal::encode_png(*jobs[k].img, I.opt.png_compression, &I.encoded[k]);
+      } catch (const Error& e) {
+        throw Error(jobs[k].path.string(), e.what());
+      }
       write_file_atomic(jobs[k].path, I.encoded[k], sync_frame);
     }
   };
