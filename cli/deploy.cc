@@ -35,8 +35,11 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
   auto ep = episode::Episode::open(o.replay);
   Rng rng(o.seed);
   double pos_err = 0, rot_err = 0, hand_err = 0;
-  int64_t n = 0;
+  int64_t n = 0, n_code = 0, code_ok = 0;
   const int H = runner.horizon();
+  // Recorded hand codes (dq reindex labels), to score the executed code of code schemes.
+  std::vector<double> labels;
+  if (episode::has_derived(ep, "hand_index")) labels = npy::to_doubles(npy::parse(episode::read_derived(ep, "hand_index"), "hand_index"), "hand_index");
   Progress prog("replay", (ep.num_frames() + o.replan - 1) / o.replan, "predictions");
   for (int64_t i = 0; i < ep.num_frames(); i += o.replan) {
     std::vector<episode::CameraFrame> frames(ep.meta().cameras.size());
@@ -57,6 +60,10 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
       for (int j = 0; j < 6; ++j) he += std::abs(hand[j] - rec.action_hand[j]);
       hand_err += he / 6;
       ++n;
+      if (code >= 0 && !labels.empty()) {
+        ++n_code;
+        code_ok += static_cast<int>(labels[static_cast<size_t>(i + h)]) == code;
+      }
     }
     prog.advance();
   }
@@ -65,8 +72,11 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
   nlohmann::json j = {{"episode", o.replay}, {"ckpt", o.ckpt}, {"actions_compared", n},
                       {"tcp_position_error_mm", 1000 * pos_err / n}, {"tcp_rotation_error_deg", rot_err / n * 180 / M_PI},
                       {"hand_joint_error_rad", hand_err / n}, {"replan_every", o.replan}};
+  if (n_code) j["hand_code_accuracy"] = static_cast<double>(code_ok) / n_code;
   std::printf("replay %s: %lld actions: TCP position error %.1f mm, rotation error %.2f deg, hand joint error %.3f rad\n",
               o.replay.c_str(), static_cast<long long>(n), 1000 * pos_err / n, rot_err / n * 180 / M_PI, hand_err / n);
+  if (n_code) std::printf("hand code accuracy %.1f%% (%lld of %lld steps equal the episode's re-indexed label)\n",
+                          100.0 * code_ok / n_code, static_cast<long long>(code_ok), static_cast<long long>(n_code));
   if (!o.out.empty()) {
     fs::make_dirs(o.out);
     fs::atomic_write(stdfs::path(o.out) / "replay_report.json", j.dump(2) + "\n");
