@@ -9,7 +9,6 @@
 #include "sim/cell.h"
 #include "sim/episode_runner.h"
 #include "sim/task.h"
-#include "sim/teleop.h"
 #endif
 
 namespace dq::hw {
@@ -20,20 +19,13 @@ namespace {
 class SimBackend : public Backend {
  public:
   explicit SimBackend(const SimBackendOptions& o) : opt_(o) {
-    // The same construction as a scripted demonstration with this seed (sim/episode_runner.cc):
-    // the layout stream is (seed, 1), so trial k's objects are where demo k's were.
-    task_ = sim::make_task(o.task);
-    Rng layout_rng(o.seed, 1);
-    sim::SceneSpec scene = task_->build(layout_rng);
     sim::CellOptions co;
     co.control_hz = o.control_hz;
     co.cameras = sim::default_cameras(o.width, o.height, false);
     co.allow_egl = o.allow_egl;
-    cell_ = std::make_unique<sim::Cell>(scene, co);
-    task_->bind(*cell_);
-    std::array<double, sim::kHandDof> hand0{};
-    hand0[5] = sim::glove_to_rad(5, 0.6);
-    cell_->reset(sim::arm_home(), hand0, 0.4);
+    sim::TaskCell tc = sim::make_task_cell(o.task, o.seed, co);
+    task_ = std::move(tc.task);
+    cell_ = std::move(tc.cell);
     tracker_ = std::make_unique<sim::PhaseTracker>(*task_);
     limit_ = o.time_limit > 0 ? o.time_limit : task_->time_limit();
     infos_ = cell_->camera_infos();

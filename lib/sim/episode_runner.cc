@@ -6,21 +6,30 @@
 
 namespace dq::sim {
 
+TaskCell make_task_cell(const std::string& task, uint64_t seed, const CellOptions& options) {
+  TaskCell tc;
+  tc.task = make_task(task);
+  Rng layout_rng(seed, 1);
+  SceneSpec scene = tc.task->build(layout_rng);
+  tc.cell = std::make_unique<Cell>(scene, options);
+  tc.task->bind(*tc.cell);
+  std::array<double, kHandDof> hand0{};
+  hand0[5] = glove_to_rad(5, 0.6);
+  tc.cell->reset(arm_home(), hand0, 0.4);
+  return tc;
+}
+
 EpisodeRunner::EpisodeRunner(const EpisodeConfig& cfg) : cfg_(cfg) {
-  task_ = make_task(cfg_.task);
-  // Independent streams for the layout and for the operator, both from the seed.
-  Rng layout_rng(cfg_.seed, 1), op_rng(cfg_.seed, 2);
-  SceneSpec scene = task_->build(layout_rng);
   CellOptions o;
   o.timestep = cfg_.timestep;
   o.control_hz = cfg_.control_hz;
   o.cameras = cfg_.cameras.empty() ? default_cameras(cfg_.width, cfg_.height, cfg_.wrist_camera) : cfg_.cameras;
   o.allow_egl = cfg_.allow_egl;
-  cell_ = std::make_unique<Cell>(scene, o);
-  task_->bind(*cell_);
-  std::array<double, kHandDof> hand0{};
-  hand0[5] = glove_to_rad(5, 0.6);
-  cell_->reset(arm_home(), hand0, 0.4);
+  TaskCell tc = make_task_cell(cfg_.task, cfg_.seed, o);
+  task_ = std::move(tc.task);
+  cell_ = std::move(tc.cell);
+  // The operator's stream is independent of the layout's: (seed, 2).
+  Rng op_rng(cfg_.seed, 2);
   op_ = make_scripted_operator(*task_, *cell_, op_rng);
 }
 

@@ -17,6 +17,15 @@
 
 namespace dq::sim {
 
+// A task's cell with the object layout of `seed` (random stream (seed, 1)), the arm at home
+// and the scene settled — how every demonstration and every evaluation trial starts, so that
+// a trial with seed s places the objects exactly where demonstration s found them.
+struct TaskCell {
+  std::unique_ptr<Task> task;
+  std::unique_ptr<Cell> cell;
+};
+TaskCell make_task_cell(const std::string& task, uint64_t seed, const CellOptions& options);
+
 struct EpisodeConfig {
   std::string task = "pick_place";
   uint64_t seed = 0;
