@@ -108,6 +108,22 @@ VarT<T> linear(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b) {
 // ---- softmax -------------------------------------------------------------------------------
 
 namespace {
+// Mean of x[0..n) into *mean and 1/sqrt(biased variance + eps): the statistics of layer and
+// group normalisation (two passes, as before, so results are unchanged).
+template <class T>
+T mean_rstd(const T* x, int64_t n, double eps, T* mean) {
+  T m = 0;
+  for (int64_t j = 0; j < n; ++j) m += x[j];
+  m /= n;
+  T v = 0;
+  for (int64_t j = 0; j < n; ++j) v += (x[j] - m) * (x[j] - m);
+  v /= n;
+  *mean = m;
+  return T(1) / std::sqrt(v + T(eps));
+}
+}  // namespace
+
+namespace {
 template <class T>
 TensorT<T> softmax_rows(const TensorT<T>& x, bool log_out) {
   int64_t C = x.dim() ? x.shape()[-1] : 1, R = x.numel() / std::max<int64_t>(C, 1);
@@ -244,13 +260,8 @@ VarT<T> layer_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, double 
   pfor(R, std::max<int64_t>(1, internal::kElemGrain / std::max<int64_t>(D, 1)), [&](int64_t s, int64_t e) {
     for (int64_t r = s; r < e; ++r) {
       const T* xi = px + r * D;
-      T m = 0;
-      for (int64_t j = 0; j < D; ++j) m += xi[j];
-      m /= D;
-      T v = 0;
-      for (int64_t j = 0; j < D; ++j) v += (xi[j] - m) * (xi[j] - m);
-      v /= D;
-      T rs = T(1) / std::sqrt(v + T(eps));
+      T m;
+      T rs = mean_rstd(xi, D, eps, &m);
       rstd[r] = rs;
       T* hi = xhat.data() + r * D;
       T* oi = o.data() + r * D;
@@ -317,13 +328,8 @@ VarT<T> group_norm(const VarT<T>& x, int groups, const VarT<T>& w, const VarT<T>
   pfor(NG, std::max<int64_t>(1, internal::kElemGrain / std::max<int64_t>(gs, 1)), [&](int64_t s, int64_t e) {
     for (int64_t q = s; q < e; ++q) {
       const T* xi = px + q * gs;
-      T m = 0;
-      for (int64_t j = 0; j < gs; ++j) m += xi[j];
-      m /= gs;
-      T v = 0;
-      for (int64_t j = 0; j < gs; ++j) v += (xi[j] - m) * (xi[j] - m);
-      v /= gs;
-      T rs = T(1) / std::sqrt(v + T(eps));
+      T m;
+      T rs = mean_rstd(xi, gs, eps, &m);
       rstd[q] = rs;
       int64_t c0 = (q % groups) * cg;
       for (int64_t j = 0; j < gs; ++j) {
