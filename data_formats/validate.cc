@@ -38,7 +38,6 @@ struct Scan {
   bool meta_ok = false;
   Meta meta;
   RecordLayout layout;
-  size_t lowdim_size = 0;
   bool lowdim_missing = false;
   std::set<int64_t> known_excluded;     // from recovery.json
   std::set<int64_t> bad_seqs;           // records to exclude now
@@ -139,7 +138,6 @@ Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
   } else {
     raw = fs::read_file(lp);
   }
-  s.lowdim_size = raw.size();
   const RecordLayout& L = s.layout;
   int64_t n = static_cast<int64_t>(raw.size() / L.size);
   s.report.records = n;

@@ -173,7 +173,6 @@ json resolve_train_config(const TrainOptions& opt) {
 TrainSummary train_policy(const TrainOptions& opt_in) {
   TrainOptions opt = opt_in;
   json cfg;
-  json resume_state;
   stdfs::path run = opt.out;
   std::string resume_ckpt;
   if (!opt.resume.empty()) {
