@@ -234,7 +234,7 @@ void BM_DefaultReadout(benchmark::State& state) {
   Rng rng(3);
   ag::NoGrad ng;
   Clock clk;
-  for (auto _ : state) benchmark::DoNotOptimize(policy.readout(obs, rng).value().data());
+  for (auto _ : state) benchmark::DoNotOptimize(policy.readout(obs).value().data());
   state.counters["ms"] = 1e3 * clk.wall() / state.iterations();
   state.counters["ms_if_dedicated"] = 1e3 * clk.cpu_used() / state.iterations() / num_threads();
 }

@@ -7,6 +7,7 @@
 #include "cli/command.h"
 #include "core/error.h"
 #include "core/log.h"
+#include "trainers/data_parallel.h"
 #include "trainers/policy_trainer.h"
 
 namespace dq::cli {
@@ -28,7 +29,18 @@ int run_train(Opts& o) {
     return 0;
   }
   if (o.t.resume.empty() && o.t.data.empty()) throw UsageError("--data is required (or --resume RUN)");
-  auto s = trainers::train_policy(o.t);
+  // Under mpirun an error on one rank would leave the others waiting in a collective call:
+  // report it with the rank and end the whole job.
+  const auto& comm = trainers::Comm::world();
+  trainers::TrainSummary s;
+  try {
+    s = trainers::train_policy(o.t);
+  } catch (const std::exception& e) {
+    if (!comm.distributed()) throw;
+    std::fprintf(stderr, "%s: error: rank %d of %d: %s\n", log::prefix().c_str(), comm.rank(), comm.size(), e.what());
+    std::fflush(stderr);
+    comm.abort(1);
+  }
   log::info("trained {} epochs: loss {:.4f} -> {:.4f}{}, {:.1f} samples/s", s.epochs_run, s.first_loss, s.last_loss,
             s.last_val > 0 ? fmt::format(", validation {:.4f}", s.last_val) : std::string(), s.samples_per_second);
   return 0;

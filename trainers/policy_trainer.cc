@@ -22,6 +22,7 @@
 #include "optim/optim.h"
 #include "policy/policy.h"
 #include "quant/reindex.h"
+#include "trainers/data_parallel.h"
 #include "trainers/plots.h"
 #include "trainers/policy_data.h"
 
@@ -82,10 +83,11 @@ struct Prepared {
   int oor = 0;
 };
 
-// Builds the network batch for samples idx[b..e) (augmenting with per-sample streams).
+// Builds the network batch for samples idx[b..e): augmented with per-sample streams, and with
+// one seed per sample (stream `purpose`) for the network's own randomness.
 policy::Batch make_batch(const PolicyDataset& data, const std::vector<size_t>& idx, size_t b, size_t e,
                          const Normalization& norm, HandScheme scheme, float voxel, const AugmentConfig* aug, uint64_t seed,
-                         uint64_t epoch, int* out_of_range) {
+                         uint64_t purpose, uint64_t epoch, int* out_of_range) {
   const int64_t B = static_cast<int64_t>(e - b);
   std::vector<EncodedSample> enc(static_cast<size_t>(B));
   std::vector<char> oor(static_cast<size_t>(B), 0);
@@ -111,6 +113,7 @@ policy::Batch make_batch(const PolicyDataset& data, const std::vector<size_t>& i
     c.coords = enc[k].coords;
     c.feats.assign(enc[k].feats.data(), enc[k].feats.data() + enc[k].feats.size());
     batch.clouds.push_back(std::move(c));
+    batch.seeds.push_back(stream(seed, purpose, epoch, idx[b + k]).next_u64());
     for (int64_t h = 0; h < H; ++h) {
       for (int d = 0; d < 9; ++d) arm.push_back(enc[k].action(h, d));
       for (int d = 0; d < hand_dim; ++d) hand.push_back(enc[k].action(h, 9 + d));
@@ -171,6 +174,11 @@ json resolve_train_config(const TrainOptions& opt) {
 }
 
 TrainSummary train_policy(const TrainOptions& opt_in) {
+  // Data parallelism (trainers/data_parallel.h): rank 0 writes and logs, every rank computes.
+  const Comm& comm = Comm::world();
+  const int rank = comm.rank(), nproc = comm.size();
+  const bool writer = rank == 0;
+  if (!writer) log::set_level(log::Level::kQuiet);
   TrainOptions opt = opt_in;
   json cfg;
   stdfs::path run = opt.out;
@@ -251,15 +259,18 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     c.episodes = names;
     return PolicyDataset::open(c);
   };
+  // Rank 0 opens first, building any missing cloud caches (derived data); the others then read them.
+  if (!writer) comm.barrier();
   PolicyDataset train = open_part(train_eps);
   std::unique_ptr<PolicyDataset> val;
   if (!val_eps.empty()) {
     try {
       val = std::make_unique<PolicyDataset>(open_part(val_eps));
     } catch (const Error& e) {
-      log::warn("no validation samples ({}); training without a validation loss", e.what());
+      if (writer) log::warn("no validation samples ({}); training without a validation loss", e.what());
     }
   }
+  if (writer) comm.barrier();
   const AugmentConfig aug = augment_config(cfg);
   Normalization norm = train.compute_normalization(aug.enabled ? get<double>(cfg, "augment", "norm_margin") : 0.0);
   if (uses_codes(scheme)) {
@@ -298,8 +309,8 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   const int save_every = std::max(1, get<int>(cfg, "train", "save_every"));
   const int val_every = std::max(1, get<int>(cfg, "train", "val_every"));
 
-  // ---- run folder ----
-  fs::make_dirs(run / "checkpoints");
+  // ---- run folder (rank 0 writes it) ----
+  if (writer) fs::make_dirs(run / "checkpoints");
   json history = json::array();
   int start_epoch = 0;
   int64_t step = 0;
@@ -307,10 +318,12 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     json tc = {{"config", cfg},          {"data", opt.data},      {"quant", opt.quant},       {"hand", opt.hand},
                {"split", opt.split},     {"task", opt.task},      {"train_episodes", train_eps},
                {"val_episodes", val_eps}};
-    fs::atomic_write(run / "train_config.json", tc.dump(2) + "\n");
-    std::vector<InputRecord> inputs = {{"dataset", opt.data, ds.fingerprint()}};
-    if (!opt.quant.empty()) inputs.push_back({"quantizer", opt.quant, quant_hash});
-    write_provenance(run.string(), inputs, {{"training_samples", train.size()}});
+    if (writer) {
+      fs::atomic_write(run / "train_config.json", tc.dump(2) + "\n");
+      std::vector<InputRecord> inputs = {{"dataset", opt.data, ds.fingerprint()}};
+      if (!opt.quant.empty()) inputs.push_back({"quantizer", opt.quant, quant_hash});
+      write_provenance(run.string(), inputs, {{"training_samples", train.size()}, {"processes", nproc}});
+    }
   } else {
     nn::load_safetensors(model, (stdfs::path(resume_ckpt) / "policy.safetensors").string());
     auto st = safetensors::load((stdfs::path(resume_ckpt) / "state.safetensors").string());
@@ -342,10 +355,10 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
                {"quant_reindex_sha256", quant_hash},
                {"task", opt.task},
                {"weights", "policy.safetensors"}};
-  fs::atomic_write(run / "run.json", runj.dump(2) + "\n");
+  if (writer) fs::atomic_write(run / "run.json", runj.dump(2) + "\n");
 
   // Range checks: held-out actions outside the training range, clouds beyond the token cap.
-  if (val) {
+  if (val && writer) {
     int oor = 0;
     for (size_t i = 0; i < val->size(); ++i) {
       bool o = false;
@@ -354,28 +367,71 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     }
     if (oor) log::warn("{} of {} validation samples have actions outside the normalisation range", oor, val->size());
   }
-  log::info("training {} ({} parameters) on {} samples from {} episodes; {} validation samples; {} steps/epoch",
+  log::info("training {} ({} parameters) on {} samples from {} episodes; {} validation samples; {} steps/epoch{}",
             policy::hand_scheme_name(scheme), model.num_parameters(), train.size(), train.num_episodes(),
-            val ? val->size() : 0, steps_per_epoch);
+            val ? val->size() : 0, steps_per_epoch, nproc > 1 ? fmt::format(" on {} processes", nproc) : "");
+
+  // This rank's share of global batch positions [b, e) of `order`: positions b + rank,
+  // b + rank + nproc, ... An empty share becomes one sample at zero weight (returns false), so
+  // every rank takes part in the same collective calls.
+  auto share = [&](const std::vector<size_t>& order, size_t b, size_t e, std::vector<size_t>& mine) {
+    mine.clear();
+    for (size_t k = b + static_cast<size_t>(rank); k < e; k += static_cast<size_t>(nproc)) mine.push_back(order[k]);
+    if (!mine.empty()) return true;
+    mine.push_back(order[b]);
+    return false;
+  };
+  // Parameter gradients summed over the ranks (one buffer, one MPI_Allreduce per step).
+  std::vector<float> flat;
+  auto sum_gradients = [&]() {
+    if (!comm.distributed()) return;
+    int64_t total = 0;
+    for (auto& p : params) total += p.numel();
+    flat.assign(static_cast<size_t>(total), 0.0f);
+    int64_t off = 0;
+    for (auto& p : params) {
+      if (p.has_grad()) std::copy(p.grad().data(), p.grad().data() + p.numel(), flat.data() + off);
+      off += p.numel();
+    }
+    comm.sum(flat.data(), total);
+    off = 0;
+    for (auto p : params) {
+      if (!p.has_grad()) p.mutable_grad() = Tensor::zeros(p.shape());
+      std::copy(flat.data() + off, flat.data() + off + p.numel(), p.mutable_grad().data());
+      off += p.numel();
+    }
+  };
+  // The ranks must hold identical weights (same start, same summed gradients, same step);
+  // checked before every checkpoint so a divergence is never written silently.
+  auto check_in_step = [&](int epoch) {
+    if (!comm.distributed()) return;
+    uint32_t crc = 0;
+    for (auto& p : params) crc = crc32(p.value().data(), static_cast<size_t>(p.numel()) * sizeof(float), crc);
+    double v = static_cast<double>(crc & 0xFFFFFFu), buf[2] = {v, v * v};
+    comm.sum(buf, 2);
+    if (buf[0] != nproc * v || buf[1] != nproc * v * v)
+      throw Error(run.string(), fmt::format("rank {}: weights differ between processes after epoch {}", rank, epoch));
+  };
 
   auto val_loss = [&]() -> double {
     if (!val) return std::nan("");
     model.eval();
     ag::NoGrad ng;
-    std::vector<size_t> idx(val->size());
-    for (size_t i = 0; i < idx.size(); ++i) idx[i] = i;
-    double sum = 0;
-    int64_t n = 0;
+    // This rank's validation samples: every nproc-th (eval mode: no collective inside).
+    std::vector<size_t> idx;
+    for (size_t i = static_cast<size_t>(rank); i < val->size(); i += static_cast<size_t>(nproc)) idx.push_back(i);
+    double acc[2] = {0, 0};  // loss sum, samples
+    Rng unused(0);
     for (size_t b = 0; b < idx.size(); b += static_cast<size_t>(batch_size)) {
       size_t e = std::min(idx.size(), b + static_cast<size_t>(batch_size));
-      auto batch = make_batch(*val, idx, b, e, norm, scheme, dc.cloud.voxel_size, nullptr, seed, 0, nullptr);
-      Rng r = stream(seed, kVal, b);
-      auto l = model.compute_loss(batch, r);
-      sum += l.total.item() * static_cast<double>(e - b);
-      n += static_cast<int64_t>(e - b);
+      auto batch = make_batch(*val, idx, b, e, norm, scheme, dc.cloud.voxel_size, nullptr, seed, kVal, 0, nullptr);
+      auto l = model.compute_loss(batch, unused);
+      acc[0] += l.total.item() * static_cast<double>(e - b);
+      acc[1] += static_cast<double>(e - b);
     }
+    comm.sum(acc, 2);
     model.train();
-    return sum / static_cast<double>(n);
+    return acc[0] / acc[1];
   };
 
   auto save_weights = [&](const stdfs::path& path) {
@@ -404,33 +460,51 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     Rng sh = stream(seed, kShuffle, static_cast<uint64_t>(epoch));
     for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[sh.below(i)]);
     double loss_sum = 0, arm_sum = 0, hand_sum = 0;
+    std::vector<size_t> mine;
     for (int64_t s = 0; s < steps_per_epoch; ++s, ++step) {
       size_t b = static_cast<size_t>(s * batch_size), e = std::min(order.size(), b + static_cast<size_t>(batch_size));
+      const bool real = share(order, b, e, mine);
+      // This rank's samples count for their share of the global batch's mean loss.
+      const double weight = real ? static_cast<double>(mine.size()) / static_cast<double>(e - b) : 0.0;
       int oor = 0;
-      auto batch = make_batch(train, order, b, e, norm, scheme, dc.cloud.voxel_size, aug.enabled ? &aug : nullptr, seed,
-                              static_cast<uint64_t>(epoch), &oor);
-      if (oor && !warned_range) {
+      auto batch = make_batch(train, mine, 0, mine.size(), norm, scheme, dc.cloud.voxel_size, aug.enabled ? &aug : nullptr,
+                              seed, kStep, static_cast<uint64_t>(epoch), &oor);
+      adam.set_lr(sched.at(step));
+      adam.zero_grad();
+      Rng unused(0);
+      policy::LossTerms l;
+      {
+        std::unique_ptr<policy::BatchNormSync> sync;
+        if (comm.distributed())
+          sync = std::make_unique<policy::BatchNormSync>([&](double* d, int64_t n) {
+            if (!real) std::fill(d, d + n, 0.0);
+            comm.sum(d, n);
+          });
+        l = model.compute_loss(batch, unused);
+        (weight == 1.0 ? l.total : ag::mul_scalar(l.total, weight)).backward();
+      }
+      sum_gradients();
+      // Loss terms and warnings over the whole global batch.
+      double terms[5] = {l.total.item() * weight, l.arm * weight, l.hand * weight,
+                         real ? static_cast<double>(l.dropped_sites) : 0.0, real ? static_cast<double>(oor) : 0.0};
+      comm.sum(terms, 5);
+      if (terms[4] > 0 && !warned_range) {
         log::warn("training actions fall outside the normalisation range (augmentation beyond norm_margin?)");
         warned_range = true;
       }
-      adam.set_lr(sched.at(step));
-      adam.zero_grad();
-      Rng r = stream(seed, kStep, static_cast<uint64_t>(step));
-      auto l = model.compute_loss(batch, r);
-      if (l.dropped_sites > 0 && !warned_tokens) {
+      if (terms[3] > 0 && !warned_tokens) {
         log::warn("clouds exceed the token cap: {} coarsest sites dropped in one batch (coarser voxels or a bigger cap?)",
-                  l.dropped_sites);
+                  terms[3]);
         warned_tokens = true;
       }
-      l.total.backward();
       if (clip > 0) optim::clip_grad_norm(params, clip);
       adam.step();
       if (ema) ema->update();
-      double lv = l.total.item();
+      double lv = terms[0];
       if (!std::isfinite(lv)) throw Error(run.string(), fmt::format("loss is not finite at epoch {} step {}", epoch, step));
       loss_sum += lv * static_cast<double>(e - b);
-      arm_sum += l.arm * static_cast<double>(e - b);
-      hand_sum += l.hand * static_cast<double>(e - b);
+      arm_sum += terms[1] * static_cast<double>(e - b);
+      hand_sum += terms[2] * static_cast<double>(e - b);
       samples_seen += static_cast<int64_t>(e - b);
       prog.set_status(fmt::format("epoch {}/{} loss {:.4f}", epoch + 1, epochs, lv));
       prog.advance();
@@ -455,12 +529,15 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
       tr.y.push_back(h["loss"].get<double>());
       if (!v.empty()) va.y.push_back(h["val"].get<double>());
     }
-    fs::atomic_write(run / "loss.csv", csv, false);
     std::vector<Series> series = {tr};
     if (!va.y.empty() && va.y.size() == tr.y.size()) series.push_back(va);
-    save_panels((run / "loss.png").string(), {LinePanel{"policy training loss", "epoch", series, true}}, {});
+    if (writer) {
+      fs::atomic_write(run / "loss.csv", csv, false);
+      save_panels((run / "loss.png").string(), {LinePanel{"policy training loss", "epoch", series, true}}, {});
+    }
     const bool stopping = opt.stop_after_epochs > 0 && summary.epochs_run >= opt.stop_after_epochs;
-    if ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping) {
+    if ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping) check_in_step(epoch);
+    if (writer && ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping)) {
       stdfs::path ck = run / "checkpoints" / fmt::format("epoch_{:04d}", epoch);
       fs::make_dirs(ck);
       model.save((ck / "policy.safetensors").string());

@@ -9,6 +9,7 @@ add_library(dq_policy
   encoder.cc
   transformer.cc
   unet1d.cc
+  sample_streams.cc
   policy.cc)
 target_include_directories(dq_policy PUBLIC ${PROJECT_SOURCE_DIR}/lib)
 target_link_libraries(dq_policy PUBLIC dq_core dq_tensor dq_autograd dq_nn dq_optim)

@@ -226,11 +226,18 @@ DiffusionHead::DiffusionHead(int64_t action_dim, int64_t cond_dim, const PolicyC
   register_module("model", &model_);
 }
 
-Var DiffusionHead::loss(const Var& cond, const Tensor& actions, Rng& rng) const {
-  int64_t B = actions.size(0);
-  Tensor noise = NoiseScheduler::randn(actions.shape(), rng);
+Var DiffusionHead::loss(const Var& cond, const Tensor& actions, SampleStreams& rnd) const {
+  const int64_t B = actions.size(0), per = actions.numel() / std::max<int64_t>(B, 1);
+  if (rnd.size() != B) throw Error(fmt::format("policy: {} sample streams for a batch of {}", rnd.size(), B));
+  Tensor noise(actions.shape());
   std::vector<int> t(B);
-  for (auto& v : t) v = static_cast<int>(rng.below(sched_.config().num_train_timesteps));
+  const uint64_t call = rnd.begin_call();
+  for (int64_t b = 0; b < B; ++b) {
+    Rng r = rnd.stream(b, call);
+    float* n = noise.data() + b * per;
+    for (int64_t i = 0; i < per; ++i) n[i] = static_cast<float>(r.normal());
+    t[b] = static_cast<int>(r.below(sched_.config().num_train_timesteps));
+  }
   Tensor noisy = sched_.add_noise(actions, noise, t);
   Var pred = model_.forward(Var(noisy), t, cond);
   return ag::mse_loss(pred, Var(noise));
@@ -282,7 +289,7 @@ Policy::Policy(const PolicyConfig& c, Rng& rng)
   }
 }
 
-Var Policy::readout(const std::vector<Cloud>& clouds, Rng& rng, int64_t* tokens, int64_t* dropped) {
+Var Policy::readout(const std::vector<Cloud>& clouds, SampleStreams* rnd, int64_t* tokens, int64_t* dropped) {
   const int64_t B = static_cast<int64_t>(clouds.size());
   const int C = c_.encoder.in_channels;
   if (B == 0) throw Error("policy: empty batch");
@@ -312,7 +319,7 @@ Var Policy::readout(const std::vector<Cloud>& clouds, Rng& rng, int64_t* tokens,
     *dropped = 0;
     for (int64_t b = 0; b < B; ++b) *dropped += t.sites[b] - t.counts[b];
   }
-  Var hs = transformer_.forward(t.feats, Var(t.pos), t.mask, readout_embed_, rng);  // [B, 1, d]
+  Var hs = transformer_.forward(t.feats, Var(t.pos), t.mask, readout_embed_, rnd);  // [B, 1, d]
   return ag::reshape(hs, Shape{B, c_.transformer.d_model});
 }
 
@@ -337,21 +344,27 @@ LossTerms Policy::compute_loss(const Batch& batch, Rng& rng) {
                               t.defined() ? t.shape().str() : "undefined"));
   };
   check(batch.arm, c_.arm_dim, "arm");
+  std::vector<uint64_t> seeds = batch.seeds;
+  if (seeds.empty())
+    for (int64_t b = 0; b < B; ++b) seeds.push_back(rng.next_u64());
+  if (static_cast<int64_t>(seeds.size()) != B)
+    throw Error(fmt::format("policy: batch.seeds has {} seeds for {} samples", seeds.size(), B));
+  SampleStreams rnd(std::move(seeds));
   LossTerms l;
-  Var r = readout(batch.clouds, rng, &l.tokens, &l.dropped_sites);
+  Var r = readout(batch.clouds, &rnd, &l.tokens, &l.dropped_sites);
   switch (c_.hand) {
     case HandScheme::kRaw:
     case HandScheme::kCode: {
       int64_t hd = c_.hand == HandScheme::kRaw ? c_.hand_dim : 1;
       check(batch.hand, hd, "hand");
       Tensor a = ag::concat(std::vector<Var>{Var(batch.arm), Var(batch.hand)}, 2).value();
-      l.total = head_->loss(r, a, rng);
+      l.total = head_->loss(r, a, rnd);
       l.arm = l.total.item();
       break;
     }
     case HandScheme::kSeparate: {
       check(batch.hand, c_.hand_dim, "hand");
-      Var la = head_->loss(r, batch.arm, rng), lh = hand_head_->loss(r, batch.hand, rng);
+      Var la = head_->loss(r, batch.arm, rnd), lh = hand_head_->loss(r, batch.hand, rnd);
       l.arm = la.item();
       l.hand = lh.item();
       l.total = ag::add(la, lh);
@@ -363,7 +376,7 @@ LossTerms Policy::compute_loss(const Batch& batch, Rng& rng) {
       for (int64_t i = 0; i < batch.hand_class.numel(); ++i)
         if (batch.hand_class[i] < 0 || batch.hand_class[i] >= c_.num_codes)
           throw Error(fmt::format("policy: hand code {} outside [0, {})", batch.hand_class[i], c_.num_codes));
-      Var la = head_->loss(r, batch.arm, rng);
+      Var la = head_->loss(r, batch.arm, rnd);
       Var in = c_.classify_use_arm
                    ? ag::concat(std::vector<Var>{r, Var(batch.arm.reshaped(Shape{B, H * c_.arm_dim}))}, 1)
                    : r;
@@ -381,7 +394,7 @@ LossTerms Policy::compute_loss(const Batch& batch, Rng& rng) {
 Prediction Policy::predict(const std::vector<Cloud>& clouds, Rng& rng) {
   ag::NoGrad ng;
   const int64_t B = static_cast<int64_t>(clouds.size()), H = c_.horizon, A = c_.arm_dim;
-  Var r = readout(clouds, rng);
+  Var r = readout(clouds);
   Prediction p;
   Tensor s = head_->sample(r, H, rng);
   switch (c_.hand) {

@@ -96,6 +96,9 @@ struct Batch {
   Tensor arm;                 // [B, H, arm_dim]
   Tensor hand;                // [B, H, hand_dim] (raw, separate) or [B, H, 1] (code); undefined for classify
   IndexTensor hand_class;     // [B, H] for classify
+  // One seed per sample for its training randomness (policy/sample_streams.h); empty: drawn
+  // from the rng given to compute_loss.
+  std::vector<uint64_t> seeds;
   int64_t size() const { return static_cast<int64_t>(clouds.size()); }
 };
 
@@ -117,8 +120,9 @@ struct Prediction {
 class DiffusionHead : public nn::Module {
  public:
   DiffusionHead(int64_t action_dim, int64_t cond_dim, const PolicyConfig& c, Rng& rng);
-  // Epsilon-prediction MSE for clean actions [B, H, A] given the condition [B, cond].
-  ag::Var loss(const ag::Var& cond, const Tensor& actions, Rng& rng) const;
+  // Epsilon-prediction MSE for clean actions [B, H, A] given the condition [B, cond]; sample
+  // b's noise and timestep come from its stream (one call of rnd).
+  ag::Var loss(const ag::Var& cond, const Tensor& actions, SampleStreams& rnd) const;
   // DDIM sampling from N(0, I) with config().num_inference_steps steps.
   Tensor sample(const ag::Var& cond, int64_t horizon, Rng& rng) const;
   const NoiseScheduler& scheduler() const { return sched_; }
@@ -138,8 +142,13 @@ class Policy : public nn::Module {
   const PolicyConfig& config() const { return c_; }
 
   // Observation → readout feature [B, d]; tokens/dropped reported through the pointers.
-  ag::Var readout(const std::vector<Cloud>& clouds, Rng& rng, int64_t* tokens = nullptr, int64_t* dropped = nullptr);
-  // Training loss (uses the current train()/eval() mode for dropout and batch norm).
+  // rnd: the per-sample dropout streams in training mode (nullptr: no dropout).
+  ag::Var readout(const std::vector<Cloud>& clouds, SampleStreams* rnd = nullptr, int64_t* tokens = nullptr,
+                  int64_t* dropped = nullptr);
+  // Training loss (uses the current train()/eval() mode for dropout and batch norm). The
+  // randomness is per sample, from batch.seeds (or, when empty, one seed per sample from rng).
+  // In training mode the encoder's batch norm is synchronised across processes while a
+  // BatchNormSync (policy/sparse.h) is alive on this thread.
   LossTerms compute_loss(const Batch& batch, Rng& rng);
   // Inference without gradient recording; sets nothing (call eval() first for deploy).
   Prediction predict(const std::vector<Cloud>& clouds, Rng& rng);

@@ -19,6 +19,7 @@
 // threads ever add into the same row: results do not depend on the thread count.
 // Weights are [K, Cin, Cout] with K = kernel³ offsets ordered (dx, dy, dz) lexicographically.
 #pragma once
+#include <functional>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -98,10 +99,32 @@ ag::VarT<T> sparse_sum_pool(const ag::VarT<T>& x, const KernelMapPtr& map);
 // (training; running stats updated with PyTorch's momentum convention, unbiased variance) or
 // the running statistics (eval), then w · x̂ + b, then ReLU when `relu`. Deterministic and
 // independent of the thread count (fixed-chunk sums in double). w and b are required.
+// In training mode under a BatchNormSync the statistics are those of all processes' sites.
 template <class T>
 ag::VarT<T> sparse_batch_norm(const ag::VarT<T>& x, const ag::VarT<T>& w, const ag::VarT<T>& b,
                               TensorT<T>& running_mean, TensorT<T>& running_var, bool training, double momentum,
                               double eps, bool relu);
+
+// Synchronised batch norm, for data parallelism: while one is alive on a thread, training-mode
+// sparse_batch_norm on that thread passes its per-channel sums to `sum` — the site count and
+// feature sums, then the centred squares (forward), and the two gradient sums (backward) —
+// so that every process normalises with the statistics of the whole batch, as one process
+// holding all of it would. The gradients of w and b stay local (the trainer sums parameter
+// gradients over processes itself). `sum(data, n)` must add the n doubles element-wise over
+// all processes, in place, with the same result everywhere (MPI_Allreduce).
+class BatchNormSync {
+ public:
+  using Sum = std::function<void(double* data, int64_t n)>;
+  explicit BatchNormSync(Sum sum);
+  ~BatchNormSync();
+  BatchNormSync(const BatchNormSync&) = delete;
+  BatchNormSync& operator=(const BatchNormSync&) = delete;
+  static const Sum* current();  // this thread's, or nullptr
+
+ private:
+  Sum sum_;
+  const Sum* previous_;
+};
 
 // A sparse tensor: coordinates (shared) and features [n, C].
 struct SparseTensor {

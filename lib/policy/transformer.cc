@@ -9,8 +9,9 @@
 namespace dq::policy {
 
 namespace {
-Var drop(const Var& x, double p, Rng& rng, bool training) {
-  return p > 0 && training ? ag::dropout(x, p, rng, true) : x;
+// Dropout in training mode, drawn per sample (no streams: none, as in eval mode).
+Var drop(const Var& x, double p, SampleStreams* rnd, bool training) {
+  return p > 0 && training && rnd ? ag::mul(x, Var(rnd->dropout_mask(x.shape(), p))) : x;
 }
 Var with_pos(const Var& x, const Var& pos) { return pos.defined() ? ag::add(x, pos) : x; }
 }  // namespace
@@ -29,12 +30,12 @@ TransformerEncoderLayer::TransformerEncoderLayer(const TransformerConfig& c, Rng
   register_module("norm2", &norm2);
 }
 
-Var TransformerEncoderLayer::forward(const Var& src, const Var& pos, const MaskTensor& mask, Rng& rng) const {
+Var TransformerEncoderLayer::forward(const Var& src, const Var& pos, const MaskTensor& mask, SampleStreams* rnd) const {
   Var q = with_pos(src, pos);
   Var a = self_attn.forward(q, q, src, mask);
-  Var x = norm1.forward(ag::add(src, drop(a, dropout, rng, training())));
-  Var f = linear2.forward(drop(ag::relu(linear1.forward(x)), dropout, rng, training()));
-  return norm2.forward(ag::add(x, drop(f, dropout, rng, training())));
+  Var x = norm1.forward(ag::add(src, drop(a, dropout, rnd, training())));
+  Var f = linear2.forward(drop(ag::relu(linear1.forward(x)), dropout, rnd, training()));
+  return norm2.forward(ag::add(x, drop(f, dropout, rnd, training())));
 }
 
 TransformerDecoderLayer::TransformerDecoderLayer(const TransformerConfig& c, Rng& rng)
@@ -56,13 +57,13 @@ TransformerDecoderLayer::TransformerDecoderLayer(const TransformerConfig& c, Rng
 }
 
 Var TransformerDecoderLayer::forward(const Var& tgt, const Var& memory, const Var& pos, const Var& query_pos,
-                                     const MaskTensor& mask, Rng& rng) const {
+                                     const MaskTensor& mask, SampleStreams* rnd) const {
   Var q = with_pos(tgt, query_pos);
-  Var x = norm1.forward(ag::add(tgt, drop(self_attn.forward(q, q, tgt), dropout, rng, training())));
+  Var x = norm1.forward(ag::add(tgt, drop(self_attn.forward(q, q, tgt), dropout, rnd, training())));
   Var c = multihead_attn.forward(with_pos(x, query_pos), with_pos(memory, pos), memory, mask);
-  x = norm2.forward(ag::add(x, drop(c, dropout, rng, training())));
-  Var f = linear2.forward(drop(ag::relu(linear1.forward(x)), dropout, rng, training()));
-  return norm3.forward(ag::add(x, drop(f, dropout, rng, training())));
+  x = norm2.forward(ag::add(x, drop(c, dropout, rnd, training())));
+  Var f = linear2.forward(drop(ag::relu(linear1.forward(x)), dropout, rnd, training()));
+  return norm3.forward(ag::add(x, drop(f, dropout, rnd, training())));
 }
 
 Transformer::Transformer(const TransformerConfig& c, Rng& rng) : c_(c), dec_norm_(c.d_model) {
@@ -83,17 +84,17 @@ Transformer::Transformer(const TransformerConfig& c, Rng& rng) : c_(c), dec_norm
 }
 
 Var Transformer::forward(const Var& src, const Var& pos, const MaskTensor& mask, const Var& query_embed,
-                         Rng& rng) const {
+                         SampleStreams* rnd) const {
   if (src.dim() != 3 || src.size(2) != c_.d_model || query_embed.dim() != 2 || query_embed.size(1) != c_.d_model)
     throw Error(fmt::format("Transformer: src {} and query {} for d_model {}", src.shape().str(),
                             query_embed.shape().str(), c_.d_model));
   int64_t B = src.size(0), Q = query_embed.size(0), D = c_.d_model;
   Var memory = src;
-  for (auto& l : enc_) memory = l->forward(memory, pos, mask, rng);
+  for (auto& l : enc_) memory = l->forward(memory, pos, mask, rnd);
   // Query positional embedding repeated over the batch: [B, Q, D].
   Var qpos = ag::add(ag::reshape(query_embed, Shape{1, Q, D}), Var(Tensor::zeros(Shape{B, Q, D})));
   Var tgt(Tensor::zeros(Shape{B, Q, D}));
-  for (auto& l : dec_) tgt = l->forward(tgt, memory, pos, qpos, mask, rng);
+  for (auto& l : dec_) tgt = l->forward(tgt, memory, pos, qpos, mask, rnd);
   return dec_norm_.forward(tgt);
 }
 

@@ -7,12 +7,14 @@
 // positional part, do self-attention, cross-attention to the encoder memory (same mask) and
 // an FFN; a final LayerNorm follows the decoder. All weight matrices get xavier_uniform as in
 // DETR's _reset_parameters. Attention-weight dropout is not applied (the engine's attention
-// op has none); dropout on the attention outputs is.
+// op has none); dropout on the attention outputs is, drawn per sample from SampleStreams
+// (policy/sample_streams.h) in training mode; without streams no dropout is applied.
 #pragma once
 #include <memory>
 #include <vector>
 
 #include "nn/layers.h"
+#include "policy/sample_streams.h"
 
 namespace dq::policy {
 
@@ -30,7 +32,7 @@ struct TransformerConfig {
 class TransformerEncoderLayer : public nn::Module {
  public:
   TransformerEncoderLayer(const TransformerConfig& c, Rng& rng);
-  Var forward(const Var& src, const Var& pos, const MaskTensor& mask, Rng& rng) const;
+  Var forward(const Var& src, const Var& pos, const MaskTensor& mask, SampleStreams* rnd) const;
   nn::MultiheadAttention self_attn;
   nn::Linear linear1, linear2;
   nn::LayerNorm norm1, norm2;
@@ -41,7 +43,7 @@ class TransformerDecoderLayer : public nn::Module {
  public:
   TransformerDecoderLayer(const TransformerConfig& c, Rng& rng);
   Var forward(const Var& tgt, const Var& memory, const Var& pos, const Var& query_pos, const MaskTensor& mask,
-              Rng& rng) const;
+              SampleStreams* rnd) const;
   nn::MultiheadAttention self_attn, multihead_attn;
   nn::Linear linear1, linear2;
   nn::LayerNorm norm1, norm2, norm3;
@@ -52,7 +54,9 @@ class Transformer : public nn::Module {
  public:
   Transformer(const TransformerConfig& c, Rng& rng);
   // src, pos [B, L, D], mask [B, L] (1 = padding), query_embed [Q, D] -> decoder output [B, Q, D].
-  Var forward(const Var& src, const Var& pos, const MaskTensor& mask, const Var& query_embed, Rng& rng) const;
+  // rnd: per-sample dropout streams in training mode (nullptr: no dropout).
+  Var forward(const Var& src, const Var& pos, const MaskTensor& mask, const Var& query_embed,
+              SampleStreams* rnd = nullptr) const;
   const TransformerConfig& config() const { return c_; }
 
  private:

@@ -305,21 +305,54 @@ TEST(TransformerTest, PaddingDoesNotChangeTheReadout) {
   tf.eval();
   Var q(rand_t(Shape{1, 16}, rng));
   Tensor src = rand_t(Shape{1, 5, 16}, rng), pos = rand_t(Shape{1, 5, 16}, rng);
-  Var a = tf.forward(Var(src), Var(pos), MaskTensor::zeros(Shape{1, 5}), q, rng);
+  Var a = tf.forward(Var(src), Var(pos), MaskTensor::zeros(Shape{1, 5}), q);
   // The same 5 tokens plus 3 padded ones holding garbage.
   Tensor src2 = rand_t(Shape{1, 8, 16}, rng, 5), pos2 = rand_t(Shape{1, 8, 16}, rng, 5);
   std::copy_n(src.data(), 80, src2.data());
   std::copy_n(pos.data(), 80, pos2.data());
   MaskTensor m = MaskTensor::zeros(Shape{1, 8});
   for (int i = 5; i < 8; ++i) m[i] = 1;
-  Var b = tf.forward(Var(src2), Var(pos2), m, q, rng);
+  Var b = tf.forward(Var(src2), Var(pos2), m, q);
   ASSERT_EQ(a.shape(), (Shape{1, 1, 16}));
   for (int i = 0; i < 16; ++i) EXPECT_NEAR(a.value()[i], b.value()[i], 1e-5);
   // Dropout is active in training mode.
   tf.train();
-  Var c = tf.forward(Var(src), Var(pos), MaskTensor::zeros(Shape{1, 5}), q, rng);
+  SampleStreams streams({7});
+  Var c = tf.forward(Var(src), Var(pos), MaskTensor::zeros(Shape{1, 5}), q, &streams);
   double diff = 0;
   for (int i = 0; i < 16; ++i) diff += std::abs(c.value()[i] - a.value()[i]);
+  EXPECT_GT(diff, 1e-4);
+}
+
+// Dropout is drawn per sample: a sample's readout in training mode does not depend on the other
+// samples of its batch or on the padding they force on it (what data parallelism relies on).
+TEST(TransformerTest, DropoutIsPerSample) {
+  Rng rng(14);
+  Transformer tf(tiny_tf(), rng);
+  tf.train();
+  Var q(rand_t(Shape{1, 16}, rng));
+  Tensor s0 = rand_t(Shape{1, 5, 16}, rng), p0 = rand_t(Shape{1, 5, 16}, rng);
+  Tensor s1 = rand_t(Shape{1, 3, 16}, rng), p1 = rand_t(Shape{1, 3, 16}, rng);
+  Tensor src(Shape{2, 5, 16}), pos(Shape{2, 5, 16});
+  std::copy_n(s0.data(), 80, src.data());
+  std::copy_n(p0.data(), 80, pos.data());
+  std::copy_n(s1.data(), 48, src.data() + 80);
+  std::copy_n(p1.data(), 48, pos.data() + 80);
+  MaskTensor m = MaskTensor::zeros(Shape{2, 5});
+  m[8] = m[9] = 1;
+  SampleStreams both({101, 202}), first({101}), second({202});
+  Var y = tf.forward(Var(src), Var(pos), m, q, &both);
+  Var y0 = tf.forward(Var(s0), Var(p0), MaskTensor::zeros(Shape{1, 5}), q, &first);
+  Var y1 = tf.forward(Var(s1), Var(p1), MaskTensor::zeros(Shape{1, 3}), q, &second);
+  for (int i = 0; i < 16; ++i) {
+    EXPECT_NEAR(y.value()[i], y0.value()[i], 1e-5);
+    EXPECT_NEAR(y.value()[16 + i], y1.value()[i], 1e-5);
+  }
+  // ... and a different seed draws a different mask.
+  SampleStreams other({303});
+  Var y2 = tf.forward(Var(s0), Var(p0), MaskTensor::zeros(Shape{1, 5}), q, &other);
+  double diff = 0;
+  for (int i = 0; i < 16; ++i) diff += std::abs(y2.value()[i] - y0.value()[i]);
   EXPECT_GT(diff, 1e-4);
 }
 
@@ -338,7 +371,7 @@ TEST(TransformerTest, FiniteDifferenceGradients) {
   Tensor src = rand_t(Shape{2, 4, 16}, rng), pos = rand_t(Shape{2, 4, 16}, rng);
   MaskTensor m = MaskTensor::zeros(Shape{2, 4});
   m[7] = 1;
-  fd_check(tf, [&]() { return tf.forward(Var(src), Var(pos), m, q, rng); }, 3, 3e-3);
+  fd_check(tf, [&]() { return tf.forward(Var(src), Var(pos), m, q); }, 3, 3e-3);
 }
 
 TEST(Unet1D, ShapesAndParameterNames) {

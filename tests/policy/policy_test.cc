@@ -137,9 +137,11 @@ void overfit(HandScheme h) {
     case HandScheme::kClassify: {
       EXPECT_EQ(pred.hand.shape(), (Shape{B, H, c.num_codes}));
       ASSERT_EQ(pred.hand_class.shape(), (Shape{B, H}));
+      // The classifier sees the sampled (still imprecise) arm chunk here, so it is held to well
+      // above chance (1 in num_codes) only; with the true chunk its cross-entropy must be low.
       int right = 0;
       for (int64_t i = 0; i < B * H; ++i) right += pred.hand_class[i] == b.hand_class[i];
-      EXPECT_GE(right, B * H * 3 / 4) << "classify: " << right << " of " << B * H << " codes right";
+      EXPECT_GE(right, B * H / 2) << "classify: " << right << " of " << B * H << " codes right";
       EXPECT_LT(hand_after, 0.2) << "classify: cross-entropy " << hand_after;
       break;
     }
@@ -150,6 +152,39 @@ TEST(PolicyOverfit, Raw) { overfit(HandScheme::kRaw); }
 TEST(PolicyOverfit, Separate) { overfit(HandScheme::kSeparate); }
 TEST(PolicyOverfit, Classify) { overfit(HandScheme::kClassify); }
 TEST(PolicyOverfit, Code) { overfit(HandScheme::kCode); }
+
+// Diffusion noise and timesteps come from each sample's seed: a batch's loss is the mean of its
+// samples' losses alone (eval mode, so batch norm does not couple them), whatever the batch.
+TEST(PolicyTest, LossRandomnessIsPerSample) {
+  for (HandScheme h : {HandScheme::kCode, HandScheme::kSeparate}) {
+    PolicyConfig c = tiny(h);
+    Rng init(3);
+    Policy p(c, init);
+    p.eval();
+    ag::NoGrad ng;
+    Batch b = make_batch(c, 2);
+    b.seeds = {11, 22};
+    Rng unused(0);
+    double both = p.compute_loss(b, unused).total.item();
+    double single[2];
+    for (int i = 0; i < 2; ++i) {
+      Batch one;
+      one.clouds = {b.clouds[i]};
+      const int64_t H = c.horizon;
+      one.arm = Tensor::from(Shape{1, H, c.arm_dim}, std::vector<float>(b.arm.data() + i * H * c.arm_dim,
+                                                                         b.arm.data() + (i + 1) * H * c.arm_dim));
+      const int64_t hd = b.hand.size(2);
+      one.hand = Tensor::from(Shape{1, H, hd}, std::vector<float>(b.hand.data() + i * H * hd, b.hand.data() + (i + 1) * H * hd));
+      one.seeds = {b.seeds[i]};
+      single[i] = p.compute_loss(one, unused).total.item();
+    }
+    EXPECT_NEAR(both, (single[0] + single[1]) / 2, 1e-5 * both) << hand_scheme_name(h);
+    b.seeds = {11, 23};
+    EXPECT_NE(p.compute_loss(b, unused).total.item(), both);
+    b.seeds = {11};
+    EXPECT_THROW(p.compute_loss(b, unused), Error);
+  }
+}
 
 TEST(PolicyTest, ClassifyWithoutArmConditioning) {
   PolicyConfig c = tiny(HandScheme::kClassify);

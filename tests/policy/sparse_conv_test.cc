@@ -3,6 +3,7 @@
 // finite-difference gradients of sparse_conv and sparse_sum_pool.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <map>
 #include <set>
 
@@ -267,6 +268,77 @@ TEST(SparseBatchNorm, ThreadCountDoesNotChangeResults) {
   set_num_threads(0);
   EXPECT_EQ(y1.vec(), y2.vec());
   EXPECT_EQ(g1.vec(), g2.vec());
+}
+
+// Two processes holding x (here) and z (emulated in the sum callback) must normalise exactly
+// as one process holding [x; z]: outputs, x's gradient and the running statistics; w's and
+// b's gradients stay this process's share.
+TEST(SparseBatchNorm, SyncedOverProcessesMatchesTheWholeBatch) {
+  const int64_t C = 3, nx = 30, nz = 20;
+  TensorD x = rand_t(Shape{nx, C}, 81), z = rand_t(Shape{nz, C}, 82), rx = rand_t(Shape{nx, C}, 83),
+          rz = rand_t(Shape{nz, C}, 84), w = rand_t(Shape{C}, 85), b = rand_t(Shape{C}, 86);
+  for (int64_t i = 0; i < z.numel(); ++i) z[i] = 2 * z[i] + 1;  // a different distribution
+  const double eps = 1e-5;
+  // One process with everything.
+  TensorD xz(Shape{nx + nz, C}), rxz(Shape{nx + nz, C});
+  std::copy_n(x.data(), x.numel(), xz.data());
+  std::copy_n(z.data(), z.numel(), xz.data() + x.numel());
+  std::copy_n(rx.data(), rx.numel(), rxz.data());
+  std::copy_n(rz.data(), rz.numel(), rxz.data() + rx.numel());
+  TensorD rm_full = TensorD::zeros(Shape{C}), rv_full = TensorD::full(Shape{C}, 1.0);
+  VarD xv_full(xz, true), wv_full(w.clone(), true), bv_full(b.clone(), true);
+  VarD y_full = sparse_batch_norm(xv_full, wv_full, bv_full, rm_full, rv_full, true, 0.1, eps, false);
+  ag::sum(ag::mul(y_full, VarD(rxz))).backward();
+  // The other process's sums, from the definition.
+  std::vector<double> mean(C, 0), var(C, 0);
+  for (int64_t i = 0; i < nx + nz; ++i)
+    for (int64_t c = 0; c < C; ++c) mean[c] += xz[i * C + c] / (nx + nz);
+  for (int64_t i = 0; i < nx + nz; ++i)
+    for (int64_t c = 0; c < C; ++c) var[c] += std::pow(xz[i * C + c] - mean[c], 2) / (nx + nz);
+  int call = 0;
+  BatchNormSync sync([&](double* d, int64_t n) {
+    if (call == 0) {  // count, feature sums
+      ASSERT_EQ(n, C + 1);
+      d[0] += nz;
+      for (int64_t i = 0; i < nz; ++i)
+        for (int64_t c = 0; c < C; ++c) d[1 + c] += z[i * C + c];
+    } else if (call == 1) {  // centred squares
+      ASSERT_EQ(n, C);
+      for (int64_t i = 0; i < nz; ++i)
+        for (int64_t c = 0; c < C; ++c) d[c] += std::pow(z[i * C + c] - mean[c], 2);
+    } else {  // gradient sums: sum g, sum g * xhat
+      ASSERT_EQ(n, 2 * C);
+      for (int64_t i = 0; i < nz; ++i)
+        for (int64_t c = 0; c < C; ++c) {
+          d[c] += rz[i * C + c];
+          d[C + c] += rz[i * C + c] * (z[i * C + c] - mean[c]) / std::sqrt(var[c] + eps);
+        }
+    }
+    ++call;
+  });
+  TensorD rm = TensorD::zeros(Shape{C}), rv = TensorD::full(Shape{C}, 1.0);
+  VarD xv(x, true), wv(w.clone(), true), bv(b.clone(), true);
+  VarD y = sparse_batch_norm(xv, wv, bv, rm, rv, true, 0.1, eps, false);
+  ag::sum(ag::mul(y, VarD(rx))).backward();
+  EXPECT_EQ(call, 3);
+  for (int64_t i = 0; i < x.numel(); ++i) {
+    ASSERT_NEAR(y.value()[i], y_full.value()[i], 1e-12) << i;
+    ASSERT_NEAR(xv.grad()[i], xv_full.grad()[i], 1e-12) << i;
+  }
+  for (int64_t c = 0; c < C; ++c) {
+    EXPECT_NEAR(rm[c], rm_full[c], 1e-12);
+    EXPECT_NEAR(rv[c], rv_full[c], 1e-12);
+    double gw = 0, gb = 0;  // this process's rows only
+    for (int64_t i = 0; i < nx; ++i) {
+      gw += rx[i * C + c] * (x[i * C + c] - mean[c]) / std::sqrt(var[c] + eps);
+      gb += rx[i * C + c];
+    }
+    EXPECT_NEAR(wv.grad()[c], gw, 1e-10);
+    EXPECT_NEAR(bv.grad()[c], gb, 1e-10);
+  }
+  // Eval mode never synchronises.
+  sparse_batch_norm(VarD(x), VarD(w), VarD(b), rm, rv, false, 0.1, eps, false);
+  EXPECT_EQ(call, 3);
 }
 
 TEST(SparseBatchNormGrad, TrainEvalRelu) {

@@ -5,7 +5,8 @@
 // each chunk in double, and the chunk partials are added in chunk order, so the result is
 // deterministic and the same for any number of threads. Statistics and running-average
 // updates follow PyTorch: batch (biased) variance for normalisation, unbiased variance in
-// the running average, new = (1 - momentum) · old + momentum · batch.
+// the running average, new = (1 - momentum) · old + momentum · batch. Under a BatchNormSync
+// the sums are added over processes before they are used (policy/sparse.h).
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -54,7 +55,13 @@ void rows(int64_t N, F f) {
   });
 }
 
+thread_local const BatchNormSync::Sum* t_sync = nullptr;
+
 }  // namespace
+
+BatchNormSync::BatchNormSync(Sum sum) : sum_(std::move(sum)), previous_(t_sync) { t_sync = &sum_; }
+BatchNormSync::~BatchNormSync() { t_sync = previous_; }
+const BatchNormSync::Sum* BatchNormSync::current() { return t_sync; }
 
 template <class T>
 VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, TensorT<T>& running_mean,
@@ -64,17 +71,27 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
   if (running_mean.numel() != C || running_var.numel() != C || !w.defined() || !b.defined() || w.numel() != C ||
       b.numel() != C)
     throw Error(fmt::format("sparse_batch_norm: parameters/statistics do not match {} channels", C));
-  if (training && N < 2) throw Error(fmt::format("sparse_batch_norm: training needs at least 2 sites, got {}", N));
+  const BatchNormSync::Sum* sync = training ? BatchNormSync::current() : nullptr;
   const T* px = x.value().data();
   TensorT<T> scale(Shape{C}), shift(Shape{C}), rstd(Shape{C}), mean(Shape{C});
+  double Ng = static_cast<double>(N);  // sites over all processes
   if (training) {
     std::vector<double> s1, s2;
     channel_sums(N, C, [&](int64_t i, double* a, double*) {
       const T* r = px + i * C;
       for (int64_t c = 0; c < C; ++c) a[c] += r[c];
     }, s1, s2);
+    if (sync) {
+      std::vector<double> buf(C + 1);
+      buf[0] = Ng;
+      std::copy(s1.begin(), s1.end(), buf.begin() + 1);
+      (*sync)(buf.data(), C + 1);
+      Ng = buf[0];
+      std::copy(buf.begin() + 1, buf.end(), s1.begin());
+    }
+    if (Ng < 2) throw Error(fmt::format("sparse_batch_norm: training needs at least 2 sites, got {}", Ng));
     std::vector<double> m(C);
-    for (int64_t c = 0; c < C; ++c) m[c] = s1[c] / N;
+    for (int64_t c = 0; c < C; ++c) m[c] = s1[c] / Ng;
     channel_sums(N, C, [&](int64_t i, double* a, double*) {
       const T* r = px + i * C;
       for (int64_t c = 0; c < C; ++c) {
@@ -82,10 +99,11 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
         a[c] += d * d;
       }
     }, s1, s2);
+    if (sync) (*sync)(s1.data(), C);
     for (int64_t c = 0; c < C; ++c) {
-      double v = s1[c] / N;
+      double v = s1[c] / Ng;
       running_mean[c] = static_cast<T>((1 - momentum) * running_mean[c] + momentum * m[c]);
-      running_var[c] = static_cast<T>((1 - momentum) * running_var[c] + momentum * s1[c] / (N - 1));
+      running_var[c] = static_cast<T>((1 - momentum) * running_var[c] + momentum * s1[c] / (Ng - 1));
       mean[c] = static_cast<T>(m[c]);
       rstd[c] = static_cast<T>(1 / std::sqrt(v + eps));
     }
@@ -112,7 +130,7 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
   });
   auto out = ag::make_result(std::move(o), relu ? "sparse_batch_norm_relu" : "sparse_batch_norm", {&x, &w, &b});
   if (out.requires_grad())
-    out.node()->backward.set([mean, rstd, scale, N, C, training, relu](NodeT<T>& n) {
+    out.node()->backward.set([mean, rstd, scale, N, Ng, C, training, relu, synced = sync != nullptr](NodeT<T>& n) {
       const T* px = n.input(0)->value.data();
       const T* py = n.value.data();
       const T* pg = n.grad.data();
@@ -127,6 +145,16 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
           bb[c] += g * (double(px[k]) - mean[c]) * rstd[c];
         }
       }, sg, sgx);
+      // w and b get this process's sums; x's gradient needs the sums over all processes.
+      std::vector<double> all;
+      if (synced) {
+        const BatchNormSync::Sum* sync = BatchNormSync::current();
+        if (!sync) throw Error("sparse_batch_norm: backward outside the BatchNormSync of its forward pass");
+        all.resize(2 * C);
+        std::copy(sg.begin(), sg.end(), all.begin());
+        std::copy(sgx.begin(), sgx.end(), all.begin() + C);
+        (*sync)(all.data(), 2 * C);
+      }
       if (n.input(1)->requires_grad) {
         TensorT<T> gw(Shape{C});
         for (int64_t c = 0; c < C; ++c) gw[c] = static_cast<T>(sgx[c]);
@@ -142,8 +170,8 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
         T* pgx = gx.data();
         std::vector<T> mg(C), mgx(C);
         for (int64_t c = 0; c < C; ++c) {
-          mg[c] = static_cast<T>(sg[c] / N);
-          mgx[c] = static_cast<T>(sgx[c] / N);
+          mg[c] = static_cast<T>((synced ? all[c] : sg[c]) / Ng);
+          mgx[c] = static_cast<T>((synced ? all[C + c] : sgx[c]) / Ng);
         }
         rows(N, [&](int64_t i) {
           for (int64_t c = 0; c < C; ++c) {
