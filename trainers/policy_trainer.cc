@@ -476,10 +476,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
       {
         std::unique_ptr<policy::BatchNormSync> sync;
         if (comm.distributed())
-          sync = std::make_unique<policy::BatchNormSync>([&](double* d, int64_t n) {
-            if (!real) std::fill(d, d + n, 0.0);
-            comm.sum(d, n);
-          });
+          sync = std::make_unique<policy::BatchNormSync>([&](double* d, int64_t n) { comm.sum(d, n); }, real);
         l = model.compute_loss(batch, unused);
         (weight == 1.0 ? l.total : ag::mul_scalar(l.total, weight)).backward();
       }

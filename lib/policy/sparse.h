@@ -112,18 +112,24 @@ ag::VarT<T> sparse_batch_norm(const ag::VarT<T>& x, const ag::VarT<T>& w, const 
 // holding all of it would. The gradients of w and b stay local (the trainer sums parameter
 // gradients over processes itself). `sum(data, n)` must add the n doubles element-wise over
 // all processes, in place, with the same result everywhere (MPI_Allreduce).
+// A process that holds no real sample this step (contributes = false) still makes the same
+// calls, with zeros as its sums, and gets zero gradients for its stand-in rows.
 class BatchNormSync {
  public:
   using Sum = std::function<void(double* data, int64_t n)>;
-  explicit BatchNormSync(Sum sum);
+  explicit BatchNormSync(Sum sum, bool contributes = true);
   ~BatchNormSync();
   BatchNormSync(const BatchNormSync&) = delete;
   BatchNormSync& operator=(const BatchNormSync&) = delete;
-  static const Sum* current();  // this thread's, or nullptr
+  static const BatchNormSync* current();  // this thread's, or nullptr
+  // Adds this process's n sums (zeros when it does not contribute) over all processes.
+  void sum(double* data, int64_t n) const;
+  bool contributes() const { return contributes_; }
 
  private:
   Sum sum_;
-  const Sum* previous_;
+  bool contributes_;
+  const BatchNormSync* previous_;
 };
 
 // A sparse tensor: coordinates (shared) and features [n, C].

@@ -336,6 +336,19 @@ TEST(SparseBatchNorm, SyncedOverProcessesMatchesTheWholeBatch) {
     EXPECT_NEAR(wv.grad()[c], gw, 1e-10);
     EXPECT_NEAR(bv.grad()[c], gb, 1e-10);
   }
+  // A process without a real sample this step: zeros go into the sums, no gradient comes out.
+  {
+    std::vector<double> seen;
+    BatchNormSync stand_in([&](double* d, int64_t n) { seen.insert(seen.end(), d, d + n); d[0] += n == C + 1 ? 5 : 0; },
+                           false);
+    TensorD rm3 = TensorD::zeros(Shape{C}), rv3 = TensorD::full(Shape{C}, 1.0);
+    VarD xs(x, true), ws(w.clone(), true), bs(b.clone(), true);
+    ag::sum(ag::mul(sparse_batch_norm(xs, ws, bs, rm3, rv3, true, 0.1, eps, false), VarD(rx))).backward();
+    ASSERT_EQ(seen.size(), size_t(C + 1 + C + 2 * C));
+    for (double v : seen) EXPECT_EQ(v, 0.0);
+    for (int64_t i = 0; i < x.numel(); ++i) ASSERT_EQ(xs.grad()[i], 0.0);
+    for (int64_t c = 0; c < C; ++c) EXPECT_EQ(ws.grad()[c], 0.0);
+  }
   // Eval mode never synchronises.
   sparse_batch_norm(VarD(x), VarD(w), VarD(b), rm, rv, false, 0.1, eps, false);
   EXPECT_EQ(call, 3);

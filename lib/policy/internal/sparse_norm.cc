@@ -55,13 +55,20 @@ void rows(int64_t N, F f) {
   });
 }
 
-thread_local const BatchNormSync::Sum* t_sync = nullptr;
+thread_local const BatchNormSync* t_sync = nullptr;
 
 }  // namespace
 
-BatchNormSync::BatchNormSync(Sum sum) : sum_(std::move(sum)), previous_(t_sync) { t_sync = &sum_; }
+BatchNormSync::BatchNormSync(Sum sum, bool contributes)
+    : sum_(std::move(sum)), contributes_(contributes), previous_(t_sync) {
+  t_sync = this;
+}
 BatchNormSync::~BatchNormSync() { t_sync = previous_; }
-const BatchNormSync::Sum* BatchNormSync::current() { return t_sync; }
+const BatchNormSync* BatchNormSync::current() { return t_sync; }
+void BatchNormSync::sum(double* data, int64_t n) const {
+  if (!contributes_) std::fill(data, data + n, 0.0);
+  sum_(data, n);
+}
 
 template <class T>
 VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, TensorT<T>& running_mean,
@@ -71,7 +78,7 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
   if (running_mean.numel() != C || running_var.numel() != C || !w.defined() || !b.defined() || w.numel() != C ||
       b.numel() != C)
     throw Error(fmt::format("sparse_batch_norm: parameters/statistics do not match {} channels", C));
-  const BatchNormSync::Sum* sync = training ? BatchNormSync::current() : nullptr;
+  const BatchNormSync* sync = training ? BatchNormSync::current() : nullptr;
   const T* px = x.value().data();
   TensorT<T> scale(Shape{C}), shift(Shape{C}), rstd(Shape{C}), mean(Shape{C});
   double Ng = static_cast<double>(N);  // sites over all processes
@@ -85,7 +92,7 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
       std::vector<double> buf(C + 1);
       buf[0] = Ng;
       std::copy(s1.begin(), s1.end(), buf.begin() + 1);
-      (*sync)(buf.data(), C + 1);
+      sync->sum(buf.data(), C + 1);
       Ng = buf[0];
       std::copy(buf.begin() + 1, buf.end(), s1.begin());
     }
@@ -99,7 +106,7 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
         a[c] += d * d;
       }
     }, s1, s2);
-    if (sync) (*sync)(s1.data(), C);
+    if (sync) sync->sum(s1.data(), C);
     for (int64_t c = 0; c < C; ++c) {
       double v = s1[c] / Ng;
       running_mean[c] = static_cast<T>((1 - momentum) * running_mean[c] + momentum * m[c]);
@@ -130,7 +137,8 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
   });
   auto out = ag::make_result(std::move(o), relu ? "sparse_batch_norm_relu" : "sparse_batch_norm", {&x, &w, &b});
   if (out.requires_grad())
-    out.node()->backward.set([mean, rstd, scale, N, Ng, C, training, relu, synced = sync != nullptr](NodeT<T>& n) {
+    out.node()->backward.set([mean, rstd, scale, N, Ng, C, training, relu, synced = sync != nullptr,
+                              stand_in = sync && !sync->contributes()](NodeT<T>& n) {
       const T* px = n.input(0)->value.data();
       const T* py = n.value.data();
       const T* pg = n.grad.data();
@@ -148,12 +156,16 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
       // w and b get this process's sums; x's gradient needs the sums over all processes.
       std::vector<double> all;
       if (synced) {
-        const BatchNormSync::Sum* sync = BatchNormSync::current();
+        const BatchNormSync* sync = BatchNormSync::current();
         if (!sync) throw Error("sparse_batch_norm: backward outside the BatchNormSync of its forward pass");
         all.resize(2 * C);
         std::copy(sg.begin(), sg.end(), all.begin());
         std::copy(sgx.begin(), sgx.end(), all.begin() + C);
-        (*sync)(all.data(), 2 * C);
+        sync->sum(all.data(), 2 * C);
+      }
+      if (stand_in) {  // rows that are not part of the batch: no gradient at all
+        std::fill(sg.begin(), sg.end(), 0.0);
+        std::fill(sgx.begin(), sgx.end(), 0.0);
       }
       if (n.input(1)->requires_grad) {
         TensorT<T> gw(Shape{C});
@@ -177,7 +189,9 @@ VarT<T> sparse_batch_norm(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, 
           for (int64_t c = 0; c < C; ++c) {
             int64_t k = i * C + c;
             T g = grad_at(k);
-            if (training) {
+            if (stand_in) {
+              pgx[k] = T(0);
+            } else if (training) {
               T xh = (px[k] - mean[c]) * rstd[c];
               pgx[k] = scale[c] * (g - mg[c] - xh * mgx[c]);
             } else {
