@@ -248,9 +248,9 @@ Tensor DiffusionHead::sample(const Var& cond, int64_t horizon, Rng& rng) const {
   int64_t B = cond.size(0);
   int n = sched_.config().num_inference_steps;
   Tensor x = NoiseScheduler::randn(Shape{B, horizon, dim_}, rng);
+  const auto sampling = model_.begin_sampling(cond);
   for (int t : sched_.timesteps(n)) {
-    std::vector<int> ts(B, t);
-    Tensor eps = model_.forward(Var(x), ts, cond).value();
+    Tensor eps = model_.forward(Var(x), t, sampling).value();
     x = sched_.ddim_step(eps, t, x, n);
   }
   return x;
@@ -324,15 +324,14 @@ Var Policy::readout(const std::vector<Cloud>& clouds, SampleStreams* rnd, int64_
 }
 
 bool Policy::prepare_inference() {
-  if (!half_supported()) return false;
-  head_->prepare_half();
-  if (hand_head_) hand_head_->prepare_half();
-  return true;
+  head_->prepare_inference();
+  if (hand_head_) hand_head_->prepare_inference();
+  return half_supported();
 }
 
 void Policy::clear_inference_cache() {
-  head_->clear_half();
-  if (hand_head_) hand_head_->clear_half();
+  head_->clear_inference();
+  if (hand_head_) hand_head_->clear_inference();
 }
 
 LossTerms Policy::compute_loss(const Batch& batch, Rng& rng) {

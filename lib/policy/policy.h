@@ -127,8 +127,8 @@ class DiffusionHead : public nn::Module {
   Tensor sample(const ag::Var& cond, int64_t horizon, Rng& rng) const;
   const NoiseScheduler& scheduler() const { return sched_; }
   const ConditionalUnet1D& model() const { return model_; }
-  void prepare_half() { model_.prepare_half(); }
-  void clear_half() { model_.clear_half(); }
+  void prepare_inference() { model_.prepare_inference(); }
+  void clear_inference() { model_.clear_inference(); }
 
  private:
   ConditionalUnet1D model_;
@@ -152,10 +152,12 @@ class Policy : public nn::Module {
   LossTerms compute_loss(const Batch& batch, Rng& rng);
   // Inference without gradient recording; sets nothing (call eval() first for deploy).
   Prediction predict(const std::vector<Cloud>& clouds, Rng& rng);
-  // For deployment: keeps half-precision copies of the UNet weights that predict() uses for
-  // batch-1 sampling (memory-bound; about 2x faster for `default`, outputs within ~1e-3 of
-  // float). Returns false (and does nothing) when the build lacks F16C / AVX-512.
-  // compute_loss() drops the copies; call again after changing or loading weights.
+  // For deployment: splits the UNet's FiLM weights so that sampling computes the observation's
+  // FiLM terms once per prediction and each diffusion step's once (ConditionalUnet1D::
+  // begin_sampling), and keeps half-precision copies of the UNet weights that predict() uses
+  // for batch-1 sampling (memory-bound; about 2x faster for `default`, outputs within ~1e-3 of
+  // float). Returns whether half precision is used (false when the build lacks F16C /
+  // AVX-512). compute_loss() drops all of it; call again after changing or loading weights.
   bool prepare_inference();
   void clear_inference_cache();
 

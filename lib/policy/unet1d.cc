@@ -59,10 +59,13 @@ ConditionalResidualBlock1D::ConditionalResidualBlock1D(int64_t in, int64_t out, 
   }
 }
 
-Var ConditionalResidualBlock1D::forward(const Var& x, const Var& cond) const {
+Var ConditionalResidualBlock1D::film(const Var& cond) const { return lin(cond_encoder, fast_mish(cond), half); }
+
+Var ConditionalResidualBlock1D::forward_film(const Var& x, const Var& e) const {
   int64_t B = x.size(0), C = out_channels;
+  if (e.dim() != 2 || e.size(0) != B || e.size(1) != 2 * C)
+    throw Error(fmt::format("ConditionalResidualBlock1D: FiLM term {} for {} rows of {} channels", e.shape().str(), B, C));
   Var h = block0.forward(x);
-  Var e = lin(cond_encoder, fast_mish(cond), half);  // [B, 2C]
   Var scale = ag::reshape(ag::slice(e, 1, 0, C), Shape{B, C, 1});
   Var bias = ag::reshape(ag::slice(e, 1, C, 2 * C), Shape{B, C, 1});
   h = ag::add(ag::mul(scale, h), bias);
@@ -117,6 +120,8 @@ ConditionalUnet1D::ConditionalUnet1D(int64_t input_dim, int64_t global_cond_dim,
   mid2_ = std::make_unique<ConditionalResidualBlock1D>(mid, mid, cond, K, G, rng);
   register_module("mid_modules.0", mid1_.get());
   register_module("mid_modules.1", mid2_.get());
+  for (auto& l : down_) blocks_.insert(blocks_.end(), {l.res1.get(), l.res2.get()});
+  blocks_.insert(blocks_.end(), {mid1_.get(), mid2_.get()});
   // Up path over reversed(in_out[1:]): (dims[i], dims[i+1]) for i = n-1 .. 1.
   for (size_t j = 0; j + 1 < n; ++j) {
     size_t i = n - 1 - j;
@@ -131,6 +136,7 @@ ConditionalUnet1D::ConditionalUnet1D(int64_t input_dim, int64_t global_cond_dim,
     register_module(fmt::format("up_modules.{}.0", j), r.res1.get());
     register_module(fmt::format("up_modules.{}.1", j), r.res2.get());
     if (r.up) register_module(fmt::format("up_modules.{}.2.conv", j), r.up.get());
+    blocks_.insert(blocks_.end(), {r.res1.get(), r.res2.get()});
   }
   final_block_ = std::make_unique<Conv1dBlock>(dims[1], dims[1], K, G, rng);
   final_conv_ = std::make_unique<nn::Conv1d>(dims[1], input_dim, 1, rng);
@@ -138,29 +144,83 @@ ConditionalUnet1D::ConditionalUnet1D(int64_t input_dim, int64_t global_cond_dim,
   register_module("final_conv.1", final_conv_.get());
 }
 
+Var ConditionalUnet1D::step_feature(const std::vector<int>& timesteps) const {
+  Var temb(sinusoidal_step_embedding(timesteps, c_.step_embed_dim));
+  const HalfCache* hc = half_.empty() ? nullptr : &half_;
+  return lin(step_l2_, fast_mish(lin(step_l1_, temb, hc)), hc);
+}
+
 Var ConditionalUnet1D::forward(const Var& sample, const std::vector<int>& timesteps, const Var& global_cond) const {
-  if (sample.dim() != 3 || sample.size(2) != input_dim_ || static_cast<int64_t>(timesteps.size()) != sample.size(0))
-    throw Error(fmt::format("ConditionalUnet1D: sample {} with {} timesteps for input dim {}", sample.shape().str(),
-                            timesteps.size(), input_dim_));
+  if (sample.dim() != 3 || static_cast<int64_t>(timesteps.size()) != sample.size(0))
+    throw Error(fmt::format("ConditionalUnet1D: sample {} with {} timesteps", sample.shape().str(), timesteps.size()));
+  Var g = step_feature(timesteps);
+  if (global_cond.defined()) g = ag::concat(std::vector<Var>{g, global_cond}, 1);
+  std::vector<Var> films;
+  for (const auto* b : blocks_) films.push_back(b->film(g));
+  return run(sample, films);
+}
+
+ConditionalUnet1D::Sampling ConditionalUnet1D::begin_sampling(const Var& global_cond) const {
+  Sampling s{global_cond, {}};
+  if (!prepared_ || !global_cond.defined() || film_split_.size() != blocks_.size()) return s;
+  ag::NoGrad ng;
+  Tensor m = fast_mish(global_cond).value();
+  for (size_t k = 0; k < blocks_.size(); ++k) {
+    const auto& f = film_split_[k];
+    const Var& bias = blocks_[k]->cond_encoder.bias;
+    s.obs_film.push_back(half_supported() ? linear_half(m, f.h_obs, bias.defined() ? &bias.value() : nullptr)
+                                          : policy::linear(Var(m), Var(f.w_obs), bias).value());
+  }
+  return s;
+}
+
+Var ConditionalUnet1D::forward(const Var& sample, int t, const Sampling& s) const {
+  const int64_t B = sample.size(0);
+  if (s.obs_film.size() != blocks_.size()) return forward(sample, std::vector<int>(static_cast<size_t>(B), t), s.cond);
+  ag::NoGrad ng;
+  auto it = step_film_.find(t);
+  if (it == step_film_.end()) {
+    Tensor m = fast_mish(step_feature({t})).value();  // [1, step_embed_dim]
+    std::vector<Tensor> per;
+    for (const auto& f : film_split_)
+      per.push_back(half_supported() ? linear_half(m, f.h_step, nullptr) : policy::linear(Var(m), Var(f.w_step), Var()).value());
+    it = step_film_.emplace(t, std::move(per)).first;
+  }
+  std::vector<Var> films;
+  for (size_t k = 0; k < blocks_.size(); ++k) {
+    const Tensor& obs = s.obs_film[k];
+    if (obs.size(0) != B) throw Error(fmt::format("ConditionalUnet1D: sampling state for {} rows, sample has {}", obs.size(0), B));
+    Tensor e = obs.clone();
+    const int64_t n = e.size(1);
+    const float* st = it->second[k].data();
+    for (int64_t b = 0; b < B; ++b)
+      for (int64_t i = 0; i < n; ++i) e[b * n + i] += st[i];
+    films.push_back(Var(std::move(e)));
+  }
+  return run(sample, films);
+}
+
+Var ConditionalUnet1D::run(const Var& sample, const std::vector<Var>& films) const {
+  if (sample.dim() != 3 || sample.size(2) != input_dim_)
+    throw Error(fmt::format("ConditionalUnet1D: sample {} for input dim {}", sample.shape().str(), input_dim_));
   int64_t T = sample.size(1);
   if (T % (int64_t(1) << (c_.down_dims.size() - 1)))
     throw Error(fmt::format("ConditionalUnet1D: horizon {} not divisible by 2^{}", T, c_.down_dims.size() - 1));
-  Var temb(sinusoidal_step_embedding(timesteps, c_.step_embed_dim));
   const HalfCache* hc = half_.empty() ? nullptr : &half_;
-  Var g = lin(step_l2_, fast_mish(lin(step_l1_, temb, hc)), hc);
-  if (global_cond.defined()) g = ag::concat(std::vector<Var>{g, global_cond}, 1);
+  size_t k = 0;
+  auto block = [&](const ConditionalResidualBlock1D& b, const Var& x) { return b.forward_film(x, films[k++]); };
   Var x = ag::transpose(sample, 1, 2);  // [B, A, T]
   std::vector<Var> skips;
   for (auto& l : down_) {
-    x = l.res2->forward(l.res1->forward(x, g), g);
+    x = block(*l.res2, block(*l.res1, x));
     skips.push_back(x);
     if (l.down) x = conv_op(*l.down, x, hc);
   }
-  x = mid2_->forward(mid1_->forward(x, g), g);
+  x = block(*mid2_, block(*mid1_, x));
   for (auto& l : up_) {
     x = ag::concat(std::vector<Var>{x, skips.back()}, 1);
     skips.pop_back();
-    x = l.res2->forward(l.res1->forward(x, g), g);
+    x = block(*l.res2, block(*l.res1, x));
     if (l.up) x = l.up->forward(x);
   }
   x = conv_op(*final_conv_, final_block_->forward(x), hc);
@@ -184,19 +244,45 @@ void ConditionalUnet1D::set_half_pointers(const HalfCache* h) {
   final_block_->half = h;
 }
 
-void ConditionalUnet1D::prepare_half() {
-  half_.clear();
-  if (!half_supported()) return;
-  // Every conv / linear weight (the transposed-conv upsamplers keep the engine's op).
-  for (auto& [name, p] : named_parameters()) {
-    bool upsampler = name.rfind("up_modules.", 0) == 0 && name.find(".2.conv.") != std::string::npos;
-    if (p.dim() >= 2 && !upsampler) half_[p.node()] = to_half(p.value());
+void ConditionalUnet1D::prepare_inference() {
+  clear_inference();
+  const bool half = half_supported();
+  if (half) {
+    // Every conv / linear weight (the transposed-conv upsamplers keep the engine's op).
+    for (auto& [name, p] : named_parameters()) {
+      bool upsampler = name.rfind("up_modules.", 0) == 0 && name.find(".2.conv.") != std::string::npos;
+      if (p.dim() >= 2 && !upsampler) half_[p.node()] = to_half(p.value());
+    }
+    set_half_pointers(&half_);
   }
-  set_half_pointers(&half_);
+  // FiLM weights [2·out, step ⊕ obs] split by columns.
+  const int64_t S = c_.step_embed_dim;
+  for (const auto* b : blocks_) {
+    const Tensor& w = b->cond_encoder.weight.value();
+    const int64_t rows = w.size(0), cols = w.size(1);
+    if (cols <= S) {  // no observation condition: nothing to split
+      film_split_.clear();
+      break;
+    }
+    FilmSplit f{Tensor(Shape{rows, S}), Tensor(Shape{rows, cols - S}), {}, {}};
+    for (int64_t r = 0; r < rows; ++r) {
+      std::copy_n(w.data() + r * cols, S, f.w_step.data() + r * S);
+      std::copy_n(w.data() + r * cols + S, cols - S, f.w_obs.data() + r * (cols - S));
+    }
+    if (half) {
+      f.h_step = to_half(f.w_step);
+      f.h_obs = to_half(f.w_obs);
+    }
+    film_split_.push_back(std::move(f));
+  }
+  prepared_ = true;
 }
 
-void ConditionalUnet1D::clear_half() {
+void ConditionalUnet1D::clear_inference() {
   half_.clear();
+  film_split_.clear();
+  step_film_.clear();
+  prepared_ = false;
   set_half_pointers(nullptr);
 }
 

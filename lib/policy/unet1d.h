@@ -54,7 +54,11 @@ class ConditionalResidualBlock1D : public nn::Module {
  public:
   ConditionalResidualBlock1D(int64_t in, int64_t out, int64_t cond_dim, int kernel, int groups, Rng& rng);
   // x [B, in, T], cond [B, cond_dim] -> [B, out, T].
-  Var forward(const Var& x, const Var& cond) const;
+  Var forward(const Var& x, const Var& cond) const { return forward_film(x, film(cond)); }
+  // The FiLM term, scale ⊕ bias [B, 2·out], of a condition [B, cond_dim].
+  Var film(const Var& cond) const;
+  // The block with its FiLM term given.
+  Var forward_film(const Var& x, const Var& e) const;
   Conv1dBlock block0, block1;
   nn::Linear cond_encoder;
   std::unique_ptr<nn::Conv1d> residual_conv;
@@ -72,12 +76,27 @@ class ConditionalUnet1D : public nn::Module {
   // sample [B, T, input_dim], timesteps (B), global_cond [B, global_cond_dim] -> [B, T, input_dim].
   Var forward(const Var& sample, const std::vector<int>& timesteps, const Var& global_cond) const;
   int64_t input_dim() const { return input_dim_; }
-  // Inference: half-precision copies of every conv / linear weight, used when gradient
-  // recording is off and a product has few columns (batch-1 sampling). Weights changed
-  // after prepare_half() are not seen until it is called again; clear_half() drops them.
-  void prepare_half();
-  void clear_half();
-  bool has_half() const { return !half_.empty(); }
+
+  // Sampling many diffusion steps with one condition. FiLM is linear after its Mish:
+  // W · mish(step ⊕ obs) + b = W_step · mish(step) + (W_obs · mish(obs) + b), so after
+  // prepare_inference() the observation's part is computed once per sampling (begin_sampling)
+  // and each step value's part once (cached), leaving only the convolutions per step.
+  // Without prepare_inference() forward(sample, t, s) is the plain forward.
+  struct Sampling {
+    Var cond;                      // [B, global_cond_dim]
+    std::vector<Tensor> obs_film;  // per residual block, [B, 2·out] (after prepare_inference)
+  };
+  Sampling begin_sampling(const Var& global_cond) const;
+  // Every row at diffusion step t.
+  Var forward(const Var& sample, int t, const Sampling& s) const;
+
+  // Inference: the FiLM split above, and half-precision copies of every conv / linear weight
+  // (when the build supports them), used when gradient recording is off and a product has few
+  // columns (batch-1 sampling). Weights changed after prepare_inference() are not seen until
+  // it is called again; clear_inference() drops the copies. Not for concurrent use.
+  void prepare_inference();
+  void clear_inference();
+  bool prepared() const { return prepared_; }
 
  private:
   struct Level {
@@ -92,8 +111,19 @@ class ConditionalUnet1D : public nn::Module {
   std::unique_ptr<ConditionalResidualBlock1D> mid1_, mid2_;
   std::unique_ptr<Conv1dBlock> final_block_;
   std::unique_ptr<nn::Conv1d> final_conv_;
+  std::vector<ConditionalResidualBlock1D*> blocks_;  // in the order forward uses them
   HalfCache half_;
+  // Per residual block: its FiLM weight split into the step and observation columns.
+  struct FilmSplit {
+    Tensor w_step, w_obs;
+    HalfMatrix h_step, h_obs;
+  };
+  std::vector<FilmSplit> film_split_;
+  mutable std::map<int, std::vector<Tensor>> step_film_;  // t -> per block [1, 2·out]
+  bool prepared_ = false;
   void set_half_pointers(const HalfCache* h);
+  Var step_feature(const std::vector<int>& timesteps) const;  // [B, step_embed_dim]
+  Var run(const Var& sample, const std::vector<Var>& films) const;
 };
 
 }  // namespace dq::policy

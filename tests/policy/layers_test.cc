@@ -396,6 +396,42 @@ TEST(Unet1D, ShapesAndParameterNames) {
   EXPECT_THROW(u.forward(Var(rand_t(Shape{1, 7, 10}, rng)), {0}, Var(rand_t(Shape{1, 12}, rng))), Error);
 }
 
+// The sampling path (FiLM split into step and observation parts, step parts cached, half
+// weights where supported) gives the plain forward's output, for several steps and repeats.
+TEST(Unet1D, SamplingPathMatchesForward) {
+  Rng rng(16);
+  UnetConfig c;
+  c.down_dims = {16, 32};
+  c.n_groups = 4;
+  c.step_embed_dim = 8;
+  ConditionalUnet1D u(10, 12, c, rng);
+  ag::NoGrad ng;
+  Tensor x = rand_t(Shape{2, 8, 10}, rng), g = rand_t(Shape{2, 12}, rng);
+  std::vector<Tensor> plain;
+  for (int t : {99, 50, 0}) plain.push_back(u.forward(Var(x), {t, t}, Var(g)).value());
+  u.prepare_inference();
+  ASSERT_TRUE(u.prepared());
+  auto s = u.begin_sampling(Var(g));
+  ASSERT_EQ(s.obs_film.size(), 8u);  // residual blocks: 2 per down level, 2 mid, 2 per up level
+  for (int rep = 0; rep < 2; ++rep) {
+    int k = 0;
+    for (int t : {99, 50, 0}) {
+      Tensor y = u.forward(Var(x), t, s).value();
+      double worst = 0, scale = 0;
+      for (int64_t i = 0; i < y.numel(); ++i) {
+        worst = std::max(worst, double(std::abs(y[i] - plain[k][i])));
+        scale = std::max(scale, double(std::abs(plain[k][i])));
+      }
+      EXPECT_LT(worst, 2e-3 * scale) << "t " << t << " repeat " << rep;
+      ++k;
+    }
+  }
+  u.clear_inference();
+  EXPECT_FALSE(u.prepared());
+  Tensor y = u.forward(Var(x), 50, u.begin_sampling(Var(g))).value();
+  EXPECT_EQ(y.vec(), plain[1].vec());  // unprepared: exactly the plain forward
+}
+
 TEST(Unet1D, FilmConditioningChangesTheOutput) {
   Rng rng(14);
   ConditionalResidualBlock1D blk(4, 8, 6, 5, 4, rng);
