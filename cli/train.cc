@@ -59,9 +59,12 @@ CommandSpec spec() {
           "--config small (CPU budget) or default (the RISE sizes), or a YAML file like\n"
           "trainers/configs/small.yaml; --set section.key=value overrides any key (see --print-config).\n"
           "Writes RUN/policy.safetensors + run.json (what dq deploy loads), loss.csv/png, checkpoints/;\n"
-          "--resume RUN continues from the last checkpoint with the same loss curve.",
+          "--resume RUN continues from the last checkpoint with the same loss curve.\n"
+          "Under mpirun the ranks split every batch and sum gradients (MPI data parallelism): N ranks with\n"
+          "batch B follow one process with batch B; rank 0 writes the run folder.",
           {"dq train --data sample_data/pick_place --quant out/quant --hand code --out out/run --epochs 20",
-           "dq train --resume out/run --epochs 40"},
+           "dq train --resume out/run --epochs 40",
+           "DQ_THREADS=1 mpirun -np 2 dq train --data sample_data/pick_place --hand raw --out out/run_mpi --epochs 20"},
           [](CLI::App& app) {
             auto o = std::make_shared<Opts>();
             app.add_option("--data", o->t.data, "Dataset directory");
