@@ -378,7 +378,9 @@ bool has_derived(const Episode& ep, const std::string& name) {
   return stdfs::exists(ep.dir() / "derived" / (name + ".json")) && stdfs::exists(ep.dir() / "derived" / (name + ".npy"));
 }
 
-std::string read_derived(const Episode& ep, const std::string& name) {
+namespace {
+// The derived data's .npy path after checking it is present and not stale; its recorded hash.
+stdfs::path checked_derived(const Episode& ep, const std::string& name, std::string* sha) {
   stdfs::path jp = ep.dir() / "derived" / (name + ".json");
   stdfs::path np = ep.dir() / "derived" / (name + ".npy");
   if (!stdfs::exists(jp) || !stdfs::exists(np)) throw Error(np.string(), "derived data '" + name + "' not found");
@@ -391,9 +393,26 @@ std::string read_derived(const Episode& ep, const std::string& name) {
   std::string want = j.value("derived_from", json::object()).value("content_hash", "");
   if (want != ep.content_hash())
     throw Error(jp.string(), "stale: the episode changed since '" + name + "' was derived; derive it again");
+  *sha = j.value("data_sha256", "");
+  return np;
+}
+}  // namespace
+
+std::string read_derived(const Episode& ep, const std::string& name) {
+  std::string sha;
+  stdfs::path np = checked_derived(ep, name, &sha);
   std::string bytes = fs::read_file(np);
-  if (sha256_hex(bytes) != j.value("data_sha256", "")) throw Error(np.string(), "content does not match its recorded hash");
+  if (sha256_hex(bytes) != sha) throw Error(np.string(), "content does not match its recorded hash");
   return bytes;
+}
+
+std::shared_ptr<const fs::MappedFile> map_derived(const Episode& ep, const std::string& name) {
+  std::string sha;
+  stdfs::path np = checked_derived(ep, name, &sha);
+  auto m = fs::MappedFile::open(np);
+  if (sha256_hex(std::string_view(m->data(), m->size())) != sha)
+    throw Error(np.string(), "content does not match its recorded hash");
+  return m;
 }
 
 }  // namespace dq::episode

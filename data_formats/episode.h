@@ -13,6 +13,7 @@
 //   derived/<name>.*   data derived by later stages, each with <name>.json provenance
 // A dataset is a directory of episode directories (ep_000000, ...) plus index.json.
 #pragma once
+#include "core/fs.h"
 #include <array>
 #include <cstdint>
 #include <filesystem>
@@ -204,6 +205,8 @@ void write_derived(const Episode& ep, const std::string& name, const std::string
                    const nlohmann::json& provenance);
 // Returns the .npy bytes; throws dq::Error if missing, or stale (episode changed since).
 std::string read_derived(const Episode& ep, const std::string& name);
+// As read_derived (same staleness and hash checks), but the .npy file stays mapped in memory.
+std::shared_ptr<const fs::MappedFile> map_derived(const Episode& ep, const std::string& name);
 bool has_derived(const Episode& ep, const std::string& name);
 
 // ---- datasets -------------------------------------------------------------------------

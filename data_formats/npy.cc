@@ -1,6 +1,7 @@
 #include "data_formats/npy.h"
 
 #include <cstring>
+#include <string_view>
 #include <fmt/format.h>
 
 #include "core/error.h"
@@ -40,7 +41,8 @@ int64_t Array::size() const {
 }
 size_t Array::item_size() const { return dtype_size(dtype); }
 
-Array parse(const std::string& b, const std::string& name) {
+Header parse_header(const char* data, size_t size, const std::string& name) {
+  const std::string_view b(data, size);
   if (b.size() < 10 || std::memcmp(b.data(), "\x93NUMPY", 6) != 0) throw Error(name, "not a .npy file (bad magic)");
   int major = static_cast<uint8_t>(b[6]);
   size_t hlen, hstart;
@@ -56,8 +58,8 @@ Array parse(const std::string& b, const std::string& name) {
     throw Error(name, fmt::format("unsupported .npy format version {}", major));
   }
   if (hstart + hlen > b.size()) throw Error(name, "truncated .npy header");
-  std::string h = b.substr(hstart, hlen);
-  Array a;
+  std::string h(b.substr(hstart, hlen));
+  Header a;
   std::string d = dict_value(h, "descr", name);
   if (d.empty() || d[0] != '\'') throw Error(name, "npy descr is not a simple dtype (structured arrays unsupported)");
   a.dtype = d.substr(1, d.find('\'', 1) - 1);
@@ -80,11 +82,26 @@ Array parse(const std::string& b, const std::string& name) {
     a.shape.push_back(std::stoll(inner.substr(pos, end - pos)));
     pos = end;
   }
+  a.data_offset = hstart + hlen;
+  size_t need = static_cast<size_t>(a.size()) * dtype_size(a.dtype);
+  if (b.size() - a.data_offset < need)
+    throw Error(name, fmt::format("truncated .npy data: need {} bytes, have {}", need, b.size() - a.data_offset));
+  return a;
+}
+
+int64_t Header::size() const {
+  int64_t n = 1;
+  for (auto d : shape) n *= d;
+  return n;
+}
+
+Array parse(const std::string& b, const std::string& name) {
+  Header h = parse_header(b.data(), b.size(), name);
+  Array a;
+  a.dtype = h.dtype;
+  a.shape = h.shape;
   size_t need = static_cast<size_t>(a.size()) * a.item_size();
-  size_t off = hstart + hlen;
-  if (b.size() - off < need)
-    throw Error(name, fmt::format("truncated .npy data: need {} bytes, have {}", need, b.size() - off));
-  a.data.assign(b.begin() + off, b.begin() + off + need);
+  a.data.assign(b.begin() + h.data_offset, b.begin() + h.data_offset + need);
   return a;
 }
 

@@ -17,6 +17,16 @@ struct Array {
 
 // Parses .npy bytes; `name` is used in error messages (dq::Error(name, ...)).
 Array parse(const std::string& bytes, const std::string& name);
+
+// The header of .npy bytes (for reading the data in place, e.g. from a mapped file): dtype,
+// shape, and where the data starts; checks that the buffer holds all of it.
+struct Header {
+  std::string dtype;
+  std::vector<int64_t> shape;
+  size_t data_offset = 0;
+  int64_t size() const;  // number of elements
+};
+Header parse_header(const char* bytes, size_t size, const std::string& name);
 Array load(const std::string& path);
 std::string serialize(const Array& a);
 // Atomic write (temp + rename).

@@ -1,6 +1,7 @@
 // dq/core: small file-system helpers with crash-safe writes.
 #pragma once
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <string_view>
 
@@ -15,6 +16,23 @@ void atomic_write(const stdfs::path& path, std::string_view data, bool sync = tr
 
 // Whole file as bytes; throws dq::Error naming the file.
 std::string read_file(const stdfs::path& path);
+
+// A whole file mapped read-only into memory. Processes mapping the same file share its pages
+// (the page cache), and only the pages read are loaded. Throws dq::Error naming the file.
+class MappedFile {
+ public:
+  static std::shared_ptr<const MappedFile> open(const stdfs::path& path);
+  ~MappedFile();
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+  const char* data() const { return static_cast<const char*>(data_); }
+  size_t size() const { return size_; }
+
+ private:
+  MappedFile() = default;
+  void* data_ = nullptr;
+  size_t size_ = 0;
+};
 
 // Creates the directory (and parents); throws dq::Error naming it on failure.
 void make_dirs(const stdfs::path& dir);

@@ -49,9 +49,15 @@ std::string cache_name(const CloudConfig& cfg) { return "cloud_" + cfg.key(); }
 
 PointCloud EpisodeClouds::frame(int64_t i) const {
   PointCloud c;
-  int64_t b = offsets.at(i), e = offsets.at(i + 1);
-  c.xyz = xyz.middleRows(b, e - b);
-  c.rgb = rgb.middleRows(b, e - b);
+  const int64_t b = offsets.at(i), n = offsets.at(i + 1) - b;
+  c.xyz.resize(n, 3);
+  c.rgb.resize(n, 3);
+  const float* p = rows + 7 * b;
+  for (int64_t r = 0; r < n; ++r, p += 7)
+    for (int k = 0; k < 3; ++k) {
+      c.xyz(r, k) = p[1 + k];
+      c.rgb(r, k) = p[4 + k];
+    }
   return c;
 }
 
@@ -61,24 +67,24 @@ EpisodeClouds load_or_build_clouds(const episode::Episode& ep, const CloudConfig
   EpisodeClouds out;
   if (episode::has_derived(ep, name)) {
     try {
-      npy::Array a = npy::parse(episode::read_derived(ep, name), name);
-      if (a.dtype != "<f4" || a.shape.size() != 2 || a.shape[1] != 7)
+      auto m = episode::map_derived(ep, name);
+      npy::Header h = npy::parse_header(m->data(), m->size(), name);
+      if (h.dtype != "<f4" || h.shape.size() != 2 || h.shape[1] != 7)
         throw Error((ep.dir() / "derived" / (name + ".npy")).string(), "cloud cache must be float32 N x 7");
-      const int64_t n = a.shape[0];
-      const float* p = reinterpret_cast<const float*>(a.data.data());
-      out.xyz.resize(n, 3);
-      out.rgb.resize(n, 3);
+      if (h.data_offset % alignof(float)) throw Error(name, "cloud cache data is not aligned");
+      const int64_t n = h.shape[0];
+      const float* p = reinterpret_cast<const float*>(m->data() + h.data_offset);
       out.offsets.assign(static_cast<size_t>(ep.num_frames()) + 1, 0);
+      int64_t last = 0;
       for (int64_t r = 0; r < n; ++r) {
-        int64_t f = static_cast<int64_t>(p[7 * r]);
-        if (f < 0 || f >= ep.num_frames()) throw Error(name, "cloud cache frame index out of range");
+        const int64_t f = static_cast<int64_t>(p[7 * r]);
+        if (f < last || f >= ep.num_frames()) throw Error(name, "cloud cache frame index out of order or range");
+        last = f;
         out.offsets[f + 1]++;
-        for (int k = 0; k < 3; ++k) {
-          out.xyz(r, k) = p[7 * r + 1 + k];
-          out.rgb(r, k) = p[7 * r + 4 + k];
-        }
       }
       for (size_t i = 1; i < out.offsets.size(); ++i) out.offsets[i] += out.offsets[i - 1];
+      out.rows = p;
+      out.storage = m;
       return out;
     } catch (const Error& e) {
       // Stale (the episode changed) or damaged: rebuild below.
@@ -101,12 +107,9 @@ EpisodeClouds load_or_build_clouds(const episode::Episode& ep, const CloudConfig
   out.offsets.assign(static_cast<size_t>(nf) + 1, 0);
   for (int64_t i = 0; i < nf; ++i) out.offsets[i + 1] = out.offsets[i] + frames[i].size();
   const int64_t n = out.offsets.back();
-  out.xyz.resize(n, 3);
-  out.rgb.resize(n, 3);
-  std::vector<float> flat(static_cast<size_t>(n) * 7);
+  auto flat_ptr = std::make_shared<std::vector<float>>(static_cast<size_t>(n) * 7);
+  std::vector<float>& flat = *flat_ptr;
   for (int64_t i = 0; i < nf; ++i) {
-    out.xyz.middleRows(out.offsets[i], frames[i].size()) = frames[i].xyz;
-    out.rgb.middleRows(out.offsets[i], frames[i].size()) = frames[i].rgb;
     for (int64_t r = 0; r < frames[i].size(); ++r) {
       float* q = &flat[7 * (out.offsets[i] + r)];
       q[0] = static_cast<float>(i);
@@ -116,6 +119,8 @@ EpisodeClouds load_or_build_clouds(const episode::Episode& ep, const CloudConfig
       }
     }
   }
+  out.rows = flat.data();
+  out.storage = flat_ptr;
   if (built) *built = true;
   if (write_cache)
     episode::write_derived(ep, name, npy::serialize(npy::from_floats(flat, {n, 7})),

@@ -3,6 +3,7 @@
 // back-projection and voxelisation every epoch. The key is a hash of the cloud settings; a cache
 // whose episode changed since is stale and rebuilt.
 #pragma once
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -25,9 +26,14 @@ struct CloudConfig {
 };
 
 // The voxel-down-sampled cloud of every frame of one episode (points at voxel means).
+// The points stay in the cache's layout, rows of 7 floats (frame, x, y, z, r, g, b): a cache
+// loaded from disk is mapped, not copied, so processes training on the same data (MPI ranks
+// on one machine) share its pages and each reads only the frames it uses; a cache just built
+// is held in memory.
 struct EpisodeClouds {
   std::vector<int64_t> offsets;  // frame i is rows [offsets[i], offsets[i+1])
-  Points xyz, rgb;
+  std::shared_ptr<const void> storage;  // owns `rows`
+  const float* rows = nullptr;
   int64_t num_frames() const { return static_cast<int64_t>(offsets.size()) - 1; }
   PointCloud frame(int64_t i) const;
 };

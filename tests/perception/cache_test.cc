@@ -43,14 +43,26 @@ TEST(CloudCache, BuildsStoresReloadsAndRebuildsWhenStale) {
   EXPECT_GT(a.frame(0).size(), 100);
   EXPECT_EQ(a.frame(1).size(), 0);  // no images in that frame
   EXPECT_EQ(a.frame(2).size(), a.frame(0).size());
-  EXPECT_LT(a.xyz.col(2).cwiseAbs().maxCoeff(), 0.004f);
+  EXPECT_LT(a.frame(0).xyz.col(2).cwiseAbs().maxCoeff(), 0.004f);
   EXPECT_TRUE(episode::has_derived(ep, cache_name(cfg)));
 
   EpisodeClouds b = load_or_build_clouds(ep, cfg, true, &built);
   EXPECT_FALSE(built);
   EXPECT_EQ(b.offsets, a.offsets);
-  EXPECT_EQ(b.xyz, a.xyz);
-  EXPECT_EQ(b.rgb, a.rgb);
+  for (int64_t f = 0; f < 3; ++f) {  // the mapped cache reads back what was built
+    EXPECT_EQ(b.frame(f).xyz, a.frame(f).xyz);
+    EXPECT_EQ(b.frame(f).rgb, a.frame(f).rgb);
+  }
+  // Damaged on disk (one byte of the data flipped): refused by its hash and rebuilt.
+  {
+    auto npy_path = tmp / "ep" / "derived" / (cache_name(cfg) + ".npy");
+    std::string bytes = fs::read_file(npy_path);
+    bytes[bytes.size() - 3] ^= 0x10;
+    fs::atomic_write(npy_path, bytes);
+    EpisodeClouds c = load_or_build_clouds(ep, cfg, false, &built);
+    EXPECT_TRUE(built);
+    EXPECT_EQ(c.frame(2).xyz, a.frame(2).xyz);
+  }
 
   CloudConfig other = cfg;
   other.voxel_size = 0.02f;
