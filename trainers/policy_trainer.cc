@@ -76,13 +76,6 @@ AugmentConfig augment_config(const json& c) {
   return a;
 }
 
-struct Prepared {
-  std::vector<policy::Cloud> clouds;
-  std::vector<float> arm, hand;
-  std::vector<int64_t> cls;
-  int oor = 0;
-};
-
 // Builds the network batch for samples idx[b..e): augmented with per-sample streams, and with
 // one seed per sample (stream `purpose`) for the network's own randomness.
 policy::Batch make_batch(const PolicyDataset& data, const std::vector<size_t>& idx, size_t b, size_t e,
@@ -403,7 +396,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   };
   // The ranks must hold identical weights (same start, same summed gradients, same step);
   // checked before every checkpoint so a divergence is never written silently.
-  auto check_in_step = [&](int epoch) {
+  auto check_ranks_agree = [&](int epoch) {
     if (!comm.distributed()) return;
     uint32_t crc = 0;
     for (auto& p : params) crc = crc32(p.value().data(), static_cast<size_t>(p.numel()) * sizeof(float), crc);
@@ -485,11 +478,11 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
       double terms[5] = {l.total.item() * weight, l.arm * weight, l.hand * weight,
                          real ? static_cast<double>(l.dropped_sites) : 0.0, real ? static_cast<double>(oor) : 0.0};
       comm.sum(terms, 5);
-      if (terms[4] > 0 && !warned_range) {
+      if (writer && terms[4] > 0 && !warned_range) {
         log::warn("training actions fall outside the normalisation range (augmentation beyond norm_margin?)");
         warned_range = true;
       }
-      if (terms[3] > 0 && !warned_tokens) {
+      if (writer && terms[3] > 0 && !warned_tokens) {
         log::warn("clouds exceed the token cap: {} coarsest sites dropped in one batch (coarser voxels or a bigger cap?)",
                   terms[3]);
         warned_tokens = true;
@@ -533,7 +526,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
       save_panels((run / "loss.png").string(), {LinePanel{"policy training loss", "epoch", series, true}}, {});
     }
     const bool stopping = opt.stop_after_epochs > 0 && summary.epochs_run >= opt.stop_after_epochs;
-    if ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping) check_in_step(epoch);
+    if ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping) check_ranks_agree(epoch);
     if (writer && ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping)) {
       stdfs::path ck = run / "checkpoints" / fmt::format("epoch_{:04d}", epoch);
       fs::make_dirs(ck);
