@@ -27,6 +27,11 @@ struct Opts {
   uint64_t seed = 0;
   int steps = 300, replan = 4, width = 320, height = 240;
   std::string ensemble = "new";
+  // Defaults: async inference with real-time pacing, as on a robot that does not wait for the
+  // policy; --inference sync (deterministic; the simulated clock pauses during inference) for
+  // reproducible rollouts. --realtime / --no-realtime override the pacing (default: on iff async).
+  std::string inference = "async";
+  bool realtime = false, no_realtime = false;
   double act_k = 0.01, hato_tau = 0.5, watchdog = 10;
   bool no_egl = false;
 };
@@ -98,8 +103,15 @@ int run_deploy(const Opts& o) {
   so.width = o.width;
   so.height = o.height;
   so.allow_egl = !o.no_egl;
+  const deploy::InferenceMode mode = deploy::parse_inference_mode(o.inference);
+  if (o.realtime && o.no_realtime) throw UsageError("--realtime and --no-realtime exclude each other");
+  so.realtime = o.realtime || (mode == deploy::InferenceMode::kAsync && !o.no_realtime);
+  if (mode == deploy::InferenceMode::kAsync && !so.realtime)
+    log::warn("async inference without real-time pacing: the simulation runs ahead of the policy, so chunks arrive "
+              "many ticks late (reported as delay / stale chunks)");
   auto backend = hw::make_sim_backend(so);
   deploy::LoopConfig lc;
+  lc.inference = mode;
   lc.replan_every = o.replan;
   lc.ensemble = deploy::parse_ensemble_mode(o.ensemble);
   lc.act_k = o.act_k;
@@ -107,6 +119,8 @@ int run_deploy(const Opts& o) {
   lc.max_steps = o.steps;
   lc.watchdog_s = o.watchdog;
   lc.seed = o.seed;
+  if (mode == deploy::InferenceMode::kSync && so.realtime)
+    log::info("sync inference with real-time pacing: ticks with a policy call overrun their period");
   std::unique_ptr<episode::Writer> rec;
   stdfs::path ep_dir;
   if (!o.record.empty()) {
@@ -114,7 +128,8 @@ int run_deploy(const Opts& o) {
     ep_dir = stdfs::path(o.record) / episode::Dataset::next_episode_name(o.record);
     episode::Meta m = backend->describe();
     m.extra["policy"] = {{"ckpt", o.ckpt}, {"hand", policy::hand_scheme_name(runner.scheme())}, {"ensemble", o.ensemble},
-                         {"replan_every", o.replan}};
+                         {"replan_every", o.replan},
+                         {"inference", o.inference}, {"realtime", so.realtime}};
     rec = std::make_unique<episode::Writer>(ep_dir, m);
   }
   deploy::install_signal_handlers();
@@ -158,7 +173,12 @@ CommandSpec spec() {
           "classify: argmax code; raw/separate: joints). Prints per-stage latency (median/p99/max) and\n"
           "every missed deadline. Ctrl-C / SIGTERM stop the arm safely; a watchdog stops it if inference\n"
           "stalls. --record DATASET saves the rollout as an episode. --replay EPISODE feeds a recorded\n"
-          "episode's observations to the policy and reports the error against its recorded actions.",
+          "episode's observations to the policy and reports the error against its recorded actions.\n"
+          "--inference async (default) runs the policy on its own thread: the control ticks never wait for\n"
+          "it, and a chunk that arrives d ticks after its observation is used from its step d on. With the\n"
+          "sim backend async implies --realtime (advance() sleeps to each period's boundary, so the robot\n"
+          "does not wait for the policy). --inference sync runs the policy inside the tick (deterministic;\n"
+          "the simulated clock pauses while it runs), as dq eval does by default.",
           {"dq deploy --backend sim --task pick_place --ckpt out/run --seed 1000 --record out/rollouts",
            "dq deploy --replay sample_data/pick_place/ep_000000 --ckpt out/run"},
           [](CLI::App& app) {
@@ -179,6 +199,10 @@ CommandSpec spec() {
             app.add_option("--width", o->width, "Simulated camera width")->capture_default_str();
             app.add_option("--height", o->height, "Simulated camera height")->capture_default_str();
             app.add_flag("--no-egl", o->no_egl, "Ray-cast the simulated cameras instead of EGL rendering");
+            app.add_option("--inference", o->inference, "Policy inference: async (own thread) or sync (inside the tick)")
+                ->capture_default_str();
+            app.add_flag("--realtime", o->realtime, "Pace the simulated robot to the wall clock (default with async)");
+            app.add_flag("--no-realtime", o->no_realtime, "Run the simulation as fast as possible (default with sync)");
             return [o] { return run_deploy(*o); };
           }};
 }

@@ -36,8 +36,14 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   so.width = o.width;
   so.height = o.height;
   so.allow_egl = !o.no_egl;
-  auto backend = hw::make_sim_backend(so);
+  // Inference: sync by default (deterministic trials; the simulated clock pauses during
+  // inference); a policy entry may ask for {inference: async}, which paces the cell in real
+  // time (and makes the outcome depend on the machine's speed and load, e.g. --jobs).
   deploy::LoopConfig lc;
+  if (pol.options.contains("inference")) lc.inference = deploy::parse_inference_mode(pol.options["inference"].get<std::string>());
+  so.realtime = lc.inference == deploy::InferenceMode::kAsync;
+  if (pol.options.contains("realtime")) so.realtime = pol.options["realtime"].get<bool>();
+  auto backend = hw::make_sim_backend(so);
   lc.max_steps = p.max_steps;
   lc.seed = p.seeds[trial];
   if (pol.options.contains("ensemble")) lc.ensemble = deploy::parse_ensemble_mode(pol.options["ensemble"].get<std::string>());
@@ -147,7 +153,9 @@ CommandSpec spec() {
           "in parallel processes. OUT/results.md and results.csv hold success % per phase and the\n"
           "average with 95% Wilson intervals, laid out like the paper's Table I. Protocol keys: task,\n"
           "trials (20), seed_start or seeds, phases, max_steps, policies [{name, ckpt, ensemble,\n"
-          "replan_every}], backend (sim).",
+          "replan_every, inference (sync | async), realtime}], backend (sim). Inference is sync by default\n"
+          "(deterministic trials: the simulated clock pauses while the policy runs); async runs it on its\n"
+          "own thread with the cell paced in real time, so results then depend on machine speed and load.",
           {"dq eval protocols/pick_place.yaml --out out/eval --jobs 2"},
           [](CLI::App& app) {
             auto o = std::make_shared<Opts>();

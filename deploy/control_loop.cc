@@ -76,7 +76,148 @@ class Watchdog {
   std::thread th_;
 };
 
+
+// The asynchronous inference thread. One input slot (the latest observation's cloud, copied in
+// by the control thread; a newer one replaces one the thread has not started) and a double
+// buffer of decoded chunks (the thread fills `back_`, then swaps it with `front_` under the
+// lock; the control thread copies `front_` out under the lock). All buffers are sized in the
+// constructor, so post() and take() never allocate; neither waits for the policy.
+class InferenceWorker {
+ public:
+  InferenceWorker(PolicyRunner& policy, Watchdog& dog, uint64_t seed, int64_t max_points,
+                  const std::function<void()>& before_inference)
+      : policy_(policy), dog_(dog), rng_(seed), before_(before_inference) {
+    for (policy::Cloud* c : {&in_, &work_}) {
+      c->coords.reserve(3 * static_cast<size_t>(max_points));
+      c->feats.reserve(6 * static_cast<size_t>(max_points));
+    }
+    const size_t n = static_cast<size_t>(policy.horizon()) * policy.ensemble_dim();
+    for (DecodedChunk* c : {&front_, &back_}) {
+      c->horizon = policy.horizon();
+      c->values.assign(n, 0.0);
+    }
+    error_.reserve(512);
+    th_ = std::thread([this] { run(); });
+  }
+  ~InferenceWorker() { stop(); }
+  // Asks the thread to finish and joins it (waits for a policy call in progress).
+  void stop() {
+    {
+      std::lock_guard<std::mutex> l(mu_);
+      quit_ = true;
+    }
+    cv_.notify_all();
+    if (th_.joinable()) th_.join();
+  }
+
+  // Control thread: hands over the observation of tick t (copied; no allocation).
+  void post(const policy::Cloud& c, int64_t t) {
+    {
+      std::lock_guard<std::mutex> l(mu_);
+      in_.coords.assign(c.coords.begin(), c.coords.end());
+      in_.feats.assign(c.feats.begin(), c.feats.end());
+      in_t_ = t;
+      in_ready_ = true;
+    }
+    cv_.notify_one();
+  }
+  // Control thread: copies the newest chunk not yet taken into *out (same size: no allocation).
+  bool take(DecodedChunk* out, int64_t* t_obs, StageTimes* times) {
+    std::lock_guard<std::mutex> l(mu_);
+    if (seq_ == taken_) return false;
+    superseded_ += static_cast<int>(seq_ - taken_ - 1);
+    taken_ = seq_;
+    std::copy(front_.values.begin(), front_.values.end(), out->values.begin());
+    *t_obs = front_t_;
+    *times = front_times_;
+    return true;
+  }
+  bool busy() {
+    std::lock_guard<std::mutex> l(mu_);
+    return running_ || in_ready_;
+  }
+  // The policy call's failure, if any (the thread then stops taking observations).
+  bool failed(std::string* what) {
+    std::lock_guard<std::mutex> l(mu_);
+    if (!failed_) return false;
+    if (what) *what = error_;
+    return true;
+  }
+  int superseded() {
+    std::lock_guard<std::mutex> l(mu_);
+    return superseded_;
+  }
+  int computed() {  // chunks the policy completed
+    std::lock_guard<std::mutex> l(mu_);
+    return static_cast<int>(seq_);
+  }
+  int untaken() {  // completed chunks the control thread has not taken (yet)
+    std::lock_guard<std::mutex> l(mu_);
+    return static_cast<int>(seq_ - taken_);
+  }
+
+ private:
+  void run() {
+    std::unique_lock<std::mutex> l(mu_);
+    for (;;) {
+      cv_.wait(l, [this] { return quit_ || in_ready_; });
+      if (quit_) return;
+      work_.coords.assign(in_.coords.begin(), in_.coords.end());
+      work_.feats.assign(in_.feats.begin(), in_.feats.end());
+      const int64_t t = in_t_;
+      in_ready_ = false;
+      running_ = true;
+      l.unlock();
+      StageTimes times;
+      std::string err;
+      dog_.begin();
+      try {
+        if (before_) before_();
+        policy_.predict_cloud(work_, rng_, &back_, &times);
+      } catch (const std::exception& e) {
+        err = e.what();
+      }
+      dog_.end();
+      l.lock();
+      running_ = false;
+      if (!err.empty()) {
+        error_ = err;
+        failed_ = true;
+        return;
+      }
+      std::swap(front_, back_);
+      front_t_ = t;
+      front_times_ = times;
+      ++seq_;
+    }
+  }
+
+  PolicyRunner& policy_;
+  Watchdog& dog_;
+  Rng rng_;
+  std::function<void()> before_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  policy::Cloud in_, work_;
+  int64_t in_t_ = -1, front_t_ = -1;
+  bool in_ready_ = false, running_ = false, quit_ = false, failed_ = false;
+  DecodedChunk front_, back_;
+  StageTimes front_times_;
+  uint64_t seq_ = 0, taken_ = 0;
+  int superseded_ = 0;
+  std::string error_;
+  std::thread th_;
+};
+
 }  // namespace
+
+InferenceMode parse_inference_mode(const std::string& s) {
+  if (s == "sync") return InferenceMode::kSync;
+  if (s == "async") return InferenceMode::kAsync;
+  throw UsageError("inference mode must be sync or async (got '" + s + "')");
+}
+
+const char* to_string(InferenceMode m) { return m == InferenceMode::kAsync ? "async" : "sync"; }
 
 void request_stop() { g_stop.store(true); }
 void reset_stop_request() { g_stop.store(false); }
@@ -92,19 +233,30 @@ nlohmann::json LoopReport::to_json() const {
   return {{"steps", steps}, {"replans", replans}, {"missed_deadlines", missed_deadlines}, {"period_ms", period_ms},
           {"safety_clipped", clipped}, {"safety_rate_limited", rate_limited}, {"stop_reason", stop_reason},
           {"latency", {{"capture", st(capture)}, {"cloud", st(cloud)}, {"inference", st(inference)},
-                       {"command", st(command)}, {"tick", st(tick)}}},
-          {"phases", ph}};
+                       {"command", st(command)}, {"record", st(record)}, {"tick", st(tick)}}},
+          {"phases", ph},
+          {"inference_mode", inference_mode}, {"observations", observations}, {"stale_chunks", stale_chunks},
+          {"superseded_chunks", superseded_chunks}, {"inference_in_flight_at_end", inference_in_flight_at_end},
+          {"chunks_unused_at_end", unused_at_end},
+          {"delay_ticks", st(delay_ticks)}};
 }
 
 std::string LoopReport::summary() const {
-  std::string s = fmt::format("{} ticks, {} policy calls, stopped: {}\n", steps, replans, stop_reason);
+  std::string s = fmt::format("{} ticks, {} policy calls ({} inference), stopped: {}\n", steps, replans, inference_mode, stop_reason);
   s += fmt::format("latency ms (median / p99 / max): capture {:.1f}/{:.1f}/{:.1f}, cloud {:.1f}/{:.1f}/{:.1f}, "
                    "inference {:.1f}/{:.1f}/{:.1f}, command {:.2f}/{:.2f}/{:.2f}, tick {:.1f}/{:.1f}/{:.1f}\n",
                    capture.median_ms, capture.p99_ms, capture.max_ms, cloud.median_ms, cloud.p99_ms, cloud.max_ms,
                    inference.median_ms, inference.p99_ms, inference.max_ms, command.median_ms, command.p99_ms,
                    command.max_ms, tick.median_ms, tick.p99_ms, tick.max_ms);
+  if (record.max_ms > 0)
+    s += fmt::format("recorder (inside the tick) ms: {:.1f}/{:.1f}/{:.1f}\n", record.median_ms, record.p99_ms, record.max_ms);
   s += fmt::format("missed deadlines ({:.0f} ms period): {} of {} ticks; safety: {} clipped, {} rate-limited", period_ms,
                    missed_deadlines, steps, clipped, rate_limited);
+  if (inference_mode == "async")
+    s += fmt::format("\nasync inference: {} observations posted, {} chunks computed, delay (ticks from observation to use) "
+                     "median {:.0f} / max {:.0f}; {} stale (>= horizon, dropped), {} superseded; at the end {} in flight, {} not used",
+                     observations, replans, delay_ticks.median_ms, delay_ticks.max_ms, stale_chunks, superseded_chunks,
+                     inference_in_flight_at_end, unused_at_end);
   for (const auto& p : phases) s += fmt::format("\nphase {}: {}", p.name, p.success ? "success" : "not reached");
   return s;
 }
@@ -114,106 +266,161 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
   auto ms = [](clock::time_point a, clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
   if (cfg.replan_every < 1 || cfg.replan_every > policy.horizon())
     throw UsageError(fmt::format("replan interval must be 1..{} (the horizon)", policy.horizon()));
+  const bool async = cfg.inference == InferenceMode::kAsync;
   const episode::Meta meta = backend.describe();
   const double period_ms = 1000.0 / meta.control_rate_hz;
   const int dim = policy.ensemble_dim();
-  const int max_chunks = (policy.horizon() + cfg.replan_every - 1) / cfg.replan_every + 1;
-  TemporalEnsemble ens(cfg.ensemble, dim, policy.horizon(), max_chunks, cfg.act_k, cfg.hato_tau);
+  const int H = policy.horizon();
+  const int max_chunks = (H + cfg.replan_every - 1) / cfg.replan_every + 1;
+  // ---- everything the ticks use, allocated here -------------------------------------------
+  TemporalEnsemble ens(cfg.ensemble, dim, H, max_chunks, cfg.act_k, cfg.hato_tau);
   SafetyFilter safety(cfg.safety);
   Rng rng(cfg.seed);
   LoopReport rep;
   rep.period_ms = period_ms;
-  std::vector<double> t_cap, t_cloud, t_inf, t_cmd, t_tick;
-  for (auto* v : {&t_cap, &t_cloud, &t_inf, &t_cmd, &t_tick}) v->reserve(static_cast<size_t>(cfg.max_steps));
-  rep.codes.reserve(static_cast<size_t>(cfg.max_steps));
-  std::vector<episode::CameraFrame> frames;
+  rep.inference_mode = to_string(cfg.inference);
+  const size_t max_steps = static_cast<size_t>(std::max(0, cfg.max_steps));
+  std::vector<double> t_cap, t_cloud, t_inf, t_cmd, t_rec, t_tick, delays;
+  for (auto* v : {&t_cap, &t_cloud, &t_inf, &t_cmd, &t_rec, &t_tick, &delays}) v->reserve(max_steps + 1);
+  rep.codes.reserve(max_steps);
+  std::vector<episode::CameraFrame> frames(meta.cameras.size());
+  for (size_t c = 0; c < frames.size(); ++c) {  // the backend renders / copies into these
+    frames[c].color.create(meta.cameras[c].height, meta.cameras[c].width, CV_8UC3);
+    frames[c].depth.create(meta.cameras[c].height, meta.cameras[c].width, CV_16UC1);
+  }
+  ObservationBuffers obs;
+  policy.reserve_observation(meta.cameras, &obs);
   std::vector<double> action(static_cast<size_t>(dim));
   std::vector<std::array<double, 7>> path;
   path.reserve(SafetyResult::kMaxSteps);
   DecodedChunk chunk;
+  chunk.horizon = H;
+  chunk.values.assign(static_cast<size_t>(H) * dim, 0.0);
   SafetyResult sr;
+  hw::RobotState st = backend.state();
+  st.joints.reserve(64);
   Watchdog dog(backend, cfg.watchdog_s);
+  std::unique_ptr<InferenceWorker> worker;
+  if (async) worker = std::make_unique<InferenceWorker>(policy, dog, cfg.seed, obs.max_points, cfg.before_inference);
 
-  hw::RobotState s0 = backend.state();
   TcpPose start;
-  start.p = {s0.tcp[0], s0.tcp[1], s0.tcp[2]};
-  start.R = geom::quat_to_matrix({s0.tcp[3], s0.tcp[4], s0.tcp[5], s0.tcp[6]});
+  start.p = {st.tcp[0], st.tcp[1], st.tcp[2]};
+  start.R = geom::quat_to_matrix({st.tcp[3], st.tcp[4], st.tcp[5], st.tcp[6]});
   safety.reset(start);
-  std::array<double, 6> hand_cmd = s0.hand;
+  std::array<double, 6> hand_cmd = st.hand;
   rep.stop_reason = "max steps";
-  for (int t = 0; t < cfg.max_steps; ++t) {
-    if (g_stop.load()) {
-      rep.stop_reason = "stop requested (signal)";
-      backend.safe_stop();
-      break;
-    }
-    if (dog.fired()) {
-      rep.stop_reason = fmt::format("watchdog: inference stalled > {:.1f} s", cfg.watchdog_s);
-      break;
-    }
-    auto a = clock::now();
-    double stamp = 0;
-    backend.capture(frames, &stamp);
-    hw::RobotState st = backend.state();
-    auto b = clock::now();
-    double cloud_ms = 0, inf_ms = 0;
-    if (t % cfg.replan_every == 0) {
-      StageTimes times;
-      dog.begin();
-      policy.predict(frames, meta.cameras, rng, &chunk, &times);
-      dog.end();
-      ens.add(chunk.values.data(), t);
-      cloud_ms = times.cloud_ms;
-      inf_ms = times.inference_ms;
-      rep.replans++;
-    }
-    auto c = clock::now();
-    std::array<double, 7> tcp;
-    int code = -1;
-    if (ens.get(t, action.data())) {
-      policy.to_command(action.data(), &tcp, &hand_cmd, &code);
-      TcpPose target;
-      target.p = {tcp[0], tcp[1], tcp[2]};
-      target.R = geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]});
-      safety.filter(target, &sr);
-      rep.clipped += sr.clipped;
-      rep.rate_limited += sr.rate_limited;
-      path.clear();
-      for (int i = 0; i < sr.n; ++i) {
-        auto q = geom::matrix_to_quat(sr.steps[i].R);
-        path.push_back({sr.steps[i].p.x(), sr.steps[i].p.y(), sr.steps[i].p.z(), q[0], q[1], q[2], q[3]});
+  std::string failure;
+  try {
+    for (int t = 0; t < cfg.max_steps; ++t) {
+      if (cfg.on_tick) cfg.on_tick(t);
+      if (g_stop.load()) {
+        rep.stop_reason = "stop requested (signal)";
+        backend.safe_stop();
+        break;
       }
-    } else {
-      path.clear();  // nothing to do: hold
+      if (dog.fired()) {
+        rep.stop_reason = fmt::format("watchdog: inference stalled > {:.1f} s", cfg.watchdog_s);
+        break;
+      }
+      if (async && worker->failed(&failure)) {
+        backend.safe_stop();
+        break;
+      }
+      auto a = clock::now();
+      double stamp = 0;
+      backend.capture(frames, &stamp);
+      backend.read_state(st);
+      auto b = clock::now();
+      const bool replan = t % cfg.replan_every == 0;
+      if (replan) {
+        StageTimes times;
+        policy.build_observation(frames, meta.cameras, &obs, &times);
+        t_cloud.push_back(times.cloud_ms);
+        rep.observations++;
+        if (async) {
+          worker->post(obs.cloud, t);
+        } else {
+          dog.begin();
+          if (cfg.before_inference) cfg.before_inference();
+          policy.predict_cloud(obs.cloud, rng, &chunk, &times);
+          dog.end();
+          ens.add(chunk.values.data(), t);
+          t_inf.push_back(times.inference_ms);
+          delays.push_back(0);
+          rep.replans++;
+        }
+      }
+      if (async) {
+        int64_t t_obs = 0;
+        StageTimes times;
+        if (worker->take(&chunk, &t_obs, &times)) {
+          const int64_t d = t - t_obs;  // ticks since the chunk's observation
+          t_inf.push_back(times.inference_ms);
+          delays.push_back(static_cast<double>(d));
+          if (d >= H)
+            rep.stale_chunks++;
+          else
+            ens.add(chunk.values.data(), t_obs, static_cast<int>(d));  // its step d is this tick's
+        }
+      }
+      auto c = clock::now();
+      std::array<double, 7> tcp;
+      int code = -1;
+      path.clear();  // empty = nothing to do: hold
+      if (ens.get(t, action.data())) {
+        policy.to_command(action.data(), &tcp, &hand_cmd, &code);
+        TcpPose target;
+        target.p = {tcp[0], tcp[1], tcp[2]};
+        target.R = geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]});
+        safety.filter(target, &sr);
+        rep.clipped += sr.clipped;
+        rep.rate_limited += sr.rate_limited;
+        for (int i = 0; i < sr.n; ++i) {
+          auto q = geom::matrix_to_quat(sr.steps[i].R);
+          path.push_back({sr.steps[i].p.x(), sr.steps[i].p.y(), sr.steps[i].p.z(), q[0], q[1], q[2], q[3]});
+        }
+      }
+      backend.command(path, hand_cmd);
+      rep.codes.push_back(code);
+      auto d = clock::now();
+      if (recorder) {
+        episode::Frame f;
+        f.t = stamp > 0 ? stamp : 1e-3 * (t + 1);
+        f.tcp = st.tcp;
+        f.joints = st.joints;
+        f.hand = st.hand;
+        f.action_tcp = path.empty() ? st.tcp : path.back();
+        f.action_hand = hand_cmd;
+        f.clutch = 1;
+        recorder->append(f, frames);
+      }
+      auto e = clock::now();
+      double tick_ms = ms(a, e);
+      t_cap.push_back(ms(a, b));
+      t_cmd.push_back(ms(c, d));
+      if (recorder) t_rec.push_back(ms(d, e));
+      t_tick.push_back(tick_ms);
+      if (tick_ms > period_ms) rep.missed_deadlines++;
+      rep.steps = t + 1;
+      backend.advance();
+      if (cfg.stop_when_task_over && backend.task_over()) {
+        rep.stop_reason = "task over";
+        break;
+      }
     }
-    backend.command(path, hand_cmd);
-    rep.codes.push_back(code);
-    auto d = clock::now();
-    if (recorder) {
-      episode::Frame f;
-      f.t = stamp > 0 ? stamp : 1e-3 * (t + 1);
-      f.tcp = st.tcp;
-      f.joints = st.joints;
-      f.hand = st.hand;
-      f.action_tcp = path.empty() ? st.tcp : path.back();
-      f.action_hand = hand_cmd;
-      f.clutch = 1;
-      recorder->append(f, frames);
-    }
-    double tick_ms = ms(a, d);
-    t_cap.push_back(ms(a, b));
-    if (t % cfg.replan_every == 0) {
-      t_cloud.push_back(cloud_ms);
-      t_inf.push_back(inf_ms);
-    }
-    t_cmd.push_back(ms(c, d));
-    t_tick.push_back(tick_ms);
-    if (tick_ms > period_ms) rep.missed_deadlines++;
-    rep.steps = t + 1;
-    backend.advance();
-    if (cfg.stop_when_task_over && backend.task_over()) {
-      rep.stop_reason = "task over";
-      break;
+  } catch (...) {
+    backend.safe_stop();  // whatever failed, the arm stops (the inference thread is joined by ~worker)
+    throw;
+  }
+  if (worker) {
+    rep.inference_in_flight_at_end = worker->busy() ? 1 : 0;
+    worker->stop();  // joins the inference thread (after a policy call in progress)
+    rep.superseded_chunks = worker->superseded();
+    rep.replans = worker->computed();
+    rep.unused_at_end = worker->untaken();
+    if (worker->failed(&failure)) {
+      backend.safe_stop();
+      throw Error("inference failed: " + failure);
     }
   }
   if (dog.fired() && rep.stop_reason.rfind("watchdog", 0) != 0)
@@ -222,7 +429,9 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
   rep.cloud = stats(t_cloud);
   rep.inference = stats(t_inf);
   rep.command = stats(t_cmd);
+  rep.record = stats(t_rec);
   rep.tick = stats(t_tick);
+  rep.delay_ticks = stats(delays);
   rep.phases = backend.phases();
   return rep;
 }

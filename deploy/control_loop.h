@@ -6,10 +6,31 @@
 // arm path and the hand command; advance the backend one period. Each stage's latency is logged
 // per tick; a tick longer than the control period is a missed deadline and is counted. SIGINT /
 // SIGTERM (request_stop()) and a watchdog (inference longer than watchdog_s) bring the arm to a
-// safe stop. The ensemble, safety filter and latency log are allocated before the first tick.
+// safe stop.
+//
+// Inference modes (LoopConfig::inference):
+//   sync   the policy runs on the control thread at its replan ticks; the tick waits for it.
+//          Deterministic; right for scripted simulation (`dq eval`), where the simulated clock
+//          stands still during inference.
+//   async  a dedicated inference thread, started before the first tick, runs the policy. At a
+//          replan tick the control thread builds the observation's cloud and copies it into a
+//          preallocated input slot (a newer observation replaces one not yet started); the
+//          thread hands its chunk back through a preallocated double buffer, which the control
+//          thread polls without blocking. A chunk from the observation of tick t taken at tick
+//          t+d enters the ensemble with its first d steps dropped (its step d is used at t+d);
+//          d is reported, and a chunk with d >= horizon is stale and discarded (counted).
+//          Right for a robot that does not wait (real hardware, or sim with realtime pacing).
+//
+// Allocation: everything is sized before the first tick (frames, observation buffers, ensemble,
+// safety filter, command path, latency log, robot state). After the first tick the control
+// thread allocates nothing per tick, except: in sync mode, the policy call on replan ticks
+// (the network allocates; it is not this module's code), and the recorder (episode::Writer
+// encodes PNGs on the calling thread). In async mode the policy's allocations happen on the
+// inference thread. tests/deploy/alloc_test.cc checks this with counting allocators.
 #pragma once
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -22,7 +43,12 @@
 
 namespace dq::deploy {
 
+enum class InferenceMode { kSync, kAsync };
+InferenceMode parse_inference_mode(const std::string& s);  // "sync" | "async"; throws dq::UsageError
+const char* to_string(InferenceMode m);
+
 struct LoopConfig {
+  InferenceMode inference = InferenceMode::kSync;
   int replan_every = 4;
   EnsembleMode ensemble = EnsembleMode::kNew;
   double act_k = 0.01, hato_tau = 0.5;
@@ -31,6 +57,13 @@ struct LoopConfig {
   double watchdog_s = 10.0;  // inference stall that triggers a safe stop
   bool stop_when_task_over = true;
   uint64_t seed = 233;       // diffusion sampling
+  // Observer: called on the control thread at the start of every tick (before the stop checks
+  // and the capture) with the tick index. Tests and benchmarks use it; it must not allocate if
+  // the loop is to stay allocation-free.
+  std::function<void(int tick)> on_tick;
+  // Fault injection: called right before every policy call, on the thread that makes it (the
+  // control thread in sync mode, the inference thread in async mode). Tests stall inference here.
+  std::function<void()> before_inference;
 };
 
 struct StageStats {
@@ -39,11 +72,18 @@ struct StageStats {
 
 struct LoopReport {
   int steps = 0;
-  int replans = 0;
+  int replans = 0;           // chunks the policy computed (and that entered the ensemble or were stale)
+  std::string inference_mode = "sync";
+  int observations = 0;      // observations handed to the policy (async: posted; sync: = replans)
+  int stale_chunks = 0;      // async: chunks delivered >= horizon ticks late (discarded)
+  int superseded_chunks = 0; // async: chunks replaced by a newer one before the loop took them
+  int inference_in_flight_at_end = 0;  // async: a chunk still being computed when the loop ended
+  int unused_at_end = 0;     // async: computed chunks the loop ended before taking
+  StageStats delay_ticks;    // async: ticks between a chunk's observation and its use (sync: 0)
   int missed_deadlines = 0;
   int clipped = 0, rate_limited = 0;
   double period_ms = 0;
-  StageStats capture, cloud, inference, command, tick;
+  StageStats capture, cloud, inference, command, record, tick;  // record: the recorder's append (in the tick)
   std::string stop_reason;
   std::vector<episode::Phase> phases;
   std::vector<int> codes;  // executed hand code per tick (code / classify schemes; -1 otherwise)

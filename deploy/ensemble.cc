@@ -42,8 +42,8 @@ void TemporalEnsemble::reset() {
   std::fill(slot_t_.begin(), slot_t_.end(), -1);
 }
 
-void TemporalEnsemble::add(const double* chunk, int64_t t0) {
-  for (int h = 0; h < horizon_; ++h) {
+void TemporalEnsemble::add(const double* chunk, int64_t t0, int skip) {
+  for (int h = std::max(0, skip); h < horizon_; ++h) {
     int64_t t = t0 + h;
     int s = static_cast<int>(t % horizon_);
     if (slot_t_[s] != t) {  // the slot held an older step: recycle it

@@ -29,7 +29,9 @@ class TemporalEnsemble {
 
   // Adds a chunk whose first action is for step t0 (row-major horizon x dim). t0 must not
   // decrease between calls; steps before the last get() are ignored.
-  void add(const double* chunk, int64_t t0);
+  // skip: the first `skip` steps are dropped (a chunk delivered `skip` ticks after its
+  // observation, by asynchronous inference: its step `skip` is the one for the current tick).
+  void add(const double* chunk, int64_t t0, int skip = 0);
   // Writes the ensembled action for step t into out (dim values); false if no chunk covers t.
   // t must not decrease between calls.
   bool get(int64_t t, double* out);

@@ -74,6 +74,16 @@ void PolicyRunner::predict(const std::vector<episode::CameraFrame>& frames, cons
   if (cloud.size() == 0) throw Error("observation has no points in the workspace (cameras blocked or misplaced?)");
   policy::Prediction p = policy_->predict({cloud}, rng);
   auto t2 = clock::now();
+  decode(p, out);
+  if (times) {
+    times->cloud_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+    times->inference_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
+    times->points = pc.size();
+    times->voxels = v.size();
+  }
+}
+
+void PolicyRunner::decode(const policy::Prediction& p, DecodedChunk* out) const {
   const int H = horizon();
   out->horizon = H;
   out->values.assign(static_cast<size_t>(H) * ensemble_dim_, 0.0);
@@ -97,12 +107,62 @@ void PolicyRunner::predict(const std::vector<episode::CameraFrame>& frames, cons
       }
     }
   }
-  if (times) {
-    times->cloud_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
-    times->inference_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
-    times->points = pc.size();
-    times->voxels = v.size();
+}
+
+void PolicyRunner::reserve_observation(const std::vector<episode::CameraInfo>& infos, ObservationBuffers* b) const {
+  b->cameras.clear();
+  for (const auto& name : cloud_.cameras)
+    for (int c = 0; c < static_cast<int>(infos.size()); ++c)
+      if (infos[c].name == name) b->cameras.push_back(c);
+  if (b->cameras.empty())  // as predict(): no named camera present = every camera with depth
+    for (int c = 0; c < static_cast<int>(infos.size()); ++c)
+      if (infos[c].has_depth) b->cameras.push_back(c);
+  const int64_t n = perception::CloudBuffer::max_points(infos, cloud_.backproject, b->cameras);
+  b->max_points = n;
+  b->points.reserve(n);
+  b->scratch.reserve(n);
+  b->voxels.reserve(n);
+  b->cloud.coords.reserve(3 * static_cast<size_t>(n));
+  b->cloud.feats.reserve(6 * static_cast<size_t>(n));
+}
+
+void PolicyRunner::build_observation(const std::vector<episode::CameraFrame>& frames,
+                                     const std::vector<episode::CameraInfo>& infos, ObservationBuffers* b,
+                                     StageTimes* times) const {
+  using clock = std::chrono::steady_clock;
+  auto t0 = clock::now();
+  perception::frames_cloud_into(frames, infos, cloud_.workspace, cloud_.backproject, b->cameras, &b->points);
+  perception::voxelize_into(b->points.xyz.data(), b->points.rgb.data(), b->points.n, cloud_.voxel_size, &b->scratch,
+                            &b->voxels);
+  const int64_t m = b->voxels.size();
+  b->cloud.coords.assign(b->voxels.coords.begin(), b->voxels.coords.end());
+  b->cloud.feats.resize(6 * static_cast<size_t>(m));
+  // Features as predict(): xyz, then the colour normalised with ImageNet's mean and std.
+  const float mean[3] = {0.485f, 0.456f, 0.406f}, sd[3] = {0.229f, 0.224f, 0.225f};
+  for (int64_t j = 0; j < m; ++j) {
+    float* f = &b->cloud.feats[6 * static_cast<size_t>(j)];
+    for (int k = 0; k < 3; ++k) {
+      f[k] = b->voxels.xyz[3 * j + k];
+      f[3 + k] = (b->voxels.rgb[3 * j + k] - mean[k]) / sd[k];
+    }
   }
+  if (times) {
+    times->cloud_ms = std::chrono::duration<double, std::milli>(clock::now() - t0).count();
+    times->points = b->points.n;
+    times->voxels = m;
+  }
+}
+
+void PolicyRunner::predict_cloud(const policy::Cloud& cloud, Rng& rng, DecodedChunk* out, StageTimes* times) {
+  using clock = std::chrono::steady_clock;
+  if (cloud.size() == 0) throw Error("observation has no points in the workspace (cameras blocked or misplaced?)");
+  auto t0 = clock::now();
+  // policy::Policy::predict takes a batch (a vector of clouds); the one-element vector is
+  // built here, on the calling thread (the inference thread in async mode).
+  policy::Prediction p = policy_->predict({cloud}, rng);
+  auto t1 = clock::now();
+  decode(p, out);
+  if (times) times->inference_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
 }
 
 void PolicyRunner::to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const {
@@ -125,8 +185,8 @@ void PolicyRunner::to_command(const double* v, std::array<double, 7>* tcp, std::
       for (int k = 1; k < config().num_codes; ++k)
         if (v[9 + k] > v[9 + best]) best = k;
       *code = best;
-      Eigen::VectorXd s = codebook_->hand_state(best);
-      for (int j = 0; j < 6; ++j) (*hand)[j] = s[j];
+      const Eigen::MatrixXd& states = codebook_->states();  // (no copy: to_command must not allocate)
+      for (int j = 0; j < 6; ++j) (*hand)[j] = states(best, j);
       break;
     }
   }

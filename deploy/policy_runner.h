@@ -16,6 +16,8 @@
 #include "core/rng.h"
 #include "data_formats/episode.h"
 #include "perception/cache.h"
+#include "perception/cloud.h"
+#include "perception/voxel.h"
 #include "policy/policy.h"
 #include "quant/reindex.h"
 #include "trainers/policy_data.h"
@@ -34,6 +36,18 @@ struct StageTimes {
   int64_t points = 0, voxels = 0;
 };
 
+// The control loop's observation buffers: camera frames -> merged cloud -> voxels -> the
+// policy's input. PolicyRunner::reserve_observation() sizes them for the worst case (every
+// pixel a point, every point a voxel); build_observation() then never allocates.
+struct ObservationBuffers {
+  std::vector<int> cameras;  // indices of the run's cameras in the backend's list
+  perception::CloudBuffer points;
+  perception::VoxelScratch scratch;
+  perception::VoxelArrays voxels;
+  policy::Cloud cloud;       // the policy's input (coords, xyz + ImageNet-normalised rgb)
+  int64_t max_points = 0;
+};
+
 class PolicyRunner {
  public:
   // Loads <run>/run.json, <run>/policy.safetensors and, for code/classify, the quantizer's codebook.
@@ -48,11 +62,22 @@ class PolicyRunner {
   // Observation -> chunk. frames/infos as a backend delivers them.
   void predict(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
                Rng& rng, DecodedChunk* out, StageTimes* times = nullptr);
+
+  // The same in two halves, for the control loop. build_observation() (camera frames -> the
+  // policy's input cloud) allocates nothing once reserve_observation() sized the buffers for
+  // these cameras; predict_cloud() runs the network (which allocates: the control loop runs
+  // it on a dedicated thread in async mode) and decodes into *out, whose storage is reused.
+  // predict() == build_observation() + predict_cloud() on the same buffers.
+  void reserve_observation(const std::vector<episode::CameraInfo>& infos, ObservationBuffers* b) const;
+  void build_observation(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
+                         ObservationBuffers* b, StageTimes* times = nullptr) const;
+  void predict_cloud(const policy::Cloud& cloud, Rng& rng, DecodedChunk* out, StageTimes* times = nullptr);
   // Splits one ensembled vector into the command: TCP pose (x y z qw qx qy qz) and hand (rad);
   // *code gets the executed code index (code / classify; -1 otherwise).
   void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const;
 
  private:
+  void decode(const policy::Prediction& p, DecodedChunk* out) const;
   std::unique_ptr<policy::Policy> policy_;
   trainers::Normalization norm_;
   perception::CloudConfig cloud_;

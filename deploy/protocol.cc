@@ -63,8 +63,19 @@ Protocol parse_protocol(const std::string& text, const std::string& where) {
       if (!names.insert(e.name).second) throw Error(where, "policy name '" + e.name + "' repeats");
       for (const auto& kv : pol) {
         std::string k = kv.first.as<std::string>();
-        if (k != "name" && k != "ckpt") e.options[k] = config::parse_yaml(YAML::Dump(kv.second), where);
+        if (k == "name" || k == "ckpt") continue;
+        static const std::set<std::string> known_opts = {"ensemble", "replan_every", "inference", "realtime"};
+        if (!known_opts.count(k))
+          throw Error(where, "policy '" + e.name + "': unknown option '" + k + "' (ensemble, replan_every, inference, realtime)");
+        e.options[k] = config::parse_yaml(YAML::Dump(kv.second), where);
       }
+      if (e.options.contains("inference")) {
+        const auto& v = e.options["inference"];
+        if (!v.is_string() || (v != "sync" && v != "async"))
+          throw Error(where, "policy '" + e.name + "': inference must be sync or async");
+      }
+      if (e.options.contains("realtime") && !e.options["realtime"].is_boolean())
+        throw Error(where, "policy '" + e.name + "': realtime must be true or false");
       p.policies.push_back(e);
     }
   } catch (const YAML::Exception& e) {

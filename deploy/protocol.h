@@ -11,6 +11,11 @@
 //   policies:
 //     - {name: DQ-RISE, ckpt: runs/code}
 //     - {name: RISE, ckpt: runs/raw}
+//     - {name: RISE-async, ckpt: runs/raw, inference: async}
+//
+// Per-policy options: ensemble (new|old|avg|act|hato), replan_every, inference (sync, the
+// default: deterministic, the simulated clock pauses during inference | async: the policy on
+// its own thread, the cell paced in real time), realtime (pacing on/off; default: on iff async).
 //
 // Each trial's outcome is one JSON file, <out>/trials/<policy>/trial_<k>.json, written
 // atomically when the trial ends; an interrupted protocol resumes by skipping trials whose file

@@ -37,8 +37,11 @@ class Pool {
   }
   int size() const { return static_cast<int>(workers_.size()) + 1; }
 
-  // Runs job(k) for k in [0, count) on the workers and the caller.
-  void run(int64_t count, const std::function<void(int64_t)>& job) {
+  // Runs job(k) for k in [0, count) on the workers and the caller. The pool serves one caller
+  // at a time: returns false at once (running nothing) if another thread's run is in progress.
+  bool try_run(int64_t count, const std::function<void(int64_t)>& job) {
+    std::unique_lock<std::mutex> busy(run_mu_, std::try_to_lock);
+    if (!busy.owns_lock()) return false;
     std::unique_lock<std::mutex> l(mu_);
     job_ = &job;
     count_ = count;
@@ -53,6 +56,7 @@ class Pool {
     done_cv_.wait(l, [this] { return pending_ == 0; });
     job_ = nullptr;
     if (error_) std::rethrow_exception(error_);
+    return true;
   }
 
  private:
@@ -91,6 +95,7 @@ class Pool {
   }
 
   std::vector<std::thread> workers_;
+  std::mutex run_mu_;  // held by the caller of a run
   std::mutex mu_;
   std::condition_variable cv_, done_cv_;
   const std::function<void(int64_t)>* job_ = nullptr;
@@ -142,7 +147,7 @@ void parallel_for(int64_t n, int64_t grain, const std::function<void(int64_t, in
     return;
   }
   auto bounds = [n, ranges](int64_t k) { return n * k / ranges; };
-  pool().run(ranges, [&](int64_t k) {
+  bool ran = pool().try_run(ranges, [&](int64_t k) {
     bool was = t_in_worker;
     t_in_worker = true;
     try {
@@ -153,6 +158,7 @@ void parallel_for(int64_t n, int64_t grain, const std::function<void(int64_t, in
     }
     t_in_worker = was;
   });
+  if (!ran) fn(0, n);  // another thread holds the pool: run on this one rather than wait
 }
 
 }  // namespace dq

@@ -2,7 +2,9 @@
 // (the CLI's --threads, else env DQ_THREADS, else the hardware concurrency).
 // Work is split into contiguous static ranges, so a kernel that writes disjoint rows per
 // range is deterministic. Runs inline when there is one thread, one range, or when called
-// from inside a pool worker (no nested parallelism).
+// from inside a pool worker (no nested parallelism). The pool serves one calling thread at a
+// time: a parallel_for on another thread while it is busy (e.g. the recorder on the control
+// thread while the inference thread runs the policy) runs inline on that thread, never waiting.
 #pragma once
 #include <cstdint>
 #include <functional>

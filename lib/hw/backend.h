@@ -4,6 +4,10 @@
 //
 // Threading: the control loop calls everything from one thread, except safe_stop(), which the
 // watchdog or a signal handler's thread may call at any time.
+//
+// Allocation: after the first tick, capture() (into the same frames), read_state() (into the
+// same RobotState), command() and advance() of the sim backend allocate nothing; real drivers
+// must keep that property (the control loop's allocation test checks it for sim).
 #pragma once
 #include <array>
 #include <cstdint>
@@ -33,6 +37,9 @@ class Backend {
   // Fills one frame per camera (buffers are reused between calls) and the capture time.
   virtual void capture(std::vector<episode::CameraFrame>& frames, double* stamp) = 0;
   virtual RobotState state() = 0;
+  // state() into a caller-owned struct, reusing its joints vector: no allocation once sized
+  // (the control loop's path; backends override it, the default copies state()).
+  virtual void read_state(RobotState& s) { s = state(); }
   // Targets for the coming control period: a TCP pose path (sub-steps sent in order; the last
   // is the period's target) and the hand's joint targets.
   virtual void command(const std::vector<std::array<double, 7>>& tcp_path, const std::array<double, 6>& hand) = 0;
@@ -55,6 +62,11 @@ struct SimBackendOptions {
   double control_hz = 10;
   bool allow_egl = true;    // false: ray-cast cameras
   double time_limit = 0;    // 0: the task's own
+  // Real-time pacing: advance() sleeps until the control period's boundary (wall clock), as a
+  // real robot's period would pass, so the simulated robot does not wait for anything the loop
+  // does off its thread (asynchronous inference). Off: the simulation runs as fast as the loop.
+  // A period already overrun is not made up: the next boundary is one period after now.
+  bool realtime = false;
 };
 
 // The MuJoCo cell with a task; throws dq::Error when dq was built without lib/sim.

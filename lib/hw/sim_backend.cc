@@ -1,5 +1,7 @@
 // The simulated backend: the MuJoCo cell of lib/sim driven through the Backend interface.
 #include <atomic>
+#include <chrono>
+#include <thread>
 #include <mutex>
 
 #include "core/error.h"
@@ -29,6 +31,8 @@ class SimBackend : public Backend {
     tracker_ = std::make_unique<sim::PhaseTracker>(*task_);
     limit_ = o.time_limit > 0 ? o.time_limit : task_->time_limit();
     infos_ = cell_->camera_infos();
+    pending_.reserve(64);
+    period_ = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / o.control_hz));
   }
 
   std::string name() const override { return "sim"; }
@@ -47,13 +51,14 @@ class SimBackend : public Backend {
   }
 
   void capture(std::vector<episode::CameraFrame>& frames, double* stamp) override {
-    auto r = cell_->render();
-    frames.resize(r.size());
-    for (size_t i = 0; i < r.size(); ++i) {
-      frames[i].color = r[i].color;
-      frames[i].depth = r[i].depth;
-    }
+    // Rendered straight into the caller's images (reused: no allocation after the first call).
+    frames.resize(static_cast<size_t>(cell_->num_cameras()));
+    for (int i = 0; i < cell_->num_cameras(); ++i) cell_->render_into(i, frames[i].color, frames[i].depth);
     if (stamp) *stamp = cell_->time();
+    if (opt_.realtime && !paced_) {  // the first period starts at the first capture
+      next_ = clock::now() + period_;
+      paced_ = true;
+    }
   }
 
   RobotState state() override {
@@ -64,6 +69,15 @@ class SimBackend : public Backend {
     s.joints.assign(q.begin(), q.end());
     s.hand = cell_->hand();
     return s;
+  }
+
+  void read_state(RobotState& s) override {
+    s.stamp = cell_->time();
+    s.tcp = cell_->tcp().to_array();
+    auto q = cell_->joints();
+    s.joints.resize(q.size());
+    std::copy(q.begin(), q.end(), s.joints.begin());
+    s.hand = cell_->hand();
   }
 
   void command(const std::vector<std::array<double, 7>>& path, const std::array<double, 6>& hand) override {
@@ -96,6 +110,18 @@ class SimBackend : public Backend {
       cell_->step_physics(substeps);
     }
     tracker_->update(*cell_, frame_++);
+    if (opt_.realtime) {
+      auto now = clock::now();
+      if (!paced_) {
+        next_ = now + period_;
+        paced_ = true;
+      } else if (now < next_) {
+        std::this_thread::sleep_until(next_);
+        next_ += period_;
+      } else {
+        next_ = now + period_;  // overrun: start the next period now
+      }
+    }
   }
 
   void safe_stop() override { stopped_ = true; }
@@ -127,6 +153,10 @@ class SimBackend : public Backend {
   double limit_ = 0;
   std::atomic<bool> stopped_{false};
   bool held_ = false;
+  using clock = std::chrono::steady_clock;
+  clock::duration period_{};
+  clock::time_point next_{};
+  bool paced_ = false;
 };
 
 }  // namespace

@@ -1,5 +1,7 @@
 #include "perception/cloud.h"
 
+#include <algorithm>
+
 #include <fmt/format.h>
 
 #include "core/error.h"
@@ -111,6 +113,100 @@ PointCloud frames_cloud(const std::vector<episode::CameraFrame>& frames, const s
     parts.push_back(crop(p, workspace));
   }
   return concat(parts);
+}
+
+void CloudBuffer::reserve(int64_t cap) {
+  n = 0;
+  if (cap <= capacity()) return;
+  xyz.resize(cap, 3);
+  rgb.resize(cap, 3);
+}
+
+namespace {
+int64_t frame_points(int w, int h, int stride) {
+  return static_cast<int64_t>((h + stride - 1) / stride) * ((w + stride - 1) / stride);
+}
+void check_frame(const cv::Mat& depth, const cv::Mat& color, const episode::CameraInfo& cam, const BackprojectOptions& opt) {
+  if (depth.type() != CV_16UC1 || depth.cols != cam.width || depth.rows != cam.height)
+    throw Error(cam.name, fmt::format("depth must be {}x{} uint16, got {}x{} type {}", cam.width, cam.height, depth.cols,
+                                      depth.rows, depth.type()));
+  if (!color.empty() && (color.type() != CV_8UC3 || color.size() != depth.size()))
+    throw Error(cam.name, "color image does not match the depth image");
+  if (opt.stride < 1) throw UsageError("stride must be >= 1");
+  if (!(cam.K[0] > 0 && cam.K[4] > 0)) throw Error(cam.name, "intrinsics have non-positive focal length");
+}
+}  // namespace
+
+int64_t CloudBuffer::max_points(const std::vector<episode::CameraInfo>& infos, const BackprojectOptions& opt,
+                                const std::vector<int>& cameras) {
+  if (opt.stride < 1) throw UsageError("stride must be >= 1");
+  int64_t n = 0;
+  for (int c = 0; c < static_cast<int>(infos.size()); ++c) {
+    bool use = cameras.empty() ? infos[c].has_depth : std::find(cameras.begin(), cameras.end(), c) != cameras.end();
+    if (use) n += frame_points(infos[c].width, infos[c].height, opt.stride);
+  }
+  return n;
+}
+
+void frames_cloud_into(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
+                       const Box& workspace, const BackprojectOptions& opt, const std::vector<int>& cameras,
+                       CloudBuffer* out) {
+  if (frames.size() != infos.size())
+    throw Error(fmt::format("{} camera frames for {} cameras", frames.size(), infos.size()));
+  const int ncam = static_cast<int>(infos.size());
+  int64_t need = 0;
+  for (int c = 0; c < ncam; ++c) {
+    bool use = cameras.empty() ? infos[c].has_depth : std::find(cameras.begin(), cameras.end(), c) != cameras.end();
+    if (use && !frames[c].depth.empty()) need += frame_points(frames[c].depth.cols, frames[c].depth.rows, std::max(1, opt.stride));
+  }
+  if (need > out->capacity()) out->reserve(need);
+  out->n = 0;
+  int64_t n = 0;
+  for (int c = 0; c < ncam; ++c) {
+    bool use = cameras.empty() ? infos[c].has_depth : std::find(cameras.begin(), cameras.end(), c) != cameras.end();
+    if (!use) continue;
+    const cv::Mat& depth = frames[c].depth;
+    const cv::Mat& color = frames[c].color;
+    if (depth.empty()) continue;
+    const episode::CameraInfo& cam = infos[c];
+    check_frame(depth, color, cam, opt);
+    const bool has_color = !color.empty();
+    const float cx = static_cast<float>(cam.K[2]), cy = static_cast<float>(cam.K[5]);
+    const float ifx = static_cast<float>(1.0 / cam.K[0]), ify = static_cast<float>(1.0 / cam.K[4]);
+    const float scale = static_cast<float>(cam.depth_scale);
+    const auto& T = cam.base_T_cam;
+    float R[9], t[3];
+    for (int r = 0; r < 3; ++r) {
+      for (int k = 0; k < 3; ++k) R[3 * r + k] = static_cast<float>(T[4 * r + k]);
+      t[r] = static_cast<float>(T[4 * r + 3]);
+    }
+    for (int v = 0; v < depth.rows; v += opt.stride) {
+      const uint16_t* d = depth.ptr<uint16_t>(v);
+      const cv::Vec3b* col = has_color ? color.ptr<cv::Vec3b>(v) : nullptr;
+      const float yv = (static_cast<float>(v) - cy) * ify;
+      for (int u = 0; u < depth.cols; u += opt.stride) {
+        if (!d[u]) continue;
+        const float z = d[u] * scale;
+        if (z < opt.min_depth_m || z > opt.max_depth_m) continue;
+        const float x = (static_cast<float>(u) - cx) * ifx * z, y = yv * z;
+        const Eigen::Vector3f p(R[0] * x + R[1] * y + R[2] * z + t[0], R[3] * x + R[4] * y + R[5] * z + t[1],
+                                R[6] * x + R[7] * y + R[8] * z + t[2]);
+        if (!workspace.contains(p)) continue;
+        out->xyz(n, 0) = p[0];
+        out->xyz(n, 1) = p[1];
+        out->xyz(n, 2) = p[2];
+        if (col) {
+          out->rgb(n, 0) = col[u][2] / 255.0f;
+          out->rgb(n, 1) = col[u][1] / 255.0f;
+          out->rgb(n, 2) = col[u][0] / 255.0f;
+        } else {
+          out->rgb(n, 0) = out->rgb(n, 1) = out->rgb(n, 2) = 0.0f;
+        }
+        ++n;
+      }
+    }
+  }
+  out->n = n;
 }
 
 PointCloud episode_cloud(const episode::Episode& ep, int64_t frame, const Box& workspace, const BackprojectOptions& opt,

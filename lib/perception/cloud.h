@@ -53,6 +53,28 @@ PointCloud concat(const std::vector<PointCloud>& clouds);
 PointCloud frames_cloud(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
                         const Box& workspace, const BackprojectOptions& opt = {}, const std::vector<int>& cameras = {});
 
+// ---- reuse-buffer variant (control loops) -------------------------------------------------
+// A point buffer with a fixed capacity: rows [0, n) of xyz/rgb are the points. reserve() is the
+// only call that allocates; frames_cloud_into() writes into it without allocating once the
+// capacity covers the frames (reserve_for() computes the worst case: every pixel valid).
+struct CloudBuffer {
+  Points xyz, rgb;  // capacity() rows
+  int64_t n = 0;
+  int64_t capacity() const { return xyz.rows(); }
+  void reserve(int64_t cap);  // grows only; keeps nothing (n = 0)
+  // Worst-case point count of these cameras (indices into infos; empty = all with depth).
+  static int64_t max_points(const std::vector<episode::CameraInfo>& infos, const BackprojectOptions& opt,
+                            const std::vector<int>& cameras = {});
+};
+
+// frames_cloud() into a reused buffer: the same points in the same order (per-point float
+// arithmetic, so coordinates may differ from frames_cloud()'s matrix product in the last bit).
+// cameras must name the cameras explicitly when not empty; the buffer grows if too small (the
+// only allocation). Throws like frames_cloud().
+void frames_cloud_into(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
+                       const Box& workspace, const BackprojectOptions& opt, const std::vector<int>& cameras,
+                       CloudBuffer* out);
+
 // All cameras of episode frame i merged in the base frame and cropped (the standard input).
 PointCloud episode_cloud(const episode::Episode& ep, int64_t frame, const Box& workspace,
                          const BackprojectOptions& opt = {}, const std::vector<int>& cameras = {});

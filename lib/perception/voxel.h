@@ -6,6 +6,7 @@
 // voxels on either side of each axis's zero).
 #pragma once
 #include <cstdint>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -25,6 +26,33 @@ struct VoxelCloud {
 // Throws dq::UsageError if voxel_size <= 0, dq::Error if a coordinate overflows the
 // +-2^20-voxel range (5 km at 5 mm).
 VoxelCloud voxelize(const PointCloud& cloud, float voxel_size);
+
+// ---- reuse-buffer variant (control loops) -------------------------------------------------
+// The voxeliser's working memory (hash table, per-voxel sums, sort order), kept between calls.
+// reserve(max_points) sizes it for that many input points; voxelize_into() then does not
+// allocate (it grows the buffers itself, allocating, if a call needs more).
+struct VoxelScratch {
+  std::vector<uint64_t> keys;
+  std::vector<int32_t> slot_of;
+  std::vector<uint64_t> slot_key;
+  std::vector<float> sums;
+  std::vector<int32_t> counts, order;
+  size_t table = 1024;  // hash table size the next call starts with (a power of two)
+  void reserve(int64_t max_points);
+};
+
+// Voxels as flat arrays: coords 3 per voxel, xyz / rgb 3 per voxel (means, as VoxelCloud).
+struct VoxelArrays {
+  std::vector<int32_t> coords;
+  std::vector<float> xyz, rgb;
+  int64_t size() const { return static_cast<int64_t>(coords.size() / 3); }
+  void reserve(int64_t max_voxels);
+};
+
+// voxelize() on points [0, n) of row-major xyz / rgb arrays (3 floats per point), with reused
+// buffers; the same voxels, bit for bit, as voxelize() on the same points.
+void voxelize_into(const float* xyz, const float* rgb, int64_t n, float voxel_size, VoxelScratch* scratch,
+                   VoxelArrays* out);
 
 // Normalises colours with the ImageNet mean and std (RISE's point features): (rgb - mean) / std.
 Points imagenet_normalize(const Points& rgb);

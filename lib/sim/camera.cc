@@ -143,9 +143,17 @@ Renderer::Renderer(const mjModel* m, RenderBackend backend, double depth_scale)
 Renderer::~Renderer() = default;
 
 RgbdFrame Renderer::render(mjData* d, int cam_id, int width, int height, double fovy_deg) {
+  RgbdFrame f;
+  render_into(d, cam_id, width, height, fovy_deg, f.color, f.depth);
+  return f;
+}
+
+void Renderer::render_into(mjData* d, int cam_id, int width, int height, double fovy_deg, cv::Mat& color, cv::Mat& depth) {
   if (cam_id < 0 || cam_id >= m_->ncam) throw dq::Error(fmt::format("no camera with id {}", cam_id));
-  if (backend_ == RenderBackend::kEgl) return render_egl(d, cam_id, width, height);
-  return render_ray(d, cam_id, width, height, fovy_deg);
+  if (backend_ == RenderBackend::kEgl)
+    render_egl(d, cam_id, width, height, color, depth);
+  else
+    render_ray(d, cam_id, width, height, fovy_deg, color, depth);
 }
 
 namespace {
@@ -157,7 +165,7 @@ inline uint16_t to_units(double z_m, double scale) {
 }
 }  // namespace
 
-RgbdFrame Renderer::render_egl(mjData* d, int cam_id, int width, int height) {
+void Renderer::render_egl(mjData* d, int cam_id, int width, int height, cv::Mat& color, cv::Mat& depth) {
   if (width > m_->vis.global.offwidth || height > m_->vis.global.offheight)
     throw dq::Error(fmt::format("camera {}x{} exceeds the offscreen buffer {}x{}", width, height,
                                 m_->vis.global.offwidth, m_->vis.global.offheight));
@@ -174,15 +182,14 @@ RgbdFrame Renderer::render_egl(mjData* d, int cam_id, int width, int height) {
   mjr_readPixels(rgb_.data(), zbuf_.data(), vp, &egl_->con);
   const double extent = m_->stat.extent;
   const double znear = m_->vis.map.znear * extent, zfar = m_->vis.map.zfar * extent;
-  RgbdFrame f;
-  f.color.create(height, width, CV_8UC3);
-  f.depth.create(height, width, CV_16UC1);
+  color.create(height, width, CV_8UC3);  // no-op when already that size and type
+  depth.create(height, width, CV_16UC1);
   for (int r = 0; r < height; ++r) {
     const int src = height - 1 - r;  // OpenGL rows run bottom-up
     const unsigned char* s = rgb_.data() + size_t(3) * width * src;
     const float* z = zbuf_.data() + size_t(width) * src;
-    auto* c = f.color.ptr<unsigned char>(r);
-    auto* dd = f.depth.ptr<uint16_t>(r);
+    auto* c = color.ptr<unsigned char>(r);
+    auto* dd = depth.ptr<uint16_t>(r);
     for (int x = 0; x < width; ++x) {
       c[3 * x + 0] = s[3 * x + 2];
       c[3 * x + 1] = s[3 * x + 1];
@@ -191,10 +198,9 @@ RgbdFrame Renderer::render_egl(mjData* d, int cam_id, int width, int height) {
       dd[x] = zb >= 1.0 ? 0 : to_units(znear / (1.0 - zb * (1.0 - znear / zfar)), depth_scale_);
     }
   }
-  return f;
 }
 
-RgbdFrame Renderer::render_ray(mjData* d, int cam_id, int width, int height, double fovy_deg) {
+void Renderer::render_ray(mjData* d, int cam_id, int width, int height, double fovy_deg, cv::Mat& color, cv::Mat& depth) {
   Intrinsics in = intrinsics(width, height, fovy_deg);
   auto T = base_T_cam(d, cam_id);
   Eigen::Matrix3d R;
@@ -202,12 +208,11 @@ RgbdFrame Renderer::render_ray(mjData* d, int cam_id, int width, int height, dou
     for (int c = 0; c < 3; ++c) R(r, c) = T[4 * r + c];
   const mjtNum pnt[3] = {T[3], T[7], T[11]};
   const mjtByte groups[mjNGROUP] = {1, 1, 1, 0, 0, 0};
-  RgbdFrame f;
-  f.color.create(height, width, CV_8UC3);
-  f.depth.create(height, width, CV_16UC1);
+  color.create(height, width, CV_8UC3);  // no-op when already that size and type
+  depth.create(height, width, CV_16UC1);
   for (int r = 0; r < height; ++r) {
-    auto* c = f.color.ptr<unsigned char>(r);
-    auto* dd = f.depth.ptr<uint16_t>(r);
+    auto* c = color.ptr<unsigned char>(r);
+    auto* dd = depth.ptr<uint16_t>(r);
     for (int x = 0; x < width; ++x) {
       Eigen::Vector3d ray((x - in.K[2]) / in.K[0], (r - in.K[5]) / in.K[4], 1.0);
       double norm = ray.norm();
@@ -229,7 +234,6 @@ RgbdFrame Renderer::render_ray(mjData* d, int cam_id, int width, int height, dou
       c[3 * x + 2] = static_cast<unsigned char>(std::clamp(255.0 * rgba[0] * shade, 0.0, 255.0));
     }
   }
-  return f;
 }
 
 std::unique_ptr<Renderer> make_renderer(const mjModel* m, bool allow_egl) {

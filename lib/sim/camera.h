@@ -60,12 +60,15 @@ class Renderer {
   Renderer& operator=(const Renderer&) = delete;
 
   RgbdFrame render(mjData* d, int cam_id, int width, int height, double fovy_deg);
+  // The same into caller-owned images, reused when their size and type already match (no
+  // allocation then: the control loop's capture path).
+  void render_into(mjData* d, int cam_id, int width, int height, double fovy_deg, cv::Mat& color, cv::Mat& depth);
   RenderBackend backend() const { return backend_; }
 
  private:
   struct Egl;
-  RgbdFrame render_egl(mjData* d, int cam_id, int width, int height);
-  RgbdFrame render_ray(mjData* d, int cam_id, int width, int height, double fovy_deg);
+  void render_egl(mjData* d, int cam_id, int width, int height, cv::Mat& color, cv::Mat& depth);
+  void render_ray(mjData* d, int cam_id, int width, int height, double fovy_deg, cv::Mat& color, cv::Mat& depth);
   const mjModel* m_;
   RenderBackend backend_;
   double depth_scale_;

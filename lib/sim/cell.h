@@ -77,6 +77,10 @@ class Cell {
   // Cameras, in options().cameras order. render() creates the renderer on first use (in
   // the calling thread/process).
   std::vector<RgbdFrame> render();
+  // Camera i into caller-owned images, reused when they already have the camera's size (no
+  // allocation then; the control loop's capture path).
+  void render_into(int i, cv::Mat& color, cv::Mat& depth);
+  int num_cameras() const { return static_cast<int>(cam_ids_.size()); }
   std::vector<episode::CameraInfo> camera_infos() const;
   const Renderer* renderer() const { return renderer_.get(); }
 

@@ -43,7 +43,12 @@ IkResult Ik::solve(const Pose& target, const std::array<double, kArmDof>& q_star
   r.q = q_start;
   for (int i = 0; i < kArmDof; ++i)
     r.q[i] = std::clamp(r.q[i], lim[i].lo + opt_.limit_margin, lim[i].hi - opt_.limit_margin);
-  Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor> jp(3, m_->nv), jr(3, m_->nv);
+  if (jp_.cols() != m_->nv) {
+    jp_.resize(3, m_->nv);
+    jr_.resize(3, m_->nv);
+  }
+  auto& jp = jp_;
+  auto& jr = jr_;
   Eigen::Matrix<double, 6, kArmDof> J;
   Eigen::Matrix<double, 6, 1> e;
   const Eigen::Quaterniond qt = target.q.normalized();

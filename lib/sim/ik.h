@@ -50,6 +50,10 @@ class Ik {
   IkOptions opt_;
   int site_;
   std::array<int, kArmDof> qadr_{}, dadr_{};
+  // Jacobian scratch (3 x nv each), allocated once: solve() runs every control tick and must
+  // not allocate. solve() is therefore not safe to call concurrently on one Ik (it never was:
+  // it writes the scratch mjData too).
+  mutable Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor> jp_, jr_;
 };
 
 }  // namespace dq::sim

@@ -4,4 +4,7 @@ dq_add_test(deploy protocol LIBS dq_deploy)
 if(TARGET dq_sim)
   dq_add_test(deploy rollout LIBS dq_cli TIMEOUT 600)
   target_sources(test_deploy_rollout PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+  # Counting operator new / malloc replacements: the control loop allocates nothing per tick.
+  dq_add_test(deploy alloc LIBS dq_cli TIMEOUT 600)
+  target_sources(test_deploy_alloc PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
 endif()

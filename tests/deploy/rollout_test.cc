@@ -48,9 +48,9 @@ TEST_F(Rollout, ShortSimRolloutRecordsAValidEpisode) {
   const auto d = dir_->path();
   auto r = run_dq({"deploy", "--backend", "sim", "--task", "pick_place", "--ckpt", (d / "run").string(), "--seed", "77",
                    "--steps", "10", "--replan", "4", "--width", "64", "--height", "48", "--record",
-                   (d / "rollouts").string(), "--out", (d / "deploy").string()});
+                   (d / "rollouts").string(), "--out", (d / "deploy").string(), "--inference", "sync"});
   ASSERT_EQ(r.code, 0) << r.err;
-  EXPECT_NE(r.out.find("10 ticks, 3 policy calls"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("10 ticks, 3 policy calls (sync inference)"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("missed deadlines"), std::string::npos) << r.out;
   auto v = episode::validate(d / "rollouts" / "ep_000000");
   EXPECT_TRUE(v.clean()) << (v.problems.empty() ? "" : v.problems[0].what);
@@ -62,6 +62,18 @@ TEST_F(Rollout, ShortSimRolloutRecordsAValidEpisode) {
   auto rep = nlohmann::json::parse(fs::read_file(d / "deploy" / "deploy_report.json"));
   EXPECT_EQ(rep["steps"], 10);
   EXPECT_GE(rep["latency"]["inference"]["median_ms"].get<double>(), 0.0);
+  // The default, async inference with real-time pacing, recording too (the recorder's encoder
+  // and the policy then share the thread pool from two threads).
+  r = run_dq({"deploy", "--backend", "sim", "--task", "pick_place", "--ckpt", (d / "run").string(), "--seed", "77",
+              "--steps", "10", "--replan", "4", "--width", "64", "--height", "48", "--record", (d / "rollouts").string(),
+              "--out", (d / "deploy_async").string()});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("(async inference)"), std::string::npos) << r.out;
+  auto arep = nlohmann::json::parse(fs::read_file(d / "deploy_async" / "deploy_report.json"));
+  EXPECT_EQ(arep["steps"], 10);
+  EXPECT_EQ(arep["inference_mode"], "async");
+  EXPECT_EQ(arep["observations"], 3);
+  EXPECT_TRUE(episode::validate(d / "rollouts" / "ep_000001").clean());
   // Offline replay of a demonstration through the policy.
   r = run_dq({"deploy", "--replay", (d / "data" / "ep_000000").string(), "--ckpt", (d / "run").string(), "--replan", "8"});
   ASSERT_EQ(r.code, 0) << r.err;
