@@ -5,6 +5,7 @@
 #include <atomic>
 #include <numeric>
 #include <stdexcept>
+#include <thread>
 #include <vector>
 
 namespace dq {
@@ -58,6 +59,31 @@ TEST(ParallelFor, RethrowsAndStaysUsable) {
   });
   sum = part[0] + part[1];
   EXPECT_EQ(sum, 4950);
+  set_num_threads(0);
+}
+
+// Two threads calling parallel_for at once (the control loop's recorder and its inference
+// thread): each call covers its range exactly once; one may run inline, none waits for the other.
+TEST(ParallelFor, ConcurrentCallersFromTwoThreads) {
+  set_num_threads(3);
+  auto work = [](int seed) {
+    for (int rep = 0; rep < 200; ++rep) {
+      std::vector<int> hit(1000, 0);
+      parallel_for(1000, 10, [&](int64_t b, int64_t e) {
+        for (int64_t i = b; i < e; ++i) hit[i] += 1 + seed;
+      });
+      for (int v : hit)
+        if (v != 1 + seed) return false;
+    }
+    return true;
+  };
+  bool ok_a = false, ok_b = false;
+  std::thread a([&] { ok_a = work(0); });
+  std::thread b([&] { ok_b = work(1); });
+  a.join();
+  b.join();
+  EXPECT_TRUE(ok_a);
+  EXPECT_TRUE(ok_b);
   set_num_threads(0);
 }
 

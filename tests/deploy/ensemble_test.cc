@@ -65,5 +65,39 @@ TEST(TemporalEnsemble, BoundedOverlapDropsOldestAndMultiDim) {
   EXPECT_EQ(parse_ensemble_mode("hato"), EnsembleMode::kHato);
 }
 
+// A chunk delivered late (asynchronous inference): observed at t0 = 4, taken at tick 6, added
+// with its first 2 steps dropped. Tick 6 uses its step 2; the dropped steps never replace what
+// the previous chunk holds for ticks 4 and 5; its age for act / hato weights counts from t0.
+TEST(TemporalEnsemble, LateChunkUsesItsStepForTheCurrentTick) {
+  TemporalEnsemble e(EnsembleMode::kNew, 1, 4, 3);
+  double c[4], out;
+  for (int h = 0; h < 4; ++h) c[h] = h;  // chunk from t0 = 3: ticks 3..6
+  e.add(c, 3);
+  ASSERT_TRUE(e.get(3, &out));
+  ASSERT_TRUE(e.get(4, &out));
+  EXPECT_EQ(out, 1);
+  for (int h = 0; h < 4; ++h) c[h] = 40 + h;  // chunk from t0 = 4, delivered at tick 6 (d = 2)
+  e.add(c, 4, 2);
+  ASSERT_TRUE(e.get(6, &out));
+  EXPECT_EQ(out, 42);  // its step 2
+  ASSERT_TRUE(e.get(7, &out));
+  EXPECT_EQ(out, 43);
+  EXPECT_FALSE(e.get(8, &out));
+
+  TemporalEnsemble h(EnsembleMode::kHato, 1, 4, 3, 0.01, 0.5);
+  for (int k = 0; k < 4; ++k) c[k] = k;  // t0 = 0: ticks 0..3
+  h.add(c, 0);
+  for (int k = 0; k < 4; ++k) c[k] = 10 + k;  // t0 = 1 delivered at tick 3: only ticks 3, 4
+  h.add(c, 1, 2);
+  ASSERT_TRUE(h.get(3, &out));
+  const double w0 = std::pow(0.5, 3), w1 = std::pow(0.5, 2);  // ages from the observations
+  EXPECT_DOUBLE_EQ(out, (3 * w0 + 12 * w1) / (w0 + w1));
+  // A skip of the whole horizon adds nothing.
+  TemporalEnsemble s(EnsembleMode::kNew, 1, 4, 2);
+  s.add(c, 10, 4);
+  EXPECT_FALSE(s.get(10, &out));
+  EXPECT_FALSE(s.get(13, &out));
+}
+
 }  // namespace
 }  // namespace dq::deploy

@@ -32,6 +32,16 @@ TEST(Protocol, ParsesAndRefusesBadInput) {
                Error);  // repeated seeds
 }
 
+TEST(Protocol, InferenceOptionsAreCheckedPerPolicy) {
+  const std::string head = "task: x\nphases: [a]\npolicies:\n  - {name: a, ckpt: b";
+  Protocol p = parse_protocol(head + ", inference: async, realtime: false}\n", "p.yaml");
+  EXPECT_EQ(p.policies[0].options["inference"], "async");
+  EXPECT_EQ(p.policies[0].options["realtime"], false);
+  EXPECT_THROW(parse_protocol(head + ", inference: fast}\n", "p.yaml"), Error);
+  EXPECT_THROW(parse_protocol(head + ", realtime: maybe}\n", "p.yaml"), Error);
+  EXPECT_THROW(parse_protocol(head + ", ensmble: act}\n", "p.yaml"), Error);  // misspelt option
+}
+
 // Reference values computed independently (Python, the Wilson score formula; 0/20 -> 0.1611
 // and 17/20 -> [0.6396, 0.9476] agree with published tables).
 TEST(Protocol, WilsonInterval) {

@@ -53,5 +53,50 @@ TEST(EpisodeCloud, TwoCamerasMergeOntoTheSamePlaneInTheBaseFrame) {
   for (int64_t i = 0; i < c.size(); ++i) EXPECT_TRUE(box.contains(c.xyz.row(i).transpose()));
 }
 
+// The control loop's reuse-buffer path gives frames_cloud()'s points (to float rounding of the
+// transform), in the same order, and a second call reuses the buffer.
+TEST(FramesCloudInto, MatchesFramesCloudAndReusesItsBuffer) {
+  using testing::look_at_camera;
+  std::vector<episode::CameraInfo> infos = {look_at_camera("a", {1.0, -0.6, 0.7}, {0.3, 0, 0}, 64, 48),
+                                            look_at_camera("b", {-0.4, 0.7, 0.9}, {0.3, 0, 0}, 64, 48)};
+  for (auto& c : infos) c.has_depth = true;
+  std::vector<episode::CameraFrame> frames(2);
+  for (int i = 0; i < 2; ++i) testing::render_plane(infos[i], &frames[i].depth, &frames[i].color);
+  Box box;
+  box.min = {0.0f, -0.2f, -0.01f};
+  box.max = {0.6f, 0.2f, 0.01f};
+  for (int stride : {1, 2}) {
+    BackprojectOptions opt;
+    opt.stride = stride;
+    PointCloud ref = frames_cloud(frames, infos, box, opt);
+    ASSERT_GT(ref.size(), 100);
+    CloudBuffer buf;
+    buf.reserve(CloudBuffer::max_points(infos, opt));
+    EXPECT_EQ(buf.capacity(), 2 * ((48 + stride - 1) / stride) * ((64 + stride - 1) / stride));
+    const float* storage = buf.xyz.data();
+    for (int rep = 0; rep < 2; ++rep) {
+      frames_cloud_into(frames, infos, box, opt, {}, &buf);
+      EXPECT_EQ(buf.xyz.data(), storage) << "reused, not reallocated";
+      // Points within a rounding of the crop border may fall on either side; all others match.
+      ASSERT_NEAR(static_cast<double>(buf.n), static_cast<double>(ref.size()), 2.0);
+      int64_t n = std::min<int64_t>(buf.n, ref.size());
+      int64_t same = 0;
+      for (int64_t i = 0; i < n; ++i)
+        same += (buf.xyz.row(i) - ref.xyz.row(i)).cwiseAbs().maxCoeff() < 1e-5f && buf.rgb.row(i) == ref.rgb.row(i);
+      EXPECT_GE(same, n - 2);
+    }
+    // Only camera 1.
+    PointCloud ref1 = frames_cloud(frames, infos, box, opt, {1});
+    frames_cloud_into(frames, infos, box, opt, {1}, &buf);
+    EXPECT_NEAR(static_cast<double>(buf.n), static_cast<double>(ref1.size()), 2.0);
+  }
+  // Too small a buffer grows (allocating) rather than overflowing.
+  CloudBuffer small;
+  small.reserve(10);
+  frames_cloud_into(frames, infos, box, {}, {}, &small);
+  EXPECT_GT(small.n, 10);
+  EXPECT_THROW(frames_cloud_into({frames[0]}, infos, box, {}, {}, &small), Error);
+}
+
 }  // namespace
 }  // namespace dq::perception

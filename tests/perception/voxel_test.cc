@@ -85,5 +85,40 @@ TEST(Voxelize, ImagenetNormalization) {
   EXPECT_NEAR(n(0, 2), -2.0f, 1e-6);
 }
 
+// The reuse-buffer variant: the same voxels, bit for bit, call after call with one scratch
+// (whose hash table starts at the previous call's size), and no reallocation once reserved.
+TEST(VoxelizeInto, SameVoxelsAsVoxelizeWithReusedBuffers) {
+  Rng rng(11);
+  VoxelScratch scratch;
+  VoxelArrays out;
+  scratch.reserve(20000);
+  out.reserve(20000);
+  const uint64_t* keys = nullptr;
+  const int32_t* coords = out.coords.data();
+  for (int n : {20000, 300, 5000, 0, 20000}) {
+    PointCloud c;
+    c.xyz.resize(n, 3);
+    c.rgb.resize(n, 3);
+    for (int i = 0; i < n; ++i)
+      for (int k = 0; k < 3; ++k) {
+        c.xyz(i, k) = static_cast<float>(rng.uniform(-0.3, 0.3));
+        c.rgb(i, k) = static_cast<float>(rng.uniform(0, 1));
+      }
+    VoxelCloud ref = voxelize(c, 0.01f);
+    voxelize_into(c.xyz.data(), c.rgb.data(), n, 0.01f, &scratch, &out);
+    ASSERT_EQ(out.size(), ref.size());
+    for (int64_t j = 0; j < ref.size(); ++j)
+      for (int k = 0; k < 3; ++k) {
+        ASSERT_EQ(out.coords[3 * j + k], ref.coords(j, k));
+        ASSERT_EQ(out.xyz[3 * j + k], ref.xyz(j, k));
+        ASSERT_EQ(out.rgb[3 * j + k], ref.rgb(j, k));
+      }
+    if (!keys) keys = scratch.keys.data();
+    EXPECT_EQ(scratch.keys.data(), keys) << "hash table reused";
+    EXPECT_EQ(out.coords.data(), coords) << "output reused";
+  }
+  EXPECT_THROW(voxelize_into(nullptr, nullptr, 0, 0.0f, &scratch, &out), UsageError);
+}
+
 }  // namespace
 }  // namespace dq::perception
