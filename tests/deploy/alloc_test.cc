@@ -2,10 +2,9 @@
 // modes' stop paths: the watchdog (sync and async) and Ctrl-C / SIGTERM with the inference
 // thread joined.
 //
-// Counting: this binary replaces the global operator new / delete (every form) and interposes
-// malloc / calloc / realloc / posix_memalign / aligned_alloc / memalign (forwarding to glibc's
-// __libc_* entry points), so C++ containers, Eigen (malloc-based), OpenCV (posix_memalign) and
-// MuJoCo (malloc) are all counted. Counting is per thread: the test thread runs run_loop(), so
+// Counting (tests/testing/count_allocs.h): this binary replaces the global operator new /
+// delete (every form) and interposes the malloc family, so C++ containers, Eigen, OpenCV and
+// MuJoCo allocations are all counted. Counting is per thread: the test thread runs run_loop(), so
 // it is the control thread; every other thread (the inference thread, the watchdog, the
 // policy's worker pool) is counted separately. LoopConfig::on_tick opens the counting window
 // at the start of tick N and closes it at the start of tick M.
@@ -17,18 +16,13 @@
 // inside the policy call.
 #include <gtest/gtest.h>
 
-#include <execinfo.h>
-#include <malloc.h>
-#include <unistd.h>
 
 #include <array>
 #include <atomic>
-#include <cerrno>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
-#include <new>
 #include <thread>
 
 #include <Eigen/Core>
@@ -36,108 +30,10 @@
 
 #include "deploy/control_loop.h"
 #include "hw/backend.h"
+#include "tests/testing/count_allocs.h"
 #include "tests/testing/testing.h"
 
-// ---- counting allocators ----------------------------------------------------------------
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-void __libc_free(void*);
-}
-
-namespace {
-std::atomic<bool> g_window{false};      // counting on
-std::atomic<long> g_control{0};         // allocations on the control thread inside the window
-std::atomic<long> g_other{0};           // allocations on any other thread inside the window
-std::atomic<int> g_traces{0};           // backtraces printed (first few control-thread allocations)
-thread_local bool t_control = false;    // this thread is the control thread
-thread_local bool t_in_hook = false;    // re-entrancy guard (backtrace() may allocate)
-
-inline void note_alloc(size_t bytes) {
-  if (!g_window.load(std::memory_order_relaxed) || t_in_hook) return;
-  if (!t_control) {
-    g_other.fetch_add(1, std::memory_order_relaxed);
-    return;
-  }
-  g_control.fetch_add(1, std::memory_order_relaxed);
-  if (g_traces.fetch_add(1) < 3) {  // where it came from, for the failure message
-    t_in_hook = true;
-    char msg[96];
-    int n = std::snprintf(msg, sizeof msg, "control-thread allocation of %zu bytes at:\n", bytes);
-    (void)!write(2, msg, static_cast<size_t>(n));
-    void* frames[32];
-    int k = backtrace(frames, 32);
-    backtrace_symbols_fd(frames, k, 2);
-    t_in_hook = false;
-  }
-}
-void* counted_new(size_t n) {
-  note_alloc(n);
-  void* p = __libc_malloc(n ? n : 1);
-  if (!p) throw std::bad_alloc();
-  return p;
-}
-void* counted_new_aligned(size_t n, size_t al) {
-  note_alloc(n);
-  void* p = __libc_memalign(al, n ? n : 1);
-  if (!p) throw std::bad_alloc();
-  return p;
-}
-}  // namespace
-
-extern "C" {
-void* malloc(size_t n) {
-  note_alloc(n);
-  return __libc_malloc(n);
-}
-void* calloc(size_t a, size_t b) {
-  note_alloc(a * b);
-  return __libc_calloc(a, b);
-}
-void* realloc(void* p, size_t n) {
-  note_alloc(n);
-  return __libc_realloc(p, n);
-}
-void free(void* p) { __libc_free(p); }
-void* memalign(size_t al, size_t n) {
-  note_alloc(n);
-  return __libc_memalign(al, n);
-}
-void* aligned_alloc(size_t al, size_t n) {
-  note_alloc(n);
-  return __libc_memalign(al, n);
-}
-int posix_memalign(void** out, size_t al, size_t n) {
-  note_alloc(n);
-  void* p = __libc_memalign(al, n);
-  if (!p) return ENOMEM;
-  *out = p;
-  return 0;
-}
-}
-
-void* operator new(size_t n) { return counted_new(n); }
-void* operator new[](size_t n) { return counted_new(n); }
-void* operator new(size_t n, const std::nothrow_t&) noexcept {
-  note_alloc(n);
-  return __libc_malloc(n ? n : 1);
-}
-void* operator new[](size_t n, const std::nothrow_t&) noexcept {
-  note_alloc(n);
-  return __libc_malloc(n ? n : 1);
-}
-void* operator new(size_t n, std::align_val_t al) { return counted_new_aligned(n, static_cast<size_t>(al)); }
-void* operator new[](size_t n, std::align_val_t al) { return counted_new_aligned(n, static_cast<size_t>(al)); }
-void operator delete(void* p) noexcept { __libc_free(p); }
-void operator delete[](void* p) noexcept { __libc_free(p); }
-void operator delete(void* p, size_t) noexcept { __libc_free(p); }
-void operator delete[](void* p, size_t) noexcept { __libc_free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { __libc_free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { __libc_free(p); }
-void operator delete(void* p, size_t, std::align_val_t) noexcept { __libc_free(p); }
-void operator delete[](void* p, size_t, std::align_val_t) noexcept { __libc_free(p); }
+using namespace dq::testing::allocs;
 
 namespace dq {
 namespace {
