@@ -1,6 +1,17 @@
 // The simulated backend: the MuJoCo cell of lib/sim driven through the Backend interface.
+//
+// The cameras are rendered on their own thread, as a real RGB-D camera's frames come from its
+// driver's thread: at the end of advance() (and at the first capture) the physics state is
+// copied (mj_copyData into a preallocated mjData) and handed to the camera thread, which
+// renders it while advance() waits for the period boundary (pacing); capture() waits for that
+// frame and copies it into the caller's images. The images show exactly the state a render at
+// capture time would (nothing moves between advance() and the next capture()), so sync runs
+// stay deterministic. Why a thread: the OpenGL driver (Mesa) allocates inside every render, and
+// the control thread must not; the camera thread's allocations are the driver's.
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <exception>
 #include <thread>
 #include <mutex>
 
@@ -32,7 +43,24 @@ class SimBackend : public Backend {
     limit_ = o.time_limit > 0 ? o.time_limit : task_->time_limit();
     infos_ = cell_->camera_infos();
     pending_.reserve(64);
+    render_data_ = mj_makeData(cell_->model());
+    cam_frames_.resize(static_cast<size_t>(cell_->num_cameras()));
+    for (int i = 0; i < cell_->num_cameras(); ++i) {
+      cam_frames_[i].color.create(infos_[i].height, infos_[i].width, CV_8UC3);
+      cam_frames_[i].depth.create(infos_[i].height, infos_[i].width, CV_16UC1);
+    }
+    camera_ = std::thread([this] { camera_loop(); });
     period_ = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / o.control_hz));
+  }
+
+  ~SimBackend() override {
+    {
+      std::lock_guard<std::mutex> l(cam_mu_);
+      cam_quit_ = true;
+    }
+    cam_cv_.notify_all();
+    camera_.join();
+    mj_deleteData(render_data_);
   }
 
   std::string name() const override { return "sim"; }
@@ -51,9 +79,25 @@ class SimBackend : public Backend {
   }
 
   void capture(std::vector<episode::CameraFrame>& frames, double* stamp) override {
-    // Rendered straight into the caller's images (reused: no allocation after the first call).
-    frames.resize(static_cast<size_t>(cell_->num_cameras()));
-    for (int i = 0; i < cell_->num_cameras(); ++i) cell_->render_into(i, frames[i].color, frames[i].depth);
+    // The camera thread's frame of the current state, copied into the caller's images
+    // (reused: no allocation once they have the cameras' sizes).
+    if (!requested_) request_render();
+    std::unique_lock<std::mutex> l(cam_mu_);
+    cam_cv_.wait(l, [this] { return cam_state_ == kReady || cam_state_ == kFailed; });
+    if (cam_state_ == kFailed) {
+      cam_state_ = kIdle;
+      requested_ = false;
+      std::rethrow_exception(cam_error_);
+    }
+    const auto& src = cam_frames_;
+    frames.resize(src.size());
+    for (size_t i = 0; i < src.size(); ++i) {
+      src[i].color.copyTo(frames[i].color);
+      src[i].depth.copyTo(frames[i].depth);
+    }
+    cam_state_ = kIdle;
+    requested_ = false;
+    l.unlock();
     if (stamp) *stamp = cell_->time();
     if (opt_.realtime && !paced_) {  // the first period starts at the first capture
       next_ = clock::now() + period_;
@@ -110,6 +154,7 @@ class SimBackend : public Backend {
       cell_->step_physics(substeps);
     }
     tracker_->update(*cell_, frame_++);
+    request_render();  // the next capture's frame, rendered during the pacing sleep
     if (opt_.realtime) {
       auto now = clock::now();
       if (!paced_) {
@@ -136,6 +181,39 @@ class SimBackend : public Backend {
   bool task_over() const override { return tracker_->all_reached() || cell_->time() >= limit_; }
 
  private:
+  // Copies the physics state for the camera thread and wakes it (waits if it is still
+  // rendering the previous request, which only happens if capture() was skipped).
+  void request_render() {
+    std::unique_lock<std::mutex> l(cam_mu_);
+    cam_cv_.wait(l, [this] { return cam_state_ != kRequested && cam_state_ != kRendering; });
+    mj_copyData(render_data_, cell_->model(), cell_->data());
+    cam_state_ = kRequested;
+    requested_ = true;
+    l.unlock();
+    cam_cv_.notify_all();
+  }
+  void camera_loop() {
+    std::unique_lock<std::mutex> l(cam_mu_);
+    for (;;) {
+      cam_cv_.wait(l, [this] { return cam_quit_ || cam_state_ == kRequested; });
+      if (cam_quit_) break;
+      cam_state_ = kRendering;
+      l.unlock();
+      std::exception_ptr err;
+      try {
+        for (int i = 0; i < cell_->num_cameras(); ++i)
+          cell_->render_into(i, cam_frames_[i].color, cam_frames_[i].depth, render_data_);
+      } catch (...) {
+        err = std::current_exception();
+      }
+      l.lock();
+      cam_error_ = err;
+      cam_state_ = err ? kFailed : kReady;
+      cam_cv_.notify_all();
+    }
+    l.unlock();
+    cell_->release_renderer();  // the GL context belongs to this thread
+  }
   void hold() {
     if (!held_) {
       cell_->command_tcp(cell_->tcp());
@@ -157,6 +235,16 @@ class SimBackend : public Backend {
   clock::duration period_{};
   clock::time_point next_{};
   bool paced_ = false;
+  // Camera thread (see the top of the file).
+  enum CamState { kIdle, kRequested, kRendering, kReady, kFailed };
+  mjData* render_data_ = nullptr;
+  std::vector<episode::CameraFrame> cam_frames_;  // written by the camera thread
+  std::mutex cam_mu_;
+  std::condition_variable cam_cv_;
+  CamState cam_state_ = kIdle;
+  bool cam_quit_ = false, requested_ = false;
+  std::exception_ptr cam_error_;
+  std::thread camera_;  // last: started once everything above exists
 };
 
 }  // namespace

@@ -288,11 +288,13 @@ std::vector<RgbdFrame> Cell::render() {
   return out;
 }
 
-void Cell::render_into(int i, cv::Mat& color, cv::Mat& depth) {
+void Cell::render_into(int i, cv::Mat& color, cv::Mat& depth, mjData* state) {
   if (!renderer_) renderer_ = make_renderer(m_, opt_.allow_egl);
   const auto& c = opt_.cameras.at(static_cast<size_t>(i));
-  renderer_->render_into(d_, cam_ids_[i], c.width, c.height, m_->cam_fovy[cam_ids_[i]], color, depth);
+  renderer_->render_into(state ? state : d_, cam_ids_[i], c.width, c.height, m_->cam_fovy[cam_ids_[i]], color, depth);
 }
+
+void Cell::release_renderer() { renderer_.reset(); }
 
 std::vector<episode::CameraInfo> Cell::camera_infos() const {
   std::vector<episode::CameraInfo> v;

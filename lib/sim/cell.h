@@ -78,8 +78,12 @@ class Cell {
   // the calling thread/process).
   std::vector<RgbdFrame> render();
   // Camera i into caller-owned images, reused when they already have the camera's size (no
-  // allocation then; the control loop's capture path).
-  void render_into(int i, cv::Mat& color, cv::Mat& depth);
+  // allocation then; the control loop's capture path). `state`: render this copy of the data
+  // (mj_copyData of data()) instead of the live one, e.g. from a camera thread while physics
+  // runs. The renderer belongs to the thread that first renders (EGL contexts are per thread):
+  // render from one thread only, and call release_renderer() on it before it ends.
+  void render_into(int i, cv::Mat& color, cv::Mat& depth, mjData* state = nullptr);
+  void release_renderer();
   int num_cameras() const { return static_cast<int>(cam_ids_.size()); }
   std::vector<episode::CameraInfo> camera_infos() const;
   const Renderer* renderer() const { return renderer_.get(); }

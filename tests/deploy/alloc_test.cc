@@ -10,7 +10,8 @@
 // at the start of tick N and closes it at the start of tick M.
 //
 // Which thread allocates what (printed by the tests): in async mode the control thread makes
-// 0 allocations in ticks N..M-1; the inference thread allocates in every policy call
+// 0 allocations in ticks N..M-1; the sim backend's camera thread allocates inside the GL
+// driver (EGL rendering); the inference thread allocates in every policy call
 // (policy::Policy::predict builds tensors; its one-cloud batch vector is copied in
 // PolicyRunner::predict_cloud). In sync mode the control thread allocates only on replan ticks,
 // inside the policy call.
@@ -75,7 +76,9 @@ class ControlLoop : public ::testing::Test {
     so.width = 64;
     so.height = 48;
     so.control_hz = hz;
-    so.allow_egl = false;  // ray-cast: no GL driver (whose allocations are not ours) on the control thread
+    // EGL where it works (else ray casting): the sim backend renders on its camera thread, so
+    // the GL driver's allocations (Mesa allocates in every render) are not the control thread's.
+    so.allow_egl = true;
     so.realtime = realtime;
     return hw::make_sim_backend(so);
   }
