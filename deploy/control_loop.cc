@@ -209,6 +209,109 @@ class InferenceWorker {
   std::thread th_;
 };
 
+// The recorder's own thread: the control thread copies each tick's frame (low-dim record and
+// camera images) into a free slot of a preallocated ring and goes on; this thread appends the
+// slots to the episode::Writer in order (PNG encoding allocates — here, not on the control
+// thread). If every slot is full the control thread waits for one (counted: a recording never
+// loses a frame, and the wait shows in that tick's latency).
+class RecorderThread {
+ public:
+  static constexpr int kSlots = 16;
+  RecorderThread(episode::Writer& w, const std::vector<episode::CameraInfo>& cams, size_t joints) : w_(w) {
+    slots_.resize(kSlots);
+    for (auto& s : slots_) {
+      s.frame.joints.reserve(std::max<size_t>(joints, 16));
+      s.images.resize(cams.size());
+      for (size_t c = 0; c < cams.size(); ++c) {
+        s.images[c].color.create(cams[c].height, cams[c].width, CV_8UC3);
+        s.images[c].depth.create(cams[c].height, cams[c].width, CV_16UC1);
+      }
+    }
+    error_.reserve(512);
+    th_ = std::thread([this] { run(); });
+  }
+  ~RecorderThread() { finish(); }
+
+  // Control thread. Returns false if the writer failed (what() says why); waits only when the
+  // ring is full.
+  bool push(const episode::Frame& f, const std::vector<episode::CameraFrame>& images) {
+    std::unique_lock<std::mutex> l(mu_);
+    if (count_ == kSlots) {
+      ++waits_;
+      cv_.wait(l, [this] { return count_ < kSlots || failed_; });
+    }
+    if (failed_) return false;
+    Slot& s = slots_[static_cast<size_t>((head_ + count_) % kSlots)];
+    l.unlock();  // the slot is the control thread's until count_ grows
+    s.frame.seq = f.seq;
+    s.frame.t = f.t;
+    s.frame.tcp = f.tcp;
+    s.frame.joints.assign(f.joints.begin(), f.joints.end());
+    s.frame.hand = f.hand;
+    s.frame.action_tcp = f.action_tcp;
+    s.frame.action_hand = f.action_hand;
+    s.frame.clutch = f.clutch;
+    s.frame.buttons = f.buttons;
+    for (size_t c = 0; c < s.images.size() && c < images.size(); ++c) {
+      images[c].color.copyTo(s.images[c].color);
+      images[c].depth.copyTo(s.images[c].depth);
+    }
+    l.lock();
+    ++count_;
+    l.unlock();
+    cv_.notify_all();
+    return true;
+  }
+  // Writes everything queued, then joins the thread. Returns false if the writer failed.
+  bool finish() {
+    {
+      std::lock_guard<std::mutex> l(mu_);
+      quit_ = true;
+    }
+    cv_.notify_all();
+    if (th_.joinable()) th_.join();
+    return !failed_;
+  }
+  const std::string& what() const { return error_; }
+  int waits() const { return waits_; }
+
+ private:
+  struct Slot {
+    episode::Frame frame;
+    std::vector<episode::CameraFrame> images;
+  };
+  void run() {
+    std::unique_lock<std::mutex> l(mu_);
+    for (;;) {
+      cv_.wait(l, [this] { return count_ > 0 || quit_; });
+      if (count_ == 0) return;  // quit and drained
+      Slot& s = slots_[static_cast<size_t>(head_)];
+      l.unlock();
+      try {
+        w_.append(s.frame, s.images);
+      } catch (const std::exception& e) {
+        l.lock();
+        error_ = e.what();
+        failed_ = true;
+        cv_.notify_all();
+        return;
+      }
+      l.lock();
+      head_ = (head_ + 1) % kSlots;
+      --count_;
+      cv_.notify_all();
+    }
+  }
+  episode::Writer& w_;
+  std::vector<Slot> slots_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  int head_ = 0, count_ = 0, waits_ = 0;
+  bool quit_ = false, failed_ = false;
+  std::string error_;
+  std::thread th_;
+};
+
 }  // namespace
 
 InferenceMode parse_inference_mode(const std::string& s) {
@@ -237,7 +340,7 @@ nlohmann::json LoopReport::to_json() const {
           {"phases", ph},
           {"inference_mode", inference_mode}, {"observations", observations}, {"stale_chunks", stale_chunks},
           {"superseded_chunks", superseded_chunks}, {"inference_in_flight_at_end", inference_in_flight_at_end},
-          {"chunks_unused_at_end", unused_at_end},
+          {"chunks_unused_at_end", unused_at_end}, {"recorder_waits", recorder_waits},
           {"delay_ticks", st(delay_ticks)}};
 }
 
@@ -249,7 +352,8 @@ std::string LoopReport::summary() const {
                    inference.median_ms, inference.p99_ms, inference.max_ms, command.median_ms, command.p99_ms,
                    command.max_ms, tick.median_ms, tick.p99_ms, tick.max_ms);
   if (record.max_ms > 0)
-    s += fmt::format("recorder (inside the tick) ms: {:.1f}/{:.1f}/{:.1f}\n", record.median_ms, record.p99_ms, record.max_ms);
+    s += fmt::format("recorder hand-off (inside the tick) ms: {:.2f}/{:.2f}/{:.2f}; {} waits for a free slot\n",
+                     record.median_ms, record.p99_ms, record.max_ms, recorder_waits);
   s += fmt::format("missed deadlines ({:.0f} ms period): {} of {} ticks; safety: {} clipped, {} rate-limited", period_ms,
                    missed_deadlines, steps, clipped, rate_limited);
   if (inference_mode == "async")
@@ -299,8 +403,12 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
   SafetyResult sr;
   hw::RobotState st = backend.state();
   st.joints.reserve(64);
+  episode::Frame rec_frame;  // the tick's record, copied into the recorder's ring
+  rec_frame.joints.reserve(64);
   Watchdog dog(backend, cfg.watchdog_s);
   std::unique_ptr<InferenceWorker> worker;
+  std::unique_ptr<RecorderThread> rec_thread;
+  if (recorder) rec_thread = std::make_unique<RecorderThread>(*recorder, meta.cameras, st.joints.size());
   if (async) worker = std::make_unique<InferenceWorker>(policy, dog, cfg.seed, obs.max_points, cfg.before_inference);
 
   TcpPose start;
@@ -384,7 +492,7 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
       rep.codes.push_back(code);
       auto d = clock::now();
       if (recorder) {
-        episode::Frame f;
+        episode::Frame& f = rec_frame;
         f.t = stamp > 0 ? stamp : 1e-3 * (t + 1);
         f.tcp = st.tcp;
         f.joints = st.joints;
@@ -392,7 +500,11 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
         f.action_tcp = path.empty() ? st.tcp : path.back();
         f.action_hand = hand_cmd;
         f.clutch = 1;
-        recorder->append(f, frames);
+        if (!rec_thread->push(f, frames)) {
+          backend.safe_stop();
+          rec_thread->finish();
+          throw Error("recording failed: " + rec_thread->what());
+        }
       }
       auto e = clock::now();
       double tick_ms = ms(a, e);
@@ -411,6 +523,13 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
   } catch (...) {
     backend.safe_stop();  // whatever failed, the arm stops (the inference thread is joined by ~worker)
     throw;
+  }
+  if (rec_thread) {
+    rep.recorder_waits = rec_thread->waits();
+    if (!rec_thread->finish()) {  // all queued frames written (the episode is complete)
+      backend.safe_stop();
+      throw Error("recording failed: " + rec_thread->what());
+    }
   }
   if (worker) {
     rep.inference_in_flight_at_end = worker->busy() ? 1 : 0;

@@ -23,10 +23,12 @@
 //
 // Allocation: everything is sized before the first tick (frames, observation buffers, ensemble,
 // safety filter, command path, latency log, robot state). After the first tick the control
-// thread allocates nothing per tick, except: in sync mode, the policy call on replan ticks
-// (the network allocates; it is not this module's code), and the recorder (episode::Writer
-// encodes PNGs on the calling thread). In async mode the policy's allocations happen on the
-// inference thread. tests/deploy/alloc_test.cc checks this with counting allocators.
+// thread allocates nothing per tick, except in sync mode inside the policy call on replan
+// ticks (the network allocates; it is not this module's code). In async mode the policy's
+// allocations happen on the inference thread. The recorder (if any) gets each tick's frame
+// copied into a preallocated ring of slots; its own thread appends them to the episode::Writer
+// (PNG encoding allocates there); a full ring makes the tick wait (counted, never dropped).
+// tests/deploy/alloc_test.cc checks this with counting allocators.
 #pragma once
 #include <atomic>
 #include <cstdint>
@@ -79,11 +81,12 @@ struct LoopReport {
   int superseded_chunks = 0; // async: chunks replaced by a newer one before the loop took them
   int inference_in_flight_at_end = 0;  // async: a chunk still being computed when the loop ended
   int unused_at_end = 0;     // async: computed chunks the loop ended before taking
+  int recorder_waits = 0;    // ticks that waited for a free recorder slot (writer behind)
   StageStats delay_ticks;    // async: ticks between a chunk's observation and its use (sync: 0)
   int missed_deadlines = 0;
   int clipped = 0, rate_limited = 0;
   double period_ms = 0;
-  StageStats capture, cloud, inference, command, record, tick;  // record: the recorder's append (in the tick)
+  StageStats capture, cloud, inference, command, record, tick;  // record: the hand-off to the recorder (in the tick)
   std::string stop_reason;
   std::vector<episode::Phase> phases;
   std::vector<int> codes;  // executed hand code per tick (code / classify schemes; -1 otherwise)

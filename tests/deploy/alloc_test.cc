@@ -29,6 +29,7 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include "data_formats/validate.h"
 #include "deploy/control_loop.h"
 #include "hw/backend.h"
 #include "tests/testing/count_allocs.h"
@@ -134,6 +135,35 @@ TEST_F(ControlLoop, AsyncControlThreadAllocatesNothingAfterWarmup) {
               "%d chunks, delay median %.0f max %.0f ticks, %d stale\n",
               kWarmup, kTicks - 2, g_control.load(), g_other.load(), rep.replans, rep.delay_ticks.median_ms,
               rep.delay_ticks.max_ms, rep.stale_chunks);
+}
+
+// Recording too: the control thread copies each frame into the recorder's ring; PNG encoding
+// happens on the recorder's thread. The episode comes out complete and valid.
+TEST_F(ControlLoop, AsyncWithRecorderControlThreadAllocatesNothing) {
+  auto b = backend(/*realtime=*/true);
+  auto r = runner();
+  const auto ep = dir_->path() / "rec" / "ep_000000";
+  stdfs::create_directories(ep.parent_path());
+  episode::Writer w(ep, b->describe());
+  deploy::LoopConfig cfg;
+  cfg.inference = deploy::InferenceMode::kAsync;
+  cfg.replan_every = 2;
+  cfg.max_steps = kTicks;
+  cfg.stop_when_task_over = false;
+  cfg.on_tick = [](int t) {
+    if (t == kWarmup) g_window = true;
+    if (t == kTicks - 1) g_window = false;
+  };
+  auto rep = deploy::run_loop(*b, r, cfg, &w);
+  g_window = false;
+  EXPECT_EQ(g_control.load(), 0) << "control-thread allocations with the recorder (backtraces on stderr)";
+  EXPECT_EQ(w.frames_written(), kTicks) << "every tick recorded before run_loop returned";
+  episode::Annotations a;
+  a.outcome = "unknown";
+  w.close(a);
+  EXPECT_TRUE(episode::validate(ep).clean());
+  std::printf("async + recorder: control thread %ld allocations in ticks %d..%d; %d waits for a recorder slot\n",
+              g_control.load(), kWarmup, kTicks - 2, rep.recorder_waits);
 }
 
 // Sync mode: only replan ticks allocate, and only inside the policy call.
