@@ -31,6 +31,7 @@
 
 #include "data_formats/validate.h"
 #include "deploy/control_loop.h"
+#include "core/error.h"
 #include "hw/backend.h"
 #include "tests/testing/count_allocs.h"
 #include "tests/testing/testing.h"
@@ -268,6 +269,32 @@ TEST_F(ControlLoop, AsyncSigtermStopsSafelyAndJoinsTheInferenceThread) {
   EXPECT_GT(n, 0);
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   EXPECT_EQ(calls.load(), n) << "the inference thread is gone";
+}
+
+// A failing policy call stops the arm and surfaces as dq::Error, in both modes (async: after
+// the inference thread is joined).
+TEST_F(ControlLoop, InferenceFailureStopsTheArm) {
+  for (auto mode : {deploy::InferenceMode::kSync, deploy::InferenceMode::kAsync}) {
+    auto b = backend(mode == deploy::InferenceMode::kAsync);
+    auto r = runner();
+    deploy::LoopConfig cfg;
+    cfg.inference = mode;
+    cfg.max_steps = 100;
+    cfg.stop_when_task_over = false;
+    static std::atomic<int> calls;
+    calls = 0;
+    cfg.before_inference = [] {
+      if (++calls == 3) throw Error("injected policy failure");
+    };
+    try {
+      deploy::run_loop(*b, r, cfg);
+      ADD_FAILURE() << "run_loop returned";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("injected policy failure"), std::string::npos) << e.what();
+    }
+    EXPECT_TRUE(b->stopped()) << deploy::to_string(mode);
+    EXPECT_EQ(calls.load(), 3) << deploy::to_string(mode);
+  }
 }
 
 // A chunk delivered d ticks after its observation is used from its step d: with inference
