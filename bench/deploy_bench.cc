@@ -5,13 +5,17 @@
 // Needs a trained run (e.g. the `small` config):
 //   DQ_BENCH_DEPLOY_RUN=out/run_small ./build/bench/dq_bench_deploy
 // Optional: DQ_BENCH_DEPLOY_STEPS (ticks per run, default 150), DQ_BENCH_DEPLOY_RES (WxH,
-// default 320x240), DQ_BENCH_DEPLOY_EGL=0 (ray-cast cameras). One iteration = one episode of
+// default 320x240), DQ_BENCH_DEPLOY_EGL=0 (ray-cast cameras), DQ_BENCH_DEPLOY_EXTRA_MS=N (sleep N ms
+// before every policy call: emulates a slower policy or a loaded machine, labelled as such),
+// DQ_BENCH_DEPLOY_TRACE=1 (backtraces of the first control-thread allocations). One iteration = one episode of
 // that many ticks at 10 Hz, re-planning every 4 ticks; with pacing ("realtime") an episode takes
 // steps / 10 seconds of wall time. Figures are reported, never asserted.
 #include <benchmark/benchmark.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <string>
+#include <thread>
 
 #include "deploy/control_loop.h"
 #include "hw/backend.h"
@@ -64,6 +68,10 @@ void BM_ControlLoop(benchmark::State& st) {
       if (t == kWarmup) al::g_window = true;
       if (t == window_end) al::g_window = false;
     };
+    static int extra_ms;
+    extra_ms = env_int("DQ_BENCH_DEPLOY_EXTRA_MS", 0);
+    if (extra_ms > 0)
+      cfg.before_inference = [] { std::this_thread::sleep_for(std::chrono::milliseconds(extra_ms)); };
     al::g_control = 0;
     al::g_other = 0;
     al::g_traces = env_int("DQ_BENCH_DEPLOY_TRACE", 0) ? 0 : 3;  // backtraces of the first 3 control-thread allocations
@@ -89,7 +97,10 @@ void BM_ControlLoop(benchmark::State& st) {
   st.counters["other_allocs_per_tick"] = other / counted;
   st.SetLabel(std::string(async ? "async" : "sync") + (realtime ? ", realtime" : ", free-running") + ", " +
               std::to_string(w) + "x" + std::to_string(h) +
-              (env_int("DQ_BENCH_DEPLOY_EGL", 1) ? "" : ", ray-cast"));
+              (env_int("DQ_BENCH_DEPLOY_EGL", 1) ? "" : ", ray-cast") +
+              (env_int("DQ_BENCH_DEPLOY_EXTRA_MS", 0) ? ", +" + std::to_string(env_int("DQ_BENCH_DEPLOY_EXTRA_MS", 0)) +
+                                                             " ms injected per policy call"
+                                                       : ""));
 }
 // sync free-running = dq eval's mode; sync and async with pacing = a robot's clock.
 BENCHMARK(BM_ControlLoop)
