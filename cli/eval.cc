@@ -65,6 +65,7 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
     r.phases.push_back({name, ok});
   }
   r.extra = rep.to_json();
+  r.extra["realtime"] = so.realtime;
   return r;
 }
 

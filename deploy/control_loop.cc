@@ -341,7 +341,7 @@ nlohmann::json LoopReport::to_json() const {
           {"inference_mode", inference_mode}, {"observations", observations}, {"stale_chunks", stale_chunks},
           {"superseded_chunks", superseded_chunks}, {"inference_in_flight_at_end", inference_in_flight_at_end},
           {"chunks_unused_at_end", unused_at_end}, {"recorder_waits", recorder_waits},
-          {"delay_ticks", st(delay_ticks)}};
+          {"delay_ticks", {{"median", delay_ticks.median_ms}, {"p99", delay_ticks.p99_ms}, {"max", delay_ticks.max_ms}}}};
 }
 
 std::string LoopReport::summary() const {

@@ -82,7 +82,7 @@ struct LoopReport {
   int inference_in_flight_at_end = 0;  // async: a chunk still being computed when the loop ended
   int unused_at_end = 0;     // async: computed chunks the loop ended before taking
   int recorder_waits = 0;    // ticks that waited for a free recorder slot (writer behind)
-  StageStats delay_ticks;    // async: ticks between a chunk's observation and its use (sync: 0)
+  StageStats delay_ticks;    // async: ticks between a chunk's observation and its use (sync: 0); in ticks, not ms
   int missed_deadlines = 0;
   int clipped = 0, rate_limited = 0;
   double period_ms = 0;
