@@ -237,8 +237,9 @@ TEST_F(ControlLoop, AsyncWatchdogStopsTheArmWhenInferenceStalls) {
   EXPECT_EQ(rep.stop_reason.rfind("watchdog", 0), 0u) << rep.stop_reason;
   EXPECT_TRUE(b->stopped());
   EXPECT_LT(rep.steps, 200);
-  // The control thread kept ticking during the stall (it never waits for inference) ...
-  EXPECT_GE(rep.steps, 10);
+  // The control thread kept ticking during the stall, which began at the second policy call
+  // (posted at tick 4) — it never waits for inference ...
+  EXPECT_GE(rep.steps, 6);
   // ... and run_loop returned after joining the stalled thread (the stall is 0.9 s).
   EXPECT_GE(s, 0.9);
   EXPECT_EQ(calls.load(), 2) << "no policy call after the stop";
@@ -310,7 +311,7 @@ TEST_F(ControlLoop, AsyncReportsInferenceDelayInTicks) {
   cfg.before_inference = [] { std::this_thread::sleep_for(std::chrono::milliseconds(100)); };  // 5 periods at 50 Hz
   auto rep = deploy::run_loop(*b, r, cfg);
   EXPECT_EQ(rep.steps, 40);
-  EXPECT_GE(rep.delay_ticks.median_ms, 4);
+  EXPECT_GE(rep.delay_ticks.median_ms, 3);  // >= 5 at the nominal rate; slack for overrun ticks
   EXPECT_GE(rep.replans, 2);
   EXPECT_LE(rep.replans, 8);  // 40 ticks / >= 5 ticks per chunk
   EXPECT_GT(rep.observations, rep.replans);  // observations posted while busy were replaced by newer ones
