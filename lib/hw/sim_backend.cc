@@ -1,5 +1,18 @@
 // The simulated backend: the MuJoCo cell of lib/sim driven through the Backend interface.
+//
+// The cameras are rendered on their own thread, as a real RGB-D camera's frames come from its
+// driver's thread: at the end of advance() (and at the first capture) the physics state is
+// copied (mj_copyData into a preallocated mjData) and handed to the camera thread, which
+// renders it while advance() waits for the period boundary (pacing); capture() waits for that
+// frame and copies it into the caller's images. The images show exactly the state a render at
+// capture time would (nothing moves between advance() and the next capture()), so sync runs
+// stay deterministic. Why a thread: the OpenGL driver (Mesa) allocates inside every render, and
+// the control thread must not; the camera thread's allocations are the driver's.
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <exception>
+#include <thread>
 #include <mutex>
 
 #include "core/error.h"
@@ -29,6 +42,25 @@ class SimBackend : public Backend {
     tracker_ = std::make_unique<sim::PhaseTracker>(*task_);
     limit_ = o.time_limit > 0 ? o.time_limit : task_->time_limit();
     infos_ = cell_->camera_infos();
+    pending_.reserve(64);
+    render_data_ = mj_makeData(cell_->model());
+    cam_frames_.resize(static_cast<size_t>(cell_->num_cameras()));
+    for (int i = 0; i < cell_->num_cameras(); ++i) {
+      cam_frames_[i].color.create(infos_[i].height, infos_[i].width, CV_8UC3);
+      cam_frames_[i].depth.create(infos_[i].height, infos_[i].width, CV_16UC1);
+    }
+    camera_ = std::thread([this] { camera_loop(); });
+    period_ = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / o.control_hz));
+  }
+
+  ~SimBackend() override {
+    {
+      std::lock_guard<std::mutex> l(cam_mu_);
+      cam_quit_ = true;
+    }
+    cam_cv_.notify_all();
+    camera_.join();
+    mj_deleteData(render_data_);
   }
 
   std::string name() const override { return "sim"; }
@@ -47,13 +79,30 @@ class SimBackend : public Backend {
   }
 
   void capture(std::vector<episode::CameraFrame>& frames, double* stamp) override {
-    auto r = cell_->render();
-    frames.resize(r.size());
-    for (size_t i = 0; i < r.size(); ++i) {
-      frames[i].color = r[i].color;
-      frames[i].depth = r[i].depth;
+    // The camera thread's frame of the current state, copied into the caller's images
+    // (reused: no allocation once they have the cameras' sizes).
+    if (!requested_) request_render();
+    std::unique_lock<std::mutex> l(cam_mu_);
+    cam_cv_.wait(l, [this] { return cam_state_ == kReady || cam_state_ == kFailed; });
+    if (cam_state_ == kFailed) {
+      cam_state_ = kIdle;
+      requested_ = false;
+      std::rethrow_exception(cam_error_);
     }
+    const auto& src = cam_frames_;
+    frames.resize(src.size());
+    for (size_t i = 0; i < src.size(); ++i) {
+      src[i].color.copyTo(frames[i].color);
+      src[i].depth.copyTo(frames[i].depth);
+    }
+    cam_state_ = kIdle;
+    requested_ = false;
+    l.unlock();
     if (stamp) *stamp = cell_->time();
+    if (opt_.realtime && !paced_) {  // the first period starts at the first capture
+      next_ = clock::now() + period_;
+      paced_ = true;
+    }
   }
 
   RobotState state() override {
@@ -64,6 +113,15 @@ class SimBackend : public Backend {
     s.joints.assign(q.begin(), q.end());
     s.hand = cell_->hand();
     return s;
+  }
+
+  void read_state(RobotState& s) override {
+    s.stamp = cell_->time();
+    s.tcp = cell_->tcp().to_array();
+    auto q = cell_->joints();
+    s.joints.resize(q.size());
+    std::copy(q.begin(), q.end(), s.joints.begin());
+    s.hand = cell_->hand();
   }
 
   void command(const std::vector<std::array<double, 7>>& path, const std::array<double, 6>& hand) override {
@@ -96,6 +154,19 @@ class SimBackend : public Backend {
       cell_->step_physics(substeps);
     }
     tracker_->update(*cell_, frame_++);
+    request_render();  // the next capture's frame, rendered during the pacing sleep
+    if (opt_.realtime) {
+      auto now = clock::now();
+      if (!paced_) {
+        next_ = now + period_;
+        paced_ = true;
+      } else if (now < next_) {
+        std::this_thread::sleep_until(next_);
+        next_ += period_;
+      } else {
+        next_ = now + period_;  // overrun: start the next period now
+      }
+    }
   }
 
   void safe_stop() override { stopped_ = true; }
@@ -110,6 +181,39 @@ class SimBackend : public Backend {
   bool task_over() const override { return tracker_->all_reached() || cell_->time() >= limit_; }
 
  private:
+  // Copies the physics state for the camera thread and wakes it (waits if it is still
+  // rendering the previous request, which only happens if capture() was skipped).
+  void request_render() {
+    std::unique_lock<std::mutex> l(cam_mu_);
+    cam_cv_.wait(l, [this] { return cam_state_ != kRequested && cam_state_ != kRendering; });
+    mj_copyData(render_data_, cell_->model(), cell_->data());
+    cam_state_ = kRequested;
+    requested_ = true;
+    l.unlock();
+    cam_cv_.notify_all();
+  }
+  void camera_loop() {
+    std::unique_lock<std::mutex> l(cam_mu_);
+    for (;;) {
+      cam_cv_.wait(l, [this] { return cam_quit_ || cam_state_ == kRequested; });
+      if (cam_quit_) break;
+      cam_state_ = kRendering;
+      l.unlock();
+      std::exception_ptr err;
+      try {
+        for (int i = 0; i < cell_->num_cameras(); ++i)
+          cell_->render_into(i, cam_frames_[i].color, cam_frames_[i].depth, render_data_);
+      } catch (...) {
+        err = std::current_exception();
+      }
+      l.lock();
+      cam_error_ = err;
+      cam_state_ = err ? kFailed : kReady;
+      cam_cv_.notify_all();
+    }
+    l.unlock();
+    cell_->release_renderer();  // the GL context belongs to this thread
+  }
   void hold() {
     if (!held_) {
       cell_->command_tcp(cell_->tcp());
@@ -127,6 +231,20 @@ class SimBackend : public Backend {
   double limit_ = 0;
   std::atomic<bool> stopped_{false};
   bool held_ = false;
+  using clock = std::chrono::steady_clock;
+  clock::duration period_{};
+  clock::time_point next_{};
+  bool paced_ = false;
+  // Camera thread (see the top of the file).
+  enum CamState { kIdle, kRequested, kRendering, kReady, kFailed };
+  mjData* render_data_ = nullptr;
+  std::vector<episode::CameraFrame> cam_frames_;  // written by the camera thread
+  std::mutex cam_mu_;
+  std::condition_variable cam_cv_;
+  CamState cam_state_ = kIdle;
+  bool cam_quit_ = false, requested_ = false;
+  std::exception_ptr cam_error_;
+  std::thread camera_;  // last: started once everything above exists
 };
 
 }  // namespace
