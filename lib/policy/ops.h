@@ -40,7 +40,9 @@ namespace dq::policy {
 // forward-only kernels (no autograd node; call under ag::NoGrad), used by Policy::predict
 // after Policy::prepare_inference(). Products accumulate in float.
 struct HalfMatrix {
-  std::vector<uint16_t> data;  // rows x cols, row-major
+  // rows x cols in 16-row panels, k-major inside a panel: element (r, k) at
+  // [(r / 16) · 16 · cols + 16 · k + r % 16]; rows padded to a multiple of 16 with zeros.
+  std::vector<uint16_t> data;
   int64_t rows = 0, cols = 0;
 };
 // True when the build has the F16C / AVX-512 conversions the kernels use.

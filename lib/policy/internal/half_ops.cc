@@ -1,7 +1,9 @@
-// Forward-only conv1d / linear with half-precision weights (see ops.h). The kernel is the
-// small-N dot-product kernel of small_gemm.h with the weight rows converted from half to
-// float 16 at a time (vcvtph2ps) as they stream in.
+// Forward-only conv1d / linear with half-precision weights (see ops.h). The weights are kept
+// in 16-row panels (k-major inside a panel); the kernel converts a panel's 16 weights of one k
+// to float (vcvtph2ps) and multiplies them with broadcast inputs into a 32-row x 10-column
+// register tile (outer products, no horizontal sums).
 #include <algorithm>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -23,59 +25,63 @@ bool half_supported() { return DQ_HAVE_HALF; }
 #if DQ_HAVE_HALF
 namespace {
 
-inline float hsum(__m512 v) { return _mm512_reduce_add_ps(v); }
 inline __m512 load_h(const uint16_t* p) { return _mm512_cvtph_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p))); }
-inline float h2f(uint16_t h) { return _cvtsh_ss(h); }
 
-// C[m·cs_m + j·cs_n] = Σ_k A[m, k] Bt[j, k] for rows [m0, m1).
-void rows_h(int64_t m0, int64_t m1, int64_t n, int64_t K, const uint16_t* A, const float* Bt, float* C, int64_t cs_m,
-            int64_t cs_n) {
-  const int64_t Kv = K / 16 * 16;
-  auto dot = [&](const uint16_t* a, const float* b) {
-    __m512 acc = _mm512_setzero_ps();
-    for (int64_t k = 0; k < Kv; k += 16) acc = _mm512_fmadd_ps(load_h(a + k), _mm512_loadu_ps(b + k), acc);
-    float s = hsum(acc);
-    for (int64_t k = Kv; k < K; ++k) s += h2f(a[k]) * b[k];
-    return s;
-  };
-  int64_t m = m0;
-  for (; m + 4 <= m1; m += 4) {
-    const uint16_t* a0 = A + m * K;
-    int64_t j = 0;
-    for (; j + 4 <= n; j += 4) {
-      const float* b0 = Bt + j * K;
-      __m512 acc[4][4];
-      for (auto& r : acc)
-        for (auto& c : r) c = _mm512_setzero_ps();
-      for (int64_t k = 0; k < Kv; k += 16) {
-        __m512 a[4], b[4];
-        for (int r = 0; r < 4; ++r) a[r] = load_h(a0 + r * K + k);
-        for (int c = 0; c < 4; ++c) b[c] = _mm512_loadu_ps(b0 + c * K + k);
-        for (int r = 0; r < 4; ++r)
-          for (int c = 0; c < 4; ++c) acc[r][c] = _mm512_fmadd_ps(a[r], b[c], acc[r][c]);
-      }
-      for (int r = 0; r < 4; ++r)
-        for (int c = 0; c < 4; ++c) {
-          float s = hsum(acc[r][c]);
-          for (int64_t k = Kv; k < K; ++k) s += h2f(a0[r * K + k]) * b0[c * K + k];
-          C[(m + r) * cs_m + (j + c) * cs_n] = s;
-        }
+// One register tile of C = A · B: NP panels of 16 weight rows (NP = 1 or 2) by NJ columns.
+// A panel holds its 16 rows k-major (16 halves per k), so each k converts one or two vectors
+// of weights and multiplies them by NJ broadcast inputs: 2·NJ FMAs per 2 conversions, no
+// horizontal sums. out[(pp·NJ + j)·16 + r] = Σ_k A[16·pp + r, k] · b[j][k].
+template <int NP, int NJ>
+void tile(const uint16_t* panel, int64_t K, const float* const* b, float* out) {
+  __m512 acc[NP][NJ];
+  for (auto& row : acc)
+    for (auto& v : row) v = _mm512_setzero_ps();
+  for (int64_t k = 0; k < K; ++k) {
+    __m512 a[NP];
+    for (int pp = 0; pp < NP; ++pp) a[pp] = load_h(panel + pp * 16 * K + 16 * k);
+    for (int j = 0; j < NJ; ++j) {
+      __m512 bj = _mm512_set1_ps(b[j][k]);
+      for (int pp = 0; pp < NP; ++pp) acc[pp][j] = _mm512_fmadd_ps(a[pp], bj, acc[pp][j]);
     }
-    for (; j < n; ++j)
-      for (int r = 0; r < 4; ++r) C[(m + r) * cs_m + j * cs_n] = dot(a0 + r * K, Bt + j * K);
   }
-  for (; m < m1; ++m)
-    for (int64_t j = 0; j < n; ++j) C[m * cs_m + j * cs_n] = dot(A + m * K, Bt + j * K);
+  for (int pp = 0; pp < NP; ++pp)
+    for (int j = 0; j < NJ; ++j) _mm512_storeu_ps(out + (pp * NJ + j) * 16, acc[pp][j]);
 }
 
-void gemm_h(int64_t M, int64_t n, int64_t K, const uint16_t* A, const float* Bt, float* C, int64_t cs_m, int64_t cs_n) {
-  constexpr int64_t kBlock = 32;
-  int64_t blocks = (M + kBlock - 1) / kBlock;
+constexpr int kTileCols = 10;  // 2 panels x 10 columns: 20 accumulators of the 32 registers
+
+template <int NP, int... J>
+void tile_dispatch(int nj, const uint16_t* panel, int64_t K, const float* const* b, float* out,
+                   std::integer_sequence<int, J...>) {
+  ((nj == J + 1 ? tile<NP, J + 1>(panel, K, b, out) : void()), ...);
+}
+
+// C[m·cs_m + j·cs_n] = Σ_k A[m, k] Bt[j, k] for the M rows of A (panel layout) and n columns.
+void gemm_h(const HalfMatrix& A, int64_t n, const float* Bt, float* C, int64_t cs_m, int64_t cs_n) {
+  const int64_t M = A.rows, K = A.cols, panels = (M + 15) / 16, pairs = (panels + 1) / 2;
   auto run = [&](int64_t s, int64_t e) {
-    for (int64_t b = s; b < e; ++b) rows_h(b * kBlock, std::min(M, (b + 1) * kBlock), n, K, A, Bt, C, cs_m, cs_n);
+    float tmp[2 * kTileCols * 16];
+    const float* b[kTileCols];
+    for (int64_t q = s; q < e; ++q) {
+      const int64_t p0 = 2 * q;
+      const int np = static_cast<int>(std::min<int64_t>(2, panels - p0));
+      const uint16_t* panel = A.data.data() + p0 * 16 * K;
+      for (int64_t j = 0; j < n; j += kTileCols) {
+        const int nj = static_cast<int>(std::min<int64_t>(kTileCols, n - j));
+        for (int jj = 0; jj < nj; ++jj) b[jj] = Bt + (j + jj) * K;
+        if (np == 2) tile_dispatch<2>(nj, panel, K, b, tmp, std::make_integer_sequence<int, kTileCols>{});
+        else tile_dispatch<1>(nj, panel, K, b, tmp, std::make_integer_sequence<int, kTileCols>{});
+        for (int pp = 0; pp < np; ++pp)
+          for (int jj = 0; jj < nj; ++jj)
+            for (int r = 0; r < 16; ++r) {
+              const int64_t row = (p0 + pp) * 16 + r;
+              if (row < M) C[row * cs_m + (j + jj) * cs_n] = tmp[(pp * nj + jj) * 16 + r];
+            }
+      }
+    }
   };
-  if (M * n * K < (int64_t(1) << 16)) run(0, blocks);
-  else parallel_for(blocks, 1, run);
+  if (M * n * K < (int64_t(1) << 16)) run(0, pairs);
+  else parallel_for(pairs, 1, run);
 }
 
 }  // namespace
@@ -86,9 +92,12 @@ HalfMatrix to_half(const Tensor& w) {
   HalfMatrix h;
   h.rows = w.dim() ? w.size(0) : 1;
   h.cols = h.rows ? w.numel() / h.rows : 0;
-  h.data.resize(w.numel());
+  // 16-row panels, k-major; the last panel's missing rows are zeros.
+  h.data.assign(static_cast<size_t>((h.rows + 15) / 16 * 16 * h.cols), 0);
 #if DQ_HAVE_HALF
-  for (int64_t i = 0; i < w.numel(); ++i) h.data[i] = _cvtss_sh(w[i], _MM_FROUND_TO_NEAREST_INT);
+  for (int64_t r = 0; r < h.rows; ++r)
+    for (int64_t k = 0; k < h.cols; ++k)
+      h.data[(r / 16) * 16 * h.cols + 16 * k + r % 16] = _cvtss_sh(w[r * h.cols + k], _MM_FROUND_TO_NEAREST_INT);
 #endif
   return h;
 }
@@ -114,7 +123,7 @@ Tensor conv1d_half(const Tensor& x, const HalfMatrix& w, int64_t K, const Tensor
         }
     }
     float* on = o.data() + n * Cout * Lout;
-    gemm_h(Cout, Lout, CK, w.data.data(), cols.data(), on, Lout, 1);
+    gemm_h(w, Lout, cols.data(), on, Lout, 1);
     if (bias)
       for (int64_t co = 0; co < Cout; ++co)
         for (int64_t t = 0; t < Lout; ++t) on[co * Lout + t] += (*bias)[co];
@@ -131,7 +140,7 @@ Tensor linear_half(const Tensor& x, const HalfMatrix& w, const Tensor* bias) {
   so[-1] = w.rows;
   Tensor o(so);
 #if DQ_HAVE_HALF
-  gemm_h(w.rows, R, w.cols, w.data.data(), x.data(), o.data(), 1, w.rows);
+  gemm_h(w, R, x.data(), o.data(), 1, w.rows);
   if (bias)
     for (int64_t r = 0; r < R; ++r)
       for (int64_t j = 0; j < w.rows; ++j) o[r * w.rows + j] += (*bias)[j];
