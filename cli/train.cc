@@ -64,7 +64,7 @@ CommandSpec spec() {
           "batch B follow one process with batch B; rank 0 writes the run folder.",
           {"dq train --data sample_data/pick_place --quant out/quant --hand code --out out/run --epochs 20",
            "dq train --resume out/run --epochs 40",
-           "DQ_THREADS=1 mpirun -np 2 dq train --data sample_data/pick_place --hand raw --out out/run_mpi --epochs 20"},
+           "mpirun -np 2 dq train --data sample_data/pick_place --hand raw --out out/run_mpi --epochs 20"},
           [](CLI::App& app) {
             auto o = std::make_shared<Opts>();
             app.add_option("--data", o->t.data, "Dataset directory");

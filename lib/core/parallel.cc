@@ -19,7 +19,14 @@ int default_threads() {
     if (v > 0) return v;
   }
   unsigned hc = std::thread::hardware_concurrency();
-  return hc ? static_cast<int>(hc) : 1;
+  int n = hc ? static_cast<int>(hc) : 1;
+  // Processes of an MPI job on this machine share its cores (OpenMPI, then MPICH's variable).
+  for (const char* k : {"OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS"})
+    if (const char* e = std::getenv(k)) {
+      int local = std::atoi(e);
+      if (local > 1) return std::max(1, n / local);
+    }
+  return n;
 }
 
 class Pool {

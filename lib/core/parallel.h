@@ -1,5 +1,6 @@
 // dq/core: the one parallel-for. A process-wide pool sized by set_num_threads()
-// (the CLI's --threads, else env DQ_THREADS, else the hardware concurrency).
+// (the CLI's --threads, else env DQ_THREADS, else the hardware concurrency, divided by the
+// number of MPI processes on this machine when launched by mpirun).
 // Work is split into contiguous static ranges, so a kernel that writes disjoint rows per
 // range is deterministic. Runs inline when there is one thread, one range, or when called
 // from inside a pool worker (no nested parallelism). The pool serves one calling thread at a
