@@ -114,12 +114,25 @@ KernelMapPtr make_kernel_map(const CoordSet& in, const CoordSet& out, int kernel
   int32_t s = in.stride();
   m->start.assign(m->volume + 1, 0);
   std::vector<std::vector<int32_t>> ins(m->volume), outs(m->volume);
+  // A submanifold map (in = out, kernel 3) is symmetric: the pairs of offset -d are those of d
+  // swapped, and the centre is the identity. Only the first half is looked up; the mirrored
+  // offsets (k' = 26 - k) are filled from it below.
+  const bool symmetric = &in == &out && kernel == 3;
+  const int centre = m->volume / 2;
+  auto mirrored = [&](int64_t k) { return symmetric && k > centre; };
+  const int64_t computed = symmetric ? centre + 1 : m->volume;  // offsets [0, computed) are built
   // Offsets are independent: each is built (and its transposed order sorted) by one task.
-  parallel_for(m->volume, 1, [&](int64_t k0, int64_t k1) {
+  parallel_for(computed, 1, [&](int64_t k0, int64_t k1) {
     for (int64_t k = k0; k < k1; ++k) {
-      int dx = lo + int(k / (kernel * kernel)), dy = lo + int(k / kernel % kernel), dz = lo + int(k % kernel);
       auto& ik = ins[k];
       auto& ok = outs[k];
+      if (symmetric && k == centre) {
+        ik.resize(out.size());
+        std::iota(ik.begin(), ik.end(), 0);
+        ok = ik;
+        continue;
+      }
+      int dx = lo + int(k / (kernel * kernel)), dy = lo + int(k / kernel % kernel), dz = lo + int(k % kernel);
       ik.reserve(out.size());
       ok.reserve(out.size());
       for (int64_t o = 0; o < out.size(); ++o) {
@@ -132,12 +145,15 @@ KernelMapPtr make_kernel_map(const CoordSet& in, const CoordSet& out, int kernel
       }
     }
   });
-  for (int k = 0; k < m->volume; ++k) m->start[k + 1] = m->start[k] + static_cast<int64_t>(ins[k].size());
+  auto size_of = [&](int64_t k) {
+    return static_cast<int64_t>(mirrored(k) ? ins[m->volume - 1 - k].size() : ins[k].size());
+  };
+  for (int k = 0; k < m->volume; ++k) m->start[k + 1] = m->start[k] + size_of(k);
   m->in_idx.resize(m->start.back());
   m->out_idx.resize(m->start.back());
   m->t_in.resize(m->start.back());
   m->t_out.resize(m->start.back());
-  parallel_for(m->volume, 1, [&](int64_t k0, int64_t k1) {
+  parallel_for(computed, 1, [&](int64_t k0, int64_t k1) {
     std::vector<int32_t> perm;
     for (int64_t k = k0; k < k1; ++k) {
       int64_t b = m->start[k], n = static_cast<int64_t>(ins[k].size());
@@ -152,6 +168,18 @@ KernelMapPtr make_kernel_map(const CoordSet& in, const CoordSet& out, int kernel
       }
     }
   });
+  if (symmetric)
+    parallel_for(m->volume - 1 - centre, 1, [&](int64_t j0, int64_t j1) {
+      for (int64_t j = j0; j < j1; ++j) {
+        const int64_t k = centre + 1 + j, src = m->volume - 1 - k, b = m->start[k], bs = m->start[src];
+        const int64_t n = m->start[k + 1] - b;
+        // Offset -d's pairs sorted by output row are offset d's sorted by input row, swapped.
+        std::copy_n(m->t_out.begin() + bs, n, m->in_idx.begin() + b);
+        std::copy_n(m->t_in.begin() + bs, n, m->out_idx.begin() + b);
+        std::copy_n(m->out_idx.begin() + bs, n, m->t_in.begin() + b);
+        std::copy_n(m->in_idx.begin() + bs, n, m->t_out.begin() + b);
+      }
+    });
   return m;
 }
 

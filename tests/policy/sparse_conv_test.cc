@@ -148,6 +148,15 @@ TEST(SparseConv, KernelMapInvariants) {
     // Offset k and its mirror 26 - k hold the same pairs, transposed.
     EXPECT_EQ(map->start[k + 1] - map->start[k], map->start[27 - k] - map->start[26 - k]);
   }
+  // The submanifold map is built from half its offsets by symmetry; a map between two equal
+  // but distinct coordinate sets takes the general path (every offset looked up): identical.
+  CoordSet copy(in->coords(), 1);
+  auto general = make_kernel_map(*in, copy, 3);
+  EXPECT_EQ(general->start, map->start);
+  EXPECT_EQ(general->in_idx, map->in_idx);
+  EXPECT_EQ(general->out_idx, map->out_idx);
+  EXPECT_EQ(general->t_in, map->t_in);
+  EXPECT_EQ(general->t_out, map->t_out);
 }
 
 TEST(SparseConv, BadInput) {
