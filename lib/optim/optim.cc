@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
+#include "core/parallel.h"
 
 namespace dq::optim {
 
@@ -70,15 +71,18 @@ void Adam::step() {
     const float* g = p.grad().data();
     float* m = m_[i].data();
     float* v = v_[i].data();
-    int64_t n = p.numel();
-    if (decoupled_ && wd != 0)
-      for (int64_t j = 0; j < n; ++j) w[j] *= 1 - lr * wd;
-    for (int64_t j = 0; j < n; ++j) {
-      float gj = (!decoupled_ && wd != 0) ? g[j] + wd * w[j] : g[j];
-      m[j] = b1 * m[j] + (1 - b1) * gj;
-      v[j] = b2 * v[j] + (1 - b2) * gj * gj;
-      w[j] -= step * m[j] / (std::sqrt(v[j]) * isq + eps);
-    }
+    const int64_t n = p.numel();
+    const bool decay = decoupled_ && wd != 0, l2 = !decoupled_ && wd != 0;
+    // Element-wise, so any split between threads gives the same result.
+    parallel_for(n, 1 << 15, [&](int64_t j0, int64_t j1) {
+      for (int64_t j = j0; j < j1; ++j) {
+        if (decay) w[j] *= 1 - lr * wd;
+        float gj = l2 ? g[j] + wd * w[j] : g[j];
+        m[j] = b1 * m[j] + (1 - b1) * gj;
+        v[j] = b2 * v[j] + (1 - b2) * gj * gj;
+        w[j] -= step * m[j] / (std::sqrt(v[j]) * isq + eps);
+      }
+    });
   }
 }
 
