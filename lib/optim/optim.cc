@@ -74,13 +74,18 @@ void Adam::step() {
     const int64_t n = p.numel();
     const bool decay = decoupled_ && wd != 0, l2 = !decoupled_ && wd != 0;
     // Element-wise, so any split between threads gives the same result.
-    parallel_for(n, 1 << 15, [&](int64_t j0, int64_t j1) {
-      for (int64_t j = j0; j < j1; ++j) {
-        if (decay) w[j] *= 1 - lr * wd;
-        float gj = l2 ? g[j] + wd * w[j] : g[j];
-        m[j] = b1 * m[j] + (1 - b1) * gj;
-        v[j] = b2 * v[j] + (1 - b2) * gj * gj;
-        w[j] -= step * m[j] / (std::sqrt(v[j]) * isq + eps);
+    parallel_for(n, 1 << 15, [=](int64_t j0, int64_t j1) {
+      float* __restrict W = w + j0;
+      const float* __restrict G = g + j0;
+      float* __restrict M = m + j0;
+      float* __restrict V = v + j0;
+      const float keep = decay ? 1 - lr * wd : 1.0f, l2wd = l2 ? wd : 0.0f;
+      for (int64_t j = 0; j < j1 - j0; ++j) {
+        W[j] *= keep;
+        float gj = G[j] + l2wd * W[j];
+        M[j] = b1 * M[j] + (1 - b1) * gj;
+        V[j] = b2 * V[j] + (1 - b2) * gj * gj;
+        W[j] -= step * M[j] / (std::sqrt(V[j]) * isq + eps);
       }
     });
   }
