@@ -38,8 +38,7 @@ CoordSet::CoordSet(std::vector<int32_t> coords, int stride) : c_(std::move(coord
   if (n_ > INT32_MAX / 2) throw Error(fmt::format("sparse: too many sites ({})", n_));
   uint64_t cap = 16;
   while (cap < uint64_t(2 * n_)) cap <<= 1;
-  keys_.assign(cap, kEmpty);
-  vals_.assign(cap, -1);
+  slots_.assign(cap, Slot{kEmpty, -1});
   mask_ = cap - 1;
   for (int64_t i = 0; i < n_; ++i) {
     const int32_t* p = coord(i);
@@ -54,14 +53,13 @@ CoordSet::CoordSet(std::vector<int32_t> coords, int stride) : c_(std::move(coord
     }
     uint64_t k = pack(p[0], p[1], p[2], p[3]);
     for (uint64_t h = mix(k) & mask_;; h = (h + 1) & mask_) {
-      if (keys_[h] == kEmpty) {
-        keys_[h] = k;
-        vals_[h] = static_cast<int32_t>(i);
+      if (slots_[h].key == kEmpty) {
+        slots_[h] = Slot{k, static_cast<int32_t>(i)};
         break;
       }
-      if (keys_[h] == k)
+      if (slots_[h].key == k)
         throw Error(fmt::format("sparse: duplicate site ({}, {}, {}, {}) at rows {} and {}", p[0], p[1], p[2], p[3],
-                                vals_[h], i));
+                                slots_[h].row, i));
     }
   }
 }
@@ -70,8 +68,9 @@ int64_t CoordSet::find(int32_t b, int32_t x, int32_t y, int32_t z) const {
   if (x < -kMaxCoord || x > kMaxCoord || y < -kMaxCoord || y > kMaxCoord || z < -kMaxCoord || z > kMaxCoord) return -1;
   uint64_t k = pack(b, x, y, z);
   for (uint64_t h = mix(k) & mask_;; h = (h + 1) & mask_) {
-    if (keys_[h] == k) return vals_[h];
-    if (keys_[h] == kEmpty) return -1;
+    const Slot& sl = slots_[h];
+    if (sl.key == k) return sl.row;
+    if (sl.key == kEmpty) return -1;
   }
 }
 

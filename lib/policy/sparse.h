@@ -49,8 +49,11 @@ class CoordSet {
   std::vector<int32_t> c_;
   int64_t n_ = 0;
   int stride_ = 1;
-  std::vector<uint64_t> keys_;
-  std::vector<int32_t> vals_;
+  struct Slot {  // key and row side by side: one cache line per probe
+    uint64_t key;
+    int32_t row;
+  };
+  std::vector<Slot> slots_;
   uint64_t mask_ = 0;
 };
 using CoordSetPtr = std::shared_ptr<const CoordSet>;
