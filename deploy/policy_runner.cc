@@ -56,31 +56,11 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
 
 void PolicyRunner::predict(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
                            Rng& rng, DecodedChunk* out, StageTimes* times) {
-  using clock = std::chrono::steady_clock;
-  auto t0 = clock::now();
-  std::vector<int> cams;
-  for (const auto& name : cloud_.cameras)
-    for (int c = 0; c < static_cast<int>(infos.size()); ++c)
-      if (infos[c].name == name) cams.push_back(c);
-  perception::PointCloud pc = perception::frames_cloud(frames, infos, cloud_.workspace, cloud_.backproject, cams);
-  perception::VoxelCloud v = perception::voxelize(pc, cloud_.voxel_size);
-  policy::Cloud cloud;
-  cloud.coords.assign(v.coords.data(), v.coords.data() + v.coords.size());
-  Eigen::Matrix<float, Eigen::Dynamic, 6, Eigen::RowMajor> feats(v.size(), 6);
-  feats.leftCols<3>() = v.xyz;
-  feats.rightCols<3>() = perception::imagenet_normalize(v.rgb);
-  cloud.feats.assign(feats.data(), feats.data() + feats.size());
-  auto t1 = clock::now();
-  if (cloud.size() == 0) throw Error("observation has no points in the workspace (cameras blocked or misplaced?)");
-  policy::Prediction p = policy_->predict({cloud}, rng);
-  auto t2 = clock::now();
-  decode(p, out);
-  if (times) {
-    times->cloud_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
-    times->inference_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
-    times->points = pc.size();
-    times->voxels = v.size();
-  }
+  // The control loop's path, with buffers sized for this one call.
+  ObservationBuffers b;
+  reserve_observation(infos, &b);
+  build_observation(frames, infos, &b, times);
+  predict_cloud(b.cloud, rng, out, times);
 }
 
 void PolicyRunner::decode(const policy::Prediction& p, DecodedChunk* out) const {
@@ -114,7 +94,7 @@ void PolicyRunner::reserve_observation(const std::vector<episode::CameraInfo>& i
   for (const auto& name : cloud_.cameras)
     for (int c = 0; c < static_cast<int>(infos.size()); ++c)
       if (infos[c].name == name) b->cameras.push_back(c);
-  if (b->cameras.empty())  // as predict(): no named camera present = every camera with depth
+  if (b->cameras.empty())  // no named camera present = every camera with depth
     for (int c = 0; c < static_cast<int>(infos.size()); ++c)
       if (infos[c].has_depth) b->cameras.push_back(c);
   const int64_t n = perception::CloudBuffer::max_points(infos, cloud_.backproject, b->cameras);
@@ -137,7 +117,7 @@ void PolicyRunner::build_observation(const std::vector<episode::CameraFrame>& fr
   const int64_t m = b->voxels.size();
   b->cloud.coords.assign(b->voxels.coords.begin(), b->voxels.coords.end());
   b->cloud.feats.resize(6 * static_cast<size_t>(m));
-  // Features as predict(): xyz, then the colour normalised with ImageNet's mean and std.
+  // Features: xyz, then the colour normalised with ImageNet's mean and std (as training).
   const float mean[3] = {0.485f, 0.456f, 0.406f}, sd[3] = {0.229f, 0.224f, 0.225f};
   for (int64_t j = 0; j < m; ++j) {
     float* f = &b->cloud.feats[6 * static_cast<size_t>(j)];

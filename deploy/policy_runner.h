@@ -67,8 +67,7 @@ class PolicyRunner {
   // policy's input cloud) allocates nothing once reserve_observation() sized the buffers for
   // these cameras; predict_cloud() runs the network (which allocates: the control loop runs
   // it on a dedicated thread in async mode) and decodes into *out, whose storage is reused.
-  // predict() gives the same chunk as build_observation() + predict_cloud() up to float rounding
-  // in the cloud's transform (it keeps perception's allocating path). Threads: predict_cloud()
+  // predict() is exactly reserve_observation() + build_observation() + predict_cloud(). Threads: predict_cloud()
   // may run on one thread (the inference thread) while build_observation() and to_command()
   // run on another — those only read the run's configuration; never two predict_cloud() at once.
   void reserve_observation(const std::vector<episode::CameraInfo>& infos, ObservationBuffers* b) const;
