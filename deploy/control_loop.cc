@@ -20,6 +20,15 @@ namespace {
 std::atomic<bool> g_stop{false};
 extern "C" void on_signal(int) { g_stop.store(true); }
 
+CountStats count_stats(std::vector<int64_t> v) {
+  CountStats s;
+  if (v.empty()) return s;
+  std::sort(v.begin(), v.end());
+  s.median = v[v.size() / 2];
+  s.max = v.back();
+  return s;
+}
+
 StageStats stats(std::vector<double> v) {
   StageStats s;
   if (v.empty()) return s;
@@ -338,6 +347,8 @@ nlohmann::json LoopReport::to_json() const {
           {"latency", {{"capture", st(capture)}, {"cloud", st(cloud)}, {"inference", st(inference)},
                        {"command", st(command)}, {"record", st(record)}, {"tick", st(tick)}}},
           {"phases", ph},
+          {"cloud_sizes", {{"points", {{"median", points.median}, {"max", points.max}}},
+                           {"voxels", {{"median", voxels.median}, {"max", voxels.max}}}}},
           {"inference_mode", inference_mode}, {"observations", observations}, {"stale_chunks", stale_chunks},
           {"superseded_chunks", superseded_chunks}, {"inference_in_flight_at_end", inference_in_flight_at_end},
           {"chunks_unused_at_end", unused_at_end}, {"recorder_waits", recorder_waits},
@@ -351,6 +362,9 @@ std::string LoopReport::summary() const {
                    capture.median_ms, capture.p99_ms, capture.max_ms, cloud.median_ms, cloud.p99_ms, cloud.max_ms,
                    inference.median_ms, inference.p99_ms, inference.max_ms, command.median_ms, command.p99_ms,
                    command.max_ms, tick.median_ms, tick.p99_ms, tick.max_ms);
+  if (observations > 0)
+    s += fmt::format("cloud per observation (median / max): {} / {} points, {} / {} voxels\n", points.median, points.max,
+                     voxels.median, voxels.max);
   if (record.max_ms > 0)
     s += fmt::format("recorder hand-off (inside the tick) ms: {:.2f}/{:.2f}/{:.2f}; {} waits for a free slot\n",
                      record.median_ms, record.p99_ms, record.max_ms, recorder_waits);
@@ -386,6 +400,9 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
   const size_t max_steps = static_cast<size_t>(std::max(0, cfg.max_steps));
   std::vector<double> t_cap, t_cloud, t_inf, t_cmd, t_rec, t_tick, delays;
   for (auto* v : {&t_cap, &t_cloud, &t_inf, &t_cmd, &t_rec, &t_tick, &delays}) v->reserve(max_steps + 1);
+  std::vector<int64_t> n_points, n_voxels;  // per observation
+  n_points.reserve(max_steps + 1);
+  n_voxels.reserve(max_steps + 1);
   rep.codes.reserve(max_steps);
   std::vector<episode::CameraFrame> frames(meta.cameras.size());
   for (size_t c = 0; c < frames.size(); ++c) {  // the backend renders / copies into these
@@ -444,6 +461,8 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
         StageTimes times;
         policy.build_observation(frames, meta.cameras, &obs, &times);
         t_cloud.push_back(times.cloud_ms);
+        n_points.push_back(times.points);
+        n_voxels.push_back(times.voxels);
         rep.observations++;
         if (async) {
           worker->post(obs.cloud, t);
@@ -551,6 +570,8 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
   rep.record = stats(t_rec);
   rep.tick = stats(t_tick);
   rep.delay_ticks = stats(delays);
+  rep.points = count_stats(std::move(n_points));
+  rep.voxels = count_stats(std::move(n_voxels));
   rep.phases = backend.phases();
   return rep;
 }

@@ -72,6 +72,11 @@ struct StageStats {
   double median_ms = 0, p99_ms = 0, max_ms = 0;
 };
 
+// Median and maximum of a per-observation count (cloud points, voxels).
+struct CountStats {
+  int64_t median = 0, max = 0;
+};
+
 struct LoopReport {
   int steps = 0;
   int replans = 0;           // chunks the policy computed (and that entered the ensemble or were stale)
@@ -87,6 +92,9 @@ struct LoopReport {
   int clipped = 0, rate_limited = 0;
   double period_ms = 0;
   StageStats capture, cloud, inference, command, record, tick;  // record: the hand-off to the recorder (in the tick)
+  // The clouds the policy saw, per observation: points after the workspace crop (all cameras
+  // merged) and the voxels they became (the encoder's input size).
+  CountStats points, voxels;
   std::string stop_reason;
   std::vector<episode::Phase> phases;
   std::vector<int> codes;  // executed hand code per tick (code / classify schemes; -1 otherwise)
