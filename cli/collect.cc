@@ -15,11 +15,9 @@
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-#include <opencv2/videoio.hpp>
 
 #include "cli/command.h"
+#include "cli/video.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
@@ -52,45 +50,6 @@ struct Outcome {
   std::string name, outcome;
   int64_t frames = 0;
   std::vector<bool> phases;
-};
-
-// Video of one episode: every camera's color side by side, one frame per control tick.
-class VideoSink {
- public:
-  VideoSink(const stdfs::path& base, double fps) : base_(base), fps_(fps) {}
-  void add(const std::vector<episode::CameraFrame>& images) {
-    if (images.empty()) return;
-    std::vector<cv::Mat> colors;
-    for (auto& im : images) colors.push_back(im.color);
-    cv::Mat row;
-    cv::hconcat(colors, row);
-    if (!writer_.isOpened() && !png_) {
-      std::string path = base_.string() + ".mp4";
-      writer_.open(path, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps_, row.size());
-      if (!writer_.isOpened()) png_ = true;  // no MP4 encoder here: fall back to a PNG strip
-    }
-    if (png_) {
-      if (count_++ % 10 == 0) strip_.push_back(row);  // one frame per second at 10 Hz
-    } else {
-      writer_.write(row);
-    }
-  }
-  void finish() {
-    if (writer_.isOpened()) writer_.release();
-    if (png_ && !strip_.empty()) {
-      cv::Mat s;
-      cv::vconcat(strip_, s);
-      cv::imwrite(base_.string() + ".png", s);
-    }
-  }
-
- private:
-  stdfs::path base_;
-  double fps_;
-  cv::VideoWriter writer_;
-  bool png_ = false;
-  int64_t count_ = 0;
-  std::vector<cv::Mat> strip_;
 };
 
 Outcome record_one(const Opts& o, const EpisodeJob& job, bool parallel_encode) {

@@ -1,5 +1,7 @@
 // dq deploy: run a trained policy on a robot backend (the MuJoCo cell), or replay a recorded
 // episode through it offline.
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <memory>
 
@@ -15,7 +17,9 @@
 #include "core/provenance.h"
 #include "data_formats/episode.h"
 #include "data_formats/npy.h"
+#include "deploy/camera_check.h"
 #include "deploy/control_loop.h"
+#include "deploy/rollout_record.h"
 
 namespace dq::cli {
 namespace {
@@ -23,9 +27,11 @@ namespace {
 namespace stdfs = std::filesystem;
 
 struct Opts {
-  std::string backend = "sim", task, ckpt, record, replay, out;
+  std::string backend = "sim", task, ckpt, record, replay, out, split, part;
   uint64_t seed = 0;
-  int steps = 300, replan = 4, width = 320, height = 240;
+  int steps = 300, replan = 4;
+  int width = 0, height = 0;  // 0: the policy's training resolution (320x240 for runs without it)
+  int inference_steps = 0;    // 0: the trained number of DDIM steps
   std::string ensemble = "new";
   // Defaults: async inference with real-time pacing, as on a robot that does not wait for the
   // policy; --inference sync (deterministic; the simulated clock pauses during inference) for
@@ -36,16 +42,44 @@ struct Opts {
   bool no_egl = false;
 };
 
-int replay(const Opts& o, deploy::PolicyRunner& runner) {
-  auto ep = episode::Episode::open(o.replay);
-  Rng rng(o.seed);
-  double pos_err = 0, rot_err = 0, hand_err = 0;
+// One episode replayed through the policy: sums over the compared actions.
+struct ReplayStats {
+  std::string episode;
   int64_t n = 0, n_code = 0, code_ok = 0;
+  double pos = 0, rot = 0, hand = 0;  // metres, radians, radians (sums)
+  void add(const ReplayStats& o) {
+    n += o.n, n_code += o.n_code, code_ok += o.code_ok;
+    pos += o.pos, rot += o.rot, hand += o.hand;
+  }
+  double pos_mm() const { return n ? 1000 * pos / n : 0; }
+  double rot_deg() const { return n ? rot / n * 180 / M_PI : 0; }
+  double hand_rad() const { return n ? hand / n : 0; }
+  double code_acc() const { return n_code ? static_cast<double>(code_ok) / n_code : 0; }
+  // The report's fields (the names scripts and tests read): means over the compared actions.
+  void fill(nlohmann::json& j) const {
+    j["actions_compared"] = n;
+    j["tcp_position_error_mm"] = pos_mm();
+    j["tcp_rotation_error_deg"] = rot_deg();
+    j["hand_joint_error_rad"] = hand_rad();
+    if (n_code) {
+      j["hand_code_accuracy"] = code_acc();
+      j["hand_code_steps"] = n_code;
+    }
+  }
+};
+
+// Feeds the episode's observations to the policy every --replan frames and compares the
+// chunk's first --replan actions with the recorded ones. Each episode starts from the same
+// sampling seed, so its numbers do not depend on the other episodes replayed with it.
+ReplayStats replay_episode(const episode::Episode& ep, const Opts& o, deploy::PolicyRunner& runner, Progress& prog) {
+  ReplayStats s;
+  s.episode = ep.dir().string();
+  Rng rng(o.seed);
   const int H = runner.horizon();
   // Recorded hand codes (dq reindex labels), to score the executed code of code schemes.
   std::vector<double> labels;
-  if (episode::has_derived(ep, "hand_index")) labels = npy::to_doubles(npy::parse(episode::read_derived(ep, "hand_index"), "hand_index"), "hand_index");
-  Progress prog("replay", (ep.num_frames() + o.replan - 1) / o.replan, "predictions");
+  if (episode::has_derived(ep, "hand_index"))
+    labels = npy::to_doubles(npy::parse(episode::read_derived(ep, "hand_index"), "hand_index"), "hand_index");
   for (int64_t i = 0; i < ep.num_frames(); i += o.replan) {
     std::vector<episode::CameraFrame> frames(ep.meta().cameras.size());
     for (size_t c = 0; c < frames.size(); ++c) frames[c] = ep.images(i, static_cast<int>(c));
@@ -57,51 +91,156 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
       std::array<double, 6> hand;
       int code;
       runner.to_command(&chunk.values[static_cast<size_t>(h) * runner.ensemble_dim()], &tcp, &hand, &code);
-      pos_err += std::sqrt(std::pow(tcp[0] - rec.action_tcp[0], 2) + std::pow(tcp[1] - rec.action_tcp[1], 2) +
-                           std::pow(tcp[2] - rec.action_tcp[2], 2));
-      rot_err += geom::rotation_angle(geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]}),
-                                      geom::quat_to_matrix({rec.action_tcp[3], rec.action_tcp[4], rec.action_tcp[5], rec.action_tcp[6]}));
+      s.pos += std::sqrt(std::pow(tcp[0] - rec.action_tcp[0], 2) + std::pow(tcp[1] - rec.action_tcp[1], 2) +
+                         std::pow(tcp[2] - rec.action_tcp[2], 2));
+      s.rot += geom::rotation_angle(geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]}),
+                                    geom::quat_to_matrix({rec.action_tcp[3], rec.action_tcp[4], rec.action_tcp[5], rec.action_tcp[6]}));
       double he = 0;
       for (int j = 0; j < 6; ++j) he += std::abs(hand[j] - rec.action_hand[j]);
-      hand_err += he / 6;
-      ++n;
-      if (code >= 0 && !labels.empty()) {
-        ++n_code;
-        code_ok += static_cast<int>(labels[static_cast<size_t>(i + h)]) == code;
+      s.hand += he / 6;
+      ++s.n;
+      if (code >= 0 && static_cast<size_t>(i + h) < labels.size()) {
+        ++s.n_code;
+        s.code_ok += static_cast<int>(labels[static_cast<size_t>(i + h)]) == code;
       }
     }
     prog.advance();
   }
+  return s;
+}
+
+// --replay EPISODE or --replay DATASET [--split NAME --part train|val].
+int replay(const Opts& o, deploy::PolicyRunner& runner) {
+  if (o.replan < 1 || o.replan > runner.horizon())
+    throw UsageError(fmt::format("--replan must be 1..{} (the policy's horizon)", runner.horizon()));
+  const stdfs::path src(o.replay);
+  if (!stdfs::exists(src)) throw Error(o.replay, "no such episode or dataset");
+  const bool single = stdfs::exists(src / "meta.json");
+  if (!o.split.empty() && o.part.empty()) throw UsageError("--split needs --part train|val");
+  if (!o.part.empty() && o.part != "train" && o.part != "val")
+    throw UsageError("--part must be train or val (got '" + o.part + "')");
+  if (single && !o.part.empty()) throw UsageError("--split / --part select episodes of a dataset; " + o.replay + " is one episode");
+  std::vector<stdfs::path> dirs;
+  std::string fingerprint;
+  const std::string split = o.part.empty() ? "" : (o.split.empty() ? "default" : o.split);
+  if (single) {
+    dirs.push_back(src);
+  } else {
+    auto ds = episode::Dataset::open(src);
+    if (ds.episodes().empty()) throw Error(o.replay, "neither an episode (no meta.json) nor a dataset (no episodes)");
+    fingerprint = ds.fingerprint();
+    if (split.empty()) {
+      for (size_t i = 0; i < ds.episodes().size(); ++i) dirs.push_back(ds.episode_dir(i));
+    } else {
+      for (const auto& name : ds.split(split, o.part)) dirs.push_back(src / name);
+      if (dirs.empty()) throw Error((src / "splits" / (split + ".json")).string(), "part '" + o.part + "' lists no episodes");
+    }
+  }
+  std::vector<episode::Episode> eps;
+  int64_t predictions = 0;
+  for (const auto& d : dirs) {
+    eps.push_back(episode::Episode::open(d));
+    predictions += (eps.back().num_frames() + o.replan - 1) / o.replan;
+  }
+  // The recorded cameras against the training data's (one warning, for the first that differs).
+  for (const auto& ep : eps) {
+    auto diff = deploy::camera_differences(runner.trained_cameras(), ep.meta().cameras);
+    if (diff.empty()) continue;
+    log::warn("{} ({})", deploy::camera_warning(diff, o.ckpt), ep.dir().string());
+    break;
+  }
+  Progress prog("replay", predictions, "predictions");
+  std::vector<ReplayStats> per;
+  ReplayStats all;
+  for (const auto& ep : eps) {
+    if (ep.num_frames() == 0) {
+      if (single) throw Error(o.replay, "episode has no frames");
+      log::warn("{}: no frames; skipped", ep.dir().string());
+      continue;
+    }
+    per.push_back(replay_episode(ep, o, runner, prog));
+    all.add(per.back());
+  }
   prog.finish();
-  if (n == 0) throw Error(o.replay, "episode has no frames");
-  nlohmann::json j = {{"episode", o.replay}, {"ckpt", o.ckpt}, {"actions_compared", n},
-                      {"tcp_position_error_mm", 1000 * pos_err / n}, {"tcp_rotation_error_deg", rot_err / n * 180 / M_PI},
-                      {"hand_joint_error_rad", hand_err / n}, {"replan_every", o.replan}};
-  if (n_code) j["hand_code_accuracy"] = static_cast<double>(code_ok) / n_code;
-  std::printf("replay %s: %lld actions: TCP position error %.1f mm, rotation error %.2f deg, hand joint error %.3f rad\n",
-              o.replay.c_str(), static_cast<long long>(n), 1000 * pos_err / n, rot_err / n * 180 / M_PI, hand_err / n);
-  if (n_code) std::printf("hand code accuracy %.1f%% (%lld of %lld steps equal the episode's re-indexed label)\n",
-                          100.0 * code_ok / n_code, static_cast<long long>(code_ok), static_cast<long long>(n_code));
+  if (all.n == 0) throw Error(o.replay, "no frames to compare in any episode");
+  nlohmann::json j = {{"ckpt", o.ckpt}, {"replan_every", o.replan}, {"inference_steps", runner.inference_steps()}};
+  all.fill(j);
+  if (single) {
+    j["episode"] = o.replay;
+    std::printf("replay %s: %lld actions: TCP position error %.1f mm, rotation error %.2f deg, hand joint error %.3f rad\n",
+                o.replay.c_str(), static_cast<long long>(all.n), all.pos_mm(), all.rot_deg(), all.hand_rad());
+    if (all.n_code)
+      std::printf("hand code accuracy %.1f%% (%lld of %lld steps equal the episode's re-indexed label)\n", 100 * all.code_acc(),
+                  static_cast<long long>(all.code_ok), static_cast<long long>(all.n_code));
+  } else {
+    j["dataset"] = o.replay;
+    j["split"] = split.empty() ? nlohmann::json(nullptr) : nlohmann::json(split);
+    j["part"] = o.part.empty() ? "all" : o.part;
+    j["episodes_compared"] = per.size();
+    j["episodes"] = nlohmann::json::array();
+    for (const auto& e : per) {
+      nlohmann::json ej = {{"episode", stdfs::path(e.episode).filename().string()}};
+      e.fill(ej);
+      j["episodes"].push_back(ej);
+    }
+    // One screen: every episode when there are few, else the 20 with the largest TCP error.
+    std::vector<size_t> shown(per.size());
+    for (size_t i = 0; i < per.size(); ++i) shown[i] = i;
+    constexpr size_t kRows = 20;
+    if (per.size() > kRows) {
+      std::partial_sort(shown.begin(), shown.begin() + kRows, shown.end(),
+                        [&](size_t a, size_t b) { return per[a].pos_mm() > per[b].pos_mm(); });
+      shown.resize(kRows);
+      std::sort(shown.begin(), shown.end());
+    }
+    auto row = [](const std::string& name, const ReplayStats& r) {
+      return fmt::format("{:<16} {:>8} {:>12.1f} {:>13.2f} {:>14.3f} {:>10}\n", name, r.n, r.pos_mm(), r.rot_deg(), r.hand_rad(),
+                         r.n_code ? fmt::format("{:.1f}%", 100 * r.code_acc()) : "-");
+    };
+    std::string t = fmt::format("replay of {} ({} episodes{}) through {}\n", o.replay, per.size(),
+                                split.empty() ? "" : ", split " + split + " part " + o.part, o.ckpt);
+    t += fmt::format("{:<16} {:>8} {:>12} {:>13} {:>14} {:>10}\n", "episode", "actions", "TCP pos. mm", "TCP rot. deg",
+                     "hand joint rad", "code acc.");
+    for (size_t i : shown) t += row(stdfs::path(per[i].episode).filename().string(), per[i]);
+    if (shown.size() < per.size())
+      t += fmt::format("({} of {} episodes shown: those with the largest TCP position error; all in replay_report.json with --out)\n",
+                       shown.size(), per.size());
+    t += row(fmt::format("mean ({} eps)", per.size()), all);
+    t += "(the mean is over all compared actions: episodes weigh by their number of actions)\n";
+    std::printf("%s", t.c_str());
+  }
   if (!o.out.empty()) {
     fs::make_dirs(o.out);
     fs::atomic_write(stdfs::path(o.out) / "replay_report.json", j.dump(2) + "\n");
-    write_provenance(o.out, {{"checkpoint", o.ckpt, sha256_file((stdfs::path(o.ckpt) / "policy.safetensors").string())},
-                             {"episode", o.replay, ep.content_hash()}});
+    InputRecord data = single ? InputRecord{"episode", o.replay, eps.front().content_hash()}
+                              : InputRecord{"dataset", o.replay, fingerprint};
+    write_provenance(o.out, {{"checkpoint", o.ckpt, sha256_file((stdfs::path(o.ckpt) / "policy.safetensors").string())}, data});
   }
   return 0;
 }
 
 int run_deploy(const Opts& o) {
   if (o.ckpt.empty()) throw UsageError("--ckpt RUN is required");
+  if (o.width < 0 || o.height < 0) throw UsageError("--width / --height must be positive");
   deploy::PolicyRunner runner(o.ckpt);
+  const int trained_steps = runner.inference_steps();
+  try {
+    runner.set_inference_steps(o.inference_steps);
+  } catch (const UsageError& e) {
+    throw UsageError(std::string("--inference-steps: ") + e.what());
+  }
+  if (o.inference_steps > 0) log::info("{} DDIM steps per prediction (trained config: {})", runner.inference_steps(), trained_steps);
   if (!o.replay.empty()) return replay(o, runner);
+  if (!o.split.empty() || !o.part.empty()) throw UsageError("--split / --part go with --replay DATASET");
   if (o.backend != "sim") throw UsageError("--backend must be sim (real-hardware drivers are not part of this build)");
   if (o.task.empty()) throw UsageError("--task is required with --backend sim");
+  const deploy::Resolution res = deploy::camera_resolution(runner.trained_cameras(), o.width, o.height);
+  if (res.trained) log::verbose("cameras at {}x{}, the policy's training resolution", res.width, res.height);
   hw::SimBackendOptions so;
   so.task = o.task;
   so.seed = o.seed;
-  so.width = o.width;
-  so.height = o.height;
+  so.width = res.width;
+  so.height = res.height;
   so.allow_egl = !o.no_egl;
   const deploy::InferenceMode mode = deploy::parse_inference_mode(o.inference);
   if (o.realtime && o.no_realtime) throw UsageError("--realtime and --no-realtime exclude each other");
@@ -110,6 +249,9 @@ int run_deploy(const Opts& o) {
     log::warn("async inference without real-time pacing: the simulation runs ahead of the policy, so chunks arrive "
               "many ticks late (reported as delay / stale chunks)");
   auto backend = hw::make_sim_backend(so);
+  const episode::Meta live = backend->describe();
+  const auto cam_diff = deploy::camera_differences(runner.trained_cameras(), live.cameras);
+  if (!cam_diff.empty()) log::warn("{}", deploy::camera_warning(cam_diff, o.ckpt));
   deploy::LoopConfig lc;
   lc.inference = mode;
   lc.replan_every = o.replan;
@@ -126,38 +268,26 @@ int run_deploy(const Opts& o) {
   if (!o.record.empty()) {
     fs::make_dirs(o.record);
     ep_dir = stdfs::path(o.record) / episode::Dataset::next_episode_name(o.record);
-    episode::Meta m = backend->describe();
+    episode::Meta m = live;
     m.extra["policy"] = {{"ckpt", o.ckpt}, {"hand", policy::hand_scheme_name(runner.scheme())}, {"ensemble", o.ensemble},
-                         {"replan_every", o.replan},
-                         {"inference", o.inference}, {"realtime", so.realtime}};
+                         {"replan_every", o.replan}, {"inference", o.inference}, {"realtime", so.realtime},
+                         {"inference_steps", runner.inference_steps()}};
     rec = std::make_unique<episode::Writer>(ep_dir, m);
   }
   deploy::install_signal_handlers();
   auto rep = deploy::run_loop(*backend, runner, lc, rec.get());
   std::printf("%s\n", rep.summary().c_str());
   if (rec) {
-    episode::Annotations a;
-    bool all = !rep.phases.empty();
-    for (const auto& p : rep.phases) all &= p.success;
-    a.outcome = rep.phases.empty() ? "unknown" : all ? "success" : "failure";
-    for (auto p : rep.phases) {
-      if (p.frame >= rec->frames_written()) p.frame = rec->frames_written() - 1;
-      a.phases.push_back(p);
-    }
-    a.notes = "policy rollout (dq deploy); stopped: " + rep.stop_reason;
-    a.extra = {{"loop", rep.to_json()}};
-    rec->close(a);
-    auto ep = episode::Episode::open(ep_dir);
-    std::vector<int32_t> codes(rep.codes.begin(), rep.codes.end());
-    if (static_cast<int64_t>(codes.size()) == ep.num_frames())
-      episode::write_derived(ep, "executed_code", npy::serialize(npy::from_int32(codes, {static_cast<int64_t>(codes.size())})),
-                             {{"producer", "dq deploy"}, {"meaning", "hand code index executed at each tick (-1: raw joints)"}});
+    deploy::close_rollout(*rec, rep, "dq deploy", "policy rollout (dq deploy)");
     episode::Dataset::write_index(o.record);
     log::info("recorded the rollout as {}", ep_dir.string());
   }
   if (!o.out.empty()) {
+    nlohmann::json j = rep.to_json();
+    j["inference_steps"] = runner.inference_steps();
+    j["cameras"] = {{"resolution", {res.width, res.height}}, {"training_resolution", res.trained}, {"differences", cam_diff}};
     fs::make_dirs(o.out);
-    fs::atomic_write(stdfs::path(o.out) / "deploy_report.json", rep.to_json().dump(2) + "\n");
+    fs::atomic_write(stdfs::path(o.out) / "deploy_report.json", j.dump(2) + "\n");
     write_provenance(o.out, {{"checkpoint", o.ckpt, sha256_file((stdfs::path(o.ckpt) / "policy.safetensors").string())}},
                      {{"task", o.task}, {"seed", o.seed}});
   }
@@ -173,14 +303,19 @@ CommandSpec spec() {
           "classify: argmax code; raw/separate: joints). Prints per-stage latency (median/p99/max) and\n"
           "every missed deadline. Ctrl-C / SIGTERM stop the arm safely; a watchdog stops it if inference\n"
           "stalls. --record DATASET saves the rollout as an episode. --replay EPISODE feeds a recorded\n"
-          "episode's observations to the policy and reports the error against its recorded actions.\n"
+          "episode's observations to the policy and reports the error against its recorded actions;\n"
+          "--replay DATASET does so for every episode (or a split's part: --split NAME --part train|val)\n"
+          "and prints a table per episode with the mean over all actions. The cameras run at the\n"
+          "policy's training resolution unless --width/--height say otherwise, and a warning names any\n"
+          "camera whose resolution, intrinsics or pose differ from the training data's.\n"
           "--inference async (default) runs the policy on its own thread: the control ticks never wait for\n"
           "it, and a chunk that arrives d ticks after its observation is used from its step d on. With the\n"
           "sim backend async implies --realtime (advance() sleeps to each period's boundary, so the robot\n"
           "does not wait for the policy). --inference sync runs the policy inside the tick (deterministic;\n"
           "the simulated clock pauses while it runs), as dq eval does by default.",
           {"dq deploy --backend sim --task pick_place --ckpt out/run --seed 1000 --record out/rollouts",
-           "dq deploy --replay sample_data/pick_place/ep_000000 --ckpt out/run"},
+           "dq deploy --replay sample_data/pick_place/ep_000000 --ckpt out/run",
+           "dq deploy --replay sample_data/pick_place --split default --part val --ckpt out/run --out out/replay"},
           [](CLI::App& app) {
             auto o = std::make_shared<Opts>();
             app.add_option("--ckpt", o->ckpt, "Run folder of dq train")->required();
@@ -194,10 +329,15 @@ CommandSpec spec() {
             app.add_option("--hato-tau", o->hato_tau, "hato mode decay tau")->capture_default_str();
             app.add_option("--watchdog", o->watchdog, "Seconds of stalled inference before a safe stop")->capture_default_str();
             app.add_option("--record", o->record, "Dataset directory to record the rollout into");
-            app.add_option("--replay", o->replay, "Episode to replay offline instead of running a backend");
+            app.add_option("--replay", o->replay, "Episode or dataset to replay offline instead of running a backend");
+            app.add_option("--split", o->split, "With --replay DATASET: the split (dq data split --name; default: default)");
+            app.add_option("--part", o->part, "With --replay DATASET: the split's part, train or val (default: every episode)");
             app.add_option("--out", o->out, "Folder for the latency / replay report and provenance");
-            app.add_option("--width", o->width, "Simulated camera width")->capture_default_str();
-            app.add_option("--height", o->height, "Simulated camera height")->capture_default_str();
+            app.add_option("--width", o->width, "Simulated camera width (default: the policy's training resolution, else 320)");
+            app.add_option("--height", o->height, "Simulated camera height (default: the policy's training resolution, else 240)");
+            app.add_option("--inference-steps", o->inference_steps,
+                           "DDIM steps per prediction (1 .. the trained timesteps; default 0: the trained config's)")
+                ->capture_default_str();
             app.add_flag("--no-egl", o->no_egl, "Ray-cast the simulated cameras instead of EGL rendering");
             app.add_option("--inference", o->inference, "Policy inference: async (own thread) or sync (inside the tick)")
                 ->capture_default_str();

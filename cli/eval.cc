@@ -2,39 +2,101 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <cstdio>
 #include <memory>
 
 #include <fmt/format.h>
 
 #include "cli/command.h"
+#include "cli/video.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/hash.h"
 #include "core/log.h"
 #include "core/progress.h"
 #include "core/provenance.h"
+#include "deploy/camera_check.h"
 #include "deploy/control_loop.h"
 #include "deploy/protocol.h"
+#include "deploy/rollout_record.h"
+#include "deploy/trial_plot.h"
 
 namespace dq::cli {
 namespace {
 
 namespace stdfs = std::filesystem;
+using nlohmann::json;
 
 struct Opts {
-  std::string protocol, out;
-  int jobs = 1, width = 320, height = 240;
-  bool no_egl = false;
+  std::string protocol, out, record;
+  int jobs = 1;
+  int width = 0, height = 0;  // 0: each policy's training resolution (320x240 for runs without it)
+  int inference_steps = -1;   // -1: each policy's protocol option, else the trained value
+  bool no_egl = false, video = false;
 };
 
-deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEntry& pol, int trial, const Opts& o) {
+// What the parent settles per policy before any trial runs (checked once, not per trial).
+struct PolicyPlan {
+  deploy::Resolution res;
+  int inference_steps = 0;  // 0: the trained config's
+  int num_codes = 0;        // code / classify schemes: the codes (for the plot); 0 for raw joints
+  deploy::Demonstrations demos;  // --video: the training episodes' TCP paths, for the plot
+};
+
+// The backend as the control loop sees it, with two taps: every captured frame goes to the
+// trial's video and every state read (one per tick, after the capture) adds the measured TCP
+// to the executed path. Everything else is forwarded.
+class TapBackend : public hw::Backend {
+ public:
+  TapBackend(hw::Backend& inner, VideoSink* video, int max_steps) : in_(inner), video_(video) {
+    tcp_.reserve(static_cast<size_t>(std::max(0, max_steps)) + 1);
+  }
+  std::string name() const override { return in_.name(); }
+  episode::Meta describe() const override { return in_.describe(); }
+  void capture(std::vector<episode::CameraFrame>& frames, double* stamp) override {
+    in_.capture(frames, stamp);
+    if (video_) video_->add(frames);
+  }
+  hw::RobotState state() override { return in_.state(); }
+  void read_state(hw::RobotState& s) override {
+    in_.read_state(s);
+    tcp_.push_back({s.tcp[0], s.tcp[1]});
+  }
+  void command(const std::vector<std::array<double, 7>>& path, const std::array<double, 6>& hand) override {
+    in_.command(path, hand);
+  }
+  void advance() override { in_.advance(); }
+  void safe_stop() override { in_.safe_stop(); }
+  bool stopped() const override { return in_.stopped(); }
+  std::vector<episode::Phase> phases() const override { return in_.phases(); }
+  bool task_over() const override { return in_.task_over(); }
+  const deploy::PathXY& tcp_xy() const { return tcp_; }
+
+ private:
+  hw::Backend& in_;
+  VideoSink* video_;
+  deploy::PathXY tcp_;
+};
+
+stdfs::path media_base(const Opts& o, const std::string& policy, int trial) {
+  return stdfs::path(o.out) / "videos" / policy / fmt::format("trial_{:03d}", trial);
+}
+
+// `path` relative to the eval folder (the links in results.md and the trial JSON's paths).
+std::string rel_to_out(const Opts& o, const stdfs::path& path) {
+  return stdfs::absolute(path).lexically_normal().lexically_relative(stdfs::absolute(o.out).lexically_normal()).generic_string();
+}
+
+deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEntry& pol, const PolicyPlan& plan, int trial,
+                              const Opts& o, bool warn_cameras) {
   deploy::PolicyRunner runner(pol.ckpt);
+  runner.set_inference_steps(plan.inference_steps);  // checked by the parent
   hw::SimBackendOptions so;
   so.task = p.task;
   so.seed = p.seeds[trial];
-  so.width = o.width;
-  so.height = o.height;
+  so.width = plan.res.width;
+  so.height = plan.res.height;
   so.allow_egl = !o.no_egl;
   // Inference: sync by default (deterministic trials; the simulated clock pauses during
   // inference); a policy entry may ask for {inference: async}, which paces the cell in real
@@ -44,11 +106,43 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   so.realtime = lc.inference == deploy::InferenceMode::kAsync;
   if (pol.options.contains("realtime")) so.realtime = pol.options["realtime"].get<bool>();
   auto backend = hw::make_sim_backend(so);
+  const episode::Meta live = backend->describe();
+  const auto cam_diff = deploy::camera_differences(runner.trained_cameras(), live.cameras);
+  if (warn_cameras && !cam_diff.empty()) log::warn("policy '{}': {}", pol.name, deploy::camera_warning(cam_diff, pol.ckpt));
   lc.max_steps = p.max_steps;
   lc.seed = p.seeds[trial];
   if (pol.options.contains("ensemble")) lc.ensemble = deploy::parse_ensemble_mode(pol.options["ensemble"].get<std::string>());
   if (pol.options.contains("replan_every")) lc.replan_every = pol.options["replan_every"].get<int>();
-  auto rep = deploy::run_loop(*backend, runner, lc);
+
+  std::unique_ptr<VideoSink> video;
+  const stdfs::path base = media_base(o, pol.name, trial);
+  if (o.video) {
+    fs::make_dirs(base.parent_path());
+    video = std::make_unique<VideoSink>(base, live.control_rate_hz);
+  }
+  std::unique_ptr<episode::Writer> rec;
+  stdfs::path ep_dir;
+  if (!o.record.empty()) {
+    // One dataset per policy; trial k is episode ep_<k>, so a resumed protocol (or parallel
+    // workers) never collide. A half-written episode of an interrupted trial is replaced.
+    const stdfs::path ds = stdfs::path(o.record) / pol.name;
+    fs::make_dirs(ds);
+    ep_dir = ds / fmt::format("ep_{:06d}", trial);
+    if (stdfs::exists(ep_dir)) stdfs::remove_all(ep_dir);
+    episode::Meta m = live;
+    m.extra["policy"] = {{"name", pol.name},
+                         {"ckpt", pol.ckpt},
+                         {"hand", policy::hand_scheme_name(runner.scheme())},
+                         {"ensemble", pol.options.value("ensemble", "new")},
+                         {"replan_every", lc.replan_every},
+                         {"inference", deploy::to_string(lc.inference)},
+                         {"realtime", so.realtime},
+                         {"inference_steps", runner.inference_steps()}};
+    m.extra["eval"] = {{"protocol", o.protocol}, {"trial", trial}, {"seed", p.seeds[trial]}};
+    rec = std::make_unique<episode::Writer>(ep_dir, m);
+  }
+  TapBackend tap(*backend, video.get(), lc.max_steps);
+  auto rep = deploy::run_loop(tap, runner, lc, rec.get());
   deploy::TrialResult r;
   r.policy = pol.name;
   r.trial = trial;
@@ -66,7 +160,100 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   }
   r.extra = rep.to_json();
   r.extra["realtime"] = so.realtime;
+  r.extra["inference_steps"] = runner.inference_steps();
+  r.extra["cameras"] = {{"resolution", {plan.res.width, plan.res.height}}, {"training_resolution", plan.res.trained},
+                        {"differences", cam_diff}};
+  if (rec) {
+    deploy::close_rollout(*rec, rep, "dq eval", fmt::format("dq eval {}: policy {} trial {} (seed {})", o.protocol, pol.name, trial, p.seeds[trial]));
+    r.extra["episode"] = ep_dir.string();
+  }
+  if (video) {
+    const stdfs::path v = video->finish();
+    if (!v.empty()) r.extra["video"] = rel_to_out(o, v);
+    deploy::TrialPlot tp;
+    std::string outcome;
+    for (const auto& [name, ok] : r.phases) outcome += fmt::format("{}{} {}", outcome.empty() ? "" : ", ", name, ok ? "ok" : "failed");
+    tp.title = fmt::format("{} trial {} (seed {}): {}; {} ticks, stopped: {}", pol.name, trial, p.seeds[trial], outcome, rep.steps,
+                           rep.stop_reason);
+    tp.executed = tap.tcp_xy();
+    const auto end = backend->state().tcp;  // where the last tick left it
+    tp.executed.push_back({end[0], end[1]});
+    tp.demos = plan.demos.tcp_xy;
+    tp.demos_note = plan.demos.note;
+    if (live.extra.contains("layout")) tp.layout = live.extra["layout"];
+    tp.codes = rep.codes;
+    tp.num_codes = plan.num_codes;
+    tp.phases = rep.phases;
+    const stdfs::path plot = base.string() + "_plot.png";
+    deploy::save_trial_plot(plot, tp);
+    r.extra["plot"] = rel_to_out(o, plot);
+  }
   return r;
+}
+
+// Percent-encodes what would break a Markdown link target.
+std::string link_target(const std::string& path) {
+  std::string s;
+  for (unsigned char c : path) {
+    if (std::isalnum(c) || std::string("/._-~").find(static_cast<char>(c)) != std::string::npos) s += static_cast<char>(c);
+    else s += fmt::format("%{:02X}", c);
+  }
+  return s;
+}
+
+// The failed trials (any phase not reached) with links to their video, plot and episode.
+std::string failed_trials_markdown(const std::vector<deploy::TrialResult>& results, const Opts& o) {
+  std::string s;
+  for (const auto& r : results) {
+    bool failed = false;
+    for (const auto& ph : r.phases) failed |= !ph.second;
+    if (!failed || !(r.extra.contains("video") || r.extra.contains("plot"))) continue;
+    std::string phases, links;
+    for (const auto& [name, ok] : r.phases) phases += fmt::format("{}{} {}", phases.empty() ? "" : ", ", name, ok ? "ok" : "failed");
+    for (const char* key : {"video", "plot"})
+      if (r.extra.contains(key) && r.extra[key].is_string())
+        links += fmt::format(" [{}]({})", key, link_target(r.extra[key].get<std::string>()));
+    if (r.extra.contains("episode") && r.extra["episode"].is_string())
+      links += fmt::format(" [episode]({})", link_target(rel_to_out(o, r.extra["episode"].get<std::string>())));
+    s += fmt::format("- {} trial {} (seed {}): {} —{}\n", r.policy, r.trial, r.seed, phases, links);
+  }
+  return s.empty() ? "" : "\n## Failed trials\n\n" + s;
+}
+
+// Settles each policy's resolution, DDIM steps and plot inputs, refusing bad values before
+// any trial runs (one line naming the protocol or the option).
+std::vector<PolicyPlan> plan_policies(const deploy::Protocol& p, const Opts& o) {
+  std::vector<PolicyPlan> plans;
+  for (const auto& pol : p.policies) {
+    PolicyPlan plan;
+    deploy::PolicyRunner runner(pol.ckpt);
+    plan.res = deploy::camera_resolution(runner.trained_cameras(), o.width, o.height);
+    if (o.inference_steps >= 0) {
+      plan.inference_steps = o.inference_steps;
+      try {
+        runner.set_inference_steps(plan.inference_steps);
+      } catch (const UsageError& e) {
+        throw UsageError(fmt::format("--inference-steps: policy '{}': {}", pol.name, e.what()));
+      }
+    } else if (pol.options.contains("inference_steps")) {
+      plan.inference_steps = pol.options["inference_steps"].get<int>();
+      try {
+        runner.set_inference_steps(plan.inference_steps);
+      } catch (const UsageError& e) {
+        throw Error(o.protocol, fmt::format("policy '{}': inference_steps: {}", pol.name, e.what()));
+      }
+    }
+    if (runner.scheme() == policy::HandScheme::kCode || runner.scheme() == policy::HandScheme::kClassify)
+      plan.num_codes = runner.normalization().num_codes;
+    if (o.video) {
+      plan.demos = deploy::load_demonstrations(pol.ckpt);
+      if (plan.demos.tcp_xy.empty()) log::info("policy '{}': plots without the demonstrations ({})", pol.name, plan.demos.note);
+    }
+    log::verbose("policy '{}': cameras {}x{}{}, {} DDIM steps", pol.name, plan.res.width, plan.res.height,
+                 plan.res.trained ? " (training resolution)" : "", runner.inference_steps());
+    plans.push_back(std::move(plan));
+  }
+  return plans;
 }
 
 int run_eval(const Opts& o) {
@@ -74,8 +261,10 @@ int run_eval(const Opts& o) {
   if (p.backend != "sim")
     throw Error(o.protocol, "backend '" + p.backend + "': only the simulated backend is available in this build");
   if (o.jobs < 1) throw UsageError("--jobs must be >= 1");
+  if (o.width < 0 || o.height < 0) throw UsageError("--width / --height must be positive");
   for (const auto& pol : p.policies)
     if (!stdfs::exists(stdfs::path(pol.ckpt) / "run.json")) throw Error(pol.ckpt, "policy '" + pol.name + "': not a dq train run");
+  const auto plans = plan_policies(p, o);
   fs::make_dirs(o.out);
   std::vector<InputRecord> inputs = {{"protocol", o.protocol, sha256_file(o.protocol)}};
   for (const auto& pol : p.policies)
@@ -87,11 +276,19 @@ int run_eval(const Opts& o) {
     for (int t = 0; t < p.trials; ++t)
       if (!stdfs::exists(deploy::trial_path(o.out, p.policies[k].name, t))) todo.push_back({static_cast<int>(k), t});
   if (!done.empty()) log::info("resuming: {} trials done, {} to run", done.size(), todo.size());
+  // The camera warning once per policy: by the trial that runs first for it.
+  std::vector<bool> first(todo.size(), false);
+  {
+    std::vector<bool> seen(p.policies.size(), false);
+    for (size_t i = 0; i < todo.size(); ++i)
+      if (!seen[todo[i].first]) first[i] = seen[todo[i].first] = true;
+  }
   Progress prog("eval", static_cast<int64_t>(todo.size()), "trials");
   if (o.jobs == 1 || todo.size() <= 1) {
     deploy::install_signal_handlers();
-    for (auto [k, t] : todo) {
-      deploy::write_trial(o.out, run_trial(p, p.policies[k], t, o));
+    for (size_t i = 0; i < todo.size(); ++i) {
+      auto [k, t] = todo[i];
+      deploy::write_trial(o.out, run_trial(p, p.policies[k], plans[k], t, o, first[i]));
       prog.advance();
     }
   } else {
@@ -105,7 +302,7 @@ int run_eval(const Opts& o) {
         int rc = 0;
         try {
           for (size_t i = static_cast<size_t>(w); i < todo.size(); i += static_cast<size_t>(jobs))
-            deploy::write_trial(o.out, run_trial(p, p.policies[todo[i].first], todo[i].second, o));
+            deploy::write_trial(o.out, run_trial(p, p.policies[todo[i].first], plans[todo[i].first], todo[i].second, o, first[i]));
         } catch (const Error& e) {
           std::fprintf(stderr, "dq eval: error: %s\n", e.message().c_str());
           rc = 1;
@@ -136,9 +333,17 @@ int run_eval(const Opts& o) {
     if (failed) throw Error(o.out, fmt::format("{} worker processes failed; rerun to resume the missing trials", failed));
   }
   prog.finish();
+  if (!o.record.empty())
+    for (size_t k = 0; k < p.policies.size(); ++k) {
+      const stdfs::path ds = stdfs::path(o.record) / p.policies[k].name;
+      if (!stdfs::is_directory(ds)) continue;
+      episode::Dataset::write_index(ds);
+      write_provenance(ds.string(), {inputs[0], inputs[k + 1]}, {{"policy", p.policies[k].name}});
+    }
   auto results = deploy::read_trials(o.out, p);
   auto s = deploy::summarize(p, results);
   std::string md = "# " + p.task + ": " + std::to_string(p.trials) + " trials per policy\n\n" + deploy::summary_markdown(s, p.task);
+  md += failed_trials_markdown(results, o);
   fs::atomic_write(stdfs::path(o.out) / "results.md", md);
   fs::atomic_write(stdfs::path(o.out) / "results.csv", deploy::summary_csv(s));
   std::printf("%s", md.c_str());
@@ -154,19 +359,34 @@ CommandSpec spec() {
           "in parallel processes. OUT/results.md and results.csv hold success % per phase and the\n"
           "average with 95% Wilson intervals, laid out like the paper's Table I. Protocol keys: task,\n"
           "trials (20), seed_start or seeds, phases, max_steps, policies [{name, ckpt, ensemble,\n"
-          "replan_every, inference (sync | async), realtime}], backend (sim). Inference is sync by default\n"
-          "(deterministic trials: the simulated clock pauses while the policy runs); async runs it on its\n"
-          "own thread with the cell paced in real time, so results then depend on machine speed and load.",
-          {"dq eval protocols/pick_place.yaml --out out/eval --jobs 2"},
+          "replan_every, inference (sync | async), realtime, inference_steps}], backend (sim). Inference is\n"
+          "sync by default (deterministic trials: the simulated clock pauses while the policy runs); async\n"
+          "runs it on its own thread with the cell paced in real time, so results then depend on machine\n"
+          "speed and load. Each policy's cameras run at its training resolution unless --width/--height\n"
+          "are given; a warning names cameras that differ from the training data's.\n"
+          "--record DIR saves every trial as an episode, DIR/<policy>/ep_<trial> (one dataset per policy).\n"
+          "--video writes OUT/videos/<policy>/trial_<k>.mp4 (or .png strip) and trial_<k>_plot.png (top view\n"
+          "of the TCP path against the demonstrations, the task's objects, the hand code over time);\n"
+          "results.md links the failed trials' videos and plots.",
+          {"dq eval protocols/pick_place.yaml --out out/eval --jobs 2",
+           "dq eval protocols/pick_place.yaml --out out/eval --record out/eval_rollouts --video --inference-steps 8"},
           [](CLI::App& app) {
             auto o = std::make_shared<Opts>();
             app.add_option("protocol", o->protocol, "Protocol YAML")->required();
             app.add_option("-o,--out", o->out, "Output folder (resumed if it holds trials)")->required();
             app.add_option("-j,--jobs", o->jobs, "Parallel trial processes")->capture_default_str();
-            app.add_option("--width", o->width, "Simulated camera width")->capture_default_str();
-            app.add_option("--height", o->height, "Simulated camera height")->capture_default_str();
+            app.add_option("--width", o->width, "Simulated camera width (default: each policy's training resolution, else 320)");
+            app.add_option("--height", o->height, "Simulated camera height (default: each policy's training resolution, else 240)");
             app.add_flag("--no-egl", o->no_egl, "Ray-cast the simulated cameras");
-            return [o] { return run_eval(*o); };
+            app.add_option("--record", o->record, "Save every trial as an episode under DIR/<policy>/ (one dataset per policy)");
+            app.add_flag("--video", o->video, "Write a video (MP4, or PNG strip) and a plot per trial under OUT/videos/<policy>/");
+            auto* steps = app.add_option("--inference-steps", o->inference_steps,
+                                         "DDIM steps per prediction for every policy (overrides the protocol's "
+                                         "inference_steps; default: the protocol's, else the trained value)");
+            return [o, steps] {
+              if (steps->count() && o->inference_steps < 0) throw UsageError("--inference-steps must be >= 0 (0: the trained value)");
+              return run_eval(*o);
+            };
           }};
 }
 

@@ -64,15 +64,21 @@ Protocol parse_protocol(const std::string& text, const std::string& where) {
       for (const auto& kv : pol) {
         std::string k = kv.first.as<std::string>();
         if (k == "name" || k == "ckpt") continue;
-        static const std::set<std::string> known_opts = {"ensemble", "replan_every", "inference", "realtime"};
+        static const std::set<std::string> known_opts = {"ensemble", "replan_every", "inference", "realtime", "inference_steps"};
         if (!known_opts.count(k))
-          throw Error(where, "policy '" + e.name + "': unknown option '" + k + "' (ensemble, replan_every, inference, realtime)");
+          throw Error(where, "policy '" + e.name + "': unknown option '" + k +
+                                 "' (ensemble, replan_every, inference, realtime, inference_steps)");
         e.options[k] = config::parse_yaml(YAML::Dump(kv.second), where);
       }
       if (e.options.contains("inference")) {
         const auto& v = e.options["inference"];
         if (!v.is_string() || (v != "sync" && v != "async"))
           throw Error(where, "policy '" + e.name + "': inference must be sync or async");
+      }
+      if (e.options.contains("inference_steps")) {
+        const auto& v = e.options["inference_steps"];
+        if (!v.is_number_integer() || v.get<int64_t>() < 0)
+          throw Error(where, "policy '" + e.name + "': inference_steps must be a whole number >= 0 (0: the trained value)");
       }
       if (e.options.contains("realtime") && !e.options["realtime"].is_boolean())
         throw Error(where, "policy '" + e.name + "': realtime must be true or false");

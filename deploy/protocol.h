@@ -15,7 +15,10 @@
 //
 // Per-policy options: ensemble (new|old|avg|act|hato), replan_every, inference (sync, the
 // default: deterministic, the simulated clock pauses during inference | async: the policy on
-// its own thread, the cell paced in real time), realtime (pacing on/off; default: on iff async).
+// its own thread, the cell paced in real time), realtime (pacing on/off; default: on iff async),
+// inference_steps (DDIM steps per prediction, 1 .. the trained timesteps; 0 or absent: the
+// trained config's value; `dq eval --inference-steps` overrides it for every policy), e.g.
+//     - {name: DQ-RISE-4, ckpt: runs/code, inference_steps: 4}
 //
 // Each trial's outcome is one JSON file, <out>/trials/<policy>/trial_<k>.json, written
 // atomically when the trial ends; an interrupted protocol resumes by skipping trials whose file

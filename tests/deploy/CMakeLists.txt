@@ -8,3 +8,11 @@ if(TARGET dq_sim)
   dq_add_test(deploy alloc LIBS dq_cli TIMEOUT 600)
   target_sources(test_deploy_alloc PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
 endif()
+if(TARGET dq_sim)
+  # Issue 10: eval's recordings / videos / plots, replay over a dataset, deploy and eval options.
+  foreach(t eval_outputs replay_dataset deploy_options)
+    dq_add_test(deploy ${t} LIBS dq_cli TIMEOUT 600)
+    target_sources(test_deploy_${t} PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc
+                   ${CMAKE_CURRENT_SOURCE_DIR}/tiny_run.cc)
+  endforeach()
+endif()
