@@ -69,9 +69,13 @@ struct ReplayStats {
 };
 
 // Feeds the episode's observations to the policy every --replan frames and compares the
-// chunk's first --replan actions with the recorded ones. Each episode starts from the same
-// sampling seed, so its numbers do not depend on the other episodes replayed with it.
-ReplayStats replay_episode(const episode::Episode& ep, const Opts& o, deploy::PolicyRunner& runner, Progress& prog) {
+// chunk's first --replan actions with the targets the run was trained on: with action_source
+// "command" step h of frame f is frame f+h's commanded TCP, with "state" the TCP measured at
+// frame f+1+h (the hand target and code label are those of the same frame in both). Each
+// episode starts from the same sampling seed, so its numbers do not depend on the other
+// episodes replayed with it.
+ReplayStats replay_episode(const episode::Episode& ep, const Opts& o, deploy::PolicyRunner& runner, bool state_targets,
+                           Progress& prog) {
   ReplayStats s;
   s.episode = ep.dir().string();
   Rng rng(o.seed);
@@ -86,22 +90,23 @@ ReplayStats replay_episode(const episode::Episode& ep, const Opts& o, deploy::Po
     deploy::DecodedChunk chunk;
     runner.predict(frames, ep.meta().cameras, rng, &chunk);
     for (int h = 0; h < o.replan && h < H && i + h < ep.num_frames(); ++h) {
-      const auto& rec = ep.frame(i + h);
+      const int64_t k = state_targets ? std::min(i + 1 + h, ep.num_frames() - 1) : i + h;
+      const auto& rec = ep.frame(k);
+      const auto& target = state_targets ? rec.tcp : rec.action_tcp;
       std::array<double, 7> tcp;
       std::array<double, 6> hand;
       int code;
       runner.to_command(&chunk.values[static_cast<size_t>(h) * runner.ensemble_dim()], &tcp, &hand, &code);
-      s.pos += std::sqrt(std::pow(tcp[0] - rec.action_tcp[0], 2) + std::pow(tcp[1] - rec.action_tcp[1], 2) +
-                         std::pow(tcp[2] - rec.action_tcp[2], 2));
+      s.pos += std::sqrt(std::pow(tcp[0] - target[0], 2) + std::pow(tcp[1] - target[1], 2) + std::pow(tcp[2] - target[2], 2));
       s.rot += geom::rotation_angle(geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]}),
-                                    geom::quat_to_matrix({rec.action_tcp[3], rec.action_tcp[4], rec.action_tcp[5], rec.action_tcp[6]}));
+                                    geom::quat_to_matrix({target[3], target[4], target[5], target[6]}));
       double he = 0;
       for (int j = 0; j < 6; ++j) he += std::abs(hand[j] - rec.action_hand[j]);
       s.hand += he / 6;
       ++s.n;
-      if (code >= 0 && static_cast<size_t>(i + h) < labels.size()) {
+      if (code >= 0 && static_cast<size_t>(k) < labels.size()) {
         ++s.n_code;
-        s.code_ok += static_cast<int>(labels[static_cast<size_t>(i + h)]) == code;
+        s.code_ok += static_cast<int>(labels[static_cast<size_t>(k)]) == code;
       }
     }
     prog.advance();
@@ -149,6 +154,15 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
     log::warn("{} ({})", deploy::camera_warning(diff, o.ckpt), ep.dir().string());
     break;
   }
+  // What the run learnt to predict (run.json action_source; runs without it: the commands).
+  std::string action_source = "command";
+  try {
+    action_source = nlohmann::json::parse(fs::read_file(stdfs::path(o.ckpt) / "run.json")).value("action_source", "command");
+  } catch (const nlohmann::json::exception&) {
+    // PolicyRunner already read it; keep the default
+  }
+  if (action_source != "command" && action_source != "state")
+    throw Error((stdfs::path(o.ckpt) / "run.json").string(), "unknown action_source '" + action_source + "' (command | state)");
   Progress prog("replay", predictions, "predictions");
   std::vector<ReplayStats> per;
   ReplayStats all;
@@ -158,12 +172,13 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
       log::warn("{}: no frames; skipped", ep.dir().string());
       continue;
     }
-    per.push_back(replay_episode(ep, o, runner, prog));
+    per.push_back(replay_episode(ep, o, runner, action_source == "state", prog));
     all.add(per.back());
   }
   prog.finish();
   if (all.n == 0) throw Error(o.replay, "no frames to compare in any episode");
-  nlohmann::json j = {{"ckpt", o.ckpt}, {"replan_every", o.replan}, {"inference_steps", runner.inference_steps()}};
+  nlohmann::json j = {{"ckpt", o.ckpt}, {"replan_every", o.replan}, {"inference_steps", runner.inference_steps()},
+                      {"action_source", action_source}};
   all.fill(j);
   if (single) {
     j["episode"] = o.replay;

@@ -40,6 +40,7 @@ struct Opts {
 struct PolicyPlan {
   deploy::Resolution res;
   int inference_steps = 0;  // 0: the trained config's
+  int steps_used = 0;       // the DDIM steps that gives (as the trial JSONs record them)
   int num_codes = 0;        // code / classify schemes: the codes (for the plot); 0 for raw joints
   deploy::Demonstrations demos;  // --video: the training episodes' TCP paths, for the plot
 };
@@ -243,6 +244,7 @@ std::vector<PolicyPlan> plan_policies(const deploy::Protocol& p, const Opts& o) 
         throw Error(o.protocol, fmt::format("policy '{}': inference_steps: {}", pol.name, e.what()));
       }
     }
+    plan.steps_used = runner.inference_steps();
     if (runner.scheme() == policy::HandScheme::kCode || runner.scheme() == policy::HandScheme::kClassify)
       plan.num_codes = runner.normalization().num_codes;
     if (o.video) {
@@ -276,6 +278,21 @@ int run_eval(const Opts& o) {
     for (int t = 0; t < p.trials; ++t)
       if (!stdfs::exists(deploy::trial_path(o.out, p.policies[k].name, t))) todo.push_back({static_cast<int>(k), t});
   if (!done.empty()) log::info("resuming: {} trials done, {} to run", done.size(), todo.size());
+  // Trials recorded with other DDIM steps or cameras would be mixed into one table row.
+  for (size_t k = 0; k < p.policies.size() && !todo.empty(); ++k)
+    for (const auto& r : done) {
+      if (r.policy != p.policies[k].name) continue;
+      const json want_res = {plans[k].res.width, plans[k].res.height};
+      const bool steps_differ = r.extra.contains("inference_steps") && r.extra["inference_steps"] != plans[k].steps_used;
+      const bool res_differ = r.extra.contains("cameras") && r.extra["cameras"].value("resolution", want_res) != want_res;
+      if (!steps_differ && !res_differ) continue;
+      log::warn("{}: recorded with {} DDIM steps at {}, this run uses {} at {}x{}; results.md mixes them (use another --out "
+                "to keep them apart)",
+                deploy::trial_path(o.out, r.policy, r.trial).string(), r.extra.value("inference_steps", json(0)).dump(),
+                r.extra.contains("cameras") ? r.extra["cameras"].value("resolution", json()).dump() : "?", plans[k].steps_used,
+                plans[k].res.width, plans[k].res.height);
+      break;  // one warning per policy
+    }
   // The camera warning once per policy: by the trial that runs first for it.
   std::vector<bool> first(todo.size(), false);
   {

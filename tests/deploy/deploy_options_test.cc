@@ -106,6 +106,16 @@ TEST_F(DeployOptions, ProtocolInferenceStepsPerPolicy) {
   r = run_dq({"eval", (d / "steps.yaml").string(), "--out", (d / "eval_steps3").string(), "--inference-steps", "3"});
   ASSERT_EQ(r.code, 0) << r.err;
   for (const auto& t : deploy::read_trials(d / "eval_steps3", p)) EXPECT_EQ(t.extra["inference_steps"], 3);
+  // Resuming with other steps would mix them into one table: warned, naming the trial file.
+  stdfs::remove(deploy::trial_path(d / "eval_steps", "trained", 0));
+  r = run_dq({"eval", (d / "steps.yaml").string(), "--out", (d / "eval_steps").string(), "--inference-steps", "2"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(count(r.err, "DDIM steps at"), 0u) << r.err;  // 'two' ran with 2: nothing mixed
+  stdfs::remove(deploy::trial_path(d / "eval_steps", "trained", 0));
+  r = run_dq({"eval", (d / "steps.yaml").string(), "--out", (d / "eval_steps").string(), "--inference-steps", "3"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(count(r.err, "recorded with 2 DDIM steps at [64,48], this run uses 3 at 64x48"), 1u) << r.err;
+  EXPECT_NE(r.err.find("trials/two/trial_000.json"), std::string::npos) << r.err;
   // Out of range for the policy: a one-line error naming the protocol, before any trial runs.
   fs::atomic_write(d / "bad_steps.yaml", head + "  - {name: many, ckpt: " + run() + ", inference_steps: 5000}\n");
   r = run_dq({"eval", (d / "bad_steps.yaml").string(), "--out", (d / "eval_bad").string()});

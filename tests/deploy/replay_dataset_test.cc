@@ -76,6 +76,26 @@ TEST_F(ReplayDataset, OverallIsTheActionWeightedMeanAndEpisodesMatchSingleReplay
   }
 }
 
+TEST_F(ReplayDataset, ComparesWithWhatTheRunWasTrainedToPredict) {
+  const auto d = dir_->path();
+  const std::string ep = (d / "data" / "ep_000000").string();
+  json cmd = replay({"--replay", ep}, "src_command");
+  EXPECT_EQ(cmd["action_source"], "command");
+  // The same weights, declared as trained on the reached poses (action_source: state): the
+  // targets are then the TCP measured one frame later, so the errors change.
+  dq::testing::copy_run(d / "run", d / "run_state");
+  json rj = json::parse(fs::read_file(d / "run" / "run.json"));
+  rj["action_source"] = "state";
+  fs::atomic_write(d / "run_state" / "run.json", rj.dump(2));
+  auto r = run_dq({"deploy", "--ckpt", (d / "run_state").string(), "--replan", "8", "--replay", ep, "--out",
+                   (d / "src_state").string()});
+  ASSERT_EQ(r.code, 0) << r.err;
+  json st = json::parse(fs::read_file(d / "src_state" / "replay_report.json"));
+  EXPECT_EQ(st["action_source"], "state");
+  EXPECT_EQ(st["actions_compared"], cmd["actions_compared"]);
+  EXPECT_NE(st["tcp_position_error_mm"].get<double>(), cmd["tcp_position_error_mm"].get<double>());
+}
+
 TEST_F(ReplayDataset, SplitPartSelectsItsEpisodes) {
   const auto d = dir_->path();
   const json split = json::parse(fs::read_file(d / "data" / "splits" / "half.json"));
