@@ -245,6 +245,19 @@ std::vector<PolicyPlan> plan_policies(const deploy::Protocol& p, const Opts& o) 
       }
     }
     plan.steps_used = runner.inference_steps();
+    // Options a trial would refuse, refused here once (not by every worker process).
+    if (pol.options.contains("replan_every")) {
+      const auto& v = pol.options["replan_every"];
+      if (!v.is_number_integer() || v.get<int64_t>() < 1 || v.get<int64_t>() > runner.horizon())
+        throw Error(o.protocol, fmt::format("policy '{}': replan_every must be 1..{} (its horizon)", pol.name, runner.horizon()));
+    }
+    if (pol.options.contains("ensemble")) {
+      try {
+        deploy::parse_ensemble_mode(pol.options["ensemble"].is_string() ? pol.options["ensemble"].get<std::string>() : "");
+      } catch (const UsageError& e) {
+        throw Error(o.protocol, fmt::format("policy '{}': {}", pol.name, e.what()));
+      }
+    }
     if (runner.scheme() == policy::HandScheme::kCode || runner.scheme() == policy::HandScheme::kClassify)
       plan.num_codes = runner.normalization().num_codes;
     if (o.video) {

@@ -124,6 +124,13 @@ TEST_F(DeployOptions, ProtocolInferenceStepsPerPolicy) {
   EXPECT_NE(r.err.find("bad_steps.yaml"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("inference_steps"), std::string::npos) << r.err;
   EXPECT_FALSE(stdfs::exists(d / "eval_bad" / "trials"));
+  for (const std::string opt : {"replan_every: 9", "ensemble: newest"}) {  // the horizon is 8
+    fs::atomic_write(d / "bad_opt.yaml", head + "  - {name: opt, ckpt: " + run() + ", " + opt + "}\n");
+    r = run_dq({"eval", (d / "bad_opt.yaml").string(), "--out", (d / "eval_bad_opt").string()});
+    EXPECT_EQ(r.code, 1) << opt;
+    EXPECT_EQ(count(r.err, "\n"), 1u) << r.err;
+    EXPECT_NE(r.err.find("bad_opt.yaml: policy 'opt'"), std::string::npos) << r.err;
+  }
   r = run_dq({"eval", (d / "steps.yaml").string(), "--out", (d / "eval_bad2").string(), "--inference-steps", "5000"});
   EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_EQ(count(r.err, "\n"), 1u) << r.err;
