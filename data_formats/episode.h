@@ -245,6 +245,8 @@ class Dataset {
 };
 
 // ---- JSON (the meta/annotation encodings, shared with the Python reader's view) ---------
+nlohmann::json to_json(const CameraInfo& c);
+CameraInfo camera_from_json(const nlohmann::json& j, const std::string& where);
 nlohmann::json to_json(const Meta& m);
 Meta meta_from_json(const nlohmann::json& j, const std::string& where);
 nlohmann::json to_json(const Annotations& a);

@@ -39,21 +39,43 @@ std::array<double, N> need_array(const json& j, const char* key, const std::stri
 
 }  // namespace
 
+json to_json(const CameraInfo& c) {
+  return {{"name", c.name},
+          {"serial", c.serial},
+          {"model", c.model},
+          {"width", c.width},
+          {"height", c.height},
+          {"K", c.K},
+          {"distortion", c.distortion},
+          {"depth_scale", c.depth_scale},
+          {"base_T_cam", c.base_T_cam},
+          {"has_color", c.has_color},
+          {"has_depth", c.has_depth}};
+}
+
+CameraInfo camera_from_json(const json& c, const std::string& w) {
+  if (!c.is_object()) throw Error(w, "camera is not a JSON object");
+  CameraInfo ci;
+  ci.name = need<std::string>(c, "name", w);
+  if (ci.name.empty() || ci.name.find('/') != std::string::npos || ci.name[0] == '.')
+    throw Error(w, "invalid camera name '" + ci.name + "'");
+  ci.serial = opt<std::string>(c, "serial", "");
+  ci.model = opt<std::string>(c, "model", "");
+  ci.width = need<int>(c, "width", w);
+  ci.height = need<int>(c, "height", w);
+  if (ci.width <= 0 || ci.height <= 0) throw Error(w, "image size must be positive");
+  ci.K = need_array<9>(c, "K", w);
+  ci.distortion = opt<std::vector<double>>(c, "distortion", {});
+  ci.depth_scale = need<double>(c, "depth_scale", w);
+  ci.base_T_cam = need_array<16>(c, "base_T_cam", w);
+  ci.has_color = opt<bool>(c, "has_color", true);
+  ci.has_depth = opt<bool>(c, "has_depth", true);
+  return ci;
+}
+
 json to_json(const Meta& m) {
   json cams = json::array();
-  for (const auto& c : m.cameras) {
-    cams.push_back({{"name", c.name},
-                    {"serial", c.serial},
-                    {"model", c.model},
-                    {"width", c.width},
-                    {"height", c.height},
-                    {"K", c.K},
-                    {"distortion", c.distortion},
-                    {"depth_scale", c.depth_scale},
-                    {"base_T_cam", c.base_T_cam},
-                    {"has_color", c.has_color},
-                    {"has_depth", c.has_depth}});
-  }
+  for (const auto& c : m.cameras) cams.push_back(to_json(c));
   return {{"schema", "dq.episode"},
           {"schema_version", m.schema_version},
           {"task", m.task},
@@ -97,26 +119,8 @@ Meta meta_from_json(const json& j, const std::string& where) {
   m.dq_version = opt<std::string>(j, "dq_version", "");
   m.created_utc = opt<std::string>(j, "created_utc", "");
   if (!j.contains("cameras") || !j["cameras"].is_array()) throw Error(where, "missing 'cameras' array");
-  for (size_t i = 0; i < j["cameras"].size(); ++i) {
-    const json& c = j["cameras"][i];
-    std::string w = where + fmt::format(": cameras[{}]", i);
-    CameraInfo ci;
-    ci.name = need<std::string>(c, "name", w);
-    if (ci.name.empty() || ci.name.find('/') != std::string::npos || ci.name[0] == '.')
-      throw Error(w, "invalid camera name '" + ci.name + "'");
-    ci.serial = opt<std::string>(c, "serial", "");
-    ci.model = opt<std::string>(c, "model", "");
-    ci.width = need<int>(c, "width", w);
-    ci.height = need<int>(c, "height", w);
-    if (ci.width <= 0 || ci.height <= 0) throw Error(w, "image size must be positive");
-    ci.K = need_array<9>(c, "K", w);
-    ci.distortion = opt<std::vector<double>>(c, "distortion", {});
-    ci.depth_scale = need<double>(c, "depth_scale", w);
-    ci.base_T_cam = need_array<16>(c, "base_T_cam", w);
-    ci.has_color = opt<bool>(c, "has_color", true);
-    ci.has_depth = opt<bool>(c, "has_depth", true);
-    m.cameras.push_back(std::move(ci));
-  }
+  for (size_t i = 0; i < j["cameras"].size(); ++i)
+    m.cameras.push_back(camera_from_json(j["cameras"][i], where + fmt::format(": cameras[{}]", i)));
   return m;
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <csignal>
 #include <mutex>
@@ -382,6 +383,15 @@ std::string LoopReport::summary() const {
 LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig& cfg, episode::Writer* recorder) {
   using clock = std::chrono::steady_clock;
   auto ms = [](clock::time_point a, clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
+  // A chunk with a NaN or infinity (damaged weights, a diverged network) never reaches the
+  // robot: the arm stops (the catch below) and the loop ends with one line saying why.
+  auto require_finite = [](const DecodedChunk& ch, int64_t t_obs) {
+    for (double v : ch.values)
+      if (!std::isfinite(v))
+        throw Error(fmt::format("the policy produced a non-finite action (observation of tick {}); the arm was "
+                                "stopped (damaged weights or a diverged network?)",
+                                t_obs));
+  };
   if (cfg.replan_every < 1 || cfg.replan_every > policy.horizon())
     throw UsageError(fmt::format("replan interval must be 1..{} (the horizon)", policy.horizon()));
   const bool async = cfg.inference == InferenceMode::kAsync;
@@ -471,6 +481,7 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
           if (cfg.before_inference) cfg.before_inference();
           policy.predict_cloud(obs.cloud, rng, &chunk, &times);
           dog.end();
+          require_finite(chunk, t);
           ens.add(chunk.values.data(), t);
           t_inf.push_back(times.inference_ms);
           delays.push_back(0);
@@ -484,6 +495,7 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
           const int64_t d = t - t_obs;  // ticks since the chunk's observation
           t_inf.push_back(times.inference_ms);
           delays.push_back(static_cast<double>(d));
+          require_finite(chunk, t_obs);
           if (d >= H)
             rep.stale_chunks++;
           else

@@ -1,6 +1,7 @@
 #include "deploy/policy_runner.h"
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 
 #include <fmt/format.h>
@@ -27,11 +28,30 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
   } catch (const json::exception&) {
     throw Error(rj.string(), "invalid JSON");
   }
-  policy_ = policy::Policy::load((stdfs::path(run_dir) / run.value("weights", "policy.safetensors")).string());
+  const stdfs::path weights = stdfs::path(run_dir) / run.value("weights", "policy.safetensors");
+  // The weights' hash, when the run recorded it, guards against a damaged or replaced file
+  // (a few flipped bytes load silently otherwise and give NaN or nonsense actions).
+  const std::string want = run.value("weights_sha256", "");
+  if (!want.empty()) {
+    if (!stdfs::exists(weights)) throw Error(weights.string(), "policy weights missing");
+    if (sha256_file(weights.string()) != want)
+      throw Error(weights.string(), "policy weights do not match the SHA-256 in run.json (damaged or replaced file)");
+  }
+  policy_ = policy::Policy::load(weights.string());
+  for (const auto& [name, p] : policy_->named_parameters())
+    for (int64_t i = 0; i < p.numel(); ++i)
+      if (!std::isfinite(p.value()[i])) throw Error(weights.string(), "policy weight '" + name + "' is not finite");
   policy_->eval();
   policy_->prepare_inference();  // half-precision UNet weights for batch-1 inference
-  norm_ = trainers::Normalization::from_json(run.at("normalization"), rj.string());
-  cloud_ = perception::CloudConfig::from_json(run.at("cloud"), rj.string());
+  try {
+    norm_ = trainers::Normalization::from_json(run.at("normalization"), rj.string());
+    cloud_ = perception::CloudConfig::from_json(run.at("cloud"), rj.string());
+    if (run.contains("cameras"))
+      for (size_t i = 0; i < run["cameras"].size(); ++i)
+        cameras_.push_back(episode::camera_from_json(run["cameras"][i], rj.string() + fmt::format(": cameras[{}]", i)));
+  } catch (const json::exception& e) {
+    throw Error(rj.string(), e.what());
+  }
   if (policy::hand_scheme_name(scheme()) != run.value("hand", std::string()))
     throw Error(rj.string(), "run.json's hand scheme does not match the policy's config");
   switch (scheme()) {
@@ -41,18 +61,25 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
     case HandScheme::kClassify: ensemble_dim_ = 9 + config().num_codes; break;
   }
   if (scheme() == HandScheme::kCode || scheme() == HandScheme::kClassify) {
-    std::string q = run.value("quant", "");
+    // A run keeps its own copy of the quantizer's re-index (quant_copy, relative to the run
+    // folder), so it deploys from anywhere; older runs name the quantizer folder as typed.
+    stdfs::path q;
+    if (run.contains("quant_copy")) q = stdfs::path(run_dir) / run["quant_copy"].get<std::string>();
+    else q = run.value("quant", "");
     if (q.empty()) throw Error(rj.string(), "code schemes need the quantizer folder recorded in run.json");
-    stdfs::path reindex = stdfs::path(q) / "reindex.json";
+    stdfs::path reindex = q / "reindex.json";
     if (!stdfs::exists(reindex)) throw Error(reindex.string(), "quantizer of this run not found (moved?)");
-    std::string want = run.value("quant_reindex_sha256", "");
-    if (!want.empty() && sha256_file(reindex.string()) != want)
+    std::string qwant = run.value("quant_reindex_sha256", "");
+    if (!qwant.empty() && sha256_file(reindex.string()) != qwant)
       throw Error(reindex.string(), "quantizer changed since the policy was trained (hash differs)");
-    codebook_ = std::make_unique<quant::HandCodebook>(quant::HandCodebook::load(q));
+    codebook_ = std::make_unique<quant::HandCodebook>(quant::HandCodebook::load(q.string()));
     if (codebook_->num_states() != norm_.num_codes)
       throw Error(reindex.string(), fmt::format("quantizer has {} codes, the policy {}", codebook_->num_states(), norm_.num_codes));
   }
 }
+
+void PolicyRunner::set_inference_steps(int n) { policy_->set_inference_steps(n); }
+int PolicyRunner::inference_steps() const { return policy_->inference_steps(); }
 
 void PolicyRunner::predict(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
                            Rng& rng, DecodedChunk* out, StageTimes* times) {

@@ -50,7 +50,10 @@ struct ObservationBuffers {
 
 class PolicyRunner {
  public:
-  // Loads <run>/run.json, <run>/policy.safetensors and, for code/classify, the quantizer's codebook.
+  // Loads <run>/run.json, <run>/policy.safetensors (checked against run.json's weights_sha256
+  // when recorded) and, for code/classify, the run's copy of the quantizer's codebook. `run`
+  // may also be a checkpoint folder of a run (checkpoints/epoch_N, which has its own run.json).
+  // Throws dq::Error naming the file on a missing, damaged or non-finite part.
   explicit PolicyRunner(const std::string& run_dir);
   const policy::PolicyConfig& config() const { return policy_->config(); }
   policy::HandScheme scheme() const { return policy_->config().hand; }
@@ -58,6 +61,13 @@ class PolicyRunner {
   int ensemble_dim() const { return ensemble_dim_; }
   const perception::CloudConfig& cloud_config() const { return cloud_; }
   const trainers::Normalization& normalization() const { return norm_; }
+  // The cameras of the training data (run.json "cameras": names, resolution, intrinsics,
+  // extrinsics of the first training episode); empty for runs that predate the record.
+  const std::vector<episode::CameraInfo>& trained_cameras() const { return cameras_; }
+  // DDIM steps per prediction: the trained config's value unless set (1 .. train timesteps;
+  // 0 restores it). Fewer steps are faster and coarser; throws dq::UsageError when out of range.
+  void set_inference_steps(int n);
+  int inference_steps() const;
 
   // Observation -> chunk. frames/infos as a backend delivers them.
   void predict(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
@@ -84,6 +94,7 @@ class PolicyRunner {
   trainers::Normalization norm_;
   perception::CloudConfig cloud_;
   std::unique_ptr<quant::HandCodebook> codebook_;
+  std::vector<episode::CameraInfo> cameras_;
   int ensemble_dim_ = 9;
 };
 

@@ -338,17 +338,41 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     }
     log::info("resuming {} from epoch {} (step {})", run.string(), start_epoch, step);
   }
-  json runj = {{"schema", "dq.policy_run"},
-               {"hand", opt.hand},
-               {"normalization", norm.to_json()},
-               {"cloud", dc.cloud.to_json()},
-               {"horizon", dc.horizon},
-               {"action_source", dc.action_source},
-               {"quant", opt.quant},
-               {"quant_reindex_sha256", quant_hash},
-               {"task", opt.task},
-               {"weights", "policy.safetensors"}};
-  if (writer) fs::atomic_write(run / "run.json", runj.dump(2) + "\n");
+  // The run is self-contained for deployment: it keeps a copy of the quantizer's re-index
+  // (quant/reindex.json) and the cameras of its training data; run.json is rewritten with the
+  // weights' SHA-256 whenever the deploy weights are saved.
+  json cameras = json::array();
+  for (const auto& name : train_eps) {
+    auto ep = episode::Episode::open(ds.dir() / name);
+    if (ep.annotations().outcome != "success" && dc.successful_only) continue;
+    for (const auto& c : ep.meta().cameras) cameras.push_back(episode::to_json(c));
+    break;
+  }
+  if (writer && !opt.quant.empty()) {
+    fs::make_dirs(run / "quant");
+    fs::atomic_write(run / "quant" / "reindex.json", fs::read_file(stdfs::path(opt.quant) / "reindex.json"));
+  }
+  auto run_json = [&](const std::string& weights, const std::string& weights_sha, const std::string& quant_copy) {
+    json j = {{"schema", "dq.policy_run"},
+              {"hand", opt.hand},
+              {"normalization", norm.to_json()},
+              {"cloud", dc.cloud.to_json()},
+              {"cameras", cameras},
+              {"horizon", dc.horizon},
+              {"action_source", dc.action_source},
+              {"quant", opt.quant.empty() ? "" : stdfs::absolute(opt.quant).lexically_normal().string()},
+              {"quant_reindex_sha256", quant_hash},
+              {"task", opt.task},
+              {"weights", weights}};
+    if (!weights_sha.empty()) j["weights_sha256"] = weights_sha;
+    if (!opt.quant.empty()) j["quant_copy"] = quant_copy;
+    return j.dump(2) + "\n";
+  };
+  if (writer) {
+    const stdfs::path w = run / "policy.safetensors";
+    fs::atomic_write(run / "run.json",
+                     run_json("policy.safetensors", stdfs::exists(w) ? sha256_file(w.string()) : "", "quant"));
+  }
 
   // Range checks: held-out actions outside the training range, clouds beyond the token cap.
   if (val && writer) {
@@ -427,9 +451,11 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     return acc[0] / acc[1];
   };
 
-  auto save_weights = [&](const stdfs::path& path) {
+  // Writes the deploy weights (the EMA when on; training continues from the raw weights) to
+  // dir/<name>.safetensors and a run.json in dir that names them with their hash.
+  auto save_deploy = [&](const stdfs::path& dir, const std::string& name, const std::string& quant_copy) {
+    const stdfs::path path = dir / (name + ".safetensors");
     if (ema) {
-      // Deploy weights are the EMA; training continues from the raw weights.
       std::vector<Tensor> raw;
       for (auto& p : params) raw.push_back(p.value().clone());
       ema->copy_to(params);
@@ -439,6 +465,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     } else {
       model.save(path.string());
     }
+    fs::atomic_write(dir / "run.json", run_json(name + ".safetensors", sha256_file(path.string()), quant_copy));
   };
 
   TrainSummary summary;
@@ -534,7 +561,10 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
       json meta = {{"epoch", epoch}, {"step", step}, {"history", history},
                    {"ema_updates", ema ? ema->updates() : 0}};
       save_state((ck / "state.safetensors").string(), adam, ema ? &ema->shadow() : nullptr, meta);
-      save_weights(run / "policy.safetensors");
+      // Each checkpoint is deployable on its own (dq deploy / dq eval --ckpt RUN/checkpoints/
+      // epoch_N), for learning curves; the run folder's weights are the latest.
+      save_deploy(ck, "deploy", "../../quant");
+      save_deploy(run, "policy", "quant");
     }
     if (stopping) {
       if (epoch + 1 < epochs) log::info("stopping after {} epochs as asked; continue with --resume {}", summary.epochs_run, run.string());

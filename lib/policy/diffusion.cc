@@ -13,6 +13,8 @@ namespace dq::policy {
 NoiseScheduler::NoiseScheduler(const DiffusionConfig& c) : c_(c) {
   if (c.num_train_timesteps < 1)
     throw Error(fmt::format("diffusion: num_train_timesteps must be >= 1, got {}", c.num_train_timesteps));
+  if (c.prediction_type != "epsilon" && c.prediction_type != "sample")
+    throw Error(fmt::format("diffusion: prediction_type must be 'epsilon' or 'sample', got '{}'", c.prediction_type));
   if (c.num_inference_steps < 1 || c.num_inference_steps > c.num_train_timesteps)
     throw Error(fmt::format("diffusion: num_inference_steps must be in [1, {}], got {}", c.num_train_timesteps,
                             c.num_inference_steps));
@@ -81,6 +83,24 @@ Tensor NoiseScheduler::ddim_step(const Tensor& eps, int t, const Tensor& x, int 
     out[i] = static_cast<float>(sap * x0 + dir * eps[i]);
   }
   return out;
+}
+
+Tensor NoiseScheduler::ddim_step_output(const Tensor& out, int t, const Tensor& x, int n) const {
+  if (!c_.predicts_sample()) return ddim_step(out, t, x, n);
+  check_same_shape(out.shape(), x.shape(), "ddim_step_output");
+  check_t(t, "ddim_step_output");
+  int prev_t = t - c_.num_train_timesteps / n;
+  double at = acp_[t], ap = acp_prev(prev_t, true);
+  double sa = std::sqrt(at), sb = std::sqrt(1 - at), sap = std::sqrt(ap), dir = std::sqrt(1 - ap);
+  double r = c_.clip_sample_range;
+  Tensor res(x.shape());
+  for (int64_t i = 0; i < x.numel(); ++i) {
+    double x0 = out[i];
+    double eps = (x[i] - sa * x0) / sb;
+    if (c_.clip_sample) x0 = std::clamp(x0, -r, r);
+    res[i] = static_cast<float>(sap * x0 + dir * eps);
+  }
+  return res;
 }
 
 Tensor NoiseScheduler::ddpm_step(const Tensor& eps, int t, const Tensor& x, int n, const Tensor& noise) const {

@@ -10,6 +10,7 @@
 // All schedule arithmetic is in double; samples are float tensors of any shape.
 #pragma once
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "core/rng.h"
@@ -25,6 +26,12 @@ struct DiffusionConfig {
   bool set_alpha_to_one = true;  // DDIM: alpha_cumprod "before" t = 0 is 1
   int steps_offset = 0;
   int num_inference_steps = 20;  // DDIM steps at inference
+  // What the network predicts (diffusers' prediction_type): "epsilon" (the noise; RISE and
+  // Diffusion Policy) or "sample" (the clean action x0; the loss is then the MSE in action
+  // space, which weights the high-noise steps — where the action's dependence on the
+  // observation is learned — as much as the low-noise ones).
+  std::string prediction_type = "epsilon";
+  bool predicts_sample() const { return prediction_type == "sample"; }
 };
 
 class NoiseScheduler {
@@ -43,6 +50,10 @@ class NoiseScheduler {
   // One DDIM step (eta = 0, deterministic) from x_t to x_{t - T/n} given the predicted
   // noise eps; n = num_inference_steps.
   Tensor ddim_step(const Tensor& eps, int t, const Tensor& x, int num_inference_steps) const;
+  // The same step from the network's output under the config's prediction_type: for
+  // "sample" the output is x0 (clipped if clip_sample) and the noise is (x - sqrt(acp_t) x0) /
+  // sqrt(1 - acp_t) from the unclipped x0 (diffusers' DDIMScheduler.step).
+  Tensor ddim_step_output(const Tensor& model_output, int t, const Tensor& x, int num_inference_steps) const;
 
   // One DDPM ancestral step ("fixed_small" variance) from x_t to x_{t - T/n}; `noise` is
   // the standard normal draw added when t > 0 (same shape as x).

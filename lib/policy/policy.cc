@@ -88,7 +88,8 @@ json to_j(const PolicyConfig& c) {
       {"diffusion",
        {{"num_train_timesteps", d.num_train_timesteps}, {"max_beta", d.max_beta}, {"clip_sample", d.clip_sample},
         {"clip_sample_range", d.clip_sample_range}, {"set_alpha_to_one", d.set_alpha_to_one},
-        {"steps_offset", d.steps_offset}, {"num_inference_steps", d.num_inference_steps}}},
+        {"steps_offset", d.steps_offset}, {"num_inference_steps", d.num_inference_steps},
+        {"prediction_type", d.prediction_type}}},
       {"hand", hand_scheme_name(c.hand)},
       {"horizon", c.horizon},
       {"arm_dim", c.arm_dim},
@@ -194,6 +195,7 @@ PolicyConfig PolicyConfig::from_json(const std::string& text) {
     get(s, "set_alpha_to_one", d.set_alpha_to_one, ss);
     get(s, "steps_offset", d.steps_offset, ss);
     get(s, "num_inference_steps", d.num_inference_steps, ss);
+    get(s, "prediction_type", d.prediction_type, ss);
   });
   check_known(j, seen, "");
   c.validate();
@@ -210,6 +212,8 @@ void PolicyConfig::validate() const {
   for (int p : encoder.planes)
     if (p < 1) bad(fmt::format("encoder.planes has {}", p));
   if (horizon < 1) bad(fmt::format("horizon {} < 1", horizon));
+  if (diffusion.prediction_type != "epsilon" && diffusion.prediction_type != "sample")
+    bad(fmt::format("diffusion.prediction_type '{}' must be epsilon or sample", diffusion.prediction_type));
   if (horizon % (1 << (std::max<size_t>(unet.down_dims.size(), 1) - 1)))
     bad(fmt::format("horizon {} not divisible by 2^{} (unet.down_dims)", horizon, unet.down_dims.size() - 1));
   if (arm_dim < 1) bad(fmt::format("arm_dim {} < 1", arm_dim));
@@ -240,20 +244,26 @@ Var DiffusionHead::loss(const Var& cond, const Tensor& actions, SampleStreams& r
   }
   Tensor noisy = sched_.add_noise(actions, noise, t);
   Var pred = model_.forward(Var(noisy), t, cond);
-  return ag::mse_loss(pred, Var(noise));
+  return ag::mse_loss(pred, Var(sched_.config().predicts_sample() ? actions : noise));
 }
 
 Tensor DiffusionHead::sample(const Var& cond, int64_t horizon, Rng& rng) const {
   ag::NoGrad ng;
   int64_t B = cond.size(0);
-  int n = sched_.config().num_inference_steps;
+  const int n = inference_steps();
   Tensor x = NoiseScheduler::randn(Shape{B, horizon, dim_}, rng);
   const auto sampling = model_.begin_sampling(cond);
   for (int t : sched_.timesteps(n)) {
-    Tensor eps = model_.forward(Var(x), t, sampling).value();
-    x = sched_.ddim_step(eps, t, x, n);
+    Tensor out = model_.forward(Var(x), t, sampling).value();
+    x = sched_.ddim_step_output(out, t, x, n);
   }
   return x;
+}
+
+void DiffusionHead::set_inference_steps(int n) {
+  const int T = sched_.config().num_train_timesteps;
+  if (n < 0 || n > T) throw UsageError(fmt::format("inference steps must be in [1, {}], got {}", T, n));
+  steps_ = n;
 }
 
 // ---- policy ----------------------------------------------------------------------------
@@ -327,6 +337,11 @@ bool Policy::prepare_inference() {
   head_->prepare_inference();
   if (hand_head_) hand_head_->prepare_inference();
   return half_supported();
+}
+
+void Policy::set_inference_steps(int n) {
+  head_->set_inference_steps(n);
+  if (hand_head_) hand_head_->set_inference_steps(n);
 }
 
 void Policy::clear_inference_cache() {

@@ -123,8 +123,13 @@ class DiffusionHead : public nn::Module {
   // Epsilon-prediction MSE for clean actions [B, H, A] given the condition [B, cond]; sample
   // b's noise and timestep come from its stream (one call of rnd).
   ag::Var loss(const ag::Var& cond, const Tensor& actions, SampleStreams& rnd) const;
-  // DDIM sampling from N(0, I) with config().num_inference_steps steps.
+  // DDIM sampling from N(0, I) with inference_steps() steps.
   Tensor sample(const ag::Var& cond, int64_t horizon, Rng& rng) const;
+  // DDIM steps used by sample(): the config's num_inference_steps unless set here (deployment
+  // trades latency against accuracy; the trained weights do not depend on it). Throws
+  // dq::UsageError outside [1, num_train_timesteps]; 0 restores the config's value.
+  void set_inference_steps(int n);
+  int inference_steps() const { return steps_ > 0 ? steps_ : sched_.config().num_inference_steps; }
   const NoiseScheduler& scheduler() const { return sched_; }
   const ConditionalUnet1D& model() const { return model_; }
   void prepare_inference() { model_.prepare_inference(); }
@@ -134,6 +139,7 @@ class DiffusionHead : public nn::Module {
   ConditionalUnet1D model_;
   NoiseScheduler sched_;
   int64_t dim_;
+  int steps_ = 0;
 };
 
 class Policy : public nn::Module {
@@ -160,6 +166,9 @@ class Policy : public nn::Module {
   // AVX-512). compute_loss() drops all of it; call again after changing or loading weights.
   bool prepare_inference();
   void clear_inference_cache();
+  // DDIM steps of predict() (every diffusion head); see DiffusionHead::set_inference_steps.
+  void set_inference_steps(int n);
+  int inference_steps() const { return head_->inference_steps(); }
 
   // Weights to `path` (safetensors; the config JSON also in its metadata as "dq_policy_config")
   // and the config to the same path with the extension replaced by ".json".

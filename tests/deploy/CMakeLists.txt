@@ -1,6 +1,7 @@
 dq_add_test(deploy ensemble LIBS dq_deploy)
 dq_add_test(deploy safety LIBS dq_deploy)
 dq_add_test(deploy protocol LIBS dq_deploy)
+dq_add_test(deploy policy_runner LIBS dq_deploy TIMEOUT 600)
 if(TARGET dq_sim)
   dq_add_test(deploy rollout LIBS dq_cli TIMEOUT 600)
   target_sources(test_deploy_rollout PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)

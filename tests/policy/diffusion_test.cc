@@ -8,6 +8,8 @@
 //   x=[0.9,-0.3,1.7,-2.2,0.05,0.4]; e=[-0.5,1.1,0.2,0.7,-1.3,0.0]; z=[0.3,-0.8,1.2,0.1,-0.4,2.0]
 //   ddim(eps,t,x,n): pt=t-T//n; at=acp[t]; ap=acp[pt] if pt>=0 else 1
 //                    x0=clip((x-sqrt(1-at)*eps)/sqrt(at),-1,1); return sqrt(ap)*x0+sqrt(1-ap)*eps
+//   ddim_x0(o,t,x,n): (prediction_type "sample": o is the predicted x0)
+//                    eps=(x-sqrt(at)*o)/sqrt(1-at); x0=clip(o,-1,1); return sqrt(ap)*x0+sqrt(1-ap)*eps
 //   ddpm(eps,t,x,n,z): a=at/ap; b=1-a; m=sqrt(ap)*b/(1-at)*x0+sqrt(a)*(1-ap)/(1-at)*x
 //                      v=max((1-ap)/(1-at)*b,1e-20); return m+(sqrt(v)*z if t>0 else 0)
 #include <gtest/gtest.h>
@@ -80,6 +82,25 @@ TEST(Diffusion, DdimStep) {
                                                    0.08268901738601435, 0.4001263161286012});
   expect_near(s.ddim_step(t6(kE), 84, t6(kX), 7), {-0.01307429898742563, 0.5528317502585097, 0.6166427274955057,
                                                    0.1929934494111203, -0.7327509006822045, 0.4367235770718111});
+}
+
+TEST(Diffusion, DdimStepFromPredictedSample) {
+  const std::vector<float> o = {0.5f, -1.4f, 0.2f, 0.7f, -0.3f, 1.0f};
+  DiffusionConfig c;
+  c.prediction_type = "sample";
+  NoiseScheduler s(c);
+  expect_near(s.ddim_step_output(t6(o), 95, t6(kX), 20), {0.9318936161351575, -0.3509048898023841, 1.7021803520940608,
+                                                          -2.1280379325707734, 0.026206751458904443, 0.47483792787031764});
+  // Last step: the clipped x0 itself.
+  expect_near(s.ddim_step_output(t6(o), 0, t6(kX), 20), {0.5, -1.0, 0.2, 0.7, -0.3, 1.0});
+  expect_near(s.ddim_step_output(t6(o), 84, t6(kX), 7), {0.9435289035434871, -0.4142498942939598, 1.6165745120618844,
+                                                         -1.878689243419666, -0.02051574445426478, 0.5924099482046717});
+  // Under epsilon prediction the output is the noise: ddim_step_output == ddim_step.
+  NoiseScheduler e;
+  expect_near(e.ddim_step_output(t6(kE), 95, t6(kX), 20), {-0.3552885926546525, 0.9493963476084182, 0.3378371214580742,
+                                                           0.5533245109725743, -1.14743226592634, 0.1398012031401523});
+  c.prediction_type = "v";
+  EXPECT_THROW(NoiseScheduler{c}, Error);
 }
 
 TEST(Diffusion, DdpmStep) {

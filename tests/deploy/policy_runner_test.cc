@@ -1,0 +1,338 @@
+// The deployment path reproduces what the policy learned: a policy of each hand scheme,
+// overfit on a few observations whose clouds differ (a box placed where the arm is to go), is
+// saved as a run folder and sampled through PolicyRunner — the loader, prepared (half-
+// precision) inference, DDIM and the decoder dq deploy uses — and the decoded actions must
+// equal the training targets: TCP position within a few mm, rotation within a few degrees,
+// the exact hand code (code, classify) or joints within a small error (raw, separate).
+// Also: prepared and unprepared sampling agree on the trained (not random) network; the
+// DDIM step count can be changed at deployment; damaged weights are refused on load.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
+#include <fstream>
+#include <set>
+
+#include <Eigen/Geometry>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/geometry.h"
+#include "core/hash.h"
+#include "deploy/policy_runner.h"
+#include "optim/optim.h"
+#include "policy/policy.h"
+#include "quant/reindex.h"
+#include "tests/testing/testing.h"
+
+namespace dq::deploy {
+namespace {
+
+namespace stdfs = std::filesystem;
+using nlohmann::json;
+using policy::HandScheme;
+
+constexpr int kSamples = 4, kH = 8, kCodes = 4;
+// The normalisation range of the TCP position: 0.3 m per axis, so 1 mm is 0.0067 in the
+// network's units.
+const Eigen::Vector3d kMin(0.30, -0.20, 0.02), kMax(0.60, 0.10, 0.32);
+
+policy::PolicyConfig config(HandScheme h) {
+  policy::PolicyConfig c;
+  c.name = "tiny";
+  c.encoder.init_dim = 16;
+  c.encoder.planes = {16, 32};
+  c.encoder.out_channels = 64;
+  c.encoder.max_tokens = 32;
+  c.transformer.d_model = 64;
+  c.transformer.heads = 4;
+  c.transformer.encoder_layers = 1;
+  c.transformer.dim_feedforward = 128;
+  c.transformer.dropout = 0;
+  c.unet.down_dims = {32, 64};  // two levels, as every shipped config
+  c.unet.n_groups = 4;
+  c.unet.step_embed_dim = 32;
+  c.diffusion.num_inference_steps = 10;
+  // x0 prediction, as the sim recipe (trainers/configs/sim.yaml): a net this small reaches
+  // millimetre precision in a few hundred steps (epsilon prediction needs far more).
+  c.diffusion.prediction_type = "sample";
+  c.horizon = kH;
+  c.num_codes = kCodes;
+  c.classify_hidden = {64};
+  c.hand = h;
+  return c;
+}
+
+// One observation: a table patch (voxels at 1 cm) and a box whose cell depends on the sample.
+policy::Cloud scene(int i) {
+  policy::Cloud c;
+  std::set<std::array<int32_t, 3>> s;
+  for (int x = 30; x < 62; ++x)
+    for (int y = -20; y < 12; ++y) s.insert({x, y, 0});
+  const int bx = 32 + 7 * i, by = -18 + 6 * (i % 3);
+  for (int x = 0; x < 4; ++x)
+    for (int y = 0; y < 4; ++y)
+      for (int z = 1; z < 5; ++z) s.insert({bx + x, by + y, z});
+  for (const auto& p : s) {
+    c.coords.insert(c.coords.end(), p.begin(), p.end());
+    const float box = p[2] > 0 ? 1.0f : -1.0f;
+    c.feats.insert(c.feats.end(), {p[0] * 0.01f, p[1] * 0.01f, p[2] * 0.01f, box, 0.5f * box, -box});
+  }
+  return c;
+}
+
+// The targets, in the robot's units: a TCP path towards the sample's box, a rotation turning
+// about z, and a hand part.
+struct Target {
+  std::vector<Eigen::Vector3d> p;
+  std::vector<Eigen::Matrix3d> R;
+  std::vector<std::array<double, 6>> joints;
+  std::vector<int> code;
+};
+
+Target target(int i) {
+  Target t;
+  const Eigen::Vector3d box(0.32 + 0.07 * i + 0.02, -0.18 + 0.06 * (i % 3) + 0.02, 0.05);
+  const Eigen::Vector3d start(0.45, -0.05, 0.28);
+  for (int h = 0; h < kH; ++h) {
+    const double a = (h + 1.0) / kH;
+    t.p.push_back(start + a * (box - start));
+    t.R.push_back((Eigen::AngleAxisd(0.4 * i - 0.6 + 0.05 * h, Eigen::Vector3d::UnitZ()) *
+                   Eigen::AngleAxisd(M_PI - 0.2, Eigen::Vector3d::UnitX()))
+                      .toRotationMatrix());
+    std::array<double, 6> j{};
+    for (int k = 0; k < 6; ++k) j[k] = 0.1 + 0.12 * k + (h >= kH / 2 ? 0.3 * ((i + k) % 2) : 0.0);
+    t.joints.push_back(j);
+    t.code.push_back((i + (h >= kH / 2 ? 1 : 0)) % kCodes);
+  }
+  return t;
+}
+
+// The hand ranges of the normalisation (raw joints, rad).
+constexpr double kHandLo = 0.0, kHandHi = 1.2;
+
+policy::Batch batch(HandScheme h) {
+  policy::Batch b;
+  std::vector<float> arm, hand;
+  std::vector<int64_t> cls;
+  for (int i = 0; i < kSamples; ++i) {
+    b.clouds.push_back(scene(i));
+    Target t = target(i);
+    for (int s = 0; s < kH; ++s) {
+      for (int k = 0; k < 3; ++k) arm.push_back(static_cast<float>((t.p[s][k] - kMin[k]) / (kMax[k] - kMin[k]) * 2 - 1));
+      for (double v : geom::matrix_to_6d(t.R[s])) arm.push_back(static_cast<float>(v));
+      if (h == HandScheme::kRaw || h == HandScheme::kSeparate)
+        for (int k = 0; k < 6; ++k) hand.push_back(static_cast<float>((t.joints[s][k] - kHandLo) / (kHandHi - kHandLo) * 2 - 1));
+      if (h == HandScheme::kCode) hand.push_back(static_cast<float>(quant::index_to_scaled(t.code[s], kCodes)));
+      cls.push_back(t.code[s]);
+    }
+  }
+  b.arm = Tensor::from(Shape{kSamples, kH, 9}, arm);
+  if (h == HandScheme::kRaw || h == HandScheme::kSeparate) b.hand = Tensor::from(Shape{kSamples, kH, 6}, hand);
+  if (h == HandScheme::kCode) b.hand = Tensor::from(Shape{kSamples, kH, 1}, hand);
+  if (h == HandScheme::kClassify) b.hand_class = IndexTensor::from(Shape{kSamples, kH}, cls);
+  return b;
+}
+
+// The codebook of the code schemes: code index i's hand state is target joints of code i.
+json reindex_json() {
+  json codes = json::array();
+  for (int i = 0; i < kCodes; ++i) {
+    std::vector<double> s(6);
+    for (int k = 0; k < 6; ++k) s[k] = 0.1 * i + 0.05 * k;
+    codes.push_back({{"index", i}, {"code", (i * 3) % kCodes}, {"hand_state", s}});
+  }
+  return {{"format", "dq.reindex"}, {"codes", codes}};
+}
+
+// Trains `p` on the batch; returns the final training loss.
+double overfit(policy::Policy& p, const policy::Batch& b, int steps) {
+  const double lr = 1e-3;
+  optim::AdamW opt(p.parameters(), lr, 0.95, 0.999, 1e-8, 1e-6);
+  const auto sched = optim::LrSchedule::cosine(lr, 50, steps, lr / 100);
+  Rng rng(5);
+  p.train();
+  double last = 0;
+  for (int s = 0; s < steps; ++s) {
+    opt.set_lr(sched.at(s));
+    opt.zero_grad();
+    policy::LossTerms l = p.compute_loss(b, rng);
+    l.total.backward();
+    opt.step();
+    last = l.total.item();
+  }
+  return last;
+}
+
+// Writes a run folder as dq train does (run.json + weights + the run's quantizer copy).
+void write_run(const policy::Policy& p, const stdfs::path& dir, bool with_hash = true) {
+  fs::make_dirs(dir / "quant");
+  p.save((dir / "policy.safetensors").string());
+  fs::atomic_write(dir / "quant" / "reindex.json", reindex_json().dump(2));
+  json norm = {{"xyz_min", {kMin[0], kMin[1], kMin[2]}},
+               {"xyz_max", {kMax[0], kMax[1], kMax[2]}},
+               {"hand_min", std::vector<double>(6, kHandLo)},
+               {"hand_max", std::vector<double>(6, kHandHi)},
+               {"num_codes", kCodes}};
+  json run = {{"schema", "dq.policy_run"},
+              {"hand", policy::hand_scheme_name(p.config().hand)},
+              {"normalization", norm},
+              {"cloud", perception::CloudConfig{}.to_json()},
+              {"horizon", kH},
+              {"weights", "policy.safetensors"},
+              {"quant_copy", "quant"},
+              {"quant_reindex_sha256", sha256_file((dir / "quant" / "reindex.json").string())}};
+  if (with_hash) run["weights_sha256"] = sha256_file((dir / "policy.safetensors").string());
+  fs::atomic_write(dir / "run.json", run.dump(2));
+}
+
+struct Errors {
+  double pos_mean_mm = 0, pos_max_mm = 0, rot_mean_deg = 0, rot_max_deg = 0, joint_max = 0;
+  int codes_right = 0, codes = 0;
+};
+
+Errors sample_errors(PolicyRunner& runner, HandScheme h, uint64_t seed) {
+  Errors e;
+  int n = 0;
+  for (int i = 0; i < kSamples; ++i) {
+    Rng rng(seed + i);
+    DecodedChunk chunk;
+    runner.predict_cloud(scene(i), rng, &chunk);
+    Target t = target(i);
+    for (int s = 0; s < kH; ++s) {
+      std::array<double, 7> tcp;
+      std::array<double, 6> hand;
+      int code = -1;
+      runner.to_command(&chunk.values[static_cast<size_t>(s) * runner.ensemble_dim()], &tcp, &hand, &code);
+      const double pe = 1000 * (Eigen::Vector3d(tcp[0], tcp[1], tcp[2]) - t.p[s]).norm();
+      const double re = geom::rotation_angle(geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]}), t.R[s]) * 180 / M_PI;
+      e.pos_mean_mm += pe;
+      e.rot_mean_deg += re;
+      e.pos_max_mm = std::max(e.pos_max_mm, pe);
+      e.rot_max_deg = std::max(e.rot_max_deg, re);
+      ++n;
+      if (h == HandScheme::kRaw || h == HandScheme::kSeparate)
+        for (int k = 0; k < 6; ++k) e.joint_max = std::max(e.joint_max, std::abs(hand[k] - t.joints[s][k]));
+      if (code >= 0) {
+        ++e.codes;
+        e.codes_right += code == t.code[s];
+      }
+    }
+  }
+  e.pos_mean_mm /= n;
+  e.rot_mean_deg /= n;
+  return e;
+}
+
+class Reproduces : public ::testing::TestWithParam<HandScheme> {};
+
+TEST_P(Reproduces, TrainingTargetsThroughTheDeployPath) {
+  const HandScheme h = GetParam();
+  Rng init(233);
+  policy::Policy p(config(h), init);
+  const policy::Batch b = batch(h);
+  const double loss = overfit(p, b, 800);
+  dq::testing::TempDir dir("dq-runner");
+  write_run(p, dir.path());
+  PolicyRunner runner(dir.path().string());
+  const Errors e = sample_errors(runner, h, 11);
+  const char* name = policy::hand_scheme_name(h);
+  SCOPED_TRACE(fmt::format("{}: final loss {:.5f}; position {:.2f} mm mean / {:.2f} max, rotation {:.2f} / {:.2f} deg, "
+                           "joints {:.3f} rad max, codes {}/{}",
+                           name, loss, e.pos_mean_mm, e.pos_max_mm, e.rot_mean_deg, e.rot_max_deg, e.joint_max,
+                           e.codes_right, e.codes));
+  EXPECT_LT(e.pos_mean_mm, 3.0);
+  EXPECT_LT(e.pos_max_mm, 8.0);
+  EXPECT_LT(e.rot_mean_deg, 2.0);
+  EXPECT_LT(e.rot_max_deg, 5.0);
+  if (h == HandScheme::kRaw || h == HandScheme::kSeparate) EXPECT_LT(e.joint_max, 0.03);
+  if (h == HandScheme::kCode || h == HandScheme::kClassify) EXPECT_EQ(e.codes_right, e.codes);
+
+  // Prepared (half-precision, split FiLM) and plain float sampling agree on this trained net.
+  policy::Policy& plain = p;
+  plain.eval();
+  plain.clear_inference_cache();
+  for (int i = 0; i < kSamples; ++i) {
+    Rng r1(40 + i);
+    policy::Prediction a = plain.predict({scene(i)}, r1);
+    Rng r2(40 + i);
+    DecodedChunk chunk;
+    runner.predict_cloud(scene(i), r2, &chunk);
+    for (int s = 0; s < kH; ++s)
+      for (int k = 0; k < 3; ++k) {
+        const double x = (a.arm[s * 9 + k] + 1) / 2 * (kMax[k] - kMin[k]) + kMin[k];
+        EXPECT_NEAR(chunk.values[static_cast<size_t>(s) * runner.ensemble_dim() + k], x, 1e-3)
+            << name << ": prepared vs plain sampling, sample " << i << " step " << s;
+      }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Schemes, Reproduces,
+                         ::testing::Values(HandScheme::kCode, HandScheme::kRaw, HandScheme::kSeparate,
+                                           HandScheme::kClassify),
+                         [](const auto& info) { return std::string(policy::hand_scheme_name(info.param)); });
+
+TEST(PolicyRunnerTest, InferenceStepsCanBeChangedAtDeployment) {
+  Rng init(1);
+  policy::Policy p(config(HandScheme::kCode), init);
+  dq::testing::TempDir dir("dq-runner");
+  write_run(p, dir.path());
+  PolicyRunner runner(dir.path().string());
+  EXPECT_EQ(runner.inference_steps(), 10);
+  DecodedChunk a, b;
+  Rng r1(3), r2(3);
+  runner.predict_cloud(scene(0), r1, &a);
+  runner.set_inference_steps(2);
+  EXPECT_EQ(runner.inference_steps(), 2);
+  runner.predict_cloud(scene(0), r2, &b);
+  EXPECT_NE(a.values, b.values);
+  for (double v : b.values) EXPECT_TRUE(std::isfinite(v));
+  EXPECT_THROW(runner.set_inference_steps(101), UsageError);
+  EXPECT_THROW(runner.set_inference_steps(-1), UsageError);
+  runner.set_inference_steps(0);
+  EXPECT_EQ(runner.inference_steps(), 10);
+}
+
+TEST(PolicyRunnerTest, DamagedWeightsAreRefused) {
+  Rng init(1);
+  policy::Policy p(config(HandScheme::kRaw), init);
+  dq::testing::TempDir dir("dq-runner");
+  write_run(p, dir.path());
+  EXPECT_NO_THROW(PolicyRunner(dir.path().string()));
+  // Four flipped bytes in the middle of the weights.
+  const stdfs::path w = dir.path() / "policy.safetensors";
+  std::string bytes = fs::read_file(w);
+  for (size_t k = 0; k < 4; ++k) bytes[bytes.size() / 2 + 97 * k] ^= 0x5A;
+  fs::atomic_write(w, bytes);
+  try {
+    PolicyRunner r(dir.path().string());
+    FAIL() << "damaged weights loaded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("SHA-256"), std::string::npos) << e.what();
+    EXPECT_NE(e.where().find("policy.safetensors"), std::string::npos) << e.where();
+  }
+  // Without a recorded hash (a run from an older dq), non-finite weights are still refused.
+  write_run(p, dir.path(), false);
+  bytes = fs::read_file(w);
+  const size_t at = bytes.size() - 64;  // inside the last tensor's data
+  for (size_t k = 0; k < 4; ++k) bytes[at + k] = static_cast<char>(0xFF);  // a NaN
+  fs::atomic_write(w, bytes);
+  EXPECT_THROW(PolicyRunner(dir.path().string()), Error);
+}
+
+TEST(PolicyRunnerTest, RunFolderDeploysFromAnotherDirectory) {
+  Rng init(1);
+  policy::Policy p(config(HandScheme::kCode), init);
+  dq::testing::TempDir dir("dq-runner");
+  write_run(p, dir.path() / "a" / "run");
+  stdfs::rename(dir.path() / "a", dir.path() / "b");  // the whole tree moved
+  const stdfs::path old = stdfs::current_path();
+  stdfs::current_path(dir.path());
+  EXPECT_NO_THROW(PolicyRunner("b/run"));
+  stdfs::current_path(old);
+}
+
+}  // namespace
+}  // namespace dq::deploy
