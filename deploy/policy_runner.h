@@ -87,9 +87,11 @@ class PolicyRunner {
   // Splits one ensembled vector into the command: TCP pose (x y z qw qx qy qz) and hand (rad);
   // *code gets the executed code index (code / classify; -1 otherwise).
   void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const;
+  // The network's output (normalised, as the trainer encodes actions) -> the chunk's
+  // ensembled values (predict_cloud's last step).
+  void decode(const policy::Prediction& p, DecodedChunk* out) const;
 
  private:
-  void decode(const policy::Prediction& p, DecodedChunk* out) const;
   std::unique_ptr<policy::Policy> policy_;
   trainers::Normalization norm_;
   perception::CloudConfig cloud_;

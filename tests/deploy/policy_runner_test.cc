@@ -26,6 +26,7 @@
 #include "policy/policy.h"
 #include "quant/reindex.h"
 #include "tests/testing/testing.h"
+#include "trainers/policy_data.h"
 
 namespace dq::deploy {
 namespace {
@@ -166,20 +167,24 @@ double overfit(policy::Policy& p, const policy::Batch& b, int steps) {
   return last;
 }
 
+json test_normalization() {
+  return {{"xyz_min", {kMin[0], kMin[1], kMin[2]}},
+          {"xyz_max", {kMax[0], kMax[1], kMax[2]}},
+          {"hand_min", std::vector<double>(6, kHandLo)},
+          {"hand_max", std::vector<double>(6, kHandHi)},
+          {"num_codes", kCodes}};
+}
+
 // Writes a run folder as dq train does (run.json + weights + the run's quantizer copy).
-void write_run(const policy::Policy& p, const stdfs::path& dir, bool with_hash = true) {
+void write_run(const policy::Policy& p, const stdfs::path& dir, bool with_hash = true, json norm = test_normalization(),
+               json cloud = perception::CloudConfig{}.to_json()) {
   fs::make_dirs(dir / "quant");
   p.save((dir / "policy.safetensors").string());
   fs::atomic_write(dir / "quant" / "reindex.json", reindex_json().dump(2));
-  json norm = {{"xyz_min", {kMin[0], kMin[1], kMin[2]}},
-               {"xyz_max", {kMax[0], kMax[1], kMax[2]}},
-               {"hand_min", std::vector<double>(6, kHandLo)},
-               {"hand_max", std::vector<double>(6, kHandHi)},
-               {"num_codes", kCodes}};
   json run = {{"schema", "dq.policy_run"},
               {"hand", policy::hand_scheme_name(p.config().hand)},
               {"normalization", norm},
-              {"cloud", perception::CloudConfig{}.to_json()},
+              {"cloud", cloud},
               {"horizon", kH},
               {"weights", "policy.safetensors"},
               {"quant_copy", "quant"},
@@ -332,6 +337,116 @@ TEST(PolicyRunnerTest, RunFolderDeploysFromAnotherDirectory) {
   stdfs::current_path(dir.path());
   EXPECT_NO_THROW(PolicyRunner("b/run"));
   stdfs::current_path(old);
+}
+
+// Training and deployment feed the policy the same input and read its output the same way:
+// for recorded frames of a simulated demonstration, deploy's observation (the control loop's
+// camera frames -> cloud -> voxels -> features path) equals the trainer's encoded sample, and
+// decoding the trainer's encoding of the recorded actions gives back the recorded actions.
+TEST(PolicyRunnerTest, TrainingAndDeploymentAgreeOnARecordedEpisode) {
+  const stdfs::path data = dq::testing::source_path("sample_data/pick_place");
+  trainers::PolicyDataConfig dc;
+  dc.dataset = data.string();
+  dc.episodes = {"ep_000002"};
+  dc.hand = HandScheme::kRaw;
+  dc.horizon = kH;
+  dc.build_cache = false;  // the bundled recordings stay as they are
+  dc.cloud.voxel_size = 0.01f;
+  dc.cloud.workspace.min = {0.15f, -0.45f, 0.005f};
+  dc.cloud.workspace.max = {0.95f, 0.45f, 0.55f};
+  auto ds = trainers::PolicyDataset::open(dc);
+  const trainers::Normalization norm = ds.compute_normalization(0.05);
+  auto ep = episode::Episode::open(data / "ep_000002");
+  const auto& cams = ep.meta().cameras;
+
+  Rng init(1);
+  policy::Policy p(config(HandScheme::kRaw), init);
+  dq::testing::TempDir dir("dq-runner");
+  write_run(p, dir.path(), true, norm.to_json(), dc.cloud.to_json());
+  PolicyRunner runner(dir.path().string());
+  ObservationBuffers obs;
+  runner.reserve_observation(cams, &obs);
+  int compared = 0;
+  for (int f : {0, 37, 80, static_cast<int>(ep.num_frames()) - kH - 1}) {
+    SCOPED_TRACE(fmt::format("frame {}", f));
+    const trainers::Sample s = ds.sample(static_cast<size_t>(f));
+    const trainers::EncodedSample e = trainers::encode(s, norm, HandScheme::kRaw, dc.cloud.voxel_size);
+    std::vector<episode::CameraFrame> frames(cams.size());
+    for (size_t c = 0; c < cams.size(); ++c) frames[c] = ep.images(f, static_cast<int>(c));
+    runner.build_observation(frames, cams, &obs);
+    ASSERT_GT(obs.cloud.size(), 100);
+    ASSERT_EQ(obs.cloud.coords, e.coords) << "deploy and training voxelise differently";
+    ASSERT_EQ(obs.cloud.feats.size(), static_cast<size_t>(e.feats.size()));
+    for (size_t i = 0; i < obs.cloud.feats.size(); ++i)
+      ASSERT_NEAR(obs.cloud.feats[i], e.feats.data()[i], 2e-5) << "feature " << i % 6 << " of voxel " << i / 6;
+
+    // decode(encode(recorded actions)) == recorded actions.
+    policy::Prediction pr;
+    std::vector<float> arm, hand;
+    for (int h = 0; h < kH; ++h) {
+      for (int k = 0; k < 9; ++k) arm.push_back(e.action(h, k));
+      for (int k = 0; k < 6; ++k) hand.push_back(e.action(h, 9 + k));
+    }
+    pr.arm = Tensor::from(Shape{1, kH, 9}, arm);
+    pr.hand = Tensor::from(Shape{1, kH, 6}, hand);
+    DecodedChunk chunk;
+    runner.decode(pr, &chunk);
+    for (int h = 0; h < kH; ++h) {
+      std::array<double, 7> tcp;
+      std::array<double, 6> hj;
+      int code;
+      runner.to_command(&chunk.values[static_cast<size_t>(h) * runner.ensemble_dim()], &tcp, &hj, &code);
+      const auto& rec = ep.frame(std::min<int64_t>(f + h, ep.num_frames() - 1));
+      for (int k = 0; k < 3; ++k) EXPECT_NEAR(tcp[k], rec.action_tcp[k], 1e-6) << "step " << h;
+      const double ang = geom::rotation_angle(geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]}),
+                                              geom::quat_to_matrix({rec.action_tcp[3], rec.action_tcp[4],
+                                                                    rec.action_tcp[5], rec.action_tcp[6]}));
+      EXPECT_LT(ang, 1e-5) << "step " << h;
+      for (int k = 0; k < 6; ++k) EXPECT_NEAR(hj[k], rec.action_hand[k], 1e-5) << "step " << h;
+      ++compared;
+    }
+  }
+  EXPECT_EQ(compared, 4 * kH);
+}
+
+// The code scheme's codec: a label encoded by the trainer and decoded by deploy is the same
+// code, executed as that code's hand state.
+TEST(PolicyRunnerTest, CodeLabelsSurviveEncodeAndDecode) {
+  Rng init(1);
+  policy::Policy p(config(HandScheme::kCode), init);
+  dq::testing::TempDir dir("dq-runner");
+  write_run(p, dir.path());
+  PolicyRunner runner(dir.path().string());
+  trainers::Sample s;
+  s.pos.resize(kH, 3);
+  s.hand.resize(kH, 6);
+  for (int h = 0; h < kH; ++h) {
+    s.pos.row(h) = (0.5 * (kMin + kMax)).transpose();
+    s.rot.push_back(Eigen::Matrix3d::Identity());
+    s.code.push_back(h % kCodes);
+  }
+  trainers::Normalization n = trainers::Normalization::from_json(test_normalization(), "test");
+  const trainers::EncodedSample e = trainers::encode(s, n, HandScheme::kCode, 0.01f);
+  policy::Prediction pr;
+  std::vector<float> arm, hand;
+  for (int h = 0; h < kH; ++h) {
+    for (int k = 0; k < 9; ++k) arm.push_back(e.action(h, k));
+    hand.push_back(e.action(h, 9));
+  }
+  pr.arm = Tensor::from(Shape{1, kH, 9}, arm);
+  pr.hand = Tensor::from(Shape{1, kH, 1}, hand);
+  DecodedChunk chunk;
+  runner.decode(pr, &chunk);
+  const json rj = reindex_json();
+  for (int h = 0; h < kH; ++h) {
+    std::array<double, 7> tcp;
+    std::array<double, 6> hj;
+    int code = -1;
+    runner.to_command(&chunk.values[static_cast<size_t>(h) * runner.ensemble_dim()], &tcp, &hj, &code);
+    EXPECT_EQ(code, h % kCodes);
+    const auto want = rj["codes"][h % kCodes]["hand_state"].get<std::vector<double>>();
+    for (int k = 0; k < 6; ++k) EXPECT_DOUBLE_EQ(hj[k], want[k]);
+  }
 }
 
 }  // namespace
