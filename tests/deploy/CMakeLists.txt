@@ -17,3 +17,8 @@ if(TARGET dq_sim)
                    ${CMAKE_CURRENT_SOURCE_DIR}/tiny_run.cc)
   endforeach()
 endif()
+if(TARGET dq_sim)
+  # collect -> quantize -> reindex -> train -> deploy --replay reproduces the training episode.
+  dq_add_test(deploy train_replay LIBS dq_cli TIMEOUT 900)
+  target_sources(test_deploy_train_replay PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+endif()
