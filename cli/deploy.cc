@@ -29,10 +29,10 @@ namespace stdfs = std::filesystem;
 struct Opts {
   std::string backend = "sim", task, ckpt, record, replay, out, split, part;
   uint64_t seed = 0;
-  int steps = 300, replan = 4;
+  int steps = 300, replan = 0;  // 0: the run's deploy.replan_every
   int width = 0, height = 0;  // 0: the policy's training resolution (320x240 for runs without it)
   int inference_steps = 0;    // 0: the trained number of DDIM steps
-  std::string ensemble = "new";
+  std::string ensemble;  // empty: the run's deploy.ensemble
   // Defaults: async inference with real-time pacing, as on a robot that does not wait for the
   // policy; --inference sync (deterministic; the simulated clock pauses during inference) for
   // reproducible rollouts. --realtime / --no-realtime override the pacing (default: on iff async).
@@ -234,10 +234,15 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
   return 0;
 }
 
-int run_deploy(const Opts& o) {
-  if (o.ckpt.empty()) throw UsageError("--ckpt RUN is required");
-  if (o.width < 0 || o.height < 0) throw UsageError("--width / --height must be positive");
-  deploy::PolicyRunner runner(o.ckpt);
+int run_deploy(const Opts& o_in) {
+  if (o_in.ckpt.empty()) throw UsageError("--ckpt RUN is required");
+  if (o_in.width < 0 || o_in.height < 0) throw UsageError("--width / --height must be positive");
+  if (o_in.replan < 0) throw UsageError("--replan must be positive");
+  deploy::PolicyRunner runner(o_in.ckpt);
+  // Unset run-time options take the run's recommended settings (its config's deploy: section).
+  Opts o = o_in;
+  if (o.replan == 0) o.replan = runner.deploy_defaults().replan_every;
+  if (o.ensemble.empty()) o.ensemble = runner.deploy_defaults().ensemble;
   const int trained_steps = runner.inference_steps();
   try {
     runner.set_inference_steps(o.inference_steps);
@@ -338,8 +343,8 @@ CommandSpec spec() {
             app.add_option("--task", o->task, "Simulated task");
             app.add_option("--seed", o->seed, "Object placement (sim) and sampling seed")->capture_default_str();
             app.add_option("--steps", o->steps, "Maximum control ticks")->capture_default_str();
-            app.add_option("--replan", o->replan, "Run the policy every N ticks")->capture_default_str();
-            app.add_option("--ensemble", o->ensemble, "Temporal ensembling: new, old, avg, act, hato")->capture_default_str();
+            app.add_option("--replan", o->replan, "Run the policy every N ticks (default: the run's deploy.replan_every)");
+            app.add_option("--ensemble", o->ensemble, "Temporal ensembling: new, old, avg, act, hato (default: the run's deploy.ensemble)");
             app.add_option("--act-k", o->act_k, "act mode weight decay k")->capture_default_str();
             app.add_option("--hato-tau", o->hato_tau, "hato mode decay tau")->capture_default_str();
             app.add_option("--watchdog", o->watchdog, "Seconds of stalled inference before a safe stop")->capture_default_str();

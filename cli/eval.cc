@@ -112,8 +112,10 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   if (warn_cameras && !cam_diff.empty()) log::warn("policy '{}': {}", pol.name, deploy::camera_warning(cam_diff, pol.ckpt));
   lc.max_steps = p.max_steps;
   lc.seed = p.seeds[trial];
-  if (pol.options.contains("ensemble")) lc.ensemble = deploy::parse_ensemble_mode(pol.options["ensemble"].get<std::string>());
-  if (pol.options.contains("replan_every")) lc.replan_every = pol.options["replan_every"].get<int>();
+  // Unset options take the run's recommended settings (its training config's deploy: section).
+  const std::string ensemble = pol.options.value("ensemble", runner.deploy_defaults().ensemble);
+  lc.ensemble = deploy::parse_ensemble_mode(ensemble);
+  lc.replan_every = pol.options.value("replan_every", runner.deploy_defaults().replan_every);
 
   std::unique_ptr<VideoSink> video;
   const stdfs::path base = media_base(o, pol.name, trial);
@@ -134,7 +136,7 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
     m.extra["policy"] = {{"name", pol.name},
                          {"ckpt", pol.ckpt},
                          {"hand", policy::hand_scheme_name(runner.scheme())},
-                         {"ensemble", pol.options.value("ensemble", "new")},
+                         {"ensemble", ensemble},
                          {"replan_every", lc.replan_every},
                          {"inference", deploy::to_string(lc.inference)},
                          {"realtime", so.realtime},
@@ -162,6 +164,8 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   r.extra = rep.to_json();
   r.extra["realtime"] = so.realtime;
   r.extra["inference_steps"] = runner.inference_steps();
+  r.extra["ensemble"] = ensemble;
+  r.extra["replan_every"] = lc.replan_every;
   r.extra["cameras"] = {{"resolution", {plan.res.width, plan.res.height}}, {"training_resolution", plan.res.trained},
                         {"differences", cam_diff}};
   if (rec) {

@@ -46,11 +46,24 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
   try {
     norm_ = trainers::Normalization::from_json(run.at("normalization"), rj.string());
     cloud_ = perception::CloudConfig::from_json(run.at("cloud"), rj.string());
+    if (run.contains("deploy")) {
+      const json& d = run["deploy"];
+      deploy_.ensemble = d.value("ensemble", deploy_.ensemble);
+      deploy_.replan_every = d.value("replan_every", deploy_.replan_every);
+      deploy_.inference_steps = d.value("inference_steps", deploy_.inference_steps);
+    }
     if (run.contains("cameras"))
       for (size_t i = 0; i < run["cameras"].size(); ++i)
         cameras_.push_back(episode::camera_from_json(run["cameras"][i], rj.string() + fmt::format(": cameras[{}]", i)));
   } catch (const json::exception& e) {
     throw Error(rj.string(), e.what());
+  }
+  if (deploy_.replan_every < 1 || deploy_.replan_every > horizon())
+    throw Error(rj.string(), fmt::format("deploy.replan_every {} outside [1, {}]", deploy_.replan_every, horizon()));
+  try {
+    policy_->set_inference_steps(deploy_.inference_steps);
+  } catch (const UsageError& e) {
+    throw Error(rj.string(), std::string("deploy.inference_steps: ") + e.what());
   }
   if (policy::hand_scheme_name(scheme()) != run.value("hand", std::string()))
     throw Error(rj.string(), "run.json's hand scheme does not match the policy's config");
@@ -78,7 +91,7 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
   }
 }
 
-void PolicyRunner::set_inference_steps(int n) { policy_->set_inference_steps(n); }
+void PolicyRunner::set_inference_steps(int n) { policy_->set_inference_steps(n == 0 ? deploy_.inference_steps : n); }
 int PolicyRunner::inference_steps() const { return policy_->inference_steps(); }
 
 void PolicyRunner::predict(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,

@@ -48,6 +48,14 @@ struct ObservationBuffers {
   int64_t max_points = 0;
 };
 
+// The run-time settings a run recommends (its training config's `deploy:` section, recorded in
+// run.json); dq deploy / dq eval use them unless an option or the protocol says otherwise.
+struct DeployDefaults {
+  std::string ensemble = "new";
+  int replan_every = 4;
+  int inference_steps = 0;  // 0: the trained num_inference_steps
+};
+
 class PolicyRunner {
  public:
   // Loads <run>/run.json, <run>/policy.safetensors (checked against run.json's weights_sha256
@@ -64,10 +72,13 @@ class PolicyRunner {
   // The cameras of the training data (run.json "cameras": names, resolution, intrinsics,
   // extrinsics of the first training episode); empty for runs that predate the record.
   const std::vector<episode::CameraInfo>& trained_cameras() const { return cameras_; }
-  // DDIM steps per prediction: the trained config's value unless set (1 .. train timesteps;
-  // 0 restores it). Fewer steps are faster and coarser; throws dq::UsageError when out of range.
+  // DDIM steps per prediction: the run's deploy.inference_steps, else the trained config's
+  // value, unless set (1 .. train timesteps; 0 restores the run's). Fewer steps are faster and coarser; throws dq::UsageError when out of range.
   void set_inference_steps(int n);
   int inference_steps() const;
+  // The run's recommended run-time settings (defaults for runs that predate the record). The
+  // runner already uses deploy_defaults().inference_steps unless set_inference_steps() is called.
+  const DeployDefaults& deploy_defaults() const { return deploy_; }
 
   // Observation -> chunk. frames/infos as a backend delivers them.
   void predict(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
@@ -97,6 +108,7 @@ class PolicyRunner {
   perception::CloudConfig cloud_;
   std::unique_ptr<quant::HandCodebook> codebook_;
   std::vector<episode::CameraInfo> cameras_;
+  DeployDefaults deploy_;
   int ensemble_dim_ = 9;
 };
 

@@ -3,8 +3,9 @@
 # The built-in training configurations are compiled in (trainers/configs/*.yaml).
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/configs/small.yaml DQ_CFG_SMALL)
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/configs/default.yaml DQ_CFG_DEFAULT)
+file(READ ${CMAKE_CURRENT_SOURCE_DIR}/configs/sim.yaml DQ_CFG_SIM)
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/configs.cc.in ${CMAKE_CURRENT_BINARY_DIR}/configs.cc @ONLY)
-set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS configs/small.yaml configs/default.yaml)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS configs/small.yaml configs/default.yaml configs/sim.yaml)
 add_library(dq_trainers hand_data.cc quantizer_trainer.cc plots.cc policy_data.cc policy_trainer.cc
             data_parallel.cc ${CMAKE_CURRENT_BINARY_DIR}/configs.cc)
 target_include_directories(dq_trainers PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/lib)

@@ -215,12 +215,15 @@ void augment(Sample& s, const AugmentConfig& cfg, Rng& rng) {
   Eigen::Vector3d c = Eigen::Vector3d::Zero();
   if (s.cloud.size() > 0) c = s.cloud.xyz.colwise().mean().transpose().cast<double>();
   const double r = cfg.rotation_deg * M_PI / 180;
-  Eigen::Matrix3d R = (Eigen::AngleAxisd(rng.uniform(-r, r), Eigen::Vector3d::UnitZ()) *
-                       Eigen::AngleAxisd(rng.uniform(-r, r), Eigen::Vector3d::UnitY()) *
-                       Eigen::AngleAxisd(rng.uniform(-r, r), Eigen::Vector3d::UnitX()))
+  // (The six draws are made in the same order whatever the axis factors.)
+  const double az = rng.uniform(-r, r) * cfg.rotation_axes[2], ay = rng.uniform(-r, r) * cfg.rotation_axes[1],
+               ax = rng.uniform(-r, r) * cfg.rotation_axes[0];
+  Eigen::Matrix3d R = (Eigen::AngleAxisd(az, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(ay, Eigen::Vector3d::UnitY()) *
+                       Eigen::AngleAxisd(ax, Eigen::Vector3d::UnitX()))
                           .toRotationMatrix();
-  Eigen::Vector3d t(rng.uniform(-cfg.translation, cfg.translation), rng.uniform(-cfg.translation, cfg.translation),
-                    rng.uniform(-cfg.translation, cfg.translation));
+  const double tx = rng.uniform(-cfg.translation, cfg.translation), ty = rng.uniform(-cfg.translation, cfg.translation),
+               tz = rng.uniform(-cfg.translation, cfg.translation);
+  Eigen::Vector3d t(tx * cfg.translation_axes[0], ty * cfg.translation_axes[1], tz * cfg.translation_axes[2]);
   Eigen::Matrix3f Rf = R.cast<float>();
   Eigen::RowVector3f cf = c.transpose().cast<float>(), tf = t.transpose().cast<float>();
   s.cloud.xyz = ((s.cloud.xyz.rowwise() - cf) * Rf.transpose()).rowwise() + (cf + tf);

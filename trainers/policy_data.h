@@ -64,6 +64,9 @@ struct AugmentConfig {
   bool enabled = false;
   double translation = 0.2;   // uniform in [-t, t] per axis (m)
   double rotation_deg = 30;   // uniform in [-r, r] per axis, about the cloud centroid
+  // Per-axis factors of the ranges (x, y, z): e.g. translation_axes {1, 1, 0} shifts along the
+  // table only, rotation_axes {0, 0, 1} turns about the vertical only.
+  std::array<double, 3> translation_axes = {1, 1, 1}, rotation_axes = {1, 1, 1};
   double jitter_prob = 0.2;   // colour jitter (brightness, contrast, saturation, hue)
   std::array<double, 4> jitter = {0.4, 0.4, 0.2, 0.1};
 };

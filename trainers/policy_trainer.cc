@@ -73,6 +73,12 @@ AugmentConfig augment_config(const json& c) {
   auto j = get<std::vector<double>>(c, "augment", "jitter");
   if (j.size() != 4) throw Error("config augment.jitter", "needs 4 numbers");
   std::copy(j.begin(), j.end(), a.jitter.begin());
+  for (auto [key, dst] : {std::pair{"translation_axes", &a.translation_axes}, std::pair{"rotation_axes", &a.rotation_axes}}) {
+    if (!c.at("augment").contains(key)) continue;  // a run saved before the key existed
+    auto v = get<std::vector<double>>(c, "augment", key);
+    if (v.size() != 3) throw Error(std::string("config augment.") + key, "needs 3 numbers (x, y, z)");
+    std::copy(v.begin(), v.end(), dst->begin());
+  }
   return a;
 }
 
@@ -142,7 +148,7 @@ void save_state(const std::string& path, const optim::Adam& opt, const std::vect
 json resolve_train_config(const TrainOptions& opt) {
   std::string where = opt.config;
   json c;
-  if (opt.config == "small" || opt.config == "default") {
+  if (opt.config == "small" || opt.config == "default" || opt.config == "sim") {
     c = config::parse_yaml(builtin_config(opt.config), "config " + opt.config);
     where = "built-in config " + opt.config;
   } else {
@@ -163,6 +169,14 @@ json resolve_train_config(const TrainOptions& opt) {
   config::check_keys(base, schema, "--set");
   if (base.value("preset", "") != "small" && base.value("preset", "") != "default")
     throw Error(where, "preset must be small or default");
+  const json& d = base.at("deploy");
+  const std::string ens = d.value("ensemble", "");
+  if (ens != "new" && ens != "old" && ens != "avg" && ens != "act" && ens != "hato")
+    throw Error(where, fmt::format("deploy.ensemble '{}' must be new, old, avg, act or hato", ens));
+  const int replan = d.value("replan_every", 0), horizon = base.at("data").value("horizon", 0);
+  if (replan < 1 || replan > horizon)
+    throw Error(where, fmt::format("deploy.replan_every {} must be in [1, data.horizon = {}]", replan, horizon));
+  if (d.value("inference_steps", -1) < 0) throw Error(where, "deploy.inference_steps must be >= 0 (0: the trained value)");
   return base;
 }
 
@@ -366,6 +380,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
               {"weights", weights}};
     if (!weights_sha.empty()) j["weights_sha256"] = weights_sha;
     if (!opt.quant.empty()) j["quant_copy"] = quant_copy;
+    j["deploy"] = cfg.value("deploy", json::object());
     return j.dump(2) + "\n";
   };
   if (writer) {

@@ -16,7 +16,7 @@ namespace dq::trainers {
 
 struct TrainOptions {
   std::string data, quant, out, resume;
-  std::string config = "small";  // "small", "default", or a YAML file
+  std::string config = "small";  // "small", "default", "sim", or a YAML file
   std::string hand = "code";
   std::string split, task;       // split name for train/val; task filter
   std::vector<std::string> overrides;  // section.key=value
@@ -25,7 +25,7 @@ struct TrainOptions {
   int stop_after_epochs = 0;
 };
 
-// The built-in configuration files ("small", "default") as YAML text.
+// The built-in configuration files ("small", "default", "sim") as YAML text.
 std::string builtin_config(const std::string& name);
 
 // The resolved configuration (built-in or file, then overrides, then validated).

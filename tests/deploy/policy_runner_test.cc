@@ -300,6 +300,33 @@ TEST(PolicyRunnerTest, InferenceStepsCanBeChangedAtDeployment) {
   EXPECT_EQ(runner.inference_steps(), 10);
 }
 
+TEST(PolicyRunnerTest, RunTimeDefaultsComeFromTheRun) {
+  Rng init(1);
+  policy::Policy p(config(HandScheme::kCode), init);
+  dq::testing::TempDir dir("dq-runner");
+  write_run(p, dir.path());
+  {
+    PolicyRunner old(dir.path().string());  // no deploy section: the historical defaults
+    EXPECT_EQ(old.deploy_defaults().ensemble, "new");
+    EXPECT_EQ(old.deploy_defaults().replan_every, 4);
+    EXPECT_EQ(old.inference_steps(), 10);
+  }
+  json run = json::parse(fs::read_file(dir.path() / "run.json"));
+  run["deploy"] = {{"ensemble", "act"}, {"replan_every", 2}, {"inference_steps", 5}};
+  fs::atomic_write(dir.path() / "run.json", run.dump());
+  PolicyRunner r(dir.path().string());
+  EXPECT_EQ(r.deploy_defaults().ensemble, "act");
+  EXPECT_EQ(r.deploy_defaults().replan_every, 2);
+  EXPECT_EQ(r.inference_steps(), 5);
+  r.set_inference_steps(3);
+  EXPECT_EQ(r.inference_steps(), 3);
+  r.set_inference_steps(0);  // back to the run's
+  EXPECT_EQ(r.inference_steps(), 5);
+  run["deploy"]["replan_every"] = kH + 1;
+  fs::atomic_write(dir.path() / "run.json", run.dump());
+  EXPECT_THROW(PolicyRunner(dir.path().string()), Error);
+}
+
 TEST(PolicyRunnerTest, DamagedWeightsAreRefused) {
   Rng init(1);
   policy::Policy p(config(HandScheme::kRaw), init);

@@ -96,6 +96,41 @@ TEST(PolicyData, AugmentationMovesCloudAndActionsTogether) {
   EXPECT_GE(b.cloud.rgb.minCoeff(), 0.0f);
 }
 
+TEST(PolicyData, AugmentationAxesRestrictTheTransform) {
+  dq::testing::TempDir tmp;
+  write_episode(tmp / "ds" / "ep_000000", 0);
+  auto data = PolicyDataset::open(config(tmp / "ds", HandScheme::kRaw));
+  const Sample a = data.sample(1);
+  AugmentConfig cfg;
+  cfg.enabled = true;
+  cfg.jitter_prob = 0;
+  cfg.translation = 0.1;
+  cfg.rotation_deg = 20;
+  cfg.translation_axes = {1, 1, 0};  // along the table
+  cfg.rotation_axes = {0, 0, 1};     // about the vertical
+  double moved = 0;
+  for (uint64_t seed = 0; seed < 8; ++seed) {
+    Sample b = a;
+    Rng rng(seed);
+    augment(b, cfg, rng);
+    // Heights are kept (points and actions), the action's z axis stays vertical-relative.
+    for (int64_t i = 0; i < a.cloud.size(); ++i) ASSERT_NEAR(b.cloud.xyz(i, 2), a.cloud.xyz(i, 2), 1e-5);
+    for (int h = 0; h < a.pos.rows(); ++h) {
+      ASSERT_NEAR(b.pos(h, 2), a.pos(h, 2), 1e-9);
+      ASSERT_NEAR((b.rot[h].transpose() * Eigen::Vector3d::UnitZ()).z(), (a.rot[h].transpose() * Eigen::Vector3d::UnitZ()).z(), 1e-9);
+    }
+    moved += (b.pos - a.pos).norm();
+  }
+  EXPECT_GT(moved, 1e-2);  // but the transform does move things along the table
+  // All factors zero: nothing moves.
+  cfg.translation_axes = {0, 0, 0};
+  cfg.rotation_axes = {0, 0, 0};
+  Sample c = a;
+  Rng rng(3);
+  augment(c, cfg, rng);
+  EXPECT_NEAR((c.pos - a.pos).norm(), 0.0, 1e-12);
+}
+
 TEST(PolicyData, CodeSchemesNeedReindexOutput) {
   dq::testing::TempDir tmp;
   write_episode(tmp / "ds" / "ep_000000", 0);

@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/hash.h"
 #include "policy/policy.h"
 #include "tests/testing/testing.h"
 #include "tests/trainers/train_fixture.h"
@@ -18,6 +19,7 @@ namespace dq::trainers {
 namespace {
 
 namespace stdfs = std::filesystem;
+using nlohmann::json;
 using testing::tiny;
 using testing::write_dataset;
 
@@ -79,6 +81,43 @@ TEST(Train, RefusesBadInputs) {
   r.resume = (tmp / "run3").string();
   r.overrides = {"train.lr=1"};
   EXPECT_THROW(train_policy(r), UsageError);  // a resume cannot change the configuration
+}
+
+TEST(Train, BuiltInConfigsAndRunTimeSettings) {
+  for (const char* name : {"small", "default", "sim"}) {
+    TrainOptions o;
+    o.config = name;
+    json c = resolve_train_config(o);
+    EXPECT_TRUE(c.contains("deploy")) << name;
+  }
+  TrainOptions o;
+  o.config = "sim";
+  json c = resolve_train_config(o);
+  EXPECT_EQ(c["deploy"]["ensemble"], "act");
+  EXPECT_EQ(c["deploy"]["replan_every"], 2);
+  EXPECT_EQ(c["policy"]["diffusion"]["prediction_type"], "sample");
+  for (const char* bad : {"deploy.ensemble=median", "deploy.replan_every=0", "deploy.replan_every=17",
+                          "deploy.inference_steps=-1"}) {
+    o.overrides = {bad};
+    EXPECT_THROW(resolve_train_config(o), Error) << bad;
+  }
+  // The recorded run-time settings reach run.json.
+  dq::testing::TempDir tmp;
+  write_dataset(tmp / "ds", 2);
+  auto t = tiny(tmp / "ds", tmp / "run", 1);
+  t.overrides.push_back("deploy.ensemble=avg");
+  t.overrides.push_back("deploy.replan_every=2");
+  train_policy(t);
+  json run = json::parse(fs::read_file(tmp / "run" / "run.json"));
+  EXPECT_EQ(run["deploy"]["ensemble"], "avg");
+  EXPECT_EQ(run["deploy"]["replan_every"], 2);
+  EXPECT_FALSE(run.value("weights_sha256", "").empty());
+  EXPECT_EQ(run["weights_sha256"], sha256_file((tmp / "run" / "policy.safetensors").string()));
+  // Every checkpoint is a deployable run of its own.
+  for (const auto& e : stdfs::directory_iterator(tmp / "run" / "checkpoints")) {
+    json ck = json::parse(fs::read_file(e.path() / "run.json"));
+    EXPECT_EQ(ck["weights_sha256"], sha256_file((e.path() / ck["weights"].get<std::string>()).string()));
+  }
 }
 
 }  // namespace

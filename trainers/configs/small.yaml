@@ -32,6 +32,12 @@ augment:
   enabled: true
   translation: 0.2       # m, uniform per axis
   rotation_deg: 30       # uniform per axis, about the cloud centroid
+  translation_axes: [1, 1, 1]   # per-axis factors (x, y, z) of the translation range
+  rotation_axes: [1, 1, 1]      # per-axis factors of the rotation range (about x, y, z)
   jitter_prob: 0.2
   jitter: [0.4, 0.4, 0.2, 0.1]   # brightness, contrast, saturation, hue
   norm_margin: 0.2       # m added to the translation normalisation range when augmenting
+deploy:                  # run-time settings dq deploy / dq eval use for this run unless told otherwise
+  ensemble: new          # temporal ensembling: new | old | avg | act | hato
+  replan_every: 4        # run the policy every N control ticks
+  inference_steps: 0     # DDIM steps; 0 = the trained num_inference_steps

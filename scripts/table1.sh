@@ -1,0 +1,160 @@
+#!/usr/bin/env bash
+# The paper's Table I in simulation, one (task, scheme) cell at a time.
+#
+# A cell: collect 50 scripted demonstrations (seeds 0-49; deterministic), quantize and re-index
+# their hand states (seed 0), train the scheme with the sim recipe (trainers/configs/sim.yaml,
+# one process), evaluate it over 20 placements never seen in the demonstrations (seeds
+# 100000-100019), and write the cell's trial JSONs, summary, timings and provenance to
+# docs/results/table1/<task>/<scheme>/. The data and run folders stay under --work (not in git).
+# Collection and quantization are shared by the cells of a task and kept between runs; a cell
+# whose results exist is skipped (delete its folder to redo it). --assemble builds
+# docs/results/sim-table1.md from whatever cells are there, so the table grows a part at a time.
+#
+# Usage: scripts/table1.sh --task T --scheme S [options]     one cell
+#        scripts/table1.sh --all [options]                   every missing cell, in order
+#        scripts/table1.sh --assemble                        the table from the committed cells
+# Options:
+#   --task T        pick_place | open_jar
+#   --scheme S      code (DQ-RISE) | raw (RISE) | separate (RISE-S) | classify (DQ-RISE-C)
+#                   | code_vq (DQ-RISE without re-indexing: dq reindex --order vq)
+#   --work DIR      data and runs                            [out/table1]
+#   --results DIR   where the cells go                       [docs/results/table1]
+#   --jobs N        parallel evaluation processes            [2]
+#   --trials N      evaluation trials                        [20]
+#   --set K=V       extra dq train override (repeatable; recorded in the cell)
+# Env DQ (default build/cli/dq).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+DQ="${DQ:-build/cli/dq}"
+task="" scheme="" work=out/table1 results=docs/results/table1 jobs=2 trials=20 all=0 assemble=0
+sets=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --task) task="$2"; shift 2 ;;
+    --scheme) scheme="$2"; shift 2 ;;
+    --work) work="$2"; shift 2 ;;
+    --results) results="$2"; shift 2 ;;
+    --jobs) jobs="$2"; shift 2 ;;
+    --trials) trials="$2"; shift 2 ;;
+    --set) sets+=(--set "$2"); shift 2 ;;
+    --all) all=1; shift ;;
+    --assemble) assemble=1; shift ;;
+    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
+    *) echo "table1: error: unknown option '$1' (see --help)" >&2; exit 2 ;;
+  esac
+done
+
+if [ "$assemble" = 1 ]; then
+  exec python3 scripts/table1_assemble.py "$results" docs/results/sim-table1.md
+fi
+[ -x "$DQ" ] || { echo "table1: error: $DQ: not built (run scripts/build.sh)" >&2; exit 1; }
+
+phases_of() {
+  case "$1" in
+    pick_place) echo "[grasp, place]" ;;
+    open_jar) echo "[hook, open]" ;;
+    *) echo "table1: error: unknown task '$1' (pick_place, open_jar)" >&2; exit 2 ;;
+  esac
+}
+now() { date +%s; }
+
+# Collection + quantization of a task (shared by its cells).
+prepare_task() {
+  local t="$1" d="$work/$t"
+  if [ ! -f "$d/data/index.json" ]; then
+    echo "== [$t] collect 50 demonstrations"
+    local s0; s0=$(now)
+    rm -rf "$d/data"
+    "$DQ" collect --backend sim --task "$t" --operator scripted --episodes 50 --seed 0 --resolution 160x120 \
+      --jobs "$jobs" --out "$d/data"
+    echo "$(( $(now) - s0 ))" > "$d/collect_seconds"
+  fi
+  if [ ! -f "$d/quant/reindex.json" ]; then
+    echo "== [$t] quantize + re-index (PC1 order)"
+    local s0; s0=$(now)
+    "$DQ" quantize "$d/data" -o "$d/quant" --seed 0 --force
+    "$DQ" reindex "$d/data" -q "$d/quant"
+    echo "$(( $(now) - s0 ))" > "$d/quantize_seconds"
+  fi
+  if [ ! -f "$d/quant_vq/reindex.json" ]; then
+    # The ablation relabels a hard-linked copy of the recordings (derived data is per dataset).
+    echo "== [$t] re-index in VQ order (ablation)"
+    rm -rf "$d/data_vq" "$d/quant_vq"
+    "$DQ" --quiet data merge "$d/data" -o "$d/data_vq"
+    "$DQ" quantize "$d/data_vq" -o "$d/quant_vq" --seed 0 --force
+    "$DQ" reindex "$d/data_vq" -q "$d/quant_vq" --order vq
+  fi
+}
+
+run_cell() {
+  local t="$1" s="$2" d="$work/$1" cell="$results/$1/$2"
+  if [ -f "$cell/results.md" ]; then echo "== [$t/$s] done already ($cell)"; return 0; fi
+  prepare_task "$t"
+  local data="$d/data" quant="$d/quant" hand="$s" name
+  case "$s" in
+    code) name=DQ-RISE ;;
+    raw) name=RISE ;;
+    separate) name=RISE-S ;;
+    classify) name=DQ-RISE-C ;;
+    code_vq) name="DQ-RISE w/o re-index"; data="$d/data_vq"; quant="$d/quant_vq"; hand=code ;;
+    *) echo "table1: error: unknown scheme '$s'" >&2; exit 2 ;;
+  esac
+  local run="$d/runs/$s" quant_args=()
+  case "$hand" in code|classify) quant_args=(--quant "$quant") ;; esac
+  local t0; t0=$(now)
+  if [ -d "$run/checkpoints" ] && [ -n "$(ls "$run/checkpoints" 2>/dev/null)" ] && [ ! -f "$run/done" ]; then
+    echo "== [$t/$s] resume training"
+    "$DQ" train --resume "$run"
+  elif [ ! -f "$run/done" ]; then
+    echo "== [$t/$s] train ($name, --config sim)"
+    rm -rf "$run"
+    "$DQ" train --data "$data" "${quant_args[@]}" --hand "$hand" --config sim --out "$run" "${sets[@]}"
+  fi
+  touch "$run/done"
+  local t1; t1=$(now)
+  echo "== [$t/$s] evaluate over $trials unseen placements"
+  mkdir -p "$cell"
+  cat > "$cell/protocol.yaml" <<YAML
+task: $t
+trials: $trials
+seed_start: 100000     # placements never seen in the demonstrations (seeds 0-49)
+phases: $(phases_of "$t")
+max_steps: 300
+policies:
+  - {name: "$name", ckpt: $run}
+YAML
+  "$DQ" eval "$cell/protocol.yaml" --out "$cell/eval" --jobs "$jobs"
+  local t2; t2=$(now)
+  # The cell keeps what the table needs and the facts to repeat it; not the run folder.
+  cp "$cell/eval/results.md" "$cell/results.md"
+  cp "$cell/eval/results.csv" "$cell/results.csv"
+  cp "$run/loss.csv" "$cell/loss.csv"
+  cp "$run/train_config.json" "$cell/train_config.json"
+  cp "$run/provenance.json" "$cell/train_provenance.json"
+  python3 - "$cell/cell.json" <<PY
+import json, sys, platform, os, subprocess
+def sec(p):
+    try: return int(open(p).read())
+    except Exception: return None
+commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True).stdout.strip() != ""
+cell = {"task": "$t", "scheme": "$s", "name": "$name", "trials": $trials, "eval_seed_start": 100000,
+        "demo_seeds": "0-49", "quantizer_seed": 0, "train_seed": 233, "config": "sim",
+        "overrides": "${sets[*]:-}".split(), "commit": commit, "tree_dirty": dirty,
+        "seconds": {"collect": sec("$d/collect_seconds"), "quantize": sec("$d/quantize_seconds"),
+                    "train": $((t1 - t0)), "evaluate": $((t2 - t1))},
+        "machine": {"host": platform.node(), "cpus": os.cpu_count(), "cpu": platform.processor() or platform.machine()},
+        "command": "scripts/table1.sh --task $t --scheme $s"}
+json.dump(cell, open(sys.argv[1], "w"), indent=2)
+PY
+  echo "== [$t/$s] $(sed -n 5p "$cell/results.md")"
+}
+
+if [ "$all" = 1 ]; then
+  for t in pick_place open_jar; do
+    for s in code raw classify separate code_vq; do run_cell "$t" "$s"; done
+  done
+else
+  [ -n "$task" ] && [ -n "$scheme" ] || { echo "table1: error: --task and --scheme (or --all / --assemble) are required" >&2; exit 2; }
+  run_cell "$task" "$scheme"
+fi
