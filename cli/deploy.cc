@@ -27,7 +27,8 @@ namespace {
 namespace stdfs = std::filesystem;
 
 struct Opts {
-  std::string backend = "sim", task, ckpt, record, replay, out, split, part;
+  std::string backend = "sim", task, ckpt, record, replay, out, split, part, oracle;
+  bool seed_given = false, steps_given = false, inference_given = false;
   uint64_t seed = 0;
   int steps = 300, replan = 0;  // 0: the run's deploy.replan_every
   int width = 0, height = 0;  // 0: the policy's training resolution (320x240 for runs without it)
@@ -234,7 +235,54 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
   return 0;
 }
 
+// --oracle EPISODE: the demonstration's own recorded commands through the deploy path (safety
+// filter, ensembling, backend) on the same layout; a success here and a failure of a policy
+// put the blame on learning, a failure here on the control loop.
+int run_oracle(const Opts& o) {
+  if (!o.ckpt.empty() || !o.replay.empty()) throw UsageError("--oracle replaces --ckpt and --replay");
+  if (o.backend != "sim") throw UsageError("--oracle needs --backend sim");
+  auto ep = episode::Episode::open(o.oracle);
+  const auto& m = ep.meta();
+  if (m.source != "sim" || !m.extra.contains("sim") || !m.extra["sim"].contains("seed"))
+    throw Error((ep.dir() / "meta.json").string(), "--oracle needs a simulated demonstration (meta.extra.sim.seed)");
+  const int horizon = 16;
+  deploy::RecordedActions src(ep, horizon);
+  hw::SimBackendOptions so;
+  so.task = o.task.empty() ? m.task : o.task;
+  so.seed = o.seed_given ? o.seed : m.extra["sim"]["seed"].template get<uint64_t>();
+  so.width = o.width > 0 ? o.width : (m.cameras.empty() ? 320 : m.cameras[0].width);
+  so.height = o.height > 0 ? o.height : (m.cameras.empty() ? 240 : m.cameras[0].height);
+  so.control_hz = m.control_rate_hz;
+  so.allow_egl = !o.no_egl;
+  const deploy::InferenceMode mode = deploy::parse_inference_mode(o.inference == "async" && !o.inference_given ? "sync" : o.inference);
+  so.realtime = o.realtime || (mode == deploy::InferenceMode::kAsync && !o.no_realtime);
+  auto backend = hw::make_sim_backend(so);
+  deploy::LoopConfig lc;
+  lc.inference = mode;
+  lc.replan_every = o.replan > 0 ? o.replan : 4;
+  if (lc.replan_every > horizon) throw UsageError(fmt::format("--replan must be 1..{}", horizon));
+  lc.ensemble = deploy::parse_ensemble_mode(o.ensemble.empty() ? "new" : o.ensemble);
+  lc.act_k = o.act_k;
+  lc.hato_tau = o.hato_tau;
+  lc.max_steps = o.steps_given ? o.steps : static_cast<int>(ep.num_frames()) + 30;
+  lc.seed = so.seed;
+  deploy::install_signal_handlers();
+  auto rep = deploy::run_loop(*backend, src, lc);
+  std::printf("oracle %s (seed %llu, %lld recorded frames): %s\n", o.oracle.c_str(),
+              static_cast<unsigned long long>(so.seed), static_cast<long long>(ep.num_frames()), rep.summary().c_str());
+  if (!o.out.empty()) {
+    nlohmann::json j = rep.to_json();
+    j["oracle"] = {{"episode", o.oracle}, {"seed", so.seed}, {"frames", ep.num_frames()},
+                   {"recorded_outcome", ep.annotations().outcome}};
+    fs::make_dirs(o.out);
+    fs::atomic_write(stdfs::path(o.out) / "deploy_report.json", j.dump(2) + "\n");
+    write_provenance(o.out, {{"episode", o.oracle, ep.content_hash()}}, {{"task", so.task}, {"seed", so.seed}});
+  }
+  return 0;
+}
+
 int run_deploy(const Opts& o_in) {
+  if (!o_in.oracle.empty()) return run_oracle(o_in);
   if (o_in.ckpt.empty()) throw UsageError("--ckpt RUN is required");
   if (o_in.width < 0 || o_in.height < 0) throw UsageError("--width / --height must be positive");
   if (o_in.replan < 0) throw UsageError("--replan must be positive");
@@ -325,7 +373,10 @@ CommandSpec spec() {
           "stalls. --record DATASET saves the rollout as an episode. --replay EPISODE feeds a recorded\n"
           "episode's observations to the policy and reports the error against its recorded actions;\n"
           "--replay DATASET does so for every episode (or a split's part: --split NAME --part train|val)\n"
-          "and prints a table per episode with the mean over all actions. The cameras run at the\n"
+          "and prints a table per episode with the mean over all actions. --oracle EPISODE sends a simulated\n"
+          "demonstration's own recorded commands through the same loop on its layout: if they complete\n"
+          "the task and a policy does not, the policy is at fault, not the control loop.\n"
+          "The cameras run at the\n"
           "policy's training resolution unless --width/--height say otherwise, and a warning names any\n"
           "camera whose resolution, intrinsics or pose differ from the training data's.\n"
           "--inference async (default) runs the policy on its own thread: the control ticks never wait for\n"
@@ -335,14 +386,19 @@ CommandSpec spec() {
           "the simulated clock pauses while it runs), as dq eval does by default.",
           {"dq deploy --backend sim --task pick_place --ckpt out/run --seed 1000 --record out/rollouts",
            "dq deploy --replay sample_data/pick_place/ep_000000 --ckpt out/run",
+           "dq deploy --oracle sample_data/pick_place/ep_000000 --ensemble act --replan 2",
            "dq deploy --replay sample_data/pick_place --split default --part val --ckpt out/run --out out/replay"},
           [](CLI::App& app) {
             auto o = std::make_shared<Opts>();
-            app.add_option("--ckpt", o->ckpt, "Run folder of dq train")->required();
+            app.add_option("--ckpt", o->ckpt, "Run folder of dq train (or one of its checkpoints/epoch_N)");
+            app.add_option("--oracle", o->oracle,
+                           "Instead of a policy, send this simulated demonstration's recorded commands through the "
+                           "control loop on its own layout (seed from the episode)");
             app.add_option("--backend", o->backend, "Robot backend")->capture_default_str();
             app.add_option("--task", o->task, "Simulated task");
-            app.add_option("--seed", o->seed, "Object placement (sim) and sampling seed")->capture_default_str();
-            app.add_option("--steps", o->steps, "Maximum control ticks")->capture_default_str();
+            auto* seed = app.add_option("--seed", o->seed, "Object placement (sim) and sampling seed")->capture_default_str();
+            auto* steps = app.add_option("--steps", o->steps, "Maximum control ticks (--oracle: the episode's frames + 30)")
+                              ->capture_default_str();
             app.add_option("--replan", o->replan, "Run the policy every N ticks (default: the run's deploy.replan_every)");
             app.add_option("--ensemble", o->ensemble, "Temporal ensembling: new, old, avg, act, hato (default: the run's deploy.ensemble)");
             app.add_option("--act-k", o->act_k, "act mode weight decay k")->capture_default_str();
@@ -359,11 +415,18 @@ CommandSpec spec() {
                            "DDIM steps per prediction (1 .. the trained timesteps; default 0: the trained config's)")
                 ->capture_default_str();
             app.add_flag("--no-egl", o->no_egl, "Ray-cast the simulated cameras instead of EGL rendering");
-            app.add_option("--inference", o->inference, "Policy inference: async (own thread) or sync (inside the tick)")
-                ->capture_default_str();
+            auto* inference =
+                app.add_option("--inference", o->inference,
+                               "Policy inference: async (own thread) or sync (inside the tick; the --oracle default)")
+                    ->capture_default_str();
             app.add_flag("--realtime", o->realtime, "Pace the simulated robot to the wall clock (default with async)");
             app.add_flag("--no-realtime", o->no_realtime, "Run the simulation as fast as possible (default with sync)");
-            return [o] { return run_deploy(*o); };
+            return [o, seed, steps, inference] {
+              o->seed_given = seed->count() > 0;
+              o->steps_given = steps->count() > 0;
+              o->inference_given = inference->count() > 0;
+              return run_deploy(*o);
+            };
           }};
 }
 

@@ -94,7 +94,7 @@ class Watchdog {
 // constructor, so post() and take() never allocate; neither waits for the policy.
 class InferenceWorker {
  public:
-  InferenceWorker(PolicyRunner& policy, Watchdog& dog, uint64_t seed, int64_t max_points,
+  InferenceWorker(ActionSource& policy, Watchdog& dog, uint64_t seed, int64_t max_points,
                   const std::function<void()>& before_inference)
       : policy_(policy), dog_(dog), rng_(seed), before_(before_inference) {
     for (policy::Cloud* c : {&in_, &work_}) {
@@ -183,7 +183,7 @@ class InferenceWorker {
       dog_.begin();
       try {
         if (before_) before_();
-        policy_.predict_cloud(work_, rng_, &back_, &times);
+        policy_.predict_chunk(work_, t, rng_, &back_, &times);
       } catch (const std::exception& e) {
         err = e.what();
       }
@@ -202,7 +202,7 @@ class InferenceWorker {
     }
   }
 
-  PolicyRunner& policy_;
+  ActionSource& policy_;
   Watchdog& dog_;
   Rng rng_;
   std::function<void()> before_;
@@ -380,7 +380,7 @@ std::string LoopReport::summary() const {
   return s;
 }
 
-LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig& cfg, episode::Writer* recorder) {
+LoopReport run_loop(hw::Backend& backend, ActionSource& policy, const LoopConfig& cfg, episode::Writer* recorder) {
   using clock = std::chrono::steady_clock;
   auto ms = [](clock::time_point a, clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
   // A chunk with a NaN or infinity (damaged weights, a diverged network) never reaches the
@@ -479,7 +479,7 @@ LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig
         } else {
           dog.begin();
           if (cfg.before_inference) cfg.before_inference();
-          policy.predict_cloud(obs.cloud, rng, &chunk, &times);
+          policy.predict_chunk(obs.cloud, t, rng, &chunk, &times);
           dog.end();
           require_finite(chunk, t);
           ens.add(chunk.values.data(), t);

@@ -38,6 +38,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "deploy/action_source.h"
 #include "deploy/ensemble.h"
 #include "deploy/policy_runner.h"
 #include "deploy/safety.h"
@@ -110,6 +111,6 @@ void install_signal_handlers();
 
 // Runs until max_steps, task over (sim), a stop request or the watchdog. If `recorder` is set,
 // every tick is appended to it as a frame (images, measured state, sent commands).
-LoopReport run_loop(hw::Backend& backend, PolicyRunner& policy, const LoopConfig& cfg, episode::Writer* recorder = nullptr);
+LoopReport run_loop(hw::Backend& backend, ActionSource& policy, const LoopConfig& cfg, episode::Writer* recorder = nullptr);
 
 }  // namespace dq::deploy

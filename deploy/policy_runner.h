@@ -15,38 +15,13 @@
 
 #include "core/rng.h"
 #include "data_formats/episode.h"
+#include "deploy/action_source.h"
 #include "perception/cache.h"
-#include "perception/cloud.h"
-#include "perception/voxel.h"
 #include "policy/policy.h"
 #include "quant/reindex.h"
 #include "trainers/policy_data.h"
 
 namespace dq::deploy {
-
-struct DecodedChunk {
-  int horizon = 0;
-  // Per step: the vector that is ensembled — xyz (3), 6-D rotation (6), then the hand part:
-  // 6 joints (raw, separate), 1 continuous code (code) or K class probabilities (classify).
-  std::vector<double> values;  // horizon x ensemble_dim, row-major
-};
-
-struct StageTimes {
-  double cloud_ms = 0, inference_ms = 0;
-  int64_t points = 0, voxels = 0;
-};
-
-// The control loop's observation buffers: camera frames -> merged cloud -> voxels -> the
-// policy's input. PolicyRunner::reserve_observation() sizes them for the worst case (every
-// pixel a point, every point a voxel); build_observation() then never allocates.
-struct ObservationBuffers {
-  std::vector<int> cameras;  // indices of the run's cameras in the backend's list
-  perception::CloudBuffer points;
-  perception::VoxelScratch scratch;
-  perception::VoxelArrays voxels;
-  policy::Cloud cloud;       // the policy's input (coords, xyz + ImageNet-normalised rgb)
-  int64_t max_points = 0;
-};
 
 // The run-time settings a run recommends (its training config's `deploy:` section, recorded in
 // run.json); dq deploy / dq eval use them unless an option or the protocol says otherwise.
@@ -56,7 +31,7 @@ struct DeployDefaults {
   int inference_steps = 0;  // 0: the trained num_inference_steps
 };
 
-class PolicyRunner {
+class PolicyRunner : public ActionSource {
  public:
   // Loads <run>/run.json, <run>/policy.safetensors (checked against run.json's weights_sha256
   // when recorded) and, for code/classify, the run's copy of the quantizer's codebook. `run`
@@ -65,8 +40,8 @@ class PolicyRunner {
   explicit PolicyRunner(const std::string& run_dir);
   const policy::PolicyConfig& config() const { return policy_->config(); }
   policy::HandScheme scheme() const { return policy_->config().hand; }
-  int horizon() const { return policy_->config().horizon; }
-  int ensemble_dim() const { return ensemble_dim_; }
+  int horizon() const override { return policy_->config().horizon; }
+  int ensemble_dim() const override { return ensemble_dim_; }
   const perception::CloudConfig& cloud_config() const { return cloud_; }
   const trainers::Normalization& normalization() const { return norm_; }
   // The cameras of the training data (run.json "cameras": names, resolution, intrinsics,
@@ -91,13 +66,17 @@ class PolicyRunner {
   // predict() is exactly reserve_observation() + build_observation() + predict_cloud(). Threads: predict_cloud()
   // may run on one thread (the inference thread) while build_observation() and to_command()
   // run on another — those only read the run's configuration; never two predict_cloud() at once.
-  void reserve_observation(const std::vector<episode::CameraInfo>& infos, ObservationBuffers* b) const;
+  void reserve_observation(const std::vector<episode::CameraInfo>& infos, ObservationBuffers* b) const override;
   void build_observation(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
-                         ObservationBuffers* b, StageTimes* times = nullptr) const;
+                         ObservationBuffers* b, StageTimes* times = nullptr) const override;
   void predict_cloud(const policy::Cloud& cloud, Rng& rng, DecodedChunk* out, StageTimes* times = nullptr);
+  // ActionSource: predict_cloud (the network does not need the tick).
+  void predict_chunk(const policy::Cloud& cloud, int64_t, Rng& rng, DecodedChunk* out, StageTimes* times) override {
+    predict_cloud(cloud, rng, out, times);
+  }
   // Splits one ensembled vector into the command: TCP pose (x y z qw qx qy qz) and hand (rad);
   // *code gets the executed code index (code / classify; -1 otherwise).
-  void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const;
+  void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const override;
   // The network's output (normalised, as the trainer encodes actions) -> the chunk's
   // ensembled values (predict_cloud's last step).
   void decode(const policy::Prediction& p, DecodedChunk* out) const;

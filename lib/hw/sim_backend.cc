@@ -146,7 +146,9 @@ class SimBackend : public Backend {
       for (size_t i = 0; i < pending_.size(); ++i) {
         cell_->command_tcp(sim::Pose::from_array(pending_[i]));
         int n = i + 1 == pending_.size() ? substeps - done : per_target_;
-        cell_->step_physics(n);
+        // The joint setpoints ramp to each target as in collection (Cell::step); a jump to the
+        // target at the period's start moved the arm differently from the demonstrations.
+        cell_->step_ramp(n);
         done += n;
       }
       pending_.clear();

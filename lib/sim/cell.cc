@@ -267,10 +267,12 @@ void Cell::step_physics(int n) {
   }
 }
 
-void Cell::step() {
-  for (int k = 0; k < substeps_; ++k) {
+void Cell::step() { step_ramp(substeps_); }
+
+void Cell::step_ramp(int n) {
+  for (int k = 0; k < n; ++k) {
     // Joint setpoints ramp smoothly from the previous command to the new one.
-    double s = double(k + 1) / substeps_;
+    double s = double(k + 1) / n;
     apply_substep(s * s * (3 - 2 * s));
     mj_step(m_, d_);
   }

@@ -59,8 +59,12 @@ class Cell {
   // previous command, then solved by IK.
   void command_tcp(const Pose& target);
   void command_hand(const std::array<double, kHandDof>& rad);
-  // Advances one control period (substeps() physics steps).
+  // Advances one control period (substeps() physics steps): step_ramp(substeps()).
   void step();
+  // Advances n physics steps while the joint setpoints ramp smoothly (smoothstep) from the
+  // previous command to the last command_tcp()'s, as the arm's controller interpolates a new
+  // target; a period with several targets (rotation sub-steps) ramps to each in turn.
+  void step_ramp(int n);
   // Advances n physics steps with the current commands held.
   void step_physics(int n);
 
