@@ -118,10 +118,82 @@ Entry from_floats(const float* data, const std::vector<int64_t>& shape) {
   return e;
 }
 
+uint16_t float_to_half(float f) {
+  uint32_t x;
+  std::memcpy(&x, &f, 4);
+  const uint32_t sign = (x >> 16) & 0x8000u;
+  const uint32_t exp = (x >> 23) & 0xFFu;
+  uint32_t mant = x & 0x7FFFFFu;
+  if (exp == 0xFF) return static_cast<uint16_t>(sign | 0x7C00u | (mant ? 0x200u : 0));  // inf / NaN
+  int e = static_cast<int>(exp) - 127 + 15;
+  if (e >= 31) return static_cast<uint16_t>(sign | 0x7C00u);  // overflow -> inf
+  if (e <= 0) {  // subnormal half (or zero)
+    if (e < -10) return static_cast<uint16_t>(sign);
+    mant |= 0x800000u;
+    const int shift = 14 - e;
+    uint32_t h = mant >> shift;
+    const uint32_t rem = mant & ((1u << shift) - 1), half = 1u << (shift - 1);
+    if (rem > half || (rem == half && (h & 1u))) ++h;
+    return static_cast<uint16_t>(sign | h);
+  }
+  uint32_t h = (static_cast<uint32_t>(e) << 10) | (mant >> 13);
+  const uint32_t rem = mant & 0x1FFFu;
+  if (rem > 0x1000u || (rem == 0x1000u && (h & 1u))) ++h;  // may carry into the exponent (correct)
+  return static_cast<uint16_t>(sign | h);
+}
+
+float half_to_float(uint16_t h) {
+  const uint32_t sign = static_cast<uint32_t>(h & 0x8000u) << 16;
+  uint32_t exp = (h >> 10) & 0x1Fu, mant = h & 0x3FFu, x;
+  if (exp == 0) {
+    if (mant == 0) {
+      x = sign;
+    } else {  // subnormal: normalise
+      int e = -1;
+      do {
+        mant <<= 1;
+        ++e;
+      } while (!(mant & 0x400u));
+      x = sign | (static_cast<uint32_t>(127 - 15 - e) << 23) | ((mant & 0x3FFu) << 13);
+    }
+  } else if (exp == 31) {
+    x = sign | 0x7F800000u | (mant << 13);
+  } else {
+    x = sign | ((exp - 15 + 127) << 23) | (mant << 13);
+  }
+  float f;
+  std::memcpy(&f, &x, 4);
+  return f;
+}
+
+Entry from_floats_f16(const float* data, const std::vector<int64_t>& shape) {
+  Entry e;
+  e.dtype = "F16";
+  e.shape = shape;
+  const size_t n = static_cast<size_t>(e.numel());
+  e.data.resize(n * 2);
+  for (size_t i = 0; i < n; ++i) {
+    const uint16_t h = float_to_half(data[i]);
+    e.data[2 * i] = static_cast<char>(h & 0xFF);
+    e.data[2 * i + 1] = static_cast<char>(h >> 8);
+  }
+  return e;
+}
+
 std::vector<float> to_floats(const Entry& e, const std::string& what) {
   std::vector<float> v(static_cast<size_t>(e.numel()));
+  const auto u16 = [&](size_t i) {
+    return static_cast<uint16_t>(static_cast<uint8_t>(e.data[2 * i]) | (static_cast<uint8_t>(e.data[2 * i + 1]) << 8));
+  };
   if (e.dtype == "F32") {
     std::memcpy(v.data(), e.data.data(), v.size() * 4);
+  } else if (e.dtype == "F16") {
+    for (size_t i = 0; i < v.size(); ++i) v[i] = half_to_float(u16(i));
+  } else if (e.dtype == "BF16") {
+    for (size_t i = 0; i < v.size(); ++i) {
+      const uint32_t x = static_cast<uint32_t>(u16(i)) << 16;
+      std::memcpy(&v[i], &x, 4);
+    }
   } else if (e.dtype == "F64") {
     for (size_t i = 0; i < v.size(); ++i) {
       double d;

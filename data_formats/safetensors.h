@@ -34,8 +34,12 @@ File load(const std::string& path);
 // Atomic write (temp + rename).
 void save(const std::string& path, const File& f);
 
-// Helpers for float32 data.
+// Helpers for float32 data. to_floats widens F16, BF16 and F64 entries.
 Entry from_floats(const float* data, const std::vector<int64_t>& shape);
 std::vector<float> to_floats(const Entry& e, const std::string& what);
+// IEEE binary16 ("F16") from float32, rounded to nearest even (overflow to infinity).
+Entry from_floats_f16(const float* data, const std::vector<int64_t>& shape);
+uint16_t float_to_half(float f);
+float half_to_float(uint16_t h);
 
 }  // namespace dq::safetensors

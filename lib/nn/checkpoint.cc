@@ -41,7 +41,8 @@ std::map<std::string, std::string> load_safetensors(Module& m, const std::string
     }
     const auto& e = it->second;
     Shape s(e.shape);
-    if (e.dtype != "F32") problems.push_back(fmt::format("'{}' has dtype {}, expected F32", name, e.dtype));
+    if (e.dtype != "F32" && e.dtype != "F16" && e.dtype != "BF16")
+      problems.push_back(fmt::format("'{}' has dtype {}, expected F32 (or F16 / BF16)", name, e.dtype));
     else if (s != t->shape())
       problems.push_back(fmt::format("'{}' has shape {}, expected {}", name, s.str(), t->shape().str()));
   }
@@ -53,7 +54,15 @@ std::map<std::string, std::string> load_safetensors(Module& m, const std::string
     for (size_t i = 0; i < problems.size(); ++i) msg += (i ? "; " : "") + problems[i];
     throw Error(path, msg);
   }
-  for (auto& [name, t] : targets) std::memcpy(t->data(), f.tensors[name].data.data(), sizeof(float) * t->numel());
+  for (auto& [name, t] : targets) {
+    const auto& e = f.tensors[name];
+    if (e.dtype == "F32") {
+      std::memcpy(t->data(), e.data.data(), sizeof(float) * t->numel());
+    } else {  // half-precision weights (dq export --half, or PyTorch's) widen to float32
+      const std::vector<float> v = safetensors::to_floats(e, path + ": " + name);
+      std::copy(v.begin(), v.end(), t->data());
+    }
+  }
   return f.metadata;
 }
 

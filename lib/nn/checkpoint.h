@@ -1,5 +1,5 @@
-// dq/nn: module parameters to and from safetensors files (float32), so PyTorch can load
-// them with safetensors.torch.load_file and vice versa.
+// dq/nn: module parameters to and from safetensors files (float32; F16 / BF16 files load too,
+// widened), so PyTorch can load them with safetensors.torch.load_file and vice versa.
 #pragma once
 #include <map>
 #include <string>

@@ -5,7 +5,8 @@
 // PolicyRunner -> decode -> command — must reproduce the recorded actions: the TCP within a
 // couple of centimetres on average and the re-indexed hand code on almost every step. The
 // scene tells the frames apart (the arm and the toy move in the cloud), so a policy that
-// ignored its input and learned the average chunk would fail here.
+// ignored its input and learned the average chunk would fail here. Then `dq export --half`
+// packages it, and the package replays the same.
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
@@ -60,6 +61,19 @@ TEST(TrainReplay, PolicyReproducesItsTrainingEpisodeThroughDeploy) {
   EXPECT_LT(rot, 6.0);
   EXPECT_GE(code, 0.85);
   EXPECT_GT(rep.at("actions_compared").get<int>(), 100);
+
+  // dq export --half: a self-contained folder, half the size, that replays the same within 1 mm.
+  r = run_dq({"export", (d / "run").string(), "-o", (d / "exported").string(), "--half"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_LT(std::filesystem::file_size(d / "exported" / "policy.safetensors"),
+            std::filesystem::file_size(d / "run" / "policy.safetensors") * 6 / 10);
+  std::filesystem::rename(d / "run", d / "run_moved");  // the export needs nothing of the run
+  r = run_dq({"deploy", "--replay", (d / "data" / "ep_000000").string(), "--ckpt", (d / "exported").string(),
+              "--replan", "4", "--out", (d / "replay_exported").string()});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const json rep2 = json::parse(fs::read_file(d / "replay_exported" / "replay_report.json"));
+  EXPECT_NEAR(rep2.at("tcp_position_error_mm").get<double>(), pos, 1.0);
+  EXPECT_NEAR(rep2.at("hand_code_accuracy").get<double>(), code, 0.05);
 }
 
 }  // namespace

@@ -2,6 +2,8 @@
 // format spec), round trips, damaged files, and module checkpoints with mismatch reports.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include <cstring>
 
 #include "core/error.h"
@@ -137,6 +139,29 @@ print(e['dtype'], w.shape, '%.6f' % w.sum())
   char want[64];
   std::snprintf(want, sizeof want, "F32 (3, 2) %.6f\n", s);
   EXPECT_EQ(fs::read_file(dir / "out.txt"), want);
+}
+
+// float32 -> IEEE half, against numpy's float16 conversion (round to nearest even, overflow to
+// infinity, subnormals): np.array(v, np.float32).astype(np.float16).view(np.uint16).
+TEST(Safetensors, HalfPrecisionMatchesNumpy) {
+  const std::vector<float> v = {0.0f, -0.0f, 1.0f, -2.5f, 0.1f, 3.14159f, 65504.0f, 65520.0f, 1e-5f, 6e-8f, 2e-8f,
+                                -1e9f, 0.33333334f, 1.0009766f, 1.0004883f, 1.0014648f};
+  const std::vector<uint16_t> want = {0x0,    0x8000, 0x3c00, 0xc100, 0x2e66, 0x4248, 0x7bff, 0x7c00,
+                                      0xa8,   0x1,    0x0,    0xfc00, 0x3555, 0x3c01, 0x3c00, 0x3c02};
+  const std::vector<double> back = {0.0, -0.0, 1.0, -2.5, 0.0999755859375, 3.140625, 65504.0, INFINITY,
+                                    1.0013580322265625e-05, 5.960464477539063e-08, 0.0, -INFINITY, 0.333251953125,
+                                    1.0009765625, 1.0, 1.001953125};
+  for (size_t i = 0; i < v.size(); ++i) {
+    EXPECT_EQ(safetensors::float_to_half(v[i]), want[i]) << v[i];
+    EXPECT_EQ(static_cast<double>(safetensors::half_to_float(want[i])), back[i]) << std::hex << want[i];
+  }
+  // An F16 entry loads into a float model (widened).
+  const auto e = safetensors::from_floats_f16(v.data(), {static_cast<int64_t>(v.size())});
+  EXPECT_EQ(e.dtype, "F16");
+  EXPECT_EQ(e.data.size(), 2 * v.size());
+  const auto w = safetensors::to_floats(e, "test");
+  for (size_t i = 0; i < v.size(); ++i) EXPECT_EQ(static_cast<double>(w[i]), back[i]);
+  EXPECT_TRUE(std::isnan(safetensors::half_to_float(safetensors::float_to_half(NAN))));
 }
 
 }  // namespace
