@@ -33,7 +33,7 @@ data:
   successful_only: true
   val_fraction: 0.1
 train:
-  epochs: 30             # ~6,500 steps of 32 on 50 demonstrations
+  epochs: 40             # ~8,700 steps of 32 on 50 demonstrations (~30 min on 2 cores)
   batch_size: 32         # small batches, many steps: the budget is steps, not samples
   lr: 1.0e-3
   betas: [0.95, 0.999]
@@ -43,23 +43,27 @@ train:
   grad_clip: 0.0
   ema: true              # deploy weights are the EMA of the last ~1,000 steps
   ema_decay: 0.999
-  save_every: 2          # every checkpoint is deployable: success against training time
+  save_every: 4          # every checkpoint is deployable: success against training time
   val_every: 1
   seed: 233
 augment:
-  # Off: the simulated cameras and table do not move, and the 50 layouts cover the placements.
-  enabled: false
-  translation: 0.05
+  # Shifts of +-4 cm along the table and turns of +-10 deg about the vertical (cloud and actions
+  # together): with 43 training layouts the policy otherwise learns the layouts, not where the
+  # toy is (validation loss 0.011 vs 0.0043 with it; 65% -> 70% grasps at 30 epochs). No height
+  # or tilt changes: the table does not move. RISE's +-0.2 m / 30 deg suits its 1000 epochs.
+  enabled: true
+  translation: 0.04
   translation_axes: [1, 1, 0]
   rotation_deg: 10
   rotation_axes: [0, 0, 1]
   jitter_prob: 0.2
   jitter: [0.4, 0.4, 0.2, 0.1]
-  norm_margin: 0.05
+  norm_margin: 0.05      # the normalisation range widened by the largest shift
 deploy:
   # Run-time settings dq deploy / dq eval use for this run unless told otherwise.
   # Temporal ensembling of overlapping chunks (act, k = 0.01) and a re-plan every 2 ticks
-  # smooth the sampled chunks: measured 70% vs 20% pick_place success with `new` / every 4.
+  # smooth the sampled chunks: measured 70% vs 20% pick_place success with `new` / every 4
+  # (one checkpoint, 10 placements).
   ensemble: act
   replan_every: 2
   inference_steps: 0     # 0 = the trained num_inference_steps
