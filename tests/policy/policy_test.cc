@@ -1,6 +1,6 @@
 // The policy end to end on a very small config: every hand scheme overfits a handful of
-// synthetic samples (the loss on fixed noise/timesteps falls by a large factor), predictions
-// have the documented shapes, save/load round-trips exactly, and bad inputs are refused.
+// synthetic samples (the loss on fixed noise/timesteps falls by a large factor, and DDIM samples
+// reproduce the targets; every code right for classify), predictions have the documented shapes, save/load round-trips exactly, and bad inputs are refused.
 #include <gtest/gtest.h>
 
 #include <array>
@@ -35,6 +35,9 @@ PolicyConfig tiny(HandScheme h) {
   c.unet.n_groups = 4;
   c.unet.step_embed_dim = 16;
   c.diffusion.num_inference_steps = 10;
+  // x0 prediction: a net this small samples its targets precisely after a few hundred steps
+  // (with epsilon prediction it needs thousands; tests/deploy/policy_runner_test.cc).
+  c.diffusion.prediction_type = "sample";
   c.horizon = 8;
   c.num_codes = 4;
   c.classify_hidden = {32};
@@ -126,10 +129,10 @@ void overfit(HandScheme h) {
   Prediction pred = p.predict(b.clouds, pr);
   const int64_t B = 4, H = c.horizon;
   EXPECT_EQ(pred.arm.shape(), (Shape{B, H, c.arm_dim}));
-  // DDIM samples are finite and clipped to the action range. (A net this small after 600
-  // steps has a low average loss but is not yet precise at mid noise levels, so the samples
-  // are not compared with the targets here.)
-  for (int64_t i = 0; i < pred.arm.numel(); ++i) ASSERT_TRUE(std::abs(pred.arm[i]) <= 1.0f) << pred.arm[i];
+  // The sampled chunks reproduce the training targets (DDIM from noise, eval mode).
+  double worst = 0;
+  for (int64_t i = 0; i < pred.arm.numel(); ++i) worst = std::max(worst, double(std::abs(pred.arm[i] - b.arm[i])));
+  EXPECT_LT(worst, 0.1) << hand_scheme_name(h) << ": sampled arm chunk differs from its target by " << worst;
   switch (h) {
     case HandScheme::kRaw:
     case HandScheme::kSeparate: EXPECT_EQ(pred.hand.shape(), (Shape{B, H, c.hand_dim})); break;
@@ -137,11 +140,11 @@ void overfit(HandScheme h) {
     case HandScheme::kClassify: {
       EXPECT_EQ(pred.hand.shape(), (Shape{B, H, c.num_codes}));
       ASSERT_EQ(pred.hand_class.shape(), (Shape{B, H}));
-      // The classifier sees the sampled (still imprecise) arm chunk here, so it is held to well
-      // above chance (1 in num_codes) only; with the true chunk its cross-entropy must be low.
+      // The classifier sees the sampled arm chunk, now precise: every code right (it was loosened
+      // to 1/2 when epsilon prediction left the sampled chunks imprecise after 600 steps).
       int right = 0;
       for (int64_t i = 0; i < B * H; ++i) right += pred.hand_class[i] == b.hand_class[i];
-      EXPECT_GE(right, B * H / 2) << "classify: " << right << " of " << B * H << " codes right";
+      EXPECT_EQ(right, B * H) << "classify: " << right << " of " << B * H << " codes right";
       EXPECT_LT(hand_after, 0.2) << "classify: cross-entropy " << hand_after;
       break;
     }
