@@ -69,7 +69,8 @@ int run_export(const Opts& o) {
   fs::atomic_write(out / "run.json", run.dump(2) + "\n");
   // The training's record, where the run has it.
   for (const auto& [name, as] : std::vector<std::pair<std::string, std::string>>{
-           {"train_config.json", "train_config.json"}, {"loss.csv", "loss.csv"}, {"provenance.json", "train_provenance.json"}}) {
+           {"train_config.json", "train_config.json"}, {"loss.csv", "loss.csv"}, {"timing.csv", "timing.csv"},
+           {"provenance.json", "train_provenance.json"}}) {
     const stdfs::path p = find_up(src, name);
     if (!p.empty()) fs::atomic_write(out / as, fs::read_file(p));
   }

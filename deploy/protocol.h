@@ -13,7 +13,8 @@
 //     - {name: RISE, ckpt: runs/raw}
 //     - {name: RISE-async, ckpt: runs/raw, inference: async}
 //
-// Per-policy options: ensemble (new|old|avg|act|hato), replan_every, inference (sync, the
+// Per-policy options (unset ones take the run's deploy: settings, see PolicyRunner::
+// deploy_defaults): ensemble (new|old|avg|act|hato), replan_every, inference (sync, the
 // default: deterministic, the simulated clock pauses during inference | async: the policy on
 // its own thread, the cell paced in real time), realtime (pacing on/off; default: on iff async),
 // inference_steps (DDIM steps per prediction, 1 .. the trained timesteps; 0 or absent: the

@@ -129,6 +129,7 @@ YAML
   cp "$cell/eval/results.md" "$cell/results.md"
   cp "$cell/eval/results.csv" "$cell/results.csv"
   cp "$run/loss.csv" "$cell/loss.csv"
+  [ -f "$run/timing.csv" ] && cp "$run/timing.csv" "$cell/timing.csv"
   cp "$run/train_config.json" "$cell/train_config.json"
   cp "$run/provenance.json" "$cell/train_provenance.json"
   python3 - "$cell/cell.json" <<PY

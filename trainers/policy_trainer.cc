@@ -487,6 +487,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   Progress prog("train", static_cast<int64_t>(epochs - start_epoch) * steps_per_epoch, "steps");
   bool warned_tokens = false, warned_range = false;
   auto t_start = std::chrono::steady_clock::now();
+  auto epoch_start = t_start;
   int64_t samples_seen = 0;
   model.train();
   for (int epoch = start_epoch; epoch < epochs; ++epoch) {
@@ -545,6 +546,14 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     json row = {{"epoch", epoch}, {"step", step}, {"lr", sched.at(step)}, {"loss", loss_sum / n},
                 {"arm", arm_sum / n}, {"hand", hand_sum / n}};
     if ((epoch + 1) % val_every == 0 || epoch + 1 == epochs) row["val"] = val_loss();
+    // Wall-clock seconds of training so far, summed over resumed processes (timing.csv; kept
+    // out of loss.csv, which a resumed run reproduces byte for byte).
+    {
+      const double before = history.empty() ? 0.0 : history.back().value("seconds", 0.0);
+      const auto now = std::chrono::steady_clock::now();
+      row["seconds"] = before + std::chrono::duration<double>(now - epoch_start).count();
+      epoch_start = now;
+    }
     history.push_back(row);
     if (summary.epochs_run == 0 && start_epoch == 0) summary.first_loss = loss_sum / n;
     summary.epochs_run++;
@@ -564,6 +573,10 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     std::vector<Series> series = {tr};
     if (!va.y.empty() && va.y.size() == tr.y.size()) series.push_back(va);
     if (writer) {
+      std::string timing = "epoch,step,seconds\n";
+      for (const auto& h : history)
+        timing += fmt::format("{},{},{:.1f}\n", h["epoch"].get<int>(), h["step"].get<int64_t>(), h.value("seconds", 0.0));
+      fs::atomic_write(run / "timing.csv", timing, false);
       fs::atomic_write(run / "loss.csv", csv, false);
       save_panels((run / "loss.png").string(), {LinePanel{"policy training loss", "epoch", series, true}}, {});
     }
