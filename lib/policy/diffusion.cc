@@ -69,38 +69,31 @@ double NoiseScheduler::acp_prev(int prev_t, bool ddim) const {
   return c_.set_alpha_to_one ? 1.0 : acp_[0];
 }
 
-Tensor NoiseScheduler::ddim_step(const Tensor& eps, int t, const Tensor& x, int n) const {
-  check_same_shape(eps.shape(), x.shape(), "ddim_step");
-  check_t(t, "ddim_step");
-  int prev_t = t - c_.num_train_timesteps / n;
-  double at = acp_[t], ap = acp_prev(prev_t, true);
-  double sa = std::sqrt(at), sb = std::sqrt(1 - at), sap = std::sqrt(ap), dir = std::sqrt(1 - ap);
-  double r = c_.clip_sample_range;
-  Tensor out(x.shape());
-  for (int64_t i = 0; i < x.numel(); ++i) {
-    double x0 = (x[i] - sb * eps[i]) / sa;
-    if (c_.clip_sample) x0 = std::clamp(x0, -r, r);
-    out[i] = static_cast<float>(sap * x0 + dir * eps[i]);
-  }
-  return out;
-}
-
-Tensor NoiseScheduler::ddim_step_output(const Tensor& out, int t, const Tensor& x, int n) const {
-  if (!c_.predicts_sample()) return ddim_step(out, t, x, n);
-  check_same_shape(out.shape(), x.shape(), "ddim_step_output");
-  check_t(t, "ddim_step_output");
+// One DDIM step (eta = 0) from the network's output: the noise (sample = false) or the clean
+// sample x0 (sample = true); the other is derived from x_t. x0 is clipped, the noise is not.
+Tensor NoiseScheduler::ddim(const Tensor& out, int t, const Tensor& x, int n, bool sample, const char* what) const {
+  check_same_shape(out.shape(), x.shape(), what);
+  check_t(t, what);
   int prev_t = t - c_.num_train_timesteps / n;
   double at = acp_[t], ap = acp_prev(prev_t, true);
   double sa = std::sqrt(at), sb = std::sqrt(1 - at), sap = std::sqrt(ap), dir = std::sqrt(1 - ap);
   double r = c_.clip_sample_range;
   Tensor res(x.shape());
   for (int64_t i = 0; i < x.numel(); ++i) {
-    double x0 = out[i];
-    double eps = (x[i] - sa * x0) / sb;
+    double x0 = sample ? out[i] : (x[i] - sb * out[i]) / sa;
+    double eps = sample ? (x[i] - sa * x0) / sb : out[i];
     if (c_.clip_sample) x0 = std::clamp(x0, -r, r);
     res[i] = static_cast<float>(sap * x0 + dir * eps);
   }
   return res;
+}
+
+Tensor NoiseScheduler::ddim_step(const Tensor& eps, int t, const Tensor& x, int n) const {
+  return ddim(eps, t, x, n, false, "ddim_step");
+}
+
+Tensor NoiseScheduler::ddim_step_output(const Tensor& out, int t, const Tensor& x, int n) const {
+  return ddim(out, t, x, n, c_.predicts_sample(), "ddim_step_output");
 }
 
 Tensor NoiseScheduler::ddpm_step(const Tensor& eps, int t, const Tensor& x, int n, const Tensor& noise) const {

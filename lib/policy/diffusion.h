@@ -64,6 +64,7 @@ class NoiseScheduler {
 
  private:
   double acp_prev(int prev_t, bool ddim) const;
+  Tensor ddim(const Tensor& out, int t, const Tensor& x, int n, bool sample, const char* what) const;
   void check_t(int t, const char* what) const;
   DiffusionConfig c_;
   std::vector<double> betas_, acp_;
