@@ -2,7 +2,8 @@
 // and three 8 cm boxes): training samples/s (forward + backward + AdamW step) for the
 // `small` and `default` configs, with the achieved FLOP rate as a share of the machine's
 // GEMM peak (a plain Eigen GEMM measured in the same run on all threads), and inference
-// latency for one observation (encoder once + 20 DDIM steps of the UNet).
+// latency for one observation (encoder once + 20 DDIM steps of the UNet); and the sim recipe
+// (`--config sim`) on its kind of cloud (TrainSim, InferSim).
 //   ./build/bench/dq_bench_policy
 //   ./build/bench/dq_bench_policy --benchmark_filter=Infer
 // Figures are reported in issue notes, never asserted.
@@ -18,6 +19,7 @@
 #include "core/parallel.h"
 #include "optim/optim.h"
 #include "policy/policy.h"
+#include "trainers/policy_trainer.h"
 
 namespace {
 
@@ -62,6 +64,38 @@ Cloud synthetic_scene(int variant) {
     float r = p[2] > 0 ? 0.8f : -0.3f;
     c.feats.insert(c.feats.end(), {p[0] * 0.005f, p[1] * 0.005f, p[2] * 0.005f, r, -r, 0.1f});
   }
+  return c;
+}
+
+// The sim recipe's input (`--config sim`, 1 cm voxels, the table cropped): a bin (16 cm,
+// walls 5.5 cm), a toy (4 x 4 x 5 cm), an arm link (6 x 6 x 30 cm) and a hand (8 x 10 x 10 cm),
+// surfaces only: about 1,900 voxels (a deploy observation of pick_place has a median of 1,577).
+Cloud sim_scene(int variant) {
+  std::set<std::array<int32_t, 3>> s;
+  auto box = [&](int x0, int y0, int z0, int dx, int dy, int dz) {
+    for (int x = 0; x < dx; ++x)
+      for (int y = 0; y < dy; ++y)
+        for (int z = 0; z < dz; ++z)
+          if (x == 0 || x == dx - 1 || y == 0 || y == dy - 1 || z == 0 || z == dz - 1) s.insert({x0 + x, y0 + y, z0 + z});
+  };
+  box(44, 14, 0, 16, 16, 6);                  // bin
+  box(48 + variant, -12, 1, 4, 4, 5);         // toy
+  box(40, -3, 20, 6, 6, 30);                  // arm link
+  box(44 + variant, -8, 10, 8, 10, 10);       // hand
+  Cloud c;
+  for (auto& p : s) {
+    c.coords.insert(c.coords.end(), p.begin(), p.end());
+    float r = p[2] > 5 ? 0.5f : -0.8f;
+    c.feats.insert(c.feats.end(), {p[0] * 0.01f, p[1] * 0.01f, p[2] * 0.01f, r, 0.2f, -r});
+  }
+  return c;
+}
+
+PolicyConfig sim_config() {
+  trainers::TrainOptions o;
+  o.config = "sim";
+  PolicyConfig c = trainers::policy_config(trainers::resolve_train_config(o), HandScheme::kCode);
+  c.num_codes = 16;
   return c;
 }
 
@@ -156,7 +190,7 @@ double forward_flops(const PolicyConfig& c, const std::vector<Cloud>& clouds, in
   return f;
 }
 
-void run_train(benchmark::State& state, const PolicyConfig& cfg) {
+void run_train(benchmark::State& state, const PolicyConfig& cfg, bool sim = false) {
   const int B = static_cast<int>(state.range(0));
   Rng init(233);
   Policy policy(cfg, init);
@@ -165,7 +199,7 @@ void run_train(benchmark::State& state, const PolicyConfig& cfg) {
   batch.arm = Tensor(Shape{B, cfg.horizon, cfg.arm_dim});
   batch.hand = Tensor(Shape{B, cfg.horizon, 1});
   Rng data(1);
-  for (int i = 0; i < B; ++i) batch.clouds.push_back(synthetic_scene(i % 4));
+  for (int i = 0; i < B; ++i) batch.clouds.push_back(sim ? sim_scene(i % 4) : synthetic_scene(i % 4));
   for (int64_t i = 0; i < batch.arm.numel(); ++i) batch.arm[i] = static_cast<float>(data.uniform(-1, 1));
   for (int64_t i = 0; i < batch.hand.numel(); ++i) batch.hand[i] = static_cast<float>(data.uniform(-1, 1));
   optim::AdamW opt(policy.parameters(), 3e-4, 0.95, 0.999, 1e-8, 1e-6);
@@ -200,15 +234,17 @@ void run_train(benchmark::State& state, const PolicyConfig& cfg) {
 }
 
 void BM_TrainSmall(benchmark::State& s) { run_train(s, PolicyConfig::small()); }
+// The sim recipe (trainers/configs/sim.yaml) at its batch size on its kind of cloud.
+void BM_TrainSim(benchmark::State& s) { run_train(s, sim_config(), true); }
 void BM_TrainDefault(benchmark::State& s) { run_train(s, PolicyConfig::rise_default()); }
 
 // range(0) = 1: with Policy::prepare_inference() (half-precision UNet weights).
-void run_infer(benchmark::State& state, const PolicyConfig& cfg) {
+void run_infer(benchmark::State& state, const PolicyConfig& cfg, bool sim = false) {
   Rng init(233);
   Policy policy(cfg, init);
   policy.eval();
   if (state.range(0)) policy.prepare_inference();
-  std::vector<Cloud> obs = {synthetic_scene(0)};
+  std::vector<Cloud> obs = {sim ? sim_scene(0) : synthetic_scene(0)};
   Rng rng(3);
   policy.predict(obs, rng);
   Clock clk;
@@ -221,6 +257,7 @@ void run_infer(benchmark::State& state, const PolicyConfig& cfg) {
   state.counters["GFLOP/s"] = forward_flops(cfg, obs, cfg.diffusion.num_inference_steps) / 1e9 / wall;
 }
 void BM_InferSmall(benchmark::State& s) { run_infer(s, PolicyConfig::small()); }
+void BM_InferSim(benchmark::State& s) { run_infer(s, sim_config(), true); }
 void BM_InferDefault(benchmark::State& s) { run_infer(s, PolicyConfig::rise_default()); }
 
 // Parts of inference for the default config: the encoder + transformer readout, and one
@@ -248,8 +285,10 @@ void BM_GemmPeak(benchmark::State& state) {
 BENCHMARK(BM_GemmPeak)->Iterations(1)->UseRealTime();
 BENCHMARK(BM_TrainSmall)->Arg(8)->Unit(benchmark::kMillisecond)->MinTime(3)->UseRealTime();
 BENCHMARK(BM_TrainDefault)->Arg(8)->Unit(benchmark::kMillisecond)->MinTime(3)->UseRealTime();
+BENCHMARK(BM_TrainSim)->Arg(32)->Unit(benchmark::kMillisecond)->MinTime(3)->UseRealTime();
 BENCHMARK(BM_InferSmall)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2)->UseRealTime();
 BENCHMARK(BM_InferDefault)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2)->UseRealTime();
+BENCHMARK(BM_InferSim)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2)->UseRealTime();
 BENCHMARK(BM_DefaultReadout)->Unit(benchmark::kMillisecond)->MinTime(1)->UseRealTime();
 
 }  // namespace

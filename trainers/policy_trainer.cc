@@ -180,6 +180,16 @@ json resolve_train_config(const TrainOptions& opt) {
   return base;
 }
 
+policy::PolicyConfig policy_config(const json& cfg, HandScheme scheme) {
+  policy::PolicyConfig pc = policy::PolicyConfig::by_name(cfg.at("preset").get<std::string>());
+  json pj = json::parse(pc.to_json());
+  pj.merge_patch(cfg.at("policy"));
+  pc = policy::PolicyConfig::from_json(pj.dump());
+  pc.hand = scheme;
+  pc.horizon = get<int>(cfg, "data", "horizon");
+  return pc;
+}
+
 TrainSummary train_policy(const TrainOptions& opt_in) {
   // Data parallelism (trainers/data_parallel.h): rank 0 writes and logs, every rank computes.
   const Comm& comm = Comm::world();
@@ -287,14 +297,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   }
 
   // ---- model ----
-  policy::PolicyConfig pc = policy::PolicyConfig::by_name(cfg.at("preset").get<std::string>());
-  {
-    json pj = json::parse(pc.to_json());
-    pj.merge_patch(cfg.at("policy"));
-    pc = policy::PolicyConfig::from_json(pj.dump());
-  }
-  pc.hand = scheme;
-  pc.horizon = dc.horizon;
+  policy::PolicyConfig pc = policy_config(cfg, scheme);
   if (uses_codes(scheme)) pc.num_codes = norm.num_codes;
   pc.validate();
   Rng init = stream(seed, kInit, 0);

@@ -1,16 +1,20 @@
 // trainers: training the RISE policy (`dq train`).
 //
 // A run folder holds: train_config.json (the resolved configuration), provenance.json,
-// run.json (what deploy needs: scheme, normalisation, cloud settings, quantizer), policy.safetensors
-// + policy.json (the latest weights; EMA weights when EMA is on), loss.csv and loss.png, and
-// checkpoints/epoch_NNNN/ with the full training state (weights, AdamW moments, EMA, epoch,
-// step, loss history). Every random draw derives from (seed, epoch, step, sample), so
+// run.json (what deploy needs: scheme, normalisation, cloud settings, the training data's
+// cameras, run-time defaults, the weights' SHA-256, the quantizer copy in quant/),
+// policy.safetensors + policy.json (the latest weights; EMA weights when EMA is on), loss.csv,
+// loss.png and timing.csv, and checkpoints/epoch_NNNN/ with the full training state (weights,
+// AdamW moments, EMA, epoch, step, loss history) and deploy.safetensors + run.json, which make
+// the checkpoint deployable on its own. Every random draw derives from (seed, epoch, step, sample), so
 // `--resume RUN` continues with exactly the loss curve of a run that never stopped.
 #pragma once
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
+
+#include "policy/policy.h"
 
 namespace dq::trainers {
 
@@ -30,6 +34,9 @@ std::string builtin_config(const std::string& name);
 
 // The resolved configuration (built-in or file, then overrides, then validated).
 nlohmann::json resolve_train_config(const TrainOptions& opt);
+// The policy a resolved training config builds for a scheme (preset + policy overrides +
+// data.horizon; the number of codes is set by the trainer from the data).
+policy::PolicyConfig policy_config(const nlohmann::json& cfg, policy::HandScheme scheme);
 
 struct TrainSummary {
   int epochs_run = 0;
