@@ -8,10 +8,10 @@
 #   --task T          simulated task (pick_place, open_jar)            [pick_place]
 #   --data DIR        use this dataset instead of collecting one
 #   --episodes N      demonstrations to collect                        [50]
-#   --resolution WxH  camera resolution for collect and eval           [320x240]
+#   --resolution WxH  camera resolution for collect and eval           [160x120]
 #   --trials N        evaluation trials per policy                     [20]
-#   --epochs N        training epochs per scheme                       [300]
-#   --config C        training config: small, default or a YAML file   [small]
+#   --epochs N        training epochs per scheme                       [the config's]
+#   --config C        training config: sim, small, default or a YAML   [sim]
 #   --schemes "S..."  schemes to train and compare                     ["code raw separate classify"]
 #   --set K=V         extra dq train override (repeatable)
 #   --jobs N          parallel processes for collect and eval          [2]
@@ -23,7 +23,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DQ="${DQ:-build/cli/dq}"
-task=pick_place data="" episodes=50 resolution=320x240 trials=20 epochs=300 config=small
+task=pick_place data="" episodes=50 resolution=160x120 trials=20 epochs="" config=sim
 schemes="code raw separate classify" jobs=2 out=out/pipeline max_steps=300
 sets=()
 while [ $# -gt 0 ]; do
@@ -80,11 +80,11 @@ for s in $schemes; do
   run="$out/runs/$s"
   if [ -f "$run/run.json" ] && [ -d "$run/checkpoints" ] && [ -n "$(ls "$run/checkpoints")" ]; then
     stage "train $s (resume)"
-    "$DQ" train --resume "$run" --epochs "$epochs"
+    "$DQ" train --resume "$run" ${epochs:+--epochs "$epochs"}
   else
     stage "train $s"
     rm -rf "$run"
-    "$DQ" train --data "$data" --quant "$out/quant" --hand "$s" --config "$config" --epochs "$epochs" \
+    "$DQ" train --data "$data" --quant "$out/quant" --hand "$s" --config "$config" ${epochs:+--epochs "$epochs"} \
       --out "$run" "${sets[@]}"
   fi
   case "$s" in code) name=DQ-RISE ;; raw) name=RISE ;; separate) name=RISE-S ;; classify) name=DQ-RISE-C ;; *) name="$s" ;; esac
