@@ -5,8 +5,8 @@
 # Usage: scripts/learning_curve.sh RUN --task T --out DIR [--trials 20] [--seed-start 100000] [--jobs 2]
 # Writes DIR/epoch_N/ (dq eval folders) and DIR/learning-curve.md: per checkpoint the epoch,
 # the optimiser steps, the training wall time at that epoch (RUN/timing.csv, else the
-# checkpoint's time stamp against the run's start) and the success of every phase with 95%
-# Wilson intervals. Rerunning skips the checkpoints already evaluated. Env DQ (build/cli/dq).
+# checkpoint's time stamp against the run's start, which includes building the cloud caches)
+# and the success of every phase with 95% Wilson intervals. Rerunning skips the checkpoints already evaluated. Env DQ (build/cli/dq).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DQ="${DQ:-build/cli/dq}"
@@ -58,6 +58,9 @@ def wilson(k, n, z=1.959963984540054):
 secs = {}
 if os.path.exists(os.path.join(run, "timing.csv")):
     for r in csv.DictReader(open(os.path.join(run, "timing.csv"))): secs[int(r["epoch"])] = (int(r["step"]), float(r["seconds"]))
+steps = {}
+if os.path.exists(os.path.join(run, "loss.csv")):
+    for r in csv.DictReader(open(os.path.join(run, "loss.csv"))): steps[int(r["epoch"])] = int(r["step"])
 t0 = os.path.getmtime(os.path.join(run, "train_config.json"))
 rows = []
 for d in sorted(glob.glob(os.path.join(out, "epoch_*"))):
@@ -68,7 +71,7 @@ for d in sorted(glob.glob(os.path.join(out, "epoch_*"))):
     for t in trials:
         for ph in json.load(open(t))["phases"]:
             phases.setdefault(ph["phase"], 0); phases[ph["phase"]] += ph["success"]
-    step, s = secs.get(ep, (None, os.path.getmtime(os.path.join(run, "checkpoints", os.path.basename(d), "run.json")) - t0))
+    step, s = secs.get(ep, (steps.get(ep), os.path.getmtime(os.path.join(run, "checkpoints", os.path.basename(d), "run.json")) - t0))
     rows.append((ep, step, s, len(trials), phases))
 names = list(rows[0][4]) if rows else []
 lines = [f"# Learning curve of {run}", "", "Every checkpoint evaluated over the same placements "
