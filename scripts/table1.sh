@@ -139,9 +139,11 @@ def sec(p):
     except Exception: return None
 commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
 dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True).stdout.strip() != ""
+# The binary that ran (its build's git describe); HEAD may have moved on while a cell ran.
+binary = subprocess.run(["$DQ", "--version"], capture_output=True, text=True).stdout.strip().splitlines()[:1]
 cell = {"task": "$t", "scheme": "$s", "name": "$name", "trials": $trials, "eval_seed_start": 100000,
         "demo_seeds": "0-49", "quantizer_seed": 0, "train_seed": 233, "config": "sim",
-        "overrides": "${sets[*]:-}".split(), "commit": commit, "tree_dirty": dirty,
+        "overrides": "${sets[*]:-}".split(), "commit": commit, "tree_dirty": dirty, "dq_version": binary[0] if binary else None,
         "seconds": {"collect": sec("$d/collect_seconds"), "quantize": sec("$d/quantize_seconds"),
                     "train": $((t1 - t0)), "evaluate": $((t2 - t1))},
         "machine": {"host": platform.node(), "cpus": os.cpu_count(), "cpu": platform.processor() or platform.machine()},
