@@ -63,6 +63,7 @@ Outcome record_one(const Opts& o, const EpisodeJob& job, bool parallel_encode) {
   cfg.render = !o.no_images;
   cfg.allow_egl = !o.raycast;
   cfg.time_limit = o.time_limit;
+  cfg.hand = sim::parse_hand_style(o.op);
   sim::EpisodeRunner runner(cfg);
   episode::Meta meta = runner.meta();
   meta.start_time_unix = static_cast<double>(std::time(nullptr));
@@ -110,7 +111,8 @@ int run_collect(const Opts& o) {
   if (o.backend != "sim")
     throw UsageError(fmt::format("--backend {}: only 'sim' is available here (the real rig needs the hardware drivers)",
                                  o.backend));
-  if (o.op != "scripted") throw UsageError(fmt::format("--operator {}: the sim backend has only 'scripted'", o.op));
+  if (o.op != "scripted" && o.op != "human")
+    throw UsageError(fmt::format("--operator {}: the sim backend has 'scripted' and 'human'", o.op));
   auto probe = sim::make_task(o.task);  // validates the name (UsageError lists the tasks)
   if (o.width < 16 || o.height < 16 || o.width > 1920 || o.height > 1080)
     throw UsageError(fmt::format("--resolution {}x{}: must be between 16x16 and 1920x1080", o.width, o.height));
@@ -237,7 +239,10 @@ CommandSpec spec() {
             auto res = std::make_shared<std::string>("640x480");
             app.add_option("--backend", o->backend, "Where to record: sim")->capture_default_str();
             app.add_option("--task", o->task, "Task to demonstrate")->required();
-            app.add_option("--operator", o->op, "Who operates: scripted")->capture_default_str();
+            app.add_option("--operator", o->op,
+                           "Who operates: scripted (a clean hand) or human (the same plans with a person's glove: "
+                           "per-finger lag, noise and glitches, distinct grasp styles, a regrasp while carrying)")
+                ->capture_default_str();
             app.add_option("-n,--episodes", o->episodes, "Number of episodes")->check(CLI::Range(1, 1000000))->capture_default_str();
             app.add_option("--seed", o->seed, "Seed of the first episode (episode i uses seed+i)")->capture_default_str();
             app.add_option("-o,--out", o->out, "Dataset directory (created if missing)")->required();

@@ -21,12 +21,15 @@
 #   --results DIR   where the cells go                       [docs/results/table1]
 #   --jobs N        parallel evaluation processes            [2]
 #   --trials N      evaluation trials                        [20]
+#   --operator O    scripted (a clean hand; the default) | human (a person's glove: per-finger
+#                   lag, noise, glitches, distinct grasp styles, a regrasp; dq collect --help).
+#                   A human-hand cell is the task "<task>-human" (its own data and results).
 #   --set K=V       extra dq train override (repeatable; recorded in the cell)
 # Env DQ (default build/cli/dq).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DQ="${DQ:-build/cli/dq}"
-task="" scheme="" work=out/table1 results=docs/results/table1 jobs=2 trials=20 all=0 assemble=0
+task="" scheme="" work=out/table1 results=docs/results/table1 jobs=2 trials=20 all=0 assemble=0 operator=scripted
 sets=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -37,9 +40,10 @@ while [ $# -gt 0 ]; do
     --jobs) jobs="$2"; shift 2 ;;
     --trials) trials="$2"; shift 2 ;;
     --set) sets+=(--set "$2"); shift 2 ;;
+    --operator) operator="$2"; shift 2 ;;
     --all) all=1; shift ;;
     --assemble) assemble=1; shift ;;
-    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
     *) echo "table1: error: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -49,8 +53,12 @@ if [ "$assemble" = 1 ]; then
 fi
 [ -x "$DQ" ] || { echo "table1: error: $DQ: not built (run scripts/build.sh)" >&2; exit 1; }
 
+case "$operator" in scripted|human) ;; *) echo "table1: error: --operator $operator: scripted or human" >&2; exit 2 ;; esac
+# The cell's task key: the task, or <task>-human for the human hand.
+key_of() { if [ "$operator" = human ]; then echo "$1-human"; else echo "$1"; fi; }
+
 phases_of() {
-  case "$1" in
+  case "${1%-human}" in
     pick_place) echo "[grasp, place]" ;;
     open_jar) echo "[hook, open]" ;;
     *) echo "table1: error: unknown task '$1' (pick_place, open_jar)" >&2; exit 2 ;;
@@ -60,12 +68,12 @@ now() { date +%s; }
 
 # Collection + quantization of a task (shared by its cells).
 prepare_task() {
-  local t="$1" d="$work/$t"
+  local t="$1" d="$work/$(key_of "$1")"
   if [ ! -f "$d/data/index.json" ]; then
     echo "== [$t] collect 50 demonstrations"
     local s0; s0=$(now)
     rm -rf "$d/data"
-    "$DQ" collect --backend sim --task "$t" --operator scripted --episodes 50 --seed 0 --resolution 160x120 \
+    "$DQ" collect --backend sim --task "$t" --operator "$operator" --episodes 50 --seed 0 --resolution 160x120 \
       --jobs "$jobs" --out "$d/data"
     echo "$(( $(now) - s0 ))" > "$d/collect_seconds"
   fi
@@ -87,7 +95,8 @@ prepare_task() {
 }
 
 run_cell() {
-  local t="$1" s="$2" d="$work/$1" cell="$results/$1/$2"
+  local t="$1" s="$2" k; k=$(key_of "$1")
+  local d="$work/$k" cell="$results/$k/$2"
   if [ -f "$cell/results.md" ]; then echo "== [$t/$s] done already ($cell)"; return 0; fi
   prepare_task "$t"
   local data="$d/data" quant="$d/quant" hand="$s" name
@@ -141,13 +150,13 @@ commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=
 dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True).stdout.strip() != ""
 # The binary that ran (its build's git describe); HEAD may have moved on while a cell ran.
 binary = subprocess.run(["$DQ", "--version"], capture_output=True, text=True).stdout.strip().splitlines()[:1]
-cell = {"task": "$t", "scheme": "$s", "name": "$name", "trials": $trials, "eval_seed_start": 100000,
+cell = {"task": "$t", "scheme": "$s", "operator": "$operator", "name": "$name", "trials": $trials, "eval_seed_start": 100000,
         "demo_seeds": "0-49", "quantizer_seed": 0, "train_seed": 233, "config": "sim",
         "overrides": "${sets[*]:-}".split(), "commit": commit, "tree_dirty": dirty, "dq_version": binary[0] if binary else None,
         "seconds": {"collect": sec("$d/collect_seconds"), "quantize": sec("$d/quantize_seconds"),
                     "train": $((t1 - t0)), "evaluate": $((t2 - t1))},
         "machine": {"host": platform.node(), "cpus": os.cpu_count(), "cpu": platform.processor() or platform.machine()},
-        "command": "scripts/table1.sh --task $t --scheme $s"}
+        "command": "scripts/table1.sh --task $t --scheme $s" + (" --operator human" if "$operator" == "human" else "")}
 json.dump(cell, open(sys.argv[1], "w"), indent=2)
 PY
   echo "== [$t/$s] $(sed -n 5p "$cell/results.md")"

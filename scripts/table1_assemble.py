@@ -14,7 +14,11 @@ import sys
 
 SCHEMES = [("raw", "RISE"), ("separate", "RISE-S"), ("classify", "DQ-RISE-C"),
            ("code_vq", "DQ-RISE w/o re-index"), ("code", "DQ-RISE")]
-TASKS = [("pick_place", ["grasp", "place"]), ("open_jar", ["hook", "open"])]
+# (cell folder, phases, heading): "<task>-human" cells were collected with --operator human.
+TASKS = [("pick_place", ["grasp", "place"], "pick_place (scripted operator: a clean hand)"),
+         ("pick_place-human", ["grasp", "place"], "pick_place, human hand (`--operator human`)"),
+         ("open_jar", ["hook", "open"], "open_jar (scripted operator)"),
+         ("open_jar-human", ["hook", "open"], "open_jar, human hand (`--operator human`)")]
 
 
 def wilson(k, n, z=1.959963984540054):
@@ -49,7 +53,7 @@ def main():
              "one `scripts/table1.sh --task T --scheme S` run (its `cell.json` has the commit, seeds,",
              "wall times and machine). 95% Wilson intervals in brackets.", ""]
     facts = []
-    for task, phases in TASKS:
+    for task, phases, heading in TASKS:
         header = "| Scheme | " + " | ".join(f"{task}: {p}" for p in phases) + " | Avg. |"
         rows = [header, "|---|" + "---|" * (len(phases) + 1)]
         any_cell = False
@@ -74,7 +78,9 @@ def main():
                 facts.append(f"| {task} | {name} | `{c.get('commit', '')[:10]}`{' (dirty)' if c.get('tree_dirty') else ''} | "
                              f"{s.get('train')} s | {s.get('evaluate')} s | {c.get('machine', {}).get('cpus')} cores, "
                              f"{c.get('machine', {}).get('host')} | `{c.get('command')}` |")
-        lines.append(f"## {task}")
+        if not any_cell and task.endswith("-human"):
+            continue  # the human-hand variants appear once they have a cell
+        lines.append(f"## {heading}")
         lines.append("")
         lines += rows if any_cell else [f"No cell of {task} has been run yet."]
         lines.append("")

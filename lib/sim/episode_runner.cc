@@ -30,7 +30,7 @@ EpisodeRunner::EpisodeRunner(const EpisodeConfig& cfg) : cfg_(cfg) {
   cell_ = std::move(tc.cell);
   // The operator's stream is independent of the layout's: (seed, 2).
   Rng op_rng(cfg_.seed, 2);
-  op_ = make_scripted_operator(*task_, *cell_, op_rng);
+  op_ = make_scripted_operator(*task_, *cell_, op_rng, cfg_.hand);
 }
 
 EpisodeRunner::~EpisodeRunner() = default;
@@ -38,7 +38,7 @@ EpisodeRunner::~EpisodeRunner() = default;
 episode::Meta EpisodeRunner::meta() const {
   episode::Meta m;
   m.task = task_->name();
-  m.operator_name = "scripted";
+  m.operator_name = hand_style_name(cfg_.hand);
   m.source = "sim";
   m.arm_dof = kArmDof;
   m.control_rate_hz = cfg_.control_hz;

@@ -37,6 +37,7 @@ struct EpisodeConfig {
   bool allow_egl = true;   // false: ray-cast cameras
   double time_limit = 0;   // 0: the task's own
   std::vector<CameraSpec> cameras;  // empty: the two global D415s (+ wrist if asked)
+  HandStyle hand = HandStyle::kScripted;  // the operator's hand (sim/operator.h)
 };
 
 struct EpisodeResult {

@@ -35,7 +35,8 @@ double min_jerk(double s) {
 }
 }  // namespace
 
-SegmentOperator::SegmentOperator(const Cell& cell, Rng rng) : rng_(rng), dt_(1.0 / cell.options().control_hz) {
+SegmentOperator::SegmentOperator(const Cell& cell, Rng rng, HandStyle style)
+    : rng_(rng), dt_(1.0 / cell.options().control_hz), style_kind_(style) {
   // Where the person holds the controller in the tracking frame: somewhere in front of them.
   controller_.p = {rng_.uniform(-0.1, 0.1), rng_.uniform(0.15, 0.35), rng_.uniform(0.95, 1.15)};
   controller_.q = exp_rotation({rng_.normal(0, 0.1), rng_.normal(0, 0.1), rng_.normal(0, 0.3)});
@@ -43,6 +44,14 @@ SegmentOperator::SegmentOperator(const Cell& cell, Rng rng) : rng_(rng), dt_(1.0
   tremor_sigma_ = rng_.uniform(0.0006, 0.0018);
   glove_sigma_ = rng_.uniform(0.004, 0.012);
   hand_ = shapes::open(rng_.uniform(0.55, 0.8));
+  if (style_kind_ == HandStyle::kHuman) {
+    // Its own stream, seeded from a copy: the plan's stream (and so the arm's motion) is the
+    // scripted operator's.
+    Rng copy = rng_;
+    hand_rng_ = Rng(copy.next_u64() ^ 0x68756d616e68616eULL, 0x68616e64);
+    glove_sigma_ = hand_rng_.uniform(HumanHand::kSigmaLo, HumanHand::kSigmaHi);
+    for (auto& t : finger_tau_) t = hand_rng_.uniform(HumanHand::kTauLo, HumanHand::kTauHi);
+  }
 }
 
 int SegmentOperator::add(Segment s) {
@@ -95,9 +104,27 @@ TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
   // Hand: smooth, continuous motion toward the segment's shape.
   if (cur_.hand)
     for (int i = 0; i < kHandDof; ++i) hand_[i] = hand_start_[i] + s * ((*cur_.hand)[i] - hand_start_[i]);
-  for (int i = 0; i < kHandDof; ++i) {
-    glove_noise_[i] = 0.85 * glove_noise_[i] + 0.15 * rng_.normal(0, glove_sigma_) * 2.5;
-    in.glove[i] = std::clamp(hand_[i] + glove_noise_[i], 0.0, 1.0);
+  if (style_kind_ == HandStyle::kHuman) {
+    // Each finger lags the intended shape at its own pace; the glove adds correlated noise
+    // and, now and then, a glitch (one channel off by a tenth or more for a few ticks).
+    if (!finger_init_) finger_ = hand_, finger_init_ = true;
+    for (int i = 0; i < kHandDof; ++i) {
+      finger_[i] += (1 - std::exp(-dt_ / finger_tau_[i])) * (hand_[i] - finger_[i]);
+      glove_noise_[i] = 0.7 * glove_noise_[i] + 0.3 * hand_rng_.normal(0, glove_sigma_) * 1.9;
+      if (glitch_ticks_[i] > 0) {
+        --glitch_ticks_[i];
+      } else if (hand_rng_.uniform() < HumanHand::kGlitchPerTick) {
+        glitch_ticks_[i] = 2 + static_cast<int>(hand_rng_.below(5));
+        glitch_[i] = (hand_rng_.uniform() < 0.5 ? -1 : 1) * hand_rng_.uniform(0.1, 0.25);
+      }
+      const double g = glitch_ticks_[i] > 0 ? glitch_[i] : 0.0;
+      in.glove[i] = std::clamp(finger_[i] + glove_noise_[i] + g, 0.0, 1.0);
+    }
+  } else {
+    for (int i = 0; i < kHandDof; ++i) {
+      glove_noise_[i] = 0.85 * glove_noise_[i] + 0.15 * rng_.normal(0, glove_sigma_) * 2.5;
+      in.glove[i] = std::clamp(hand_[i] + glove_noise_[i], 0.0, 1.0);
+    }
   }
   // Arm: the desired TCP pose along the segment, expressed as a controller pose through the
   // mapper's references (a person sees the robot and moves their hand accordingly).
@@ -140,9 +167,17 @@ double travel_time(Rng& rng, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
 
 }  // namespace internal
 
-std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng) {
-  if (task.name() == "pick_place") return internal::make_pick_place_operator(task, cell, rng);
-  if (task.name() == "open_jar") return internal::make_open_jar_operator(task, cell, rng);
+HandStyle parse_hand_style(const std::string& name) {
+  if (name == "scripted") return HandStyle::kScripted;
+  if (name == "human") return HandStyle::kHuman;
+  throw UsageError(fmt::format("operator '{}': expected scripted or human", name));
+}
+
+const char* hand_style_name(HandStyle s) { return s == HandStyle::kHuman ? "human" : "scripted"; }
+
+std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style) {
+  if (task.name() == "pick_place") return internal::make_pick_place_operator(task, cell, rng, style);
+  if (task.name() == "open_jar") return internal::make_open_jar_operator(task, cell, rng, style);
   throw dq::Error("no scripted operator for task '" + task.name() + "'");
 }
 

@@ -41,7 +41,19 @@ class ScriptedOperator {
   virtual nlohmann::json style() const = 0;
 };
 
+// How the operator's hand reaches the glove. kScripted: smooth shapes, little sensor noise —
+// a clean hand. kHuman: what a person's glove stream looks like — each finger follows its
+// shape with its own lag, the channels carry stronger correlated noise and occasional
+// glitches (a finger's reading jumps for a few ticks), grasps come in distinct styles
+// (pinch or power, not a continuum), and the grip shifts once while the object is carried
+// (a regrasp: the fingers not holding move). The arm's motion is the same kind in both.
+enum class HandStyle { kScripted, kHuman };
+// "scripted" | "human"; throws UsageError on anything else.
+HandStyle parse_hand_style(const std::string& name);
+const char* hand_style_name(HandStyle s);
+
 // The scripted operator for a task (seeded: the same seed gives the same demo).
-std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng);
+std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng,
+                                                         HandStyle style = HandStyle::kScripted);
 
 }  // namespace dq::sim

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/error.h"
 #include "sim/episode_runner.h"
 #include "sim/teleop.h"
 
@@ -52,9 +53,10 @@ TEST(Teleop, GloveChannelsMapToHandRanges) {
 }
 
 EpisodeResult run(uint64_t seed, std::vector<episode::Frame>* frames, double limit = 0,
-                  const std::string& task = "pick_place") {
+                  const std::string& task = "pick_place", HandStyle hand = HandStyle::kScripted) {
   EpisodeConfig cfg;
   cfg.task = task;
+  cfg.hand = hand;
   cfg.seed = seed;
   cfg.render = false;
   cfg.time_limit = limit;
@@ -121,6 +123,60 @@ TEST(ScriptedOperator, HandClosureVariesSmoothlyBetweenDemos) {
   double hi = *std::max_element(closure.begin(), closure.end());
   EXPECT_GT(hi - lo, 0.05) << "every demo closed the hand the same way";
   (void)any_pause;
+}
+
+// Mean absolute second difference of the commanded hand joints (rad per tick^2): how rough
+// the glove stream is.
+double roughness(const std::vector<episode::Frame>& fr) {
+  double sum = 0;
+  int64_t n = 0;
+  for (size_t t = 2; t < fr.size(); ++t)
+    for (int j = 0; j < kHandDof; ++j, ++n)
+      sum += std::abs(fr[t].action_hand[j] - 2 * fr[t - 1].action_hand[j] + fr[t - 2].action_hand[j]);
+  return sum / std::max<int64_t>(n, 1);
+}
+
+TEST(HumanHand, StillDoesTheTaskWithARougherGloveStream) {
+  int ok = 0;
+  double rough_scripted = 0, rough_human = 0;
+  for (uint64_t seed : {0, 1, 2}) {
+    std::vector<episode::Frame> a, b;
+    run(seed, &a);
+    auto r = run(seed, &b, 0, "pick_place", HandStyle::kHuman);
+    ok += r.success;
+    rough_scripted += roughness(a);
+    rough_human += roughness(b);
+    // Same layout, same plan: the first frame (before the hand moved) is the same.
+    ASSERT_FALSE(a.empty());
+    ASSERT_FALSE(b.empty());
+    EXPECT_NEAR(a[0].tcp[0], b[0].tcp[0], 1e-12);
+  }
+  EXPECT_GE(ok, 2) << "the human hand should still complete most pick_place demos";
+  EXPECT_GT(rough_human, 2.5 * rough_scripted) << "human " << rough_human << " vs scripted " << rough_scripted;
+}
+
+TEST(HumanHand, GraspsComeInDistinctStylesAndShiftWhileCarrying) {
+  int pinch = 0, power = 0;
+  for (uint64_t seed = 10; seed < 22; ++seed) {
+    EpisodeConfig cfg;
+    cfg.seed = seed;
+    cfg.render = false;
+    cfg.hand = HandStyle::kHuman;
+    EpisodeRunner r(cfg);
+    const auto style = r.meta().extra["operator_style"];
+    const double w = style.at("pinch_weight");
+    EXPECT_TRUE(w <= 0.15 || w >= 0.85) << "seed " << seed << ": pinch weight " << w << " between styles";
+    (w >= 0.85 ? pinch : power)++;
+    const std::vector<double> g = style.at("grasp_glove"), c = style.at("carry_glove");
+    double moved = 0;
+    for (int i = 0; i < kHandDof; ++i) moved = std::max(moved, std::abs(g[i] - c[i]));
+    EXPECT_GT(moved, 0.04) << "seed " << seed << ": no regrasp while carrying";
+    EXPECT_EQ(r.meta().operator_name, "human");
+  }
+  EXPECT_GT(pinch, 0);
+  EXPECT_GT(power, 0);
+  EXPECT_EQ(parse_hand_style("scripted"), HandStyle::kScripted);
+  EXPECT_THROW(parse_hand_style("robot"), UsageError);
 }
 
 }  // namespace

@@ -95,8 +95,8 @@ void plan_fixup(SegmentOperator& op, int check, int regrasp) { op.set_retry_targ
 // Scripted open_jar: palm down over the lid, hook it with the fingers and thumb, press
 // down a little and twist counter-clockwise in two strokes, using the clutch in between to
 // bring the wrist back (as the paper's operators do), then let go and lift away.
-std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const Cell& cell, Rng rng) {
-  auto op = std::make_unique<SegmentOperator>(cell, rng.split());
+std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style) {
+  auto op = std::make_unique<SegmentOperator>(cell, rng.split(), style);
   Rng& r = op->rng();
   const int lid = cell.body("lid");
   const double pitch = r.uniform(0.0, 10.0) * std::numbers::pi / 180;

@@ -29,7 +29,10 @@ struct Segment {
 
 class SegmentOperator : public ScriptedOperator {
  public:
-  SegmentOperator(const Cell& cell, Rng rng);
+  SegmentOperator(const Cell& cell, Rng rng, HandStyle style = HandStyle::kScripted);
+  HandStyle hand_style() const { return style_kind_; }
+  // The human hand's own random stream (kHuman only; the plan's stream stays the scripted one).
+  Rng& hand_rng() { return hand_rng_; }
   TeleopInput act(const Cell& cell, const TeleopMapper& mapper) override;
   bool finished() const override { return finished_; }
   nlohmann::json style() const override { return style_; }
@@ -57,6 +60,19 @@ class SegmentOperator : public ScriptedOperator {
   double speed_ = 0.14;
   double tremor_sigma_ = 0.001, glove_sigma_ = 0.01;
   nlohmann::json style_ = nlohmann::json::object();
+  // kHuman: per-finger lag (time constants), glove reading after the lag, glitches.
+  HandStyle style_kind_ = HandStyle::kScripted;
+  Rng hand_rng_;
+  std::array<double, kHandDof> finger_tau_{}, finger_{}, glitch_{};
+  std::array<int, kHandDof> glitch_ticks_{};
+  bool finger_init_ = false;
+};
+
+// The human hand's parameters (drawn once per demo from the operator's hand stream).
+struct HumanHand {
+  static constexpr double kTauLo = 0.06, kTauHi = 0.35;       // s, per-finger lag
+  static constexpr double kSigmaLo = 0.015, kSigmaHi = 0.035;  // glove noise (0..1 units)
+  static constexpr double kGlitchPerTick = 0.004;              // per finger
 };
 
 // TCP orientation for a top grasp: fingers forward along `yaw`, tilted `pitch_down` rad
@@ -65,7 +81,7 @@ Pose grasp_pose(const Eigen::Vector3d& p, double yaw, double pitch_down);
 double travel_time(Rng& rng, const Eigen::Vector3d& a, const Eigen::Vector3d& b, double speed_lo, double speed_hi,
                    double min_s);
 
-std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng);
-std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const Cell& cell, Rng rng);
+std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
+std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
 
 }  // namespace dq::sim::internal

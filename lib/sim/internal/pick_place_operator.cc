@@ -8,8 +8,9 @@
 
 namespace dq::sim::internal {
 
-std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng) {
-  auto op = std::make_unique<SegmentOperator>(cell, rng.split());
+std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style) {
+  auto op = std::make_unique<SegmentOperator>(cell, rng.split(), style);
+  const bool human = style == HandStyle::kHuman;
   Rng& r = op->rng();
   const auto layout = task.layout();
   const int toy = cell.body("toy");
@@ -18,7 +19,9 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
   // Style of this demo.
   const double pitch = r.uniform(0.0, 12.0) * std::numbers::pi / 180;
   const double above = r.uniform(0.07, 0.13);
-  const double pinch_w = r.uniform(0.0, 1.0);  // 0 = power grasp .. 1 = pinch
+  double pinch_w = r.uniform(0.0, 1.0);  // 0 = power grasp .. 1 = pinch
+  // A person grasps in one of a few styles, not anywhere between them.
+  if (human) pinch_w = pinch_w < 0.5 ? 0.3 * pinch_w : 0.7 + 0.3 * pinch_w;
   const double closure = r.uniform(0.78, 1.0);
   const double thumb_pre = r.uniform(0.85, 1.0);
   const double speed = r.uniform(0.10, 0.18);
@@ -30,6 +33,18 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
   HandShape grasp = shapes::blend(shapes::power(), shapes::pinch(), pinch_w);
   for (int i = 0; i < kHandDof - 1; ++i) grasp[i] = std::clamp(grasp[i] * closure + r.normal(0, 0.03), 0.0, 1.0);
   grasp[5] = std::clamp(grasp[5] + r.normal(0, 0.04), 0.0, 1.0);
+  // The regrasp while carrying (human hand): the grip tightens a little and the fingers not
+  // holding the toy (ring and little in a pinch; in a power grasp the thumb's rotation) move.
+  HandShape carry_grip = grasp;
+  if (human) {
+    Rng& hr = op->hand_rng();
+    for (int i = 1; i < 3; ++i) carry_grip[i] = std::clamp(grasp[i] + hr.uniform(0.0, 0.06), 0.0, 1.0);
+    if (pinch_w > 0.5) {
+      for (int i = 3; i < 5; ++i) carry_grip[i] = std::clamp(grasp[i] + (hr.uniform() < 0.5 ? -1 : 1) * hr.uniform(0.2, 0.4), 0.0, 1.0);
+    } else {
+      carry_grip[5] = std::clamp(grasp[5] - hr.uniform(0.05, 0.15), 0.0, 1.0);
+    }
+  }
   HandShape pre = shapes::open(thumb_pre);
   pre[0] = r.uniform(0.05, 0.3);  // thumb already half flexed, out of the table's way
   for (int i = 1; i < 5; ++i) pre[i] = std::clamp(pre[i] + r.uniform(0.0, 0.15), 0.0, 1.0);
@@ -40,6 +55,7 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
                       {"pinch_weight", pinch_w},  {"closure", closure},
                       {"speed", speed},           {"pause_on_way", pause_on_way},
                       {"grasp_glove", grasp}};
+  if (human) op->style_json()["carry_glove"] = carry_grip;
 
   auto toy_yaw = [=](const Cell& c) {
     if (!is_box) return 0.0;
@@ -87,8 +103,8 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
              Eigen::Vector3d b = body_state::pos(c, bin);
              return grasp_pose({b.x() + place_off.x(), b.y() + place_off.y(), carry_h}, carry_yaw, pitch);
            },
-           grasp, true, nullptr, speed * 0.75});
-  Segment check2{"check_carry", 0.2, nullptr, grasp};
+           carry_grip, true, nullptr, speed * 0.75});
+  Segment check2{"check_carry", 0.2, nullptr, carry_grip};
   check2.retry_if = not_held;  // dropped on the way
   check2.retry_from = reach;
   op->add(check2);
@@ -98,7 +114,7 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
              g.p.z() = release_h;
              return g;
            },
-           grasp});
+           carry_grip});
   op->add({"release", r.uniform(0.5, 0.9), nullptr, release});
   // Tip the fingers up a little so a toy caught on the fingertips drops off.
   const double tip_up = r.uniform(0.25, 0.4);
