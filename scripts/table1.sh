@@ -143,6 +143,14 @@ YAML
   cp "$run/provenance.json" "$cell/train_provenance.json"
   python3 - "$cell/cell.json" <<PY
 import json, sys, platform, os, subprocess
+def cpuinfo(key):
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith(key): return line.split(":", 1)[1].strip()
+    except Exception: pass
+    return ""
+def cpu_model(): return cpuinfo("model name") or platform.machine()
+def cpu_flags(): return cpuinfo("flags").split()
 def sec(p):
     try: return int(open(p).read())
     except Exception: return None
@@ -155,7 +163,8 @@ cell = {"task": "$t", "scheme": "$s", "operator": "$operator", "name": "$name", 
         "overrides": "${sets[*]:-}".split(), "commit": commit, "tree_dirty": dirty, "dq_version": binary[0] if binary else None,
         "seconds": {"collect": sec("$d/collect_seconds"), "quantize": sec("$d/quantize_seconds"),
                     "train": $((t1 - t0)), "evaluate": $((t2 - t1))},
-        "machine": {"host": platform.node(), "cpus": os.cpu_count(), "cpu": platform.processor() or platform.machine()},
+        "machine": {"host": platform.node(), "cpus": os.cpu_count(), "cpu": cpu_model(), "avx512": "avx512f" in cpu_flags(),
+                    "threads": os.environ.get("DQ_THREADS") or "all cores"},
         "command": "scripts/table1.sh --task $t --scheme $s" + (" --operator human" if "$operator" == "human" else "")}
 json.dump(cell, open(sys.argv[1], "w"), indent=2)
 PY
