@@ -2,7 +2,8 @@
 """Assembles docs/results/sim-table1.md from the cells scripts/table1.sh wrote.
 
 Usage: scripts/table1_assemble.py RESULTS_DIR OUT.md
-Each cell is RESULTS_DIR/<task>/<scheme>/ with cell.json and eval/trials/<policy>/trial_*.json.
+Each cell is RESULTS_DIR/<task>/<scheme>/ with cell.json and eval/trials/<policy>/trial_*.json;
+RESULTS_DIR/README.md (the findings, by hand) is appended after the tables.
 Rows follow the paper's Table I (RISE, RISE-S, DQ-RISE-C, DQ-RISE w/o re-index, DQ-RISE);
 a missing cell is shown as "not run". Success rates come with 95% Wilson intervals.
 """
@@ -29,6 +30,13 @@ def wilson(k, n, z=1.959963984540054):
     c = (p + z * z / (2 * n)) / d
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
     return max(0.0, c - h), min(1.0, c + h)
+
+
+def machine(m):
+    cpu = m.get("cpu", "")
+    flags = {True: ", AVX-512", False: ", no AVX-512"}.get(m.get("avx512"), "")
+    threads = m.get("threads")
+    return f"{m.get('cpus')} cores ({cpu}{flags})" + (f", {threads} thread(s)" if threads else "")
 
 
 def cell_stats(cell_dir, phases):
@@ -76,8 +84,7 @@ def main():
                 c = json.load(open(cj))
                 s = c.get("seconds", {})
                 facts.append(f"| {task} | {name} | `{c.get('commit', '')[:10]}`{' (dirty)' if c.get('tree_dirty') else ''} | "
-                             f"{s.get('train')} s | {s.get('evaluate')} s | {c.get('machine', {}).get('cpus')} cores, "
-                             f"{c.get('machine', {}).get('host')} | `{c.get('command')}` |")
+                             f"{s.get('train')} s | {s.get('evaluate')} s | {machine(c.get('machine', {}))} | `{c.get('command')}` |")
         if not any_cell and task.endswith("-human"):
             continue  # the human-hand variants appear once they have a cell
         lines.append(f"## {heading}")
@@ -87,6 +94,10 @@ def main():
     if facts:
         lines += ["## Runs", "", "| Task | Scheme | Commit | Train | Evaluate | Machine | Command |",
                   "|---|---|---|---|---|---|---|"] + facts + [""]
+    # What the numbers mean (written by hand, kept beside the cells): RESULTS_DIR/README.md.
+    notes = os.path.join(results, "README.md")
+    if os.path.exists(notes):
+        lines += [open(notes).read().rstrip(), ""]
     open(out, "w").write("\n".join(lines))
     print(f"wrote {out}")
 
