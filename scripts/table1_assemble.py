@@ -36,6 +36,8 @@ def machine(m):
     cpu = m.get("cpu", "")
     flags = {True: ", AVX-512", False: ", no AVX-512"}.get(m.get("avx512"), "")
     threads = m.get("threads")
+    if threads == "all cores":
+        threads = m.get("cpus")
     return f"{m.get('cpus')} cores ({cpu}{flags})" + (f", {threads} thread(s)" if threads else "")
 
 
