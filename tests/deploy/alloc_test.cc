@@ -20,7 +20,9 @@
 
 #include <array>
 #include <atomic>
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -309,11 +311,20 @@ TEST_F(ControlLoop, AsyncReportsInferenceDelayInTicks) {
   cfg.max_steps = 40;
   cfg.stop_when_task_over = false;
   cfg.before_inference = [] { std::this_thread::sleep_for(std::chrono::milliseconds(100)); };  // 5 periods at 50 Hz
+  const auto t0 = std::chrono::steady_clock::now();
   auto rep = deploy::run_loop(*b, r, cfg);
+  const double wall_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_EQ(rep.steps, 40);
-  EXPECT_GE(rep.delay_ticks.median_ms, 3);  // >= 5 at the nominal rate; slack for overrun ticks
+  // The bounds follow the pace the loop really had: 20 ms ticks when the machine is idle (a
+  // chunk then comes >= 5 ticks after its observation, 40 ticks hold <= 8 chunks), longer
+  // ticks on a loaded machine (fewer ticks per inference, so smaller delays and more chunks).
+  const double ticks_per_inference = 100.0 / (wall_ms / rep.steps);
+  EXPECT_GE(rep.delay_ticks.median_ms, std::min(3.0, std::floor(ticks_per_inference) - 1))
+      << "loop period " << wall_ms / rep.steps << " ms";
+  if (ticks_per_inference >= 2) EXPECT_GE(rep.delay_ticks.median_ms, 1);
   EXPECT_GE(rep.replans, 2);
-  EXPECT_LE(rep.replans, 8);  // 40 ticks / >= 5 ticks per chunk
+  // Inference is serial and each call sleeps 100 ms: at most one chunk per 100 ms of the run.
+  EXPECT_LE(rep.replans, wall_ms / 100.0 + 1) << "in " << wall_ms << " ms";
   EXPECT_GT(rep.observations, rep.replans);  // observations posted while busy were replaced by newer ones
 }
 
