@@ -105,7 +105,7 @@ run_cell() {
     raw) name=RISE ;;
     separate) name=RISE-S ;;
     classify) name=DQ-RISE-C ;;
-    code_vq) name="DQ-RISE w/o re-index"; data="$d/data_vq"; quant="$d/quant_vq"; hand=code ;;
+    code_vq) name="DQ-RISE-VQ-order"; data="$d/data_vq"; quant="$d/quant_vq"; hand=code ;;  # the table says "w/o re-index"
     *) echo "table1: error: unknown scheme '$s'" >&2; exit 2 ;;
   esac
   local run="$d/runs/$s" quant_args=()
