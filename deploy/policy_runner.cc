@@ -44,7 +44,7 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
   policy_->eval();
   policy_->prepare_inference();  // half-precision UNet weights for batch-1 inference
   try {
-    norm_ = trainers::Normalization::from_json(run.at("normalization"), rj.string());
+    norm_ = policy::Normalization::from_json(run.at("normalization"), rj.string());
     cloud_ = perception::CloudConfig::from_json(run.at("cloud"), rj.string());
     if (run.contains("deploy")) {
       const json& d = run["deploy"];
@@ -67,13 +67,8 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
   }
   if (policy::hand_scheme_name(scheme()) != run.value("hand", std::string()))
     throw Error(rj.string(), "run.json's hand scheme does not match the policy's config");
-  switch (scheme()) {
-    case HandScheme::kRaw:
-    case HandScheme::kSeparate: ensemble_dim_ = 9 + 6; break;
-    case HandScheme::kCode: ensemble_dim_ = 9 + 1; break;
-    case HandScheme::kClassify: ensemble_dim_ = 9 + config().num_codes; break;
-  }
-  if (scheme() == HandScheme::kCode || scheme() == HandScheme::kClassify) {
+  ensemble_dim_ = policy::decoded_dim(scheme(), config().num_codes);
+  if (policy::uses_codes(scheme())) {
     // A run keeps its own copy of the quantizer's re-index (quant_copy, relative to the run
     // folder), so it deploys from anywhere; older runs name the quantizer folder as typed.
     stdfs::path q;
@@ -104,29 +99,9 @@ void PolicyRunner::predict(const std::vector<episode::CameraFrame>& frames, cons
 }
 
 void PolicyRunner::decode(const policy::Prediction& p, DecodedChunk* out) const {
-  const int H = horizon();
-  out->horizon = H;
-  out->values.assign(static_cast<size_t>(H) * ensemble_dim_, 0.0);
-  for (int h = 0; h < H; ++h) {
-    double* o = &out->values[static_cast<size_t>(h) * ensemble_dim_];
-    for (int k = 0; k < 9; ++k) o[k] = p.arm[static_cast<int64_t>(h) * 9 + k];
-    for (int k = 0; k < 3; ++k) o[k] = (o[k] + 1) / 2 * (norm_.xyz_max[k] - norm_.xyz_min[k]) + norm_.xyz_min[k];
-    switch (scheme()) {
-      case HandScheme::kRaw:
-      case HandScheme::kSeparate:
-        for (int j = 0; j < 6; ++j) {
-          double x = p.hand[static_cast<int64_t>(h) * 6 + j];
-          o[9 + j] = (x + 1) / 2 * (norm_.hand_max[j] - norm_.hand_min[j]) + norm_.hand_min[j];
-        }
-        break;
-      case HandScheme::kCode: o[9] = p.hand[h]; break;
-      case HandScheme::kClassify: {
-        const int K = config().num_codes;
-        for (int k = 0; k < K; ++k) o[9 + k] = p.hand[static_cast<int64_t>(h) * K + k];
-        break;
-      }
-    }
-  }
+  out->horizon = horizon();
+  out->values.resize(static_cast<size_t>(horizon()) * ensemble_dim_);
+  policy::decode_prediction(p, norm_, scheme(), config().num_codes, horizon(), out->values.data());
 }
 
 void PolicyRunner::reserve_observation(const std::vector<episode::CameraInfo>& infos, ObservationBuffers* b) const {
@@ -143,7 +118,7 @@ void PolicyRunner::reserve_observation(const std::vector<episode::CameraInfo>& i
   b->scratch.reserve(n);
   b->voxels.reserve(n);
   b->cloud.coords.reserve(3 * static_cast<size_t>(n));
-  b->cloud.feats.reserve(6 * static_cast<size_t>(n));
+  b->cloud.feats.reserve(policy::kFeatureDim * static_cast<size_t>(n));
 }
 
 void PolicyRunner::build_observation(const std::vector<episode::CameraFrame>& frames,
@@ -156,16 +131,8 @@ void PolicyRunner::build_observation(const std::vector<episode::CameraFrame>& fr
                             &b->voxels);
   const int64_t m = b->voxels.size();
   b->cloud.coords.assign(b->voxels.coords.begin(), b->voxels.coords.end());
-  b->cloud.feats.resize(6 * static_cast<size_t>(m));
-  // Features: xyz, then the colour normalised with ImageNet's mean and std (as training).
-  const float mean[3] = {0.485f, 0.456f, 0.406f}, sd[3] = {0.229f, 0.224f, 0.225f};
-  for (int64_t j = 0; j < m; ++j) {
-    float* f = &b->cloud.feats[6 * static_cast<size_t>(j)];
-    for (int k = 0; k < 3; ++k) {
-      f[k] = b->voxels.xyz[3 * j + k];
-      f[3 + k] = (b->voxels.rgb[3 * j + k] - mean[k]) / sd[k];
-    }
-  }
+  b->cloud.feats.resize(policy::kFeatureDim * static_cast<size_t>(m));
+  policy::point_features(b->voxels.xyz.data(), b->voxels.rgb.data(), m, b->cloud.feats.data());  // as training
   if (times) {
     times->cloud_ms = std::chrono::duration<double, std::milli>(clock::now() - t0).count();
     times->points = b->points.n;
@@ -193,20 +160,21 @@ void PolicyRunner::to_command(const double* v, std::array<double, 7>* tcp, std::
   switch (scheme()) {
     case HandScheme::kRaw:
     case HandScheme::kSeparate:
-      for (int j = 0; j < 6; ++j) (*hand)[j] = v[9 + j];
+      for (int j = 0; j < policy::kHandDim; ++j) (*hand)[j] = v[policy::kArmDim + j];
       break;
     case HandScheme::kCode: {
-      *code = codebook_->nearest_index(v[9]);
-      codebook_->hand_state_for(v[9], hand->data());
+      *code = codebook_->nearest_index(v[policy::kArmDim]);
+      codebook_->hand_state_for(v[policy::kArmDim], hand->data());
       break;
     }
     case HandScheme::kClassify: {
+      const double* prob = v + policy::kArmDim;
       int best = 0;
       for (int k = 1; k < config().num_codes; ++k)
-        if (v[9 + k] > v[9 + best]) best = k;
+        if (prob[k] > prob[best]) best = k;
       *code = best;
       const Eigen::MatrixXd& states = codebook_->states();  // (no copy: to_command must not allocate)
-      for (int j = 0; j < 6; ++j) (*hand)[j] = states(best, j);
+      for (int j = 0; j < policy::kHandDim; ++j) (*hand)[j] = states(best, j);
       break;
     }
   }

@@ -17,9 +17,9 @@
 #include "data_formats/episode.h"
 #include "deploy/action_source.h"
 #include "perception/cache.h"
+#include "policy/codec.h"
 #include "policy/policy.h"
 #include "quant/reindex.h"
-#include "trainers/policy_data.h"
 
 namespace dq::deploy {
 
@@ -43,7 +43,7 @@ class PolicyRunner : public ActionSource {
   int horizon() const override { return policy_->config().horizon; }
   int ensemble_dim() const override { return ensemble_dim_; }
   const perception::CloudConfig& cloud_config() const { return cloud_; }
-  const trainers::Normalization& normalization() const { return norm_; }
+  const policy::Normalization& normalization() const { return norm_; }
   // The cameras of the training data (run.json "cameras": names, resolution, intrinsics,
   // extrinsics of the first training episode); empty for runs that predate the record.
   const std::vector<episode::CameraInfo>& trained_cameras() const { return cameras_; }
@@ -77,18 +77,18 @@ class PolicyRunner : public ActionSource {
   // Splits one ensembled vector into the command: TCP pose (x y z qw qx qy qz) and hand (rad);
   // *code gets the executed code index (code / classify; -1 otherwise).
   void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const override;
-  // The network's output (normalised, as the trainer encodes actions) -> the chunk's
-  // ensembled values (predict_cloud's last step).
+  // The network's output (normalised, policy/codec.h) -> the chunk's ensembled values
+  // (predict_cloud's last step).
   void decode(const policy::Prediction& p, DecodedChunk* out) const;
 
  private:
   std::unique_ptr<policy::Policy> policy_;
-  trainers::Normalization norm_;
+  policy::Normalization norm_;
   perception::CloudConfig cloud_;
   std::unique_ptr<quant::HandCodebook> codebook_;
   std::vector<episode::CameraInfo> cameras_;
   DeployDefaults deploy_;
-  int ensemble_dim_ = 9;
+  int ensemble_dim_ = policy::kArmDim;
 };
 
 }  // namespace dq::deploy

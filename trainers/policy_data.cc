@@ -21,44 +21,6 @@ namespace dq::trainers {
 using nlohmann::json;
 namespace stdfs = std::filesystem;
 
-bool uses_codes(HandScheme s) { return s == HandScheme::kClassify || s == HandScheme::kCode; }
-
-int action_dim(HandScheme s) {
-  switch (s) {
-    case HandScheme::kRaw:
-    case HandScheme::kSeparate: return 9 + 6;
-    case HandScheme::kCode: return 9 + 1;
-    case HandScheme::kClassify: return 9;
-  }
-  return 9;
-}
-
-json Normalization::to_json() const {
-  auto v = [](const auto& m) {
-    std::vector<double> out(m.data(), m.data() + m.size());
-    return out;
-  };
-  return {{"xyz_min", v(xyz_min)}, {"xyz_max", v(xyz_max)}, {"hand_min", v(hand_min)}, {"hand_max", v(hand_max)},
-          {"num_codes", num_codes}};
-}
-
-Normalization Normalization::from_json(const json& j, const std::string& where) {
-  Normalization n;
-  try {
-    auto a = j.at("xyz_min").get<std::vector<double>>(), b = j.at("xyz_max").get<std::vector<double>>();
-    auto c = j.at("hand_min").get<std::vector<double>>(), d = j.at("hand_max").get<std::vector<double>>();
-    if (a.size() != 3 || b.size() != 3 || c.size() != 6 || d.size() != 6) throw Error(where, "normalisation has wrong sizes");
-    n.xyz_min = Eigen::Vector3d(a.data());
-    n.xyz_max = Eigen::Vector3d(b.data());
-    n.hand_min = Eigen::Matrix<double, 6, 1>(c.data());
-    n.hand_max = Eigen::Matrix<double, 6, 1>(d.data());
-    n.num_codes = j.at("num_codes").get<int>();
-  } catch (const json::exception& e) {
-    throw Error(where, std::string("bad normalisation: ") + e.what());
-  }
-  return n;
-}
-
 PolicyDataset PolicyDataset::open(const PolicyDataConfig& cfg) {
   if (cfg.horizon < 1) throw UsageError("horizon must be >= 1");
   if (cfg.action_source != "command" && cfg.action_source != "state")
@@ -127,7 +89,7 @@ Sample PolicyDataset::sample(size_t i) const {
   s.cloud = e.clouds.frame(f);
   s.pos.resize(H, 3);
   s.rot.resize(H);
-  s.hand.resize(H, 6);
+  s.hand.resize(H, policy::kHandDim);
   for (int h = 0; h < H; ++h) {
     // command: the actions commanded at f, f+1, ...; state: the poses reached at f+1, f+2, ...
     int k = cfg_.action_source == "command" ? std::min(f + h, nf - 1) : std::min(f + 1 + h, nf - 1);
@@ -135,7 +97,7 @@ Sample PolicyDataset::sample(size_t i) const {
     const auto& pose = cfg_.action_source == "command" ? fr.action_tcp : fr.tcp;
     s.pos.row(h) << pose[0], pose[1], pose[2];
     s.rot[h] = geom::quat_to_matrix({pose[3], pose[4], pose[5], pose[6]});
-    for (int j = 0; j < 6; ++j) s.hand(h, j) = fr.action_hand[j];
+    for (int j = 0; j < policy::kHandDim; ++j) s.hand(h, j) = fr.action_hand[j];
     if (!e.codes.empty()) s.code.push_back(e.codes[k]);
   }
   return s;
@@ -154,7 +116,7 @@ Normalization PolicyDataset::compute_normalization(double margin) const {
         n.xyz_min[k] = std::min(n.xyz_min[k], pose[k]);
         n.xyz_max[k] = std::max(n.xyz_max[k], pose[k]);
       }
-      for (int j = 0; j < 6; ++j) {
+      for (int j = 0; j < policy::kHandDim; ++j) {
         n.hand_min[j] = std::min(n.hand_min[j], fr.action_hand[j]);
         n.hand_max[j] = std::max(n.hand_max[j], fr.action_hand[j]);
       }
@@ -258,34 +220,18 @@ EncodedSample encode(const Sample& s, const Normalization& n, HandScheme scheme,
   EncodedSample e;
   perception::VoxelCloud v = perception::voxelize(s.cloud, voxel_size);
   e.coords.assign(v.coords.data(), v.coords.data() + v.coords.size());
-  e.feats.resize(v.size(), 6);
-  e.feats.leftCols<3>() = v.xyz;
-  e.feats.rightCols<3>() = perception::imagenet_normalize(v.rgb);
+  e.feats.resize(v.size(), policy::kFeatureDim);
+  policy::point_features(v.xyz.data(), v.rgb.data(), v.size(), e.feats.data());  // (row-major Points)
   const int H = static_cast<int>(s.pos.rows());
   e.action.resize(H, action_dim(scheme));
-  bool oor = false;
+  if (uses_codes(scheme) && static_cast<int>(s.code.size()) != H) throw Error("sample has no hand codes");
+  bool in_range = true;
   for (int h = 0; h < H; ++h) {
-    for (int k = 0; k < 3; ++k) {
-      double x = (s.pos(h, k) - n.xyz_min[k]) / (n.xyz_max[k] - n.xyz_min[k]) * 2 - 1;
-      oor |= x < -1.0001 || x > 1.0001;
-      e.action(h, k) = static_cast<float>(x);
-    }
-    auto r6 = geom::matrix_to_6d(s.rot[h]);
-    for (int k = 0; k < 6; ++k) e.action(h, 3 + k) = static_cast<float>(r6[k]);
-    if (scheme == HandScheme::kRaw || scheme == HandScheme::kSeparate) {
-      for (int j = 0; j < 6; ++j) {
-        double range = n.hand_max[j] - n.hand_min[j];
-        double x = range > 1e-9 ? (s.hand(h, j) - n.hand_min[j]) / range * 2 - 1 : 0.0;
-        oor |= x < -1.0001 || x > 1.0001;
-        e.action(h, 9 + j) = static_cast<float>(x);
-      }
-    } else {
-      if (static_cast<int>(s.code.size()) != H) throw Error("sample has no hand codes");
-      if (scheme == HandScheme::kCode) e.action(h, 9) = static_cast<float>(quant::index_to_scaled(s.code[h], n.num_codes));
-      e.hand_class.push_back(s.code[h]);
-    }
+    in_range &= policy::encode_action(s.pos.row(h).transpose(), s.rot[h], s.hand.row(h).data(),
+                                      uses_codes(scheme) ? s.code[h] : 0, n, scheme, e.action.row(h).data());
+    if (uses_codes(scheme)) e.hand_class.push_back(s.code[h]);
   }
-  if (out_of_range) *out_of_range = oor;
+  if (out_of_range) *out_of_range = !in_range;
   return e;
 }
 

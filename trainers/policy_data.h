@@ -6,10 +6,8 @@
 // scheme: the 6 commanded joints (raw, separate) or the re-indexed hand-state code written by
 // `dq reindex` (code, classify).
 //
-// Encoding for the network: TCP xyz normalised to [-1, 1] by the min/max of the training
-// actions (widened by a margin when augmenting), rotation as 6-D (core/geometry.h), hand joints
-// normalised to [-1, 1] per joint, the code as its index scaled to [-1, 1] (code) or as a class
-// (classify). Point features are the voxel's xyz and its ImageNet-normalised rgb.
+// The network's view of a sample (normalisation, point features, action layout per scheme) is
+// policy/codec.h, the contract deploy decodes with; encode() applies it after voxelising.
 #pragma once
 #include <cstdint>
 #include <string>
@@ -21,13 +19,15 @@
 #include "core/rng.h"
 #include "data_formats/episode.h"
 #include "perception/cache.h"
-#include "policy/policy.h"
+#include "policy/codec.h"
 
 namespace dq::trainers {
 
-// The schemes are the policy's (policy/policy.h): raw, separate, classify, code.
+// The schemes and the action contract are the policy's (policy/policy.h, policy/codec.h).
 using policy::HandScheme;
-bool uses_codes(HandScheme s);
+using policy::Normalization;
+using policy::action_dim;
+using policy::uses_codes;
 
 struct PolicyDataConfig {
   std::string dataset;
@@ -43,20 +43,11 @@ struct PolicyDataConfig {
   bool build_cache = true;
 };
 
-// Normalisation statistics, computed from the training data and stored with the checkpoint.
-struct Normalization {
-  Eigen::Vector3d xyz_min, xyz_max;
-  Eigen::Matrix<double, 6, 1> hand_min, hand_max;
-  int num_codes = 0;
-  nlohmann::json to_json() const;
-  static Normalization from_json(const nlohmann::json& j, const std::string& where);
-};
-
 struct Sample {
   perception::PointCloud cloud;        // base frame, voxel means; rgb 0..1
   Eigen::Matrix<double, Eigen::Dynamic, 3> pos;  // horizon x 3
   std::vector<Eigen::Matrix3d> rot;              // horizon rotations
-  Eigen::Matrix<double, Eigen::Dynamic, 6> hand; // horizon x 6 (raw schemes)
+  Eigen::Matrix<double, Eigen::Dynamic, policy::kHandDim, Eigen::RowMajor> hand;  // horizon x 6 (raw schemes)
   std::vector<int> code;                         // horizon (code schemes)
 };
 
@@ -74,13 +65,10 @@ struct AugmentConfig {
 // The network's view of a sample.
 struct EncodedSample {
   std::vector<int32_t> coords;  // 3 per voxel (x, y, z), units of voxel_size
-  Eigen::Matrix<float, Eigen::Dynamic, 6, Eigen::RowMajor> feats;  // xyz + normalised rgb
+  Eigen::Matrix<float, Eigen::Dynamic, policy::kFeatureDim, Eigen::RowMajor> feats;  // xyz + normalised rgb
   Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> action;  // horizon x action_dim
   std::vector<int> hand_class;  // horizon (classify)
 };
-
-// Action size per scheme: 9 arm (xyz + 6-D) plus 6 (raw, separate), 1 (code) or 0 (classify).
-int action_dim(HandScheme s);
 
 class PolicyDataset {
  public:

@@ -106,7 +106,8 @@ policy::Batch make_batch(const PolicyDataset& data, const std::vector<size_t>& i
   const int64_t H = enc[0].action.rows();
   std::vector<float> arm, hand;
   std::vector<int64_t> cls;
-  int hand_dim = scheme == HandScheme::kCode ? 1 : (scheme == HandScheme::kClassify ? 0 : 6);
+  const int hand_dim = policy::hand_target_dim(scheme);
+  constexpr int A = policy::kArmDim;
   for (int64_t k = 0; k < B; ++k) {
     policy::Cloud c;
     c.coords = enc[k].coords;
@@ -114,13 +115,13 @@ policy::Batch make_batch(const PolicyDataset& data, const std::vector<size_t>& i
     batch.clouds.push_back(std::move(c));
     batch.seeds.push_back(stream(seed, purpose, epoch, idx[b + k]).next_u64());
     for (int64_t h = 0; h < H; ++h) {
-      for (int d = 0; d < 9; ++d) arm.push_back(enc[k].action(h, d));
-      for (int d = 0; d < hand_dim; ++d) hand.push_back(enc[k].action(h, 9 + d));
+      for (int d = 0; d < A; ++d) arm.push_back(enc[k].action(h, d));
+      for (int d = 0; d < hand_dim; ++d) hand.push_back(enc[k].action(h, A + d));
       if (scheme == HandScheme::kClassify) cls.push_back(enc[k].hand_class[h]);
     }
     if (out_of_range) *out_of_range += oor[k];
   }
-  batch.arm = Tensor::from(Shape{B, H, 9}, arm);
+  batch.arm = Tensor::from(Shape{B, H, A}, arm);
   if (hand_dim) batch.hand = Tensor::from(Shape{B, H, hand_dim}, hand);
   if (scheme == HandScheme::kClassify) batch.hand_class = IndexTensor::from(Shape{B, H}, cls);
   return batch;

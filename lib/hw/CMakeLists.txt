@@ -3,8 +3,4 @@
 # behind the same interface.
 add_library(dq_hw backend.cc sim_backend.cc)
 target_include_directories(dq_hw PUBLIC ${PROJECT_SOURCE_DIR}/lib ${PROJECT_SOURCE_DIR})
-target_link_libraries(dq_hw PUBLIC dq_core dq_episode)
-if(TARGET dq_sim)
-  target_link_libraries(dq_hw PUBLIC dq_sim)
-  target_compile_definitions(dq_hw PUBLIC DQ_HAVE_SIM=1)
-endif()
+target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim)

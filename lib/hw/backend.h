@@ -69,8 +69,7 @@ struct SimBackendOptions {
   bool realtime = false;
 };
 
-// The MuJoCo cell with a task; throws dq::Error when dq was built without lib/sim.
+// The MuJoCo cell with a task (lib/sim).
 std::unique_ptr<Backend> make_sim_backend(const SimBackendOptions& opt);
-bool have_sim_backend();
 
 }  // namespace dq::hw

@@ -18,15 +18,12 @@
 #include "core/error.h"
 #include "hw/backend.h"
 
-#ifdef DQ_HAVE_SIM
 #include "sim/cell.h"
 #include "sim/episode_runner.h"
 #include "sim/task.h"
-#endif
 
 namespace dq::hw {
 
-#ifdef DQ_HAVE_SIM
 namespace {
 
 class SimBackend : public Backend {
@@ -252,10 +249,5 @@ class SimBackend : public Backend {
 }  // namespace
 
 std::unique_ptr<Backend> make_sim_backend(const SimBackendOptions& opt) { return std::make_unique<SimBackend>(opt); }
-#else
-std::unique_ptr<Backend> make_sim_backend(const SimBackendOptions&) {
-  throw Error("this dq was built without the simulator (lib/sim)");
-}
-#endif
 
 }  // namespace dq::hw

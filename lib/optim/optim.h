@@ -1,6 +1,7 @@
 // dq/optim: optimisers, gradient clipping, learning-rate schedules and parameter EMA.
 // Updates run on each parameter's buffer in place; parameters without a gradient are
-// skipped. Everything is sequential per parameter, so results do not depend on threads.
+// skipped. Large buffers are updated in parallel chunks (core/parallel.h); every update is
+// element-wise, so results do not depend on the thread count.
 #pragma once
 #include <cstdint>
 #include <map>

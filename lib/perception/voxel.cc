@@ -137,9 +137,4 @@ VoxelCloud voxelize(const PointCloud& cloud, float voxel_size) {
   return out;
 }
 
-Points imagenet_normalize(const Points& rgb) {
-  const Eigen::RowVector3f mean(0.485f, 0.456f, 0.406f), std_(0.229f, 0.224f, 0.225f);
-  return ((rgb.rowwise() - mean).array().rowwise() / std_.array()).matrix();
-}
-
 }  // namespace dq::perception

@@ -54,7 +54,4 @@ struct VoxelArrays {
 void voxelize_into(const float* xyz, const float* rgb, int64_t n, float voxel_size, VoxelScratch* scratch,
                    VoxelArrays* out);
 
-// Normalises colours with the ImageNet mean and std (RISE's point features): (rgb - mean) / std.
-Points imagenet_normalize(const Points& rgb);
-
 }  // namespace dq::perception

@@ -46,6 +46,10 @@
 namespace dq::policy {
 
 enum class HandScheme { kRaw, kSeparate, kClassify, kCode };
+// The action's sizes (their meaning and encoding: policy/codec.h). kHandDim is the hand's
+// joint count, episode::kHandDof (checked where the codec is built).
+inline constexpr int kArmDim = 9;   // xyz + 6-D rotation
+inline constexpr int kHandDim = 6;  // hand joints (raw, separate)
 // "raw", "separate", "classify", "code"; parse throws dq::UsageError on anything else.
 HandScheme parse_hand_scheme(const std::string& s);
 const char* hand_scheme_name(HandScheme h);
@@ -58,14 +62,14 @@ struct PolicyConfig {
   DiffusionConfig diffusion;
   HandScheme hand = HandScheme::kCode;
   int horizon = 20;
-  int arm_dim = 9;     // xyz + 6-D rotation
-  int hand_dim = 6;    // raw / separate: hand joints
+  int arm_dim = kArmDim;
+  int hand_dim = kHandDim;  // raw / separate
   int num_codes = 16;  // classify: K
   bool classify_use_arm = true;
   std::vector<int> classify_hidden = {512, 512};
   double classify_weight = 1.0;
 
-  // The RISE sizes (DESIGN.md): planes 64/128/256/512, d 512, 8 heads, 4 + 1 layers, FFN 2048,
+  // The RISE sizes (RISE's published configuration): planes 64/128/256/512, d 512, 8 heads, 4 + 1 layers, FFN 2048,
   // UNet 256/512. Named rise_default because `default` is a C++ keyword.
   static PolicyConfig rise_default();
   // The CPU budget: planes 32/64/128/256 (conv1 32), d 256, 2 + 1 layers, FFN 1024, UNet 128/256.

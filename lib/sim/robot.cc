@@ -43,8 +43,14 @@ const std::array<double, kArmDof>& arm_velocity_limits() {
 }
 
 const std::array<JointRange, kHandDof>& hand_joint_ranges() {
-  static const std::array<JointRange, kHandDof> r = {
-      {{0.0, 0.63}, {0.0, 1.57}, {0.0, 1.57}, {0.0, 1.57}, {0.0, 1.57}, {0.0, std::numbers::pi / 2}}};
+  static const std::array<JointRange, kHandDof> r = [] {
+    std::array<JointRange, kHandDof> out;
+    for (int i = 0; i < kHandDof; ++i) {
+      const auto& e = episode::rohand_default_ranges()[i];
+      out[i] = {e.open_rad, e.bent_rad};
+    }
+    return out;
+  }();
   return r;
 }
 

@@ -9,10 +9,12 @@
 #include <array>
 #include <string>
 
+#include "data_formats/episode.h"
+
 namespace dq::sim {
 
 inline constexpr int kArmDof = 7;
-inline constexpr int kHandDof = 6;
+using episode::kHandDof;  // the hand of every episode
 
 // Joint names in the model, base to flange.
 inline constexpr std::array<const char*, kArmDof> kArmJointNames = {
@@ -30,8 +32,8 @@ struct JointRange {
 const std::array<JointRange, kArmDof>& arm_joint_limits();
 // Joint velocity limits used by the controller (rad/s).
 const std::array<double, kArmDof>& arm_velocity_limits();
-// ROHand joint ranges, open -> fully bent (rad), kHandJointNames order; the same nominal
-// ranges as dq::episode::rohand_default_ranges().
+// ROHand joint ranges, open -> fully bent (rad), kHandJointNames order: the nominal ranges of
+// dq::episode::rohand_default_ranges().
 const std::array<JointRange, kHandDof>& hand_joint_ranges();
 // A comfortable posture with the hand pointing down over the table.
 const std::array<double, kArmDof>& arm_home();

@@ -1,28 +1,23 @@
 dq_add_test(deploy ensemble LIBS dq_deploy)
 dq_add_test(deploy safety LIBS dq_deploy)
 dq_add_test(deploy protocol LIBS dq_deploy)
-dq_add_test(deploy policy_runner LIBS dq_deploy TIMEOUT 600)
+# (dq_trainers: the test trains tiny policies; dq_deploy itself does not link the trainer.)
+dq_add_test(deploy policy_runner LIBS dq_deploy dq_trainers TIMEOUT 600)
 dq_add_test(deploy chunk_timing LIBS dq_deploy)
-if(TARGET dq_sim)
-  dq_add_test(deploy rollout LIBS dq_cli TIMEOUT 600)
-  target_sources(test_deploy_rollout PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
-  # Counting operator new / malloc replacements: the control loop allocates nothing per tick.
-  dq_add_test(deploy alloc LIBS dq_cli TIMEOUT 600)
-  target_sources(test_deploy_alloc PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
-endif()
-if(TARGET dq_sim)
-  # Issue 10: eval's recordings / videos / plots, replay over a dataset, deploy and eval options.
-  foreach(t eval_outputs replay_dataset deploy_options)
-    dq_add_test(deploy ${t} LIBS dq_cli TIMEOUT 600)
-    target_sources(test_deploy_${t} PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc
-                   ${CMAKE_CURRENT_SOURCE_DIR}/tiny_run.cc)
-  endforeach()
-endif()
-if(TARGET dq_sim)
-  # collect -> quantize -> reindex -> train -> deploy --replay reproduces the training episode.
-  dq_add_test(deploy train_replay LIBS dq_cli TIMEOUT 900)
-  target_sources(test_deploy_train_replay PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
-  # Recorded demonstrations replayed through the deploy path complete their task.
-  dq_add_test(deploy oracle LIBS dq_cli TIMEOUT 600)
-  target_sources(test_deploy_oracle PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
-endif()
+dq_add_test(deploy rollout LIBS dq_cli TIMEOUT 600)
+target_sources(test_deploy_rollout PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+# Counting operator new / malloc replacements: the control loop allocates nothing per tick.
+dq_add_test(deploy alloc LIBS dq_cli TIMEOUT 600)
+target_sources(test_deploy_alloc PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+# Issue 10: eval's recordings / videos / plots, replay over a dataset, deploy and eval options.
+foreach(t eval_outputs replay_dataset deploy_options)
+  dq_add_test(deploy ${t} LIBS dq_cli TIMEOUT 600)
+  target_sources(test_deploy_${t} PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc
+                 ${CMAKE_CURRENT_SOURCE_DIR}/tiny_run.cc)
+endforeach()
+# collect -> quantize -> reindex -> train -> deploy --replay reproduces the training episode.
+dq_add_test(deploy train_replay LIBS dq_cli TIMEOUT 900)
+target_sources(test_deploy_train_replay PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+# Recorded demonstrations replayed through the deploy path complete their task.
+dq_add_test(deploy oracle LIBS dq_cli TIMEOUT 600)
+target_sources(test_deploy_oracle PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)

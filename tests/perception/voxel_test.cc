@@ -76,15 +76,6 @@ TEST(Voxelize, OrderIndependentAndAgreesWithPclVoxelGrid) {
     for (int k = 0; k < 3; ++k) ASSERT_NEAR(sa[i][k], sp[i][k], 1e-5) << i;
 }
 
-TEST(Voxelize, ImagenetNormalization) {
-  Points rgb(1, 3);
-  rgb << 0.485f, 0.456f + 0.224f, 0.406f - 2 * 0.225f;
-  Points n = imagenet_normalize(rgb);
-  EXPECT_NEAR(n(0, 0), 0.0f, 1e-6);
-  EXPECT_NEAR(n(0, 1), 1.0f, 1e-6);
-  EXPECT_NEAR(n(0, 2), -2.0f, 1e-6);
-}
-
 // The reuse-buffer variant: the same voxels, bit for bit, call after call with one scratch
 // (whose hash table starts at the previous call's size), and no reallocation once reserved.
 TEST(VoxelizeInto, SameVoxelsAsVoxelizeWithReusedBuffers) {

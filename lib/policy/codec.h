@@ -1,0 +1,70 @@
+// policy: the policy's input/output contract, the one codec that training (trainers/) and
+// deployment (deploy/) share — what the network's input features are, what each number of an
+// action chunk means per hand scheme, and how actions are normalised and recovered.
+//
+// Observation: a voxel's features are its xyz (base frame, metres) and its rgb normalised with
+// the ImageNet mean and std (RISE's point features): 6 floats per voxel (point_features()).
+//
+// Action step, as the network predicts it (normalised):
+//   arm   kArmDim = 9: TCP xyz scaled to [-1, 1] by the training actions' min/max, then the 6-D
+//         rotation (core/geometry.h: first two columns of the rotation matrix, column-major);
+//   hand  raw / separate: the kHandDim = 6 joints, each scaled to [-1, 1] by its min/max;
+//         code: 1 value, the re-indexed code's index scaled to [-1, 1] (quant/reindex.h);
+//         classify: none (the code is a class; the network outputs K probabilities).
+// Decoded step (deploy's ensembled vector, decoded_dim()): xyz in metres, the 6-D rotation, then
+// the 6 joints in radians (raw / separate), the continuous code (code), or the K class
+// probabilities (classify). Rounding a code to the nearest codebook entry happens at execution.
+// Normalization is computed by the trainer from its data, stored in run.json and read back by
+// deploy, so both ends scale with the same numbers.
+#pragma once
+#include <cstdint>
+#include <string>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+#include "policy/policy.h"
+
+namespace dq::policy {
+
+// kArmDim, kHandDim: policy/policy.h.
+inline constexpr int kFeatureDim = 6;               // per voxel: xyz + normalised rgb
+// ImageNet's per-channel colour mean and standard deviation (RISE's point features).
+inline constexpr float kImageNetMean[3] = {0.485f, 0.456f, 0.406f};
+inline constexpr float kImageNetStd[3] = {0.229f, 0.224f, 0.225f};
+
+// Schemes whose hand target is a re-indexed code (classify, code).
+bool uses_codes(HandScheme s);
+// Width of the hand part of the training target per step: 6 (raw, separate), 1 (code), 0 (classify).
+int hand_target_dim(HandScheme s);
+// Training target per step: kArmDim + hand_target_dim(s).
+int action_dim(HandScheme s);
+// Deploy's decoded (ensembled) vector per step: kArmDim + 6 / 1 / num_codes.
+int decoded_dim(HandScheme s, int num_codes);
+
+// Normalisation statistics, computed from the training data and stored with the run.
+struct Normalization {
+  Eigen::Vector3d xyz_min, xyz_max;
+  Eigen::Matrix<double, kHandDim, 1> hand_min, hand_max;
+  int num_codes = 0;
+  nlohmann::json to_json() const;
+  // Throws dq::Error naming `where` on missing or wrongly sized fields.
+  static Normalization from_json(const nlohmann::json& j, const std::string& where);
+};
+
+// Features of n voxels: out[6·i ..] = xyz, (rgb - kImageNetMean) / kImageNetStd. xyz / rgb
+// are row-major, 3 floats per voxel; out holds 6·n floats. Allocates nothing.
+void point_features(const float* xyz, const float* rgb, int64_t n, float* out);
+
+// One action step -> its normalised target (action_dim(scheme) floats at *out). `hand` holds
+// kHandDim joints (raw, separate; ignored otherwise); `code` the re-indexed code (code; ignored
+// otherwise). Returns false when a normalised value falls outside [-1, 1] (beyond rounding).
+bool encode_action(const Eigen::Vector3d& pos, const Eigen::Matrix3d& rot, const double* hand, int code,
+                   const Normalization& n, HandScheme scheme, float* out);
+
+// The network's prediction for batch element 0 -> decoded steps, horizon x decoded_dim(scheme,
+// num_codes) doubles at *out (row-major). Allocates nothing.
+void decode_prediction(const Prediction& p, const Normalization& n, HandScheme scheme, int num_codes, int horizon,
+                       double* out);
+
+}  // namespace dq::policy
