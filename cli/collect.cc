@@ -1,7 +1,5 @@
 // dq collect: record demonstrations. --backend sim runs the MuJoCo cell with the scripted
 // operator (the only backend available without the hardware).
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <cerrno>
 #include <ctime>
@@ -21,6 +19,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
+#include "core/process_pool.h"
 #include "core/progress.h"
 #include "core/provenance.h"
 #include "data_formats/episode.h"
@@ -90,7 +89,7 @@ Outcome record_one(const Opts& o, const EpisodeJob& job, bool parallel_encode) {
 std::string encode(const Outcome& r) {
   std::string ph;
   for (bool b : r.phases) ph += b ? '1' : '0';
-  return fmt::format("{} {} {} {}\n", r.name, r.outcome, r.frames, ph.empty() ? "-" : ph);
+  return fmt::format("{} {} {} {}", r.name, r.outcome, r.frames, ph.empty() ? "-" : ph);
 }
 
 Outcome decode(const std::string& line) {
@@ -140,57 +139,10 @@ int run_collect(const Opts& o) {
   if (nproc == 1) {
     for (const auto& j : jobs) account(record_one(o, j, true));
   } else {
-    // One child process per worker (each with its own MuJoCo and EGL context); children
-    // report finished episodes over a pipe.
-    int fds[2];
-    if (::pipe(fds) != 0) throw Error(fmt::format("pipe: {}", std::strerror(errno)));
-    std::vector<pid_t> pids;
-    for (int w = 0; w < nproc; ++w) {
-      std::fflush(nullptr);
-      pid_t pid = ::fork();
-      if (pid < 0) throw Error(fmt::format("fork: {}", std::strerror(errno)));
-      if (pid == 0) {
-        ::close(fds[0]);
-        int code = 0;
-        try {
-          for (size_t i = w; i < jobs.size(); i += nproc) {
-            std::string line = encode(record_one(o, jobs[i], false));
-            if (::write(fds[1], line.data(), line.size()) < 0) code = 1;
-          }
-        } catch (const Error& e) {
-          std::fprintf(stderr, "%s: error: %s\n", log::prefix().c_str(), e.message().c_str());
-          code = 1;
-        } catch (const std::exception& e) {
-          std::fprintf(stderr, "%s: error: %s\n", log::prefix().c_str(), e.what());
-          code = 1;
-        }
-        ::close(fds[1]);
-        std::fflush(nullptr);
-        ::_exit(code);
-      }
-      pids.push_back(pid);
-    }
-    ::close(fds[1]);
-    std::string buf;
-    char chunk[4096];
-    for (;;) {
-      ssize_t n = ::read(fds[0], chunk, sizeof(chunk));
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) break;
-      buf.append(chunk, static_cast<size_t>(n));
-      for (size_t nl; (nl = buf.find('\n')) != std::string::npos;) {
-        account(decode(buf.substr(0, nl)));
-        buf.erase(0, nl + 1);
-      }
-    }
-    ::close(fds[0]);
-    int failed_workers = 0;
-    for (pid_t p : pids) {
-      int st = 0;
-      while (::waitpid(p, &st, 0) < 0 && errno == EINTR) {
-      }
-      if (!WIFEXITED(st) || WEXITSTATUS(st) != 0) ++failed_workers;
-    }
+    // One child process per worker, each with its own MuJoCo and EGL context.
+    const int failed_workers = run_in_processes(
+        nproc, jobs.size(), [&](size_t i) { return encode(record_one(o, jobs[i], false)); },
+        [&](size_t, const std::string& line) { account(decode(line)); });
     if (failed_workers)
       throw Error(o.out, fmt::format("{} of {} worker processes failed; {} of {} episodes recorded", failed_workers,
                                      nproc, results.size(), o.episodes));

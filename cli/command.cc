@@ -94,6 +94,27 @@ Built build(int& threads, bool& quiet, bool& verbose, bool& show_version) {
 
 }  // namespace
 
+namespace {
+CLI::Validator number_check(bool (*ok)(double), const char* what) {
+  return CLI::Validator(
+      [ok, what](std::string& v) -> std::string {
+        double x = 0;
+        try {
+          size_t used = 0;
+          x = std::stod(v, &used);
+          if (used != v.size()) return std::string("not a number: ") + v;
+        } catch (const std::exception&) {
+          return std::string("not a number: ") + v;
+        }
+        return ok(x) ? std::string() : std::string("must be ") + what + ", got " + v;
+      },
+      what);
+}
+}  // namespace
+
+const CLI::Validator positive = number_check([](double x) { return x > 0; }, "> 0");
+const CLI::Validator non_negative = number_check([](double x) { return x >= 0; }, ">= 0");
+
 bool register_command(CommandSpec spec) {
   registry().push_back(std::move(spec));
   return true;
@@ -125,6 +146,27 @@ int run(const std::vector<std::string>& argv_in) {
     return kExitOk;
   }
 
+  // A command word that names no command is an error even with --help (which CLI11 would
+  // answer with the general help): walk the leading words down the command groups.
+  {
+    CLI::App* cur = b.app.get();
+    std::string where = "dq";
+    for (const auto& a : args) {
+      if (a.empty() || a[0] == '-' || cur->get_subcommands({}).empty()) break;
+      CLI::App* next = nullptr;
+      try {
+        next = cur->get_subcommand(a);
+      } catch (const CLI::OptionNotFound&) {
+      }
+      if (!next) {
+        std::fprintf(stderr, "%s: error: unknown command '%s' (try '%s --help')\n", where.c_str(), a.c_str(),
+                     where.c_str());
+        return kExitUsage;
+      }
+      where += " " + a;
+      cur = next;
+    }
+  }
   std::vector<std::string> rev(args.rbegin(), args.rend());
   try {
     b.app->parse(rev);

@@ -28,6 +28,11 @@ struct CommandSpec {
 };
 
 bool register_command(CommandSpec spec);
+
+// Option checks for real numbers with a short message ("--lr: must be > 0, got 0"); CLI11's
+// own PositiveNumber prints the whole double range.
+extern const CLI::Validator positive;
+extern const CLI::Validator non_negative;
 const std::vector<CommandSpec>& commands();
 
 // Runs dq with the given argv (argv[0] = "dq"), in-process; returns the exit code.

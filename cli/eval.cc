@@ -1,6 +1,4 @@
 // dq eval: scripted multi-trial evaluation protocols, with a Table-I style summary.
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <cctype>
 #include <cstdio>
@@ -14,6 +12,7 @@
 #include "core/fs.h"
 #include "core/hash.h"
 #include "core/log.h"
+#include "core/process_pool.h"
 #include "core/progress.h"
 #include "core/provenance.h"
 #include "deploy/camera_check.h"
@@ -327,43 +326,13 @@ int run_eval(const Opts& o) {
     }
   } else {
     // Worker processes, each with its own simulator and renderer; a trial's JSON is its result.
-    int jobs = std::min<int>(o.jobs, static_cast<int>(todo.size()));
-    std::vector<pid_t> kids;
-    for (int w = 0; w < jobs; ++w) {
-      pid_t pid = ::fork();
-      if (pid < 0) throw Error("fork failed");
-      if (pid == 0) {
-        int rc = 0;
-        try {
-          for (size_t i = static_cast<size_t>(w); i < todo.size(); i += static_cast<size_t>(jobs))
-            deploy::write_trial(o.out, run_trial(p, p.policies[todo[i].first], plans[todo[i].first], todo[i].second, o, first[i]));
-        } catch (const Error& e) {
-          std::fprintf(stderr, "dq eval: error: %s\n", e.message().c_str());
-          rc = 1;
-        } catch (const std::exception& e) {
-          std::fprintf(stderr, "dq eval: error: %s\n", e.what());
-          rc = 1;
-        }
-        std::fflush(nullptr);
-        ::_exit(rc);
-      }
-      kids.push_back(pid);
-    }
-    int failed = 0;
-    size_t finished = 0;
-    while (finished < kids.size()) {
-      int status = 0;
-      pid_t pid = ::waitpid(-1, &status, WNOHANG);
-      if (pid > 0) {
-        ++finished;
-        failed += !(WIFEXITED(status) && WEXITSTATUS(status) == 0);
-      } else {
-        ::usleep(200000);
-      }
-      int64_t have = 0;
-      for (auto [k, t] : todo) have += stdfs::exists(deploy::trial_path(o.out, p.policies[k].name, t));
-      prog.set(have);
-    }
+    const int failed = run_in_processes(
+        std::min<int>(o.jobs, static_cast<int>(todo.size())), todo.size(),
+        [&](size_t i) {
+          deploy::write_trial(o.out, run_trial(p, p.policies[todo[i].first], plans[todo[i].first], todo[i].second, o, first[i]));
+          return std::string();
+        },
+        [&](size_t, const std::string&) { prog.advance(); });
     if (failed) throw Error(o.out, fmt::format("{} worker processes failed; rerun to resume the missing trials", failed));
   }
   prog.finish();

@@ -60,6 +60,8 @@ Dataset Dataset::open(const stdfs::path& dir) {
   auto names = episode_dirs(dir);
   if (names.empty() && stdfs::exists(dir / "meta.json"))
     throw Error(dir.string(), "this is an episode, not a dataset (give its parent directory)");
+  if (names.empty() && !stdfs::exists(dir / "index.json"))
+    throw Error(dir.string(), "not a dq dataset (no episode folders, no index.json)");
   // Try the index first.
   stdfs::path ip = dir / "index.json";
   if (stdfs::exists(ip)) {

@@ -221,7 +221,8 @@ struct EpisodeSummary {
 class Dataset {
  public:
   // Opens a dataset directory: every subdirectory holding a meta.json, in name order.
-  // Uses index.json when it is current; otherwise scans (and does not write).
+  // Uses index.json when it is current; otherwise scans (and does not write). Throws dq::Error
+  // for a folder that is not a dataset (no episode folder and no index.json) or is an episode.
   static Dataset open(const stdfs::path& dir);
   const stdfs::path& dir() const { return dir_; }
   const std::vector<EpisodeSummary>& episodes() const { return episodes_; }

@@ -74,7 +74,7 @@ namespace {
 Eigen::MatrixXd episode_field(const episode::Episode& ep, const std::string& field) {
   if (field == "state") return ep.hand_states();
   if (field == "action") return ep.hand_actions();
-  throw UsageError("--field must be 'state' or 'action', got '" + field + "'");
+  throw UsageError("hand field must be 'state' or 'action', got '" + field + "'");
 }
 }  // namespace
 
@@ -84,7 +84,7 @@ HandStates load_hand_states(const std::string& path, const HandSelect& sel) {
   if (!stdfs::exists(path)) throw Error(path, "no such file or directory");
   if (stdfs::is_directory(path)) {
     if (stdfs::exists(stdfs::path(path) / "meta.json")) {  // a single episode
-      if (!sel.split.empty()) throw UsageError("--split needs a dataset, not a single episode");
+      if (!sel.split.empty()) throw UsageError("a split needs a dataset, not a single episode");
       auto ep = episode::Episode::open(path);
       if (!sel.task.empty() && ep.meta().task != sel.task)
         throw Error(path, fmt::format("episode is task '{}', not '{}'", ep.meta().task, sel.task));
@@ -127,7 +127,7 @@ HandStates load_hand_states(const std::string& path, const HandSelect& sel) {
     for (auto* n : episode::kHandJointNames) h.joint_names.push_back(n);
   } else {
     if (!sel.task.empty() || !sel.split.empty())
-      throw UsageError("--task/--split select episodes of a dataset; " + path + " is a file");
+      throw UsageError("a task or split selects episodes of a dataset; " + path + " is a file");
     std::string ext = stdfs::path(path).extension().string();
     std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
     h.hash = sha256_file(path);

@@ -215,7 +215,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     // The only thing a resume may change is the number of epochs.
     for (const auto& o : opt_in.overrides)
       if (o.rfind("train.epochs=", 0) == 0) config::apply_overrides(cfg, {o});
-      else throw UsageError("--resume continues a run as configured; only --epochs / --set train.epochs may change");
+      else throw UsageError("resuming continues a run as configured; only train.epochs may change");
     // Latest checkpoint.
     std::string best;
     if (stdfs::is_directory(run / "checkpoints"))
@@ -224,14 +224,14 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     if (best.empty()) throw Error((run / "checkpoints").string(), "no checkpoint to resume from");
     resume_ckpt = best;
   } else {
-    if (opt.out.empty()) throw UsageError("--out is required");
+    if (opt.out.empty()) throw UsageError("the run folder (out) is required");
     if (stdfs::exists(run) && !stdfs::is_empty(run))
       throw Error(run.string(), "run folder exists and is not empty (use --resume to continue it)");
     cfg = resolve_train_config(opt);
   }
   const HandScheme scheme = policy::parse_hand_scheme(opt.hand);
   if (uses_codes(scheme) && opt.quant.empty())
-    throw UsageError(std::string("--hand ") + opt.hand + " needs --quant (the dq quantize folder, re-indexed by dq reindex)");
+    throw UsageError(std::string("hand scheme ") + opt.hand + " needs the quantizer folder (dq quantize, re-indexed by dq reindex)");
   std::string quant_hash;
   if (!opt.quant.empty()) {
     stdfs::path rj = stdfs::path(opt.quant) / "reindex.json";

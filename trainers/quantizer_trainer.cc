@@ -230,14 +230,14 @@ int reseed_combined_codes(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xnorm,
 QuantizerTrainStats train_quantizer(quant::ResidualVQVAE& m, const Eigen::MatrixXd& xnorm,
                                     const QuantizerTrainOptions& opt, Rng& rng,
                                     const std::function<void(int, double)>& on_epoch) {
-  if (opt.batch < 1) throw UsageError(fmt::format("--batch {} must be >= 1", opt.batch));
-  if (opt.epochs < 0) throw UsageError(fmt::format("--epochs {} must be >= 0", opt.epochs));
-  if (!(opt.lr > 0)) throw UsageError(fmt::format("--lr {} must be > 0", opt.lr));
+  if (opt.batch < 1) throw UsageError(fmt::format("batch {} must be >= 1", opt.batch));
+  if (opt.epochs < 0) throw UsageError(fmt::format("epochs {} must be >= 0", opt.epochs));
+  if (!(opt.lr > 0)) throw UsageError(fmt::format("learning rate {} must be > 0", opt.lr));
   auto t0 = std::chrono::steady_clock::now();
   QuantizerTrainStats st;
   if (opt.init == "kmeans-states") init_from_kmeans_states(m, xnorm, opt.init_sample, opt.warm_steps, 1e-3, rng);
   else if (opt.init == "kmeans") init_codebooks_kmeans(m, xnorm, opt.init_sample, rng);
-  else if (opt.init != "random") throw UsageError("--init must be kmeans-states, kmeans or random, got '" + opt.init + "'");
+  else if (opt.init != "random") throw UsageError("init must be kmeans-states, kmeans or random, got '" + opt.init + "'");
   m.train();
   optim::Adam adam(m.parameters(), opt.lr);
   const int64_t n = xnorm.rows(), d = xnorm.cols();

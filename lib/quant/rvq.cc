@@ -22,14 +22,14 @@ int RvqConfig::num_states() const {
 
 void RvqConfig::validate() const {
   if (input_dim < 1) throw UsageError(fmt::format("input dimension {} must be >= 1", input_dim));
-  if (layers < 1 || layers > 8) throw UsageError(fmt::format("--layers {} must be in 1..8", layers));
-  if (codes < 1 || codes > 4096) throw UsageError(fmt::format("--codes {} must be in 1..4096", codes));
+  if (layers < 1 || layers > 8) throw UsageError(fmt::format("quantizer layers {} must be in 1..8", layers));
+  if (codes < 1 || codes > 4096) throw UsageError(fmt::format("quantizer codes {} must be in 1..4096", codes));
   if (std::pow(static_cast<double>(codes), layers) > 1e6)
-    throw UsageError(fmt::format("--codes {} ^ --layers {} is too many hand states", codes, layers));
-  if (latent_dim < 1) throw UsageError(fmt::format("--latent {} must be >= 1", latent_dim));
-  if (hidden < 1) throw UsageError(fmt::format("--hidden {} must be >= 1", hidden));
-  if (depth < 0 || depth > 16) throw UsageError(fmt::format("--depth {} must be in 0..16", depth));
-  if (!(beta >= 0) || !(gamma >= 0)) throw UsageError(fmt::format("--beta {} / --gamma {} must be >= 0", beta, gamma));
+    throw UsageError(fmt::format("quantizer codes {} ^ layers {} is too many hand states", codes, layers));
+  if (latent_dim < 1) throw UsageError(fmt::format("quantizer latent size {} must be >= 1", latent_dim));
+  if (hidden < 1) throw UsageError(fmt::format("quantizer hidden size {} must be >= 1", hidden));
+  if (depth < 0 || depth > 16) throw UsageError(fmt::format("quantizer depth {} must be in 0..16", depth));
+  if (!(beta >= 0) || !(gamma >= 0)) throw UsageError(fmt::format("quantizer beta {} / gamma {} must be >= 0", beta, gamma));
   nn::parse_activation(activation);
 }
 

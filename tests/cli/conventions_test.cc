@@ -49,7 +49,10 @@ TEST(Cli, VersionPrintsBuildFacts) {
 }
 
 TEST(Cli, BadUsageExitsTwoWithOneLine) {
-  for (auto args : {std::vector<std::string>{"no-such-command"}, std::vector<std::string>{"data", "validate"},
+  for (auto args : {std::vector<std::string>{"no-such-command"}, std::vector<std::string>{"no-such-command", "--help"},
+                    std::vector<std::string>{"help", "no-such-command"},
+                    std::vector<std::string>{"data", "no-such-command", "--help"},
+                    std::vector<std::string>{"data", "validate"},
                     std::vector<std::string>{"data", "info", "--no-such-flag", "x"},
                     std::vector<std::string>{"--threads", "0", "data", "info", "x"}}) {
     auto r = run_dq(args);
@@ -63,6 +66,15 @@ TEST(Cli, RuntimeErrorNamesTheFileInOneLine) {
   auto r = run_dq({"data", "info", "/nonexistent/dataset"});
   EXPECT_EQ(r.code, 1);
   EXPECT_EQ(r.err.rfind("dq data info: error: /nonexistent/dataset: ", 0), 0u) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+// A folder that holds no dataset is said to be one thing it is not: an error, not "0 episodes".
+TEST(Cli, AFolderThatIsNotADatasetIsRefused) {
+  dq::testing::TempDir tmp;
+  auto r = run_dq({"data", "info", tmp.path().string()});
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.err.find("not a dq dataset"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
 }
 

@@ -151,7 +151,8 @@ TEST(QuantizeCli, RefusesBadInput) {
   expect_error({"quantize", (tmp / "flat.npy").string(), "-o", out}, "got 1 dimension");
   expect_error({"quantize", (tmp / "missing.npy").string(), "-o", out}, "no such file");
   expect_error({"quantize", write("x.txt2", "1"), "-o", out}, "unknown input kind");
-  expect_error({"quantize", write("ok.csv", "0,0,0,0,0,0\n"), "-o", out, "--codes", "0"}, "--codes 0", 2);
+  expect_error({"quantize", write("ok.csv", "0,0,0,0,0,0\n"), "-o", out, "--codes", "0"}, "--codes", 2);
+  expect_error({"quantize", write("ok2.csv", "0,0,0,0,0,0\n"), "-o", out, "--lr", "0"}, "--lr", 2);
   // Accepts any D with --dim 0 and a header row; fewer codes for a small input.
   std::string csv = "a,b\n";
   for (int i = 0; i < 40; ++i) csv += fmt::format("{},{}\n", i % 4, (i / 4) % 2);

@@ -1,0 +1,62 @@
+// core/config: YAML into JSON, `--set a.b=value` overrides, and the unknown-key check.
+#include "core/config.h"
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+
+namespace dq::config {
+namespace {
+
+using nlohmann::json;
+
+TEST(Config, YamlScalarsListsAndMaps) {
+  json j = parse_yaml("train:\n  lr: 0.0003\n  epochs: 40\n  ema: true\n  name: sim\ndata:\n  axes: [1, 1, 0]\n", "t.yaml");
+  EXPECT_DOUBLE_EQ(j["train"]["lr"].get<double>(), 3e-4);
+  EXPECT_EQ(j["train"]["epochs"].get<int>(), 40);
+  EXPECT_TRUE(j["train"]["ema"].get<bool>());
+  EXPECT_EQ(j["train"]["name"].get<std::string>(), "sim");
+  EXPECT_EQ(j["data"]["axes"], json::array({1, 1, 0}));
+}
+
+TEST(Config, BadYamlNamesTheFile) {
+  try {
+    parse_yaml("a: [1, 2\n", "bad.yaml");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(e.message().find("bad.yaml"), std::string::npos) << e.message();
+  }
+}
+
+TEST(Config, OverridesParseTheirValueAsYaml) {
+  json j = parse_yaml("train:\n  lr: 0.1\n  epochs: 4\n  name: a\ndata:\n  axes: [1, 1, 1]\n", "t");
+  apply_overrides(j, {"train.lr=0.5", "train.epochs=7", "train.name=b c", "data.axes=[0, 0, 1]"});
+  EXPECT_DOUBLE_EQ(j["train"]["lr"].get<double>(), 0.5);
+  EXPECT_EQ(j["train"]["epochs"].get<int>(), 7);
+  EXPECT_EQ(j["train"]["name"].get<std::string>(), "b c");
+  EXPECT_EQ(j["data"]["axes"], json::array({0, 0, 1}));
+}
+
+TEST(Config, UnknownOrMalformedOverridesAreUsageErrors) {
+  json j = parse_yaml("train:\n  lr: 0.1\n", "t");
+  EXPECT_THROW(apply_overrides(j, {"train.lrr=0.5"}), UsageError);
+  EXPECT_THROW(apply_overrides(j, {"train.lr"}), UsageError);
+  EXPECT_THROW(apply_overrides(j, {"=3"}), UsageError);
+  apply_overrides(j, {"train.new_key=1"}, /*must_exist=*/false);
+  EXPECT_EQ(j["train"]["new_key"].get<int>(), 1);
+}
+
+TEST(Config, CheckKeysNamesTheFirstUnknownKeyWithItsPath) {
+  json schema = parse_yaml("train:\n  lr: 0\n  epochs: 0\n", "s");
+  check_keys(parse_yaml("train:\n  lr: 1\n", "c"), schema, "c.yaml");
+  try {
+    check_keys(parse_yaml("train:\n  lr: 1\n  epoch: 3\n", "c"), schema, "c.yaml");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(e.message().find("train.epoch"), std::string::npos) << e.message();
+    EXPECT_NE(e.message().find("c.yaml"), std::string::npos) << e.message();
+  }
+}
+
+}  // namespace
+}  // namespace dq::config
