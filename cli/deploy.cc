@@ -48,8 +48,9 @@ struct ReplayStats {
   std::string episode;
   int64_t n = 0, n_code = 0, code_ok = 0;
   double pos = 0, rot = 0, hand = 0;  // metres, radians, radians (sums)
+  int64_t other_labels = 0;           // episodes whose code labels come from another quantizer
   void add(const ReplayStats& o) {
-    n += o.n, n_code += o.n_code, code_ok += o.code_ok;
+    n += o.n, n_code += o.n_code, code_ok += o.code_ok, other_labels += o.other_labels;
     pos += o.pos, rot += o.rot, hand += o.hand;
   }
   double pos_mm() const { return n ? 1000 * pos / n : 0; }
@@ -82,9 +83,21 @@ ReplayStats replay_episode(const episode::Episode& ep, const Opts& o, deploy::Po
   Rng rng(o.seed);
   const int H = runner.horizon();
   // Recorded hand codes (dq reindex labels), to score the executed code of code schemes.
+  // Labels of another quantizer (another dq reindex) number other hand states: not scored.
   std::vector<double> labels;
-  if (episode::has_derived(ep, "hand_index"))
-    labels = npy::to_doubles(npy::parse(episode::read_derived(ep, "hand_index"), "hand_index"), "hand_index");
+  if (episode::has_derived(ep, "hand_index") && !runner.reindex_sha256().empty()) {
+    std::string made_by;
+    try {
+      made_by = nlohmann::json::parse(fs::read_file(ep.dir() / "derived" / "hand_index.json"))
+                    .value("provenance", nlohmann::json::object())
+                    .value("reindex_sha256", "");
+    } catch (const nlohmann::json::exception&) {
+    }
+    if (made_by == runner.reindex_sha256())
+      labels = npy::to_doubles(npy::parse(episode::read_derived(ep, "hand_index"), "hand_index"), "hand_index");
+    else
+      s.other_labels = 1;
+  }
   for (int64_t i = 0; i < ep.num_frames(); i += o.replan) {
     std::vector<episode::CameraFrame> frames(ep.meta().cameras.size());
     for (size_t c = 0; c < frames.size(); ++c) frames[c] = ep.images(i, static_cast<int>(c));
@@ -178,6 +191,10 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
   }
   prog.finish();
   if (all.n == 0) throw Error(o.replay, "no frames to compare in any episode");
+  if (all.other_labels)
+    log::warn("{}: the hand code labels of {} episode(s) come from another quantizer than the run's (their dq reindex "
+              "hash differs): hand code accuracy is not scored on them",
+              o.replay, all.other_labels);
   nlohmann::json j = {{"ckpt", o.ckpt}, {"replan_every", o.replan}, {"inference_steps", runner.inference_steps()},
                       {"action_source", action_source}};
   all.fill(j);

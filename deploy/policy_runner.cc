@@ -77,8 +77,9 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
     if (q.empty()) throw Error(rj.string(), "code schemes need the quantizer folder recorded in run.json");
     stdfs::path reindex = q / "reindex.json";
     if (!stdfs::exists(reindex)) throw Error(reindex.string(), "quantizer of this run not found (moved?)");
-    std::string qwant = run.value("quant_reindex_sha256", "");
-    if (!qwant.empty() && sha256_file(reindex.string()) != qwant)
+    const std::string qwant = run.value("quant_reindex_sha256", "");
+    reindex_sha256_ = sha256_file(reindex.string());
+    if (!qwant.empty() && reindex_sha256_ != qwant)
       throw Error(reindex.string(), "quantizer changed since the policy was trained (hash differs)");
     codebook_ = std::make_unique<quant::HandCodebook>(quant::HandCodebook::load(q.string()));
     if (codebook_->num_states() != norm_.num_codes)

@@ -54,6 +54,9 @@ class PolicyRunner : public ActionSource {
   // The run's recommended run-time settings (defaults for runs that predate the record). The
   // runner already uses deploy_defaults().inference_steps unless set_inference_steps() is called.
   const DeployDefaults& deploy_defaults() const { return deploy_; }
+  // SHA-256 of the run's quantizer re-index (reindex.json; code / classify, else empty): hand
+  // code labels written by dq reindex record the same hash when they come from this quantizer.
+  const std::string& reindex_sha256() const { return reindex_sha256_; }
 
   // Observation -> chunk. frames/infos as a backend delivers them.
   void predict(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
@@ -88,6 +91,7 @@ class PolicyRunner : public ActionSource {
   std::unique_ptr<quant::HandCodebook> codebook_;
   std::vector<episode::CameraInfo> cameras_;
   DeployDefaults deploy_;
+  std::string reindex_sha256_;
   int ensemble_dim_ = policy::kArmDim;
 };
 

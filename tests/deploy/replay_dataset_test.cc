@@ -137,5 +137,29 @@ TEST_F(ReplayDataset, BadSelectionsAreOneLineErrors) {
   EXPECT_TRUE(one_line(r.err)) << r.err;
 }
 
+// Code labels written by another quantizer number other hand states: the replay says so and
+// does not score them (it used to report a meaningless accuracy).
+TEST_F(ReplayDataset, LabelsOfAnotherQuantizerAreNotScored) {
+  const auto d = dir_->path();
+  stdfs::copy(d / "data", d / "data_other", stdfs::copy_options::recursive);
+  for (const auto& args : std::vector<std::vector<std::string>>{
+           {"quantize", (d / "data_other").string(), "-o", (d / "quant_other").string(), "--epochs", "40", "--seed", "7",
+            "--kmeans-restarts", "1"},
+           {"reindex", (d / "data_other").string(), "-q", (d / "quant_other").string()}}) {
+    auto r = run_dq(args);
+    ASSERT_EQ(r.code, 0) << r.err;
+  }
+  auto r = run_dq({"deploy", "--ckpt", (d / "run").string(), "--replan", "8", "--replay", (d / "data_other").string(),
+                   "--out", (d / "other").string()});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("another quantizer"), std::string::npos) << r.err;
+  json j = json::parse(fs::read_file(d / "other" / "replay_report.json"));
+  EXPECT_FALSE(j.contains("hand_code_accuracy")) << j.dump(2);
+  EXPECT_GT(j["actions_compared"].get<int64_t>(), 0);
+  // The run's own labels are scored.
+  json own = replay({"--replay", (d / "data").string()}, "own");
+  EXPECT_TRUE(own.contains("hand_code_accuracy"));
+}
+
 }  // namespace
 }  // namespace dq
