@@ -110,8 +110,7 @@ int run_collect(const Opts& o) {
   if (o.backend != "sim")
     throw UsageError(fmt::format("--backend {}: only 'sim' is available here (the real rig needs the hardware drivers)",
                                  o.backend));
-  if (o.op != "scripted" && o.op != "human")
-    throw UsageError(fmt::format("--operator {}: the sim backend has 'scripted' and 'human'", o.op));
+  sim::parse_hand_style(o.op);  // validates --operator (UsageError names the styles)
   auto probe = sim::make_task(o.task);  // validates the name (UsageError lists the tasks)
   if (o.width < 16 || o.height < 16 || o.width > 1920 || o.height > 1080)
     throw UsageError(fmt::format("--resolution {}x{}: must be between 16x16 and 1920x1080", o.width, o.height));

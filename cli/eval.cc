@@ -178,7 +178,7 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
     std::string outcome;
     for (const auto& [name, ok] : r.phases) outcome += fmt::format("{}{} {}", outcome.empty() ? "" : ", ", name, ok ? "ok" : "failed");
     tp.title = fmt::format("{} trial {} (seed {}): {}; {} ticks, stopped: {}", pol.name, trial, p.seeds[trial], outcome, rep.steps,
-                           rep.stop_reason);
+                           rep.stop_reason());
     tp.executed = tap.tcp_xy();
     const auto end = backend->state().tcp;  // where the last tick left it
     tp.executed.push_back({end[0], end[1]});

@@ -339,25 +339,36 @@ void install_signal_handlers() {
   std::signal(SIGTERM, on_signal);
 }
 
+std::string LoopReport::stop_reason() const {
+  switch (stop) {
+    case StopReason::kMaxSteps: return "max steps";
+    case StopReason::kTaskOver: return "task over";
+    case StopReason::kSignal: return "stop requested (signal)";
+    case StopReason::kWatchdog: return fmt::format("watchdog: inference stalled > {:.1f} s", watchdog_s);
+  }
+  return "?";
+}
+
 nlohmann::json LoopReport::to_json() const {
   auto st = [](const StageStats& s) { return nlohmann::json{{"median_ms", s.median_ms}, {"p99_ms", s.p99_ms}, {"max_ms", s.max_ms}}; };
   nlohmann::json ph = nlohmann::json::array();
   for (const auto& p : phases) ph.push_back({{"phase", p.name}, {"success", p.success}, {"frame", p.frame}});
   return {{"steps", steps}, {"replans", replans}, {"missed_deadlines", missed_deadlines}, {"period_ms", period_ms},
-          {"safety_clipped", clipped}, {"safety_rate_limited", rate_limited}, {"stop_reason", stop_reason},
+          {"safety_clipped", clipped}, {"safety_rate_limited", rate_limited}, {"stop_reason", stop_reason()},
           {"latency", {{"capture", st(capture)}, {"cloud", st(cloud)}, {"inference", st(inference)},
                        {"command", st(command)}, {"record", st(record)}, {"tick", st(tick)}}},
           {"phases", ph},
           {"cloud_sizes", {{"points", {{"median", points.median}, {"max", points.max}}},
                            {"voxels", {{"median", voxels.median}, {"max", voxels.max}}}}},
-          {"inference_mode", inference_mode}, {"observations", observations}, {"stale_chunks", stale_chunks},
+          {"inference_mode", to_string(inference_mode)}, {"observations", observations}, {"stale_chunks", stale_chunks},
           {"superseded_chunks", superseded_chunks}, {"inference_in_flight_at_end", inference_in_flight_at_end},
           {"chunks_unused_at_end", unused_at_end}, {"recorder_waits", recorder_waits},
           {"delay_ticks", {{"median", delay_ticks.median_ms}, {"p99", delay_ticks.p99_ms}, {"max", delay_ticks.max_ms}}}};
 }
 
 std::string LoopReport::summary() const {
-  std::string s = fmt::format("{} ticks, {} policy calls ({} inference), stopped: {}\n", steps, replans, inference_mode, stop_reason);
+  std::string s = fmt::format("{} ticks, {} policy calls ({} inference), stopped: {}\n", steps, replans, to_string(inference_mode),
+                              stop_reason());
   s += fmt::format("latency ms (median / p99 / max): capture {:.1f}/{:.1f}/{:.1f}, cloud {:.1f}/{:.1f}/{:.1f}, "
                    "inference {:.1f}/{:.1f}/{:.1f}, command {:.2f}/{:.2f}/{:.2f}, tick {:.1f}/{:.1f}/{:.1f}\n",
                    capture.median_ms, capture.p99_ms, capture.max_ms, cloud.median_ms, cloud.p99_ms, cloud.max_ms,
@@ -371,7 +382,7 @@ std::string LoopReport::summary() const {
                      record.median_ms, record.p99_ms, record.max_ms, recorder_waits);
   s += fmt::format("missed deadlines ({:.0f} ms period): {} of {} ticks; safety: {} clipped, {} rate-limited", period_ms,
                    missed_deadlines, steps, clipped, rate_limited);
-  if (inference_mode == "async")
+  if (inference_mode == InferenceMode::kAsync)
     s += fmt::format("\nasync inference: {} observations posted, {} chunks computed, delay (ticks from observation to use) "
                      "median {:.0f} / max {:.0f}; {} stale (>= horizon, dropped), {} superseded; at the end {} in flight, {} not used",
                      observations, replans, delay_ticks.median_ms, delay_ticks.max_ms, stale_chunks, superseded_chunks,
@@ -380,212 +391,262 @@ std::string LoopReport::summary() const {
   return s;
 }
 
+namespace {
+
+// A chunk with a NaN or infinity (damaged weights, a diverged network) never reaches the robot:
+// the arm stops (Loop::run's catch) and the loop ends with one line saying why.
+void require_finite(const DecodedChunk& ch, int64_t t_obs) {
+  for (double v : ch.values)
+    if (!std::isfinite(v))
+      throw Error(fmt::format("the policy produced a non-finite action (observation of tick {}); the arm was "
+                              "stopped (damaged weights or a diverged network?)",
+                              t_obs));
+}
+
+using Clock = std::chrono::steady_clock;
+double ms_between(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
+
+// One run of the loop: everything the ticks use, sized in the constructor, and the tick's stages
+// in the order run() calls them.
+class Loop {
+ public:
+  Loop(hw::Backend& backend, ActionSource& policy, const LoopConfig& cfg, episode::Writer* recorder)
+      : backend_(backend), policy_(policy), cfg_(cfg), recorder_(recorder), async_(cfg.inference == InferenceMode::kAsync),
+        meta_(backend.describe()), dim_(policy.ensemble_dim()), H_(policy.horizon()),
+        ens_(cfg.ensemble, dim_, H_, (H_ + cfg.replan_every - 1) / cfg.replan_every + 1, cfg.act_k, cfg.hato_tau),
+        safety_(cfg.safety), rng_(cfg.seed), dog_(backend, cfg.watchdog_s) {
+    rep_.period_ms = 1000.0 / meta_.control_rate_hz;
+    rep_.inference_mode = cfg.inference;
+    rep_.watchdog_s = cfg.watchdog_s;
+    const size_t max_steps = static_cast<size_t>(std::max(0, cfg.max_steps));
+    for (auto* v : {&t_cap_, &t_cloud_, &t_inf_, &t_cmd_, &t_rec_, &t_tick_, &delays_}) v->reserve(max_steps + 1);
+    n_points_.reserve(max_steps + 1);
+    n_voxels_.reserve(max_steps + 1);
+    rep_.codes.reserve(max_steps);
+    frames_.resize(meta_.cameras.size());
+    for (size_t c = 0; c < frames_.size(); ++c) {  // the backend renders / copies into these
+      frames_[c].color.create(meta_.cameras[c].height, meta_.cameras[c].width, CV_8UC3);
+      frames_[c].depth.create(meta_.cameras[c].height, meta_.cameras[c].width, CV_16UC1);
+    }
+    policy.reserve_observation(meta_.cameras, &obs_);
+    action_.resize(static_cast<size_t>(dim_));
+    path_.reserve(SafetyResult::kMaxSteps);
+    chunk_.horizon = H_;
+    chunk_.values.assign(static_cast<size_t>(H_) * dim_, 0.0);
+    st_ = backend.state();
+    st_.joints.reserve(64);
+    rec_frame_.joints.reserve(64);
+    if (recorder) rec_thread_ = std::make_unique<RecorderThread>(*recorder, meta_.cameras, st_.joints.size());
+    if (async_) worker_ = std::make_unique<InferenceWorker>(policy, dog_, cfg.seed, obs_.max_points, cfg.before_inference);
+    TcpPose start;
+    start.p = {st_.tcp[0], st_.tcp[1], st_.tcp[2]};
+    start.R = geom::quat_to_matrix({st_.tcp[3], st_.tcp[4], st_.tcp[5], st_.tcp[6]});
+    safety_.reset(start);
+    hand_cmd_ = st_.hand;
+  }
+
+  LoopReport run() {
+    try {
+      for (int t = 0; t < cfg_.max_steps; ++t) {
+        if (cfg_.on_tick) cfg_.on_tick(t);
+        if (should_stop()) break;
+        const auto a = Clock::now();
+        double stamp = 0;
+        backend_.capture(frames_, &stamp);
+        backend_.read_state(st_);
+        const auto b = Clock::now();
+        if (t % cfg_.replan_every == 0) plan(t);
+        if (async_) take_async(t);
+        const auto c = Clock::now();
+        command(t);
+        const auto d = Clock::now();
+        if (recorder_) record(t, stamp);
+        const auto e = Clock::now();
+        const double tick_ms = ms_between(a, e);
+        t_cap_.push_back(ms_between(a, b));
+        t_cmd_.push_back(ms_between(c, d));
+        if (recorder_) t_rec_.push_back(ms_between(d, e));
+        t_tick_.push_back(tick_ms);
+        if (tick_ms > rep_.period_ms) rep_.missed_deadlines++;
+        rep_.steps = t + 1;
+        backend_.advance();
+        if (cfg_.stop_when_task_over && backend_.task_over()) {
+          rep_.stop = StopReason::kTaskOver;
+          break;
+        }
+      }
+    } catch (...) {
+      backend_.safe_stop();  // whatever failed, the arm stops (the inference thread is joined by ~worker)
+      throw;
+    }
+    finish();
+    return rep_;
+  }
+
+ private:
+  // A stop request (signal), the watchdog, or a failed inference thread end the loop.
+  bool should_stop() {
+    if (g_stop.load()) {
+      rep_.stop = StopReason::kSignal;
+      backend_.safe_stop();
+      return true;
+    }
+    if (dog_.fired()) {
+      rep_.stop = StopReason::kWatchdog;
+      return true;
+    }
+    if (async_ && worker_->failed(&failure_)) {
+      backend_.safe_stop();
+      return true;
+    }
+    return false;
+  }
+
+  // A replan tick: the observation's cloud; sync runs the policy here, async posts the cloud.
+  void plan(int t) {
+    StageTimes times;
+    policy_.build_observation(frames_, meta_.cameras, &obs_, &times);
+    t_cloud_.push_back(times.cloud_ms);
+    n_points_.push_back(times.points);
+    n_voxels_.push_back(times.voxels);
+    rep_.observations++;
+    if (async_) {
+      worker_->post(obs_.cloud, t);
+      return;
+    }
+    dog_.begin();
+    if (cfg_.before_inference) cfg_.before_inference();
+    policy_.predict_chunk(obs_.cloud, t, rng_, &chunk_, &times);
+    dog_.end();
+    require_finite(chunk_, t);
+    ens_.add(chunk_.values.data(), t);
+    t_inf_.push_back(times.inference_ms);
+    delays_.push_back(0);
+    rep_.replans++;
+  }
+
+  // Async: a chunk the inference thread finished enters the ensemble, its first d steps dropped.
+  void take_async(int t) {
+    int64_t t_obs = 0;
+    StageTimes times;
+    if (!worker_->take(&chunk_, &t_obs, &times)) return;
+    const int64_t d = t - t_obs;  // ticks since the chunk's observation
+    t_inf_.push_back(times.inference_ms);
+    delays_.push_back(static_cast<double>(d));
+    require_finite(chunk_, t_obs);
+    if (d >= H_)
+      rep_.stale_chunks++;
+    else
+      ens_.add(chunk_.values.data(), t_obs, static_cast<int>(d));  // its step d is this tick's
+  }
+
+  // The ensembled action -> safety filter -> the backend (an empty path holds the arm).
+  void command(int t) {
+    std::array<double, 7> tcp;
+    int code = -1;
+    path_.clear();
+    if (ens_.get(t, action_.data())) {
+      policy_.to_command(action_.data(), &tcp, &hand_cmd_, &code);
+      TcpPose target;
+      target.p = {tcp[0], tcp[1], tcp[2]};
+      target.R = geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]});
+      safety_.filter(target, &sr_);
+      rep_.clipped += sr_.clipped;
+      rep_.rate_limited += sr_.rate_limited;
+      for (int i = 0; i < sr_.n; ++i) {
+        auto q = geom::matrix_to_quat(sr_.steps[i].R);
+        path_.push_back({sr_.steps[i].p.x(), sr_.steps[i].p.y(), sr_.steps[i].p.z(), q[0], q[1], q[2], q[3]});
+      }
+    }
+    backend_.command(path_, hand_cmd_);
+    rep_.codes.push_back(code);
+  }
+
+  // The tick as an episode frame, handed to the recorder thread.
+  void record(int t, double stamp) {
+    episode::Frame& f = rec_frame_;
+    f.t = stamp > 0 ? stamp : 1e-3 * (t + 1);
+    f.tcp = st_.tcp;
+    f.joints = st_.joints;
+    f.hand = st_.hand;
+    f.action_tcp = path_.empty() ? st_.tcp : path_.back();
+    f.action_hand = hand_cmd_;
+    f.clutch = 1;
+    if (!rec_thread_->push(f, frames_)) {
+      backend_.safe_stop();
+      rec_thread_->finish();
+      throw Error("recording failed: " + rec_thread_->what());
+    }
+  }
+
+  // After the last tick: the recorder drained, the inference thread joined, the statistics.
+  void finish() {
+    if (rec_thread_) {
+      rep_.recorder_waits = rec_thread_->waits();
+      if (!rec_thread_->finish()) {  // all queued frames written (the episode is complete)
+        backend_.safe_stop();
+        throw Error("recording failed: " + rec_thread_->what());
+      }
+    }
+    if (worker_) {
+      rep_.inference_in_flight_at_end = worker_->busy() ? 1 : 0;
+      worker_->stop();  // joins the inference thread (after a policy call in progress)
+      rep_.superseded_chunks = worker_->superseded();
+      rep_.replans = worker_->computed();
+      rep_.unused_at_end = worker_->untaken();
+      if (worker_->failed(&failure_)) {
+        backend_.safe_stop();
+        throw Error("inference failed: " + failure_);
+      }
+    }
+    if (dog_.fired()) rep_.stop = StopReason::kWatchdog;
+    rep_.capture = stats(t_cap_);
+    rep_.cloud = stats(t_cloud_);
+    rep_.inference = stats(t_inf_);
+    rep_.command = stats(t_cmd_);
+    rep_.record = stats(t_rec_);
+    rep_.tick = stats(t_tick_);
+    rep_.delay_ticks = stats(delays_);
+    rep_.points = count_stats(std::move(n_points_));
+    rep_.voxels = count_stats(std::move(n_voxels_));
+    rep_.phases = backend_.phases();
+  }
+
+  hw::Backend& backend_;
+  ActionSource& policy_;
+  const LoopConfig& cfg_;
+  episode::Writer* recorder_;
+  const bool async_;
+  const episode::Meta meta_;
+  const int dim_, H_;
+  TemporalEnsemble ens_;
+  SafetyFilter safety_;
+  Rng rng_;
+  LoopReport rep_;
+  std::vector<double> t_cap_, t_cloud_, t_inf_, t_cmd_, t_rec_, t_tick_, delays_;
+  std::vector<int64_t> n_points_, n_voxels_;  // per observation
+  std::vector<episode::CameraFrame> frames_;
+  ObservationBuffers obs_;
+  std::vector<double> action_;
+  std::vector<std::array<double, 7>> path_;
+  DecodedChunk chunk_;
+  SafetyResult sr_;
+  hw::RobotState st_;
+  episode::Frame rec_frame_;  // the tick's record, copied into the recorder's ring
+  std::array<double, 6> hand_cmd_{};
+  std::string failure_;
+  Watchdog dog_;
+  std::unique_ptr<InferenceWorker> worker_;     // after dog_: it uses the watchdog
+  std::unique_ptr<RecorderThread> rec_thread_;
+};
+
+}  // namespace
+
 LoopReport run_loop(hw::Backend& backend, ActionSource& policy, const LoopConfig& cfg, episode::Writer* recorder) {
-  using clock = std::chrono::steady_clock;
-  auto ms = [](clock::time_point a, clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
-  // A chunk with a NaN or infinity (damaged weights, a diverged network) never reaches the
-  // robot: the arm stops (the catch below) and the loop ends with one line saying why.
-  auto require_finite = [](const DecodedChunk& ch, int64_t t_obs) {
-    for (double v : ch.values)
-      if (!std::isfinite(v))
-        throw Error(fmt::format("the policy produced a non-finite action (observation of tick {}); the arm was "
-                                "stopped (damaged weights or a diverged network?)",
-                                t_obs));
-  };
   if (cfg.replan_every < 1 || cfg.replan_every > policy.horizon())
     throw UsageError(fmt::format("replan interval must be 1..{} (the horizon)", policy.horizon()));
-  const bool async = cfg.inference == InferenceMode::kAsync;
-  const episode::Meta meta = backend.describe();
-  const double period_ms = 1000.0 / meta.control_rate_hz;
-  const int dim = policy.ensemble_dim();
-  const int H = policy.horizon();
-  const int max_chunks = (H + cfg.replan_every - 1) / cfg.replan_every + 1;
-  // ---- everything the ticks use, allocated here -------------------------------------------
-  TemporalEnsemble ens(cfg.ensemble, dim, H, max_chunks, cfg.act_k, cfg.hato_tau);
-  SafetyFilter safety(cfg.safety);
-  Rng rng(cfg.seed);
-  LoopReport rep;
-  rep.period_ms = period_ms;
-  rep.inference_mode = to_string(cfg.inference);
-  const size_t max_steps = static_cast<size_t>(std::max(0, cfg.max_steps));
-  std::vector<double> t_cap, t_cloud, t_inf, t_cmd, t_rec, t_tick, delays;
-  for (auto* v : {&t_cap, &t_cloud, &t_inf, &t_cmd, &t_rec, &t_tick, &delays}) v->reserve(max_steps + 1);
-  std::vector<int64_t> n_points, n_voxels;  // per observation
-  n_points.reserve(max_steps + 1);
-  n_voxels.reserve(max_steps + 1);
-  rep.codes.reserve(max_steps);
-  std::vector<episode::CameraFrame> frames(meta.cameras.size());
-  for (size_t c = 0; c < frames.size(); ++c) {  // the backend renders / copies into these
-    frames[c].color.create(meta.cameras[c].height, meta.cameras[c].width, CV_8UC3);
-    frames[c].depth.create(meta.cameras[c].height, meta.cameras[c].width, CV_16UC1);
-  }
-  ObservationBuffers obs;
-  policy.reserve_observation(meta.cameras, &obs);
-  std::vector<double> action(static_cast<size_t>(dim));
-  std::vector<std::array<double, 7>> path;
-  path.reserve(SafetyResult::kMaxSteps);
-  DecodedChunk chunk;
-  chunk.horizon = H;
-  chunk.values.assign(static_cast<size_t>(H) * dim, 0.0);
-  SafetyResult sr;
-  hw::RobotState st = backend.state();
-  st.joints.reserve(64);
-  episode::Frame rec_frame;  // the tick's record, copied into the recorder's ring
-  rec_frame.joints.reserve(64);
-  Watchdog dog(backend, cfg.watchdog_s);
-  std::unique_ptr<InferenceWorker> worker;
-  std::unique_ptr<RecorderThread> rec_thread;
-  if (recorder) rec_thread = std::make_unique<RecorderThread>(*recorder, meta.cameras, st.joints.size());
-  if (async) worker = std::make_unique<InferenceWorker>(policy, dog, cfg.seed, obs.max_points, cfg.before_inference);
-
-  TcpPose start;
-  start.p = {st.tcp[0], st.tcp[1], st.tcp[2]};
-  start.R = geom::quat_to_matrix({st.tcp[3], st.tcp[4], st.tcp[5], st.tcp[6]});
-  safety.reset(start);
-  std::array<double, 6> hand_cmd = st.hand;
-  rep.stop_reason = "max steps";
-  std::string failure;
-  try {
-    for (int t = 0; t < cfg.max_steps; ++t) {
-      if (cfg.on_tick) cfg.on_tick(t);
-      if (g_stop.load()) {
-        rep.stop_reason = "stop requested (signal)";
-        backend.safe_stop();
-        break;
-      }
-      if (dog.fired()) {
-        rep.stop_reason = fmt::format("watchdog: inference stalled > {:.1f} s", cfg.watchdog_s);
-        break;
-      }
-      if (async && worker->failed(&failure)) {
-        backend.safe_stop();
-        break;
-      }
-      auto a = clock::now();
-      double stamp = 0;
-      backend.capture(frames, &stamp);
-      backend.read_state(st);
-      auto b = clock::now();
-      const bool replan = t % cfg.replan_every == 0;
-      if (replan) {
-        StageTimes times;
-        policy.build_observation(frames, meta.cameras, &obs, &times);
-        t_cloud.push_back(times.cloud_ms);
-        n_points.push_back(times.points);
-        n_voxels.push_back(times.voxels);
-        rep.observations++;
-        if (async) {
-          worker->post(obs.cloud, t);
-        } else {
-          dog.begin();
-          if (cfg.before_inference) cfg.before_inference();
-          policy.predict_chunk(obs.cloud, t, rng, &chunk, &times);
-          dog.end();
-          require_finite(chunk, t);
-          ens.add(chunk.values.data(), t);
-          t_inf.push_back(times.inference_ms);
-          delays.push_back(0);
-          rep.replans++;
-        }
-      }
-      if (async) {
-        int64_t t_obs = 0;
-        StageTimes times;
-        if (worker->take(&chunk, &t_obs, &times)) {
-          const int64_t d = t - t_obs;  // ticks since the chunk's observation
-          t_inf.push_back(times.inference_ms);
-          delays.push_back(static_cast<double>(d));
-          require_finite(chunk, t_obs);
-          if (d >= H)
-            rep.stale_chunks++;
-          else
-            ens.add(chunk.values.data(), t_obs, static_cast<int>(d));  // its step d is this tick's
-        }
-      }
-      auto c = clock::now();
-      std::array<double, 7> tcp;
-      int code = -1;
-      path.clear();  // empty = nothing to do: hold
-      if (ens.get(t, action.data())) {
-        policy.to_command(action.data(), &tcp, &hand_cmd, &code);
-        TcpPose target;
-        target.p = {tcp[0], tcp[1], tcp[2]};
-        target.R = geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]});
-        safety.filter(target, &sr);
-        rep.clipped += sr.clipped;
-        rep.rate_limited += sr.rate_limited;
-        for (int i = 0; i < sr.n; ++i) {
-          auto q = geom::matrix_to_quat(sr.steps[i].R);
-          path.push_back({sr.steps[i].p.x(), sr.steps[i].p.y(), sr.steps[i].p.z(), q[0], q[1], q[2], q[3]});
-        }
-      }
-      backend.command(path, hand_cmd);
-      rep.codes.push_back(code);
-      auto d = clock::now();
-      if (recorder) {
-        episode::Frame& f = rec_frame;
-        f.t = stamp > 0 ? stamp : 1e-3 * (t + 1);
-        f.tcp = st.tcp;
-        f.joints = st.joints;
-        f.hand = st.hand;
-        f.action_tcp = path.empty() ? st.tcp : path.back();
-        f.action_hand = hand_cmd;
-        f.clutch = 1;
-        if (!rec_thread->push(f, frames)) {
-          backend.safe_stop();
-          rec_thread->finish();
-          throw Error("recording failed: " + rec_thread->what());
-        }
-      }
-      auto e = clock::now();
-      double tick_ms = ms(a, e);
-      t_cap.push_back(ms(a, b));
-      t_cmd.push_back(ms(c, d));
-      if (recorder) t_rec.push_back(ms(d, e));
-      t_tick.push_back(tick_ms);
-      if (tick_ms > period_ms) rep.missed_deadlines++;
-      rep.steps = t + 1;
-      backend.advance();
-      if (cfg.stop_when_task_over && backend.task_over()) {
-        rep.stop_reason = "task over";
-        break;
-      }
-    }
-  } catch (...) {
-    backend.safe_stop();  // whatever failed, the arm stops (the inference thread is joined by ~worker)
-    throw;
-  }
-  if (rec_thread) {
-    rep.recorder_waits = rec_thread->waits();
-    if (!rec_thread->finish()) {  // all queued frames written (the episode is complete)
-      backend.safe_stop();
-      throw Error("recording failed: " + rec_thread->what());
-    }
-  }
-  if (worker) {
-    rep.inference_in_flight_at_end = worker->busy() ? 1 : 0;
-    worker->stop();  // joins the inference thread (after a policy call in progress)
-    rep.superseded_chunks = worker->superseded();
-    rep.replans = worker->computed();
-    rep.unused_at_end = worker->untaken();
-    if (worker->failed(&failure)) {
-      backend.safe_stop();
-      throw Error("inference failed: " + failure);
-    }
-  }
-  if (dog.fired() && rep.stop_reason.rfind("watchdog", 0) != 0)
-    rep.stop_reason = fmt::format("watchdog: inference stalled > {:.1f} s", cfg.watchdog_s);
-  rep.capture = stats(t_cap);
-  rep.cloud = stats(t_cloud);
-  rep.inference = stats(t_inf);
-  rep.command = stats(t_cmd);
-  rep.record = stats(t_rec);
-  rep.tick = stats(t_tick);
-  rep.delay_ticks = stats(delays);
-  rep.points = count_stats(std::move(n_points));
-  rep.voxels = count_stats(std::move(n_voxels));
-  rep.phases = backend.phases();
-  return rep;
+  Loop loop(backend, policy, cfg, recorder);
+  return loop.run();
 }
 
 }  // namespace dq::deploy

@@ -78,10 +78,13 @@ struct CountStats {
   int64_t median = 0, max = 0;
 };
 
+// Why a loop ended (a failure throws instead).
+enum class StopReason { kMaxSteps, kTaskOver, kSignal, kWatchdog };
+
 struct LoopReport {
   int steps = 0;
   int replans = 0;           // chunks the policy computed (and that entered the ensemble or were stale)
-  std::string inference_mode = "sync";
+  InferenceMode inference_mode = InferenceMode::kSync;
   int observations = 0;      // observations handed to the policy (async: posted; sync: = replans)
   int stale_chunks = 0;      // async: chunks delivered >= horizon ticks late (discarded)
   int superseded_chunks = 0; // async: chunks replaced by a newer one before the loop took them
@@ -96,7 +99,9 @@ struct LoopReport {
   // The clouds the policy saw, per observation: points after the workspace crop (all cameras
   // merged) and the voxels they became (the encoder's input size).
   CountStats points, voxels;
-  std::string stop_reason;
+  StopReason stop = StopReason::kMaxSteps;
+  double watchdog_s = 0;          // the watchdog's limit (for the stop reason's text)
+  std::string stop_reason() const;  // "max steps", "task over", "stop requested (signal)", "watchdog: ..."
   std::vector<episode::Phase> phases;
   std::vector<int> codes;  // executed hand code per tick (code / classify schemes; -1 otherwise)
   nlohmann::json to_json() const;

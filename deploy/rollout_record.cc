@@ -15,7 +15,7 @@ void close_rollout(episode::Writer& w, const LoopReport& rep, const std::string&
     if (p.frame >= w.frames_written()) p.frame = w.frames_written() - 1;
     a.phases.push_back(p);
   }
-  a.notes = notes + "; stopped: " + rep.stop_reason;
+  a.notes = notes + "; stopped: " + rep.stop_reason();
   a.extra = {{"loop", rep.to_json()}};
   w.close(a);
   auto ep = episode::Episode::open(w.dir());

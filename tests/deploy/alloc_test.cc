@@ -128,8 +128,8 @@ TEST_F(ControlLoop, AsyncControlThreadAllocatesNothingAfterWarmup) {
   g_traces = 0;
   auto rep = deploy::run_loop(*b, r, cfg);
   g_window = false;
-  EXPECT_EQ(rep.steps, kTicks) << rep.stop_reason;
-  EXPECT_EQ(rep.inference_mode, "async");
+  EXPECT_EQ(rep.steps, kTicks) << rep.stop_reason();
+  EXPECT_EQ(rep.inference_mode, deploy::InferenceMode::kAsync);
   EXPECT_GT(rep.replans, 3) << "the inference thread delivered chunks";
   EXPECT_EQ(g_control.load(), 0) << "control-thread allocations in ticks " << kWarmup << ".." << kTicks - 2
                                   << " (backtraces of the first ones on stderr)";
@@ -215,7 +215,7 @@ TEST_F(ControlLoop, SyncWatchdogStopsTheArmWhenInferenceStalls) {
     if (++calls == 2) std::this_thread::sleep_for(std::chrono::milliseconds(700));
   };
   auto rep = deploy::run_loop(*b, r, cfg);
-  EXPECT_EQ(rep.stop_reason.rfind("watchdog", 0), 0u) << rep.stop_reason;
+  EXPECT_EQ(rep.stop_reason().rfind("watchdog", 0), 0u) << rep.stop_reason();
   EXPECT_TRUE(b->stopped());
   EXPECT_LT(rep.steps, 40);
 }
@@ -236,7 +236,7 @@ TEST_F(ControlLoop, AsyncWatchdogStopsTheArmWhenInferenceStalls) {
   auto t0 = std::chrono::steady_clock::now();
   auto rep = deploy::run_loop(*b, r, cfg);
   double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  EXPECT_EQ(rep.stop_reason.rfind("watchdog", 0), 0u) << rep.stop_reason;
+  EXPECT_EQ(rep.stop_reason().rfind("watchdog", 0), 0u) << rep.stop_reason();
   EXPECT_TRUE(b->stopped());
   EXPECT_LT(rep.steps, 200);
   // The control thread kept ticking during the stall, which began at the second policy call
@@ -265,7 +265,7 @@ TEST_F(ControlLoop, AsyncSigtermStopsSafelyAndJoinsTheInferenceThread) {
   std::signal(SIGTERM, SIG_DFL);
   std::signal(SIGINT, SIG_DFL);
   deploy::reset_stop_request();
-  EXPECT_EQ(rep.stop_reason, "stop requested (signal)");
+  EXPECT_EQ(rep.stop_reason(), "stop requested (signal)");
   EXPECT_EQ(rep.steps, 12);
   EXPECT_TRUE(b->stopped());
   int n = calls.load();

@@ -30,7 +30,6 @@ struct Segment {
 class SegmentOperator : public ScriptedOperator {
  public:
   SegmentOperator(const Cell& cell, Rng rng, HandStyle style = HandStyle::kScripted);
-  HandStyle hand_style() const { return style_kind_; }
   // The human hand's own random stream (kHuman only; the plan's stream stays the scripted one).
   Rng& hand_rng() { return hand_rng_; }
   TeleopInput act(const Cell& cell, const TeleopMapper& mapper) override;
