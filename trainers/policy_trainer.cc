@@ -144,6 +144,260 @@ void save_state(const std::string& path, const optim::Adam& opt, const std::vect
   safetensors::save(path, f);
 }
 
+
+// ---- the parts of train_policy -----------------------------------------------------------
+
+// Where the run goes and how it is configured: a new run's resolved config, or a resumed run's
+// saved one (its data, quantizer, scheme and split are the run's; only train.epochs may change).
+struct RunStart {
+  TrainOptions opt;
+  json cfg;
+  stdfs::path run;
+  std::string resume_ckpt;  // the latest checkpoint folder when resuming, else empty
+};
+
+RunStart start_run(const TrainOptions& opt_in) {
+  RunStart rs;
+  TrainOptions& opt = rs.opt;
+  opt = opt_in;
+  json& cfg = rs.cfg;
+  stdfs::path& run = rs.run;
+  run = opt.out;
+  if (!opt.resume.empty()) {
+    run = opt.resume;
+    stdfs::path tc = run / "train_config.json";
+    if (!stdfs::exists(tc)) throw Error(tc.string(), "not a dq train run (no train_config.json)");
+    json saved = json::parse(fs::read_file(tc));
+    cfg = saved.at("config");
+    opt.data = saved.at("data").get<std::string>();
+    opt.quant = saved.value("quant", "");
+    opt.hand = saved.at("hand").get<std::string>();
+    opt.split = saved.value("split", "");
+    opt.task = saved.value("task", "");
+    // The only thing a resume may change is the number of epochs.
+    for (const auto& o : opt_in.overrides)
+      if (o.rfind("train.epochs=", 0) == 0) config::apply_overrides(cfg, {o});
+      else throw UsageError("resuming continues a run as configured; only train.epochs may change");
+    // Latest checkpoint.
+    std::string best;
+    if (stdfs::is_directory(run / "checkpoints"))
+      for (const auto& e : stdfs::directory_iterator(run / "checkpoints"))
+        if (e.is_directory() && stdfs::exists(e.path() / "state.safetensors")) best = std::max(best, e.path().string());
+    if (best.empty()) throw Error((run / "checkpoints").string(), "no checkpoint to resume from");
+    rs.resume_ckpt = best;
+  } else {
+    if (opt.out.empty()) throw UsageError("the run folder (out) is required");
+    if (stdfs::exists(run) && !stdfs::is_empty(run))
+      throw Error(run.string(), "run folder exists and is not empty (resume it to continue, or choose another)");
+    cfg = resolve_train_config(opt);
+  }
+  return rs;
+}
+
+// The SHA-256 of the quantizer's reindex.json (code schemes need a re-indexed quantizer).
+std::string quantizer_hash(const TrainOptions& opt, HandScheme scheme) {
+  if (uses_codes(scheme) && opt.quant.empty())
+    throw UsageError(std::string("hand scheme ") + opt.hand + " needs the quantizer folder (dq quantize, re-indexed by dq reindex)");
+  if (opt.quant.empty()) return "";
+  stdfs::path rj = stdfs::path(opt.quant) / "reindex.json";
+  if (!stdfs::exists(rj)) throw Error(rj.string(), "missing: run 'dq reindex' on this quantizer first");
+  quant::HandCodebook::load(opt.quant);  // validates
+  return sha256_file(rj.string());
+}
+
+// Training and validation episodes: the named split's parts, else a seeded shuffle with
+// data.val_fraction held out (at least one episode trains); a resumed run keeps its own.
+std::pair<std::vector<std::string>, std::vector<std::string>> split_episodes(const episode::Dataset& ds, const RunStart& rs,
+                                                                             uint64_t seed) {
+  const TrainOptions& opt = rs.opt;
+  const json& cfg = rs.cfg;
+  if (!rs.resume_ckpt.empty()) {
+    json saved = json::parse(fs::read_file(rs.run / "train_config.json"));
+    return {saved.at("train_episodes").get<std::vector<std::string>>(), saved.at("val_episodes").get<std::vector<std::string>>()};
+  }
+  std::vector<std::string> train_eps, val_eps;
+  if (!opt.split.empty()) {
+    train_eps = ds.split(opt.split, "train");
+    val_eps = ds.split(opt.split, "val");
+  } else {
+    std::vector<std::string> all;
+    for (const auto& e : ds.episodes()) all.push_back(e.name);
+    Rng r = stream(seed, kSplit, 0);
+    for (size_t i = all.size(); i > 1; --i) std::swap(all[i - 1], all[r.below(i)]);
+    size_t n_val = static_cast<size_t>(std::lround(get<double>(cfg, "data", "val_fraction") * all.size()));
+    if (n_val >= all.size()) n_val = all.size() - 1;
+    val_eps.assign(all.begin(), all.begin() + n_val);
+    train_eps.assign(all.begin() + n_val, all.end());
+    std::sort(train_eps.begin(), train_eps.end());
+    std::sort(val_eps.begin(), val_eps.end());
+  }
+  return {train_eps, val_eps};
+}
+
+// Model, optimiser and EMA state from a checkpoint folder (policy + state.safetensors).
+void restore_checkpoint(const std::string& resume_ckpt, policy::Policy& model, const std::vector<ag::Var>& params, optim::AdamW& adam,
+                        optim::Ema* ema, int* start_epoch, int64_t* step, json* history) {
+    nn::load_safetensors(model, (stdfs::path(resume_ckpt) / "policy.safetensors").string());
+    auto st = safetensors::load((stdfs::path(resume_ckpt) / "state.safetensors").string());
+    json meta = json::parse(st.metadata.at("dq_train_state"));
+    *start_epoch = meta.at("epoch").get<int>() + 1;
+    *step = meta.at("step").get<int64_t>();
+    *history = meta.at("history");
+    std::map<std::string, Tensor> os;
+    for (const auto& [name, e] : st.tensors)
+      if (name.rfind("opt.", 0) == 0) os[name.substr(4)] = Tensor::from(Shape(e.shape), safetensors::to_floats(e, name));
+    adam.load_state(os, *step);
+    if (ema) {
+      std::vector<Tensor> shadow;
+      for (size_t i = 0; i < params.size(); ++i) {
+        const auto& e = st.tensors.at(fmt::format("ema.{}", i));
+        shadow.push_back(Tensor::from(Shape(e.shape), safetensors::to_floats(e, "ema")));
+      }
+      ema->load_state(shadow, meta.at("ema_updates").get<int64_t>());
+    }
+}
+
+// What run.json records besides the weights: the contract deploy reads (policy/codec.h's
+// normalisation, the cloud, the cameras, the quantizer copy) and the deploy defaults.
+struct RunFacts {
+  const TrainOptions& opt;
+  const Normalization& norm;
+  const PolicyDataConfig& dc;
+  const json& cameras;
+  const std::string& quant_hash;
+  json deploy;
+};
+
+std::string run_json_text(const RunFacts& f, const std::string& weights, const std::string& weights_sha,
+                          const std::string& quant_copy) {
+  const TrainOptions& opt = f.opt;
+  json j = {{"schema", "dq.policy_run"},
+            {"hand", opt.hand},
+            {"normalization", f.norm.to_json()},
+            {"cloud", f.dc.cloud.to_json()},
+            {"cameras", f.cameras},
+            {"horizon", f.dc.horizon},
+            {"action_source", f.dc.action_source},
+            {"quant", opt.quant.empty() ? "" : stdfs::absolute(opt.quant).lexically_normal().string()},
+            {"quant_reindex_sha256", f.quant_hash},
+            {"task", opt.task},
+            {"weights", weights}};
+  if (!weights_sha.empty()) j["weights_sha256"] = weights_sha;
+  if (!opt.quant.empty()) j["quant_copy"] = quant_copy;
+  j["deploy"] = f.deploy;
+  return j.dump(2) + "\n";
+}
+
+// Writes the deploy weights (the EMA when on; training continues from the raw weights) to
+// dir/<name>.safetensors and a run.json in dir that names them with their hash.
+void save_deploy(const stdfs::path& dir, const std::string& name, const std::string& quant_copy, policy::Policy& model,
+                 std::vector<ag::Var>& params, const optim::Ema* ema, const RunFacts& facts) {
+  const stdfs::path path = dir / (name + ".safetensors");
+  if (ema) {
+    std::vector<Tensor> raw;
+    for (auto& p : params) raw.push_back(p.value().clone());
+    ema->copy_to(params);
+    model.save(path.string());
+    for (size_t i = 0; i < params.size(); ++i)
+      std::copy(raw[i].data(), raw[i].data() + raw[i].numel(), params[i].mutable_value().data());
+  } else {
+    model.save(path.string());
+  }
+  fs::atomic_write(dir / "run.json", run_json_text(facts, name + ".safetensors", sha256_file(path.string()), quant_copy));
+}
+
+// A checkpoint (weights, optimiser + EMA state, history) that --resume continues from and that
+// deploys on its own (dq deploy / dq eval --ckpt RUN/checkpoints/epoch_N, for learning curves);
+// the run folder's own weights become the latest.
+void save_checkpoint(const stdfs::path& run, int epoch, int64_t step, const json& history, policy::Policy& model,
+                     std::vector<ag::Var>& params, const optim::AdamW& adam, const optim::Ema* ema,
+                     const RunFacts& facts) {
+  stdfs::path ck = run / "checkpoints" / fmt::format("epoch_{:04d}", epoch);
+  fs::make_dirs(ck);
+  model.save((ck / "policy.safetensors").string());
+  json meta = {{"epoch", epoch}, {"step", step}, {"history", history}, {"ema_updates", ema ? ema->updates() : 0}};
+  save_state((ck / "state.safetensors").string(), adam, ema ? &ema->shadow() : nullptr, meta);
+  save_deploy(ck, "deploy", "../../quant", model, params, ema, facts);
+  save_deploy(run, "policy", "quant", model, params, ema, facts);
+}
+
+// Data parallelism across processes (trainers/data_parallel.h): each rank's share of a batch,
+// the gradient sum, and the check that the ranks' weights agree.
+class DataParallel {
+ public:
+  DataParallel(const Comm& comm, const std::vector<ag::Var>& params) : comm_(comm), params_(params) {}
+
+  // This rank's share of global batch positions [b, e) of `order`: positions b + rank,
+  // b + rank + nproc, ... An empty share becomes one sample at zero weight (returns false), so
+  // every rank takes part in the same collective calls.
+  bool share(const std::vector<size_t>& order, size_t b, size_t e, std::vector<size_t>& mine) const {
+    mine.clear();
+    for (size_t k = b + static_cast<size_t>(comm_.rank()); k < e; k += static_cast<size_t>(comm_.size())) mine.push_back(order[k]);
+    if (!mine.empty()) return true;
+    mine.push_back(order[b]);
+    return false;
+  }
+
+  // Parameter gradients summed over the ranks (one buffer, one MPI_Allreduce per step).
+  void sum_gradients() {
+    if (!comm_.distributed()) return;
+    int64_t total = 0;
+    for (auto& p : params_) total += p.numel();
+    flat_.assign(static_cast<size_t>(total), 0.0f);
+    int64_t off = 0;
+    for (auto& p : params_) {
+      if (p.has_grad()) std::copy(p.grad().data(), p.grad().data() + p.numel(), flat_.data() + off);
+      off += p.numel();
+    }
+    comm_.sum(flat_.data(), total);
+    off = 0;
+    for (auto p : params_) {
+      if (!p.has_grad()) p.mutable_grad() = Tensor::zeros(p.shape());
+      std::copy(flat_.data() + off, flat_.data() + off + p.numel(), p.mutable_grad().data());
+      off += p.numel();
+    }
+  }
+
+  // The ranks must hold identical weights (same start, same summed gradients, same step);
+  // checked before every checkpoint so a divergence is never written silently.
+  void check_ranks_agree(const stdfs::path& run, int epoch) const {
+    if (!comm_.distributed()) return;
+    uint32_t crc = 0;
+    for (auto& p : params_) crc = crc32(p.value().data(), static_cast<size_t>(p.numel()) * sizeof(float), crc);
+    const int nproc = comm_.size();
+    double v = static_cast<double>(crc & 0xFFFFFFu), buf[2] = {v, v * v};
+    comm_.sum(buf, 2);
+    if (buf[0] != nproc * v || buf[1] != nproc * v * v)
+      throw Error(run.string(), fmt::format("rank {}: weights differ between processes after epoch {}", comm_.rank(), epoch));
+  }
+
+ private:
+  const Comm& comm_;
+  const std::vector<ag::Var>& params_;
+  std::vector<float> flat_;
+};
+
+// loss.csv, timing.csv and loss.png from the epoch history (rewritten every epoch).
+void write_curves(const stdfs::path& run, const json& history) {
+  std::string csv = "epoch,step,lr,loss,arm,hand,val\n";
+  Series tr{"train", {}}, va{"val", {}};
+  for (const auto& h : history) {
+    std::string v = h.contains("val") && h["val"].is_number() ? fmt::format("{:.6g}", h["val"].get<double>()) : "";
+    csv += fmt::format("{},{},{:.6g},{:.6g},{:.6g},{:.6g},{}\n", h["epoch"].get<int>(), h["step"].get<int64_t>(),
+                       h["lr"].get<double>(), h["loss"].get<double>(), h["arm"].get<double>(), h["hand"].get<double>(), v);
+    tr.y.push_back(h["loss"].get<double>());
+    if (!v.empty()) va.y.push_back(h["val"].get<double>());
+  }
+  std::vector<Series> series = {tr};
+  if (!va.y.empty() && va.y.size() == tr.y.size()) series.push_back(va);
+  std::string timing = "epoch,step,seconds\n";
+  for (const auto& h : history)
+    timing += fmt::format("{},{},{:.1f}\n", h["epoch"].get<int>(), h["step"].get<int64_t>(), h.value("seconds", 0.0));
+  fs::atomic_write(run / "timing.csv", timing, false);
+  fs::atomic_write(run / "loss.csv", csv, false);
+  save_panels((run / "loss.png").string(), {LinePanel{"policy training loss", "epoch", series, true}}, {});
+}
+
 }  // namespace
 
 json resolve_train_config(const TrainOptions& opt) {
@@ -197,48 +451,13 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   const int rank = comm.rank(), nproc = comm.size();
   const bool writer = rank == 0;
   if (!writer) log::set_level(log::Level::kQuiet);
-  TrainOptions opt = opt_in;
-  json cfg;
-  stdfs::path run = opt.out;
-  std::string resume_ckpt;
-  if (!opt.resume.empty()) {
-    run = opt.resume;
-    stdfs::path tc = run / "train_config.json";
-    if (!stdfs::exists(tc)) throw Error(tc.string(), "not a dq train run (no train_config.json)");
-    json saved = json::parse(fs::read_file(tc));
-    cfg = saved.at("config");
-    opt.data = saved.at("data").get<std::string>();
-    opt.quant = saved.value("quant", "");
-    opt.hand = saved.at("hand").get<std::string>();
-    opt.split = saved.value("split", "");
-    opt.task = saved.value("task", "");
-    // The only thing a resume may change is the number of epochs.
-    for (const auto& o : opt_in.overrides)
-      if (o.rfind("train.epochs=", 0) == 0) config::apply_overrides(cfg, {o});
-      else throw UsageError("resuming continues a run as configured; only train.epochs may change");
-    // Latest checkpoint.
-    std::string best;
-    if (stdfs::is_directory(run / "checkpoints"))
-      for (const auto& e : stdfs::directory_iterator(run / "checkpoints"))
-        if (e.is_directory() && stdfs::exists(e.path() / "state.safetensors")) best = std::max(best, e.path().string());
-    if (best.empty()) throw Error((run / "checkpoints").string(), "no checkpoint to resume from");
-    resume_ckpt = best;
-  } else {
-    if (opt.out.empty()) throw UsageError("the run folder (out) is required");
-    if (stdfs::exists(run) && !stdfs::is_empty(run))
-      throw Error(run.string(), "run folder exists and is not empty (use --resume to continue it)");
-    cfg = resolve_train_config(opt);
-  }
+  const RunStart rs = start_run(opt_in);
+  const TrainOptions& opt = rs.opt;
+  const json& cfg = rs.cfg;
+  const stdfs::path& run = rs.run;
+  const std::string& resume_ckpt = rs.resume_ckpt;
   const HandScheme scheme = policy::parse_hand_scheme(opt.hand);
-  if (uses_codes(scheme) && opt.quant.empty())
-    throw UsageError(std::string("hand scheme ") + opt.hand + " needs the quantizer folder (dq quantize, re-indexed by dq reindex)");
-  std::string quant_hash;
-  if (!opt.quant.empty()) {
-    stdfs::path rj = stdfs::path(opt.quant) / "reindex.json";
-    if (!stdfs::exists(rj)) throw Error(rj.string(), "missing: run 'dq reindex' on this quantizer first");
-    quant::HandCodebook::load(opt.quant);  // validates
-    quant_hash = sha256_file(rj.string());
-  }
+  const std::string quant_hash = quantizer_hash(opt, scheme);
 
   // ---- data ----
   const uint64_t seed = get<uint64_t>(cfg, "train", "seed");
@@ -251,27 +470,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   dc.action_source = get<std::string>(cfg, "data", "action_source");
   dc.successful_only = get<bool>(cfg, "data", "successful_only");
   auto ds = episode::Dataset::open(opt.data);
-  std::vector<std::string> train_eps, val_eps;
-  if (!opt.split.empty()) {
-    train_eps = ds.split(opt.split, "train");
-    val_eps = ds.split(opt.split, "val");
-  } else {
-    std::vector<std::string> all;
-    for (const auto& e : ds.episodes()) all.push_back(e.name);
-    Rng r = stream(seed, kSplit, 0);
-    for (size_t i = all.size(); i > 1; --i) std::swap(all[i - 1], all[r.below(i)]);
-    size_t n_val = static_cast<size_t>(std::lround(get<double>(cfg, "data", "val_fraction") * all.size()));
-    if (n_val >= all.size()) n_val = all.size() - 1;
-    val_eps.assign(all.begin(), all.begin() + n_val);
-    train_eps.assign(all.begin() + n_val, all.end());
-    std::sort(train_eps.begin(), train_eps.end());
-    std::sort(val_eps.begin(), val_eps.end());
-  }
-  if (!resume_ckpt.empty()) {  // the saved run fixes its episodes
-    json saved = json::parse(fs::read_file(run / "train_config.json"));
-    train_eps = saved.at("train_episodes").get<std::vector<std::string>>();
-    val_eps = saved.at("val_episodes").get<std::vector<std::string>>();
-  }
+  const auto [train_eps, val_eps] = split_episodes(ds, rs, seed);
   auto open_part = [&](const std::vector<std::string>& names) {
     PolicyDataConfig c = dc;
     c.episodes = names;
@@ -336,24 +535,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
       write_provenance(run.string(), inputs, {{"training_samples", train.size()}, {"processes", nproc}});
     }
   } else {
-    nn::load_safetensors(model, (stdfs::path(resume_ckpt) / "policy.safetensors").string());
-    auto st = safetensors::load((stdfs::path(resume_ckpt) / "state.safetensors").string());
-    json meta = json::parse(st.metadata.at("dq_train_state"));
-    start_epoch = meta.at("epoch").get<int>() + 1;
-    step = meta.at("step").get<int64_t>();
-    history = meta.at("history");
-    std::map<std::string, Tensor> os;
-    for (const auto& [name, e] : st.tensors)
-      if (name.rfind("opt.", 0) == 0) os[name.substr(4)] = Tensor::from(Shape(e.shape), safetensors::to_floats(e, name));
-    adam.load_state(os, step);
-    if (ema) {
-      std::vector<Tensor> shadow;
-      for (size_t i = 0; i < params.size(); ++i) {
-        const auto& e = st.tensors.at(fmt::format("ema.{}", i));
-        shadow.push_back(Tensor::from(Shape(e.shape), safetensors::to_floats(e, "ema")));
-      }
-      ema->load_state(shadow, meta.at("ema_updates").get<int64_t>());
-    }
+    restore_checkpoint(resume_ckpt, model, params, adam, ema.get(), &start_epoch, &step, &history);
     log::info("resuming {} from epoch {} (step {})", run.string(), start_epoch, step);
   }
   // The run is self-contained for deployment: it keeps a copy of the quantizer's re-index
@@ -370,27 +552,11 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     fs::make_dirs(run / "quant");
     fs::atomic_write(run / "quant" / "reindex.json", fs::read_file(stdfs::path(opt.quant) / "reindex.json"));
   }
-  auto run_json = [&](const std::string& weights, const std::string& weights_sha, const std::string& quant_copy) {
-    json j = {{"schema", "dq.policy_run"},
-              {"hand", opt.hand},
-              {"normalization", norm.to_json()},
-              {"cloud", dc.cloud.to_json()},
-              {"cameras", cameras},
-              {"horizon", dc.horizon},
-              {"action_source", dc.action_source},
-              {"quant", opt.quant.empty() ? "" : stdfs::absolute(opt.quant).lexically_normal().string()},
-              {"quant_reindex_sha256", quant_hash},
-              {"task", opt.task},
-              {"weights", weights}};
-    if (!weights_sha.empty()) j["weights_sha256"] = weights_sha;
-    if (!opt.quant.empty()) j["quant_copy"] = quant_copy;
-    j["deploy"] = cfg.value("deploy", json::object());
-    return j.dump(2) + "\n";
-  };
+  const RunFacts facts{opt, norm, dc, cameras, quant_hash, cfg.value("deploy", json::object())};
   if (writer) {
     const stdfs::path w = run / "policy.safetensors";
     fs::atomic_write(run / "run.json",
-                     run_json("policy.safetensors", stdfs::exists(w) ? sha256_file(w.string()) : "", "quant"));
+                     run_json_text(facts, "policy.safetensors", stdfs::exists(w) ? sha256_file(w.string()) : "", "quant"));
   }
 
   // Range checks: held-out actions outside the training range, clouds beyond the token cap.
@@ -407,48 +573,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
             policy::hand_scheme_name(scheme), model.num_parameters(), train.size(), train.num_episodes(),
             val ? val->size() : 0, steps_per_epoch, nproc > 1 ? fmt::format(" on {} processes", nproc) : "");
 
-  // This rank's share of global batch positions [b, e) of `order`: positions b + rank,
-  // b + rank + nproc, ... An empty share becomes one sample at zero weight (returns false), so
-  // every rank takes part in the same collective calls.
-  auto share = [&](const std::vector<size_t>& order, size_t b, size_t e, std::vector<size_t>& mine) {
-    mine.clear();
-    for (size_t k = b + static_cast<size_t>(rank); k < e; k += static_cast<size_t>(nproc)) mine.push_back(order[k]);
-    if (!mine.empty()) return true;
-    mine.push_back(order[b]);
-    return false;
-  };
-  // Parameter gradients summed over the ranks (one buffer, one MPI_Allreduce per step).
-  std::vector<float> flat;
-  auto sum_gradients = [&]() {
-    if (!comm.distributed()) return;
-    int64_t total = 0;
-    for (auto& p : params) total += p.numel();
-    flat.assign(static_cast<size_t>(total), 0.0f);
-    int64_t off = 0;
-    for (auto& p : params) {
-      if (p.has_grad()) std::copy(p.grad().data(), p.grad().data() + p.numel(), flat.data() + off);
-      off += p.numel();
-    }
-    comm.sum(flat.data(), total);
-    off = 0;
-    for (auto p : params) {
-      if (!p.has_grad()) p.mutable_grad() = Tensor::zeros(p.shape());
-      std::copy(flat.data() + off, flat.data() + off + p.numel(), p.mutable_grad().data());
-      off += p.numel();
-    }
-  };
-  // The ranks must hold identical weights (same start, same summed gradients, same step);
-  // checked before every checkpoint so a divergence is never written silently.
-  auto check_ranks_agree = [&](int epoch) {
-    if (!comm.distributed()) return;
-    uint32_t crc = 0;
-    for (auto& p : params) crc = crc32(p.value().data(), static_cast<size_t>(p.numel()) * sizeof(float), crc);
-    double v = static_cast<double>(crc & 0xFFFFFFu), buf[2] = {v, v * v};
-    comm.sum(buf, 2);
-    if (buf[0] != nproc * v || buf[1] != nproc * v * v)
-      throw Error(run.string(), fmt::format("rank {}: weights differ between processes after epoch {}", rank, epoch));
-  };
-
+  DataParallel dp(comm, params);
   auto val_loss = [&]() -> double {
     if (!val) return std::nan("");
     model.eval();
@@ -470,23 +595,6 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     return acc[0] / acc[1];
   };
 
-  // Writes the deploy weights (the EMA when on; training continues from the raw weights) to
-  // dir/<name>.safetensors and a run.json in dir that names them with their hash.
-  auto save_deploy = [&](const stdfs::path& dir, const std::string& name, const std::string& quant_copy) {
-    const stdfs::path path = dir / (name + ".safetensors");
-    if (ema) {
-      std::vector<Tensor> raw;
-      for (auto& p : params) raw.push_back(p.value().clone());
-      ema->copy_to(params);
-      model.save(path.string());
-      for (size_t i = 0; i < params.size(); ++i)
-        std::copy(raw[i].data(), raw[i].data() + raw[i].numel(), params[i].mutable_value().data());
-    } else {
-      model.save(path.string());
-    }
-    fs::atomic_write(dir / "run.json", run_json(name + ".safetensors", sha256_file(path.string()), quant_copy));
-  };
-
   TrainSummary summary;
   Progress prog("train", static_cast<int64_t>(epochs - start_epoch) * steps_per_epoch, "steps");
   bool warned_tokens = false, warned_range = false;
@@ -503,7 +611,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     std::vector<size_t> mine;
     for (int64_t s = 0; s < steps_per_epoch; ++s, ++step) {
       size_t b = static_cast<size_t>(s * batch_size), e = std::min(order.size(), b + static_cast<size_t>(batch_size));
-      const bool real = share(order, b, e, mine);
+      const bool real = dp.share(order, b, e, mine);
       // This rank's samples count for their share of the global batch's mean loss.
       const double weight = real ? static_cast<double>(mine.size()) / static_cast<double>(e - b) : 0.0;
       int oor = 0;
@@ -520,7 +628,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
         l = model.compute_loss(batch, unused);
         (weight == 1.0 ? l.total : ag::mul_scalar(l.total, weight)).backward();
       }
-      sum_gradients();
+      dp.sum_gradients();
       // Loss terms and warnings over the whole global batch.
       double terms[5] = {l.total.item() * weight, l.arm * weight, l.hand * weight,
                          real ? static_cast<double>(l.dropped_sites) : 0.0, real ? static_cast<double>(oor) : 0.0};
@@ -565,39 +673,11 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     if (row.contains("val") && row["val"].is_number()) summary.last_val = row["val"].get<double>();
 
     // Loss curves (CSV + PNG) every epoch; checkpoints every save_every epochs and at the end.
-    std::string csv = "epoch,step,lr,loss,arm,hand,val\n";
-    Series tr{"train", {}}, va{"val", {}};
-    for (const auto& h : history) {
-      std::string v = h.contains("val") && h["val"].is_number() ? fmt::format("{:.6g}", h["val"].get<double>()) : "";
-      csv += fmt::format("{},{},{:.6g},{:.6g},{:.6g},{:.6g},{}\n", h["epoch"].get<int>(), h["step"].get<int64_t>(),
-                         h["lr"].get<double>(), h["loss"].get<double>(), h["arm"].get<double>(), h["hand"].get<double>(), v);
-      tr.y.push_back(h["loss"].get<double>());
-      if (!v.empty()) va.y.push_back(h["val"].get<double>());
-    }
-    std::vector<Series> series = {tr};
-    if (!va.y.empty() && va.y.size() == tr.y.size()) series.push_back(va);
-    if (writer) {
-      std::string timing = "epoch,step,seconds\n";
-      for (const auto& h : history)
-        timing += fmt::format("{},{},{:.1f}\n", h["epoch"].get<int>(), h["step"].get<int64_t>(), h.value("seconds", 0.0));
-      fs::atomic_write(run / "timing.csv", timing, false);
-      fs::atomic_write(run / "loss.csv", csv, false);
-      save_panels((run / "loss.png").string(), {LinePanel{"policy training loss", "epoch", series, true}}, {});
-    }
+    if (writer) write_curves(run, history);
     const bool stopping = opt.stop_after_epochs > 0 && summary.epochs_run >= opt.stop_after_epochs;
-    if ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping) check_ranks_agree(epoch);
-    if (writer && ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping)) {
-      stdfs::path ck = run / "checkpoints" / fmt::format("epoch_{:04d}", epoch);
-      fs::make_dirs(ck);
-      model.save((ck / "policy.safetensors").string());
-      json meta = {{"epoch", epoch}, {"step", step}, {"history", history},
-                   {"ema_updates", ema ? ema->updates() : 0}};
-      save_state((ck / "state.safetensors").string(), adam, ema ? &ema->shadow() : nullptr, meta);
-      // Each checkpoint is deployable on its own (dq deploy / dq eval --ckpt RUN/checkpoints/
-      // epoch_N), for learning curves; the run folder's weights are the latest.
-      save_deploy(ck, "deploy", "../../quant");
-      save_deploy(run, "policy", "quant");
-    }
+    if ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping) dp.check_ranks_agree(run, epoch);
+    if (writer && ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping))
+      save_checkpoint(run, epoch, step, history, model, params, adam, ema.get(), facts);
     if (stopping) {
       if (epoch + 1 < epochs) log::info("stopping after {} epochs as asked; continue with --resume {}", summary.epochs_run, run.string());
       break;
