@@ -25,6 +25,20 @@ namespace {
 
 std::vector<double> vec(const Eigen::VectorXd& v) { return {v.data(), v.data() + v.size()}; }
 
+// Per frame: the VQ code's ordered index and that index scaled to [-1, 1].
+struct Labels {
+  std::vector<int32_t> index;
+  std::vector<float> scaled;
+};
+Labels labels(const std::vector<int64_t>& codes, const std::vector<int>& index_of_code, int K) {
+  Labels l;
+  for (int64_t c : codes) {
+    l.index.push_back(index_of_code[c]);
+    l.scaled.push_back(static_cast<float>(quant::index_to_scaled(l.index.back(), K)));
+  }
+  return l;
+}
+
 }  // namespace
 
 ReindexResult reindex_hand_states(ReindexOptions o) {
@@ -97,31 +111,19 @@ ReindexResult reindex_hand_states(ReindexOptions o) {
       auto ep = episode::Episode::open(dir);
       Eigen::MatrixXd h = o.label_field == "action" ? ep.hand_actions() : ep.hand_states();
       check_finite_nonempty(h.rows() ? h : Eigen::MatrixXd::Zero(1, cb.cols()), dir);
-      std::vector<int64_t> c = h.rows() ? q.encode(h) : std::vector<int64_t>{};
-      std::vector<int32_t> idx(c.size());
-      std::vector<float> sc(c.size());
-      for (size_t i = 0; i < c.size(); ++i) {
-        idx[i] = r.index_of_code[c[i]];
-        sc[i] = static_cast<float>(quant::index_to_scaled(idx[i], K));
-      }
-      int64_t n = static_cast<int64_t>(c.size());
-      episode::write_derived(ep, "hand_index", npy::serialize(npy::from_int32(idx, {n})), label_prov);
-      episode::write_derived(ep, "hand_code", npy::serialize(npy::from_floats(sc, {n})), label_prov);
+      const Labels l = labels(h.rows() ? q.encode(h) : std::vector<int64_t>{}, r.index_of_code, K);
+      const int64_t n = static_cast<int64_t>(l.index.size());
+      episode::write_derived(ep, "hand_index", npy::serialize(npy::from_int32(l.index, {n})), label_prov);
+      episode::write_derived(ep, "hand_code", npy::serialize(npy::from_floats(l.scaled, {n})), label_prov);
       labelled += n;
       prog.advance();
     }
     prog.finish();
   } else {  // a plain array: labels go into the quantizer folder
-    std::vector<int64_t> c = q.encode(hs.x);
-    std::vector<int32_t> idx(c.size());
-    std::vector<float> sc(c.size());
-    for (size_t i = 0; i < c.size(); ++i) {
-      idx[i] = r.index_of_code[c[i]];
-      sc[i] = static_cast<float>(quant::index_to_scaled(idx[i], K));
-    }
-    int64_t n = static_cast<int64_t>(c.size());
-    npy::save((stdfs::path(o.quantizer) / "hand_index.npy").string(), npy::from_int32(idx, {n}));
-    npy::save((stdfs::path(o.quantizer) / "hand_code.npy").string(), npy::from_floats(sc, {n}));
+    const Labels l = labels(q.encode(hs.x), r.index_of_code, K);
+    const int64_t n = static_cast<int64_t>(l.index.size());
+    npy::save((stdfs::path(o.quantizer) / "hand_index.npy").string(), npy::from_int32(l.index, {n}));
+    npy::save((stdfs::path(o.quantizer) / "hand_code.npy").string(), npy::from_floats(l.scaled, {n}));
     labelled = n;
   }
 
