@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <set>
 
 #include <fmt/format.h>
 
@@ -9,6 +10,28 @@
 #include "core/rng.h"
 
 namespace dq::ag {
+
+namespace {
+std::set<std::string>& checked_ops() {
+  static std::set<std::string> s;
+  return s;
+}
+
+// The op names of the graph below `root` (before backward releases it).
+void graph_ops(const NodeT<double>* root, std::set<std::string>* out) {
+  std::vector<const NodeT<double>*> todo = {root}, seen;
+  while (!todo.empty()) {
+    const NodeT<double>* n = todo.back();
+    todo.pop_back();
+    if (!n || std::find(seen.begin(), seen.end(), n) != seen.end()) continue;
+    seen.push_back(n);
+    if (n->num_inputs > 0) out->insert(n->op);
+    for (int i = 0; i < n->num_inputs; ++i) todo.push_back(n->input(i));
+  }
+}
+}  // namespace
+
+const std::set<std::string>& grad_checked_ops() { return checked_ops(); }
 
 GradCheckResult grad_check(const std::function<VarD(const std::vector<VarD>&)>& f, const std::vector<TensorD>& inputs,
                            double eps, double tol, uint64_t seed, const std::vector<int>& constant) {
@@ -45,6 +68,8 @@ GradCheckResult grad_check(const std::function<VarD(const std::vector<VarD>&)>& 
     res.worst = "output does not require grad";
     return res;
   }
+  std::set<std::string> ops;
+  graph_ops(out.node(), &ops);
   out.backward(R);
   for (size_t i = 0; i < x.size(); ++i) {
     if (is_const(static_cast<int>(i))) continue;
@@ -66,6 +91,7 @@ GradCheckResult grad_check(const std::function<VarD(const std::vector<VarD>&)>& 
     }
   }
   res.ok = res.max_error <= tol;
+  if (res.ok && res.checked > 0) checked_ops().insert(ops.begin(), ops.end());
   return res;
 }
 

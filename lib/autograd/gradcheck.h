@@ -1,6 +1,7 @@
 // dq/autograd: finite-difference gradient checking (in double precision).
 #pragma once
 #include <functional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -20,5 +21,9 @@ struct GradCheckResult {
 GradCheckResult grad_check(const std::function<VarD(const std::vector<VarD>&)>& f, const std::vector<TensorD>& inputs,
                            double eps = 1e-6, double tol = 1e-6, uint64_t seed = 1,
                            const std::vector<int>& constant = {});
+
+// The op names (NodeT::op, autograd/op_list.h) of every graph that passed a grad_check in this
+// process: the gradient tests compare it with the op table.
+const std::set<std::string>& grad_checked_ops();
 
 }  // namespace dq::ag
