@@ -29,7 +29,6 @@ include(cmake/DqVersion.cmake)
 # ---- the tree ---------------------------------------------------------------
 # Every module folder defines a library target dq_<module>; see lib/CMakeLists.txt.
 add_subdirectory(lib)
-add_subdirectory(data_formats)
 add_subdirectory(trainers)
 add_subdirectory(deploy)
 add_subdirectory(cli)

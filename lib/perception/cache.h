@@ -1,5 +1,5 @@
 // dq/perception: the per-episode cache of voxelised clouds, kept as derived episode data
-// (derived/cloud_<key>.npy + .json, see data_formats/EPISODE.md), so training does not redo
+// (derived/cloud_<key>.npy + .json, see lib/data_formats/EPISODE.md), so training does not redo
 // back-projection and voxelisation every epoch. The key is a hash of the cloud settings; a cache
 // whose episode changed since is stale and rebuilt.
 #pragma once

@@ -16,7 +16,7 @@ target_link_libraries(episode_fixture PRIVATE dq_testing)
 add_test(NAME data_formats.python_reader
   COMMAND sh -c "rm -rf \"$0\" && \"$1\" \"$0\" && ${Python3_EXECUTABLE} \"$2\" \"$3\" \"$0\""
           ${CMAKE_CURRENT_BINARY_DIR}/python_fixture $<TARGET_FILE:episode_fixture>
-          ${CMAKE_CURRENT_SOURCE_DIR}/python_reader_test.py ${PROJECT_SOURCE_DIR}/data_formats/EPISODE.md)
+          ${CMAKE_CURRENT_SOURCE_DIR}/python_reader_test.py ${PROJECT_SOURCE_DIR}/lib/data_formats/EPISODE.md)
 set_tests_properties(data_formats.python_reader PROPERTIES LABELS "data_formats;python" TIMEOUT 120)
 
 dq_add_test(data_formats import_rise LIBS dq_episode LABELS python)

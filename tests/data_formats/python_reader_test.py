@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Runs the Python reader printed in data_formats/EPISODE.md (numpy + PIL only, no dq code)
+"""Runs the Python reader printed in lib/data_formats/EPISODE.md (numpy + PIL only, no dq code)
 on episodes written by the C++ writer, and checks every value against expected.json.
 
 Usage: python_reader_test.py EPISODE.md DATASET_DIR
