@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <set>
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
@@ -19,6 +20,22 @@
 #include "data_formats/pickle.h"
 
 namespace dq::episode {
+
+bool rise_builtin_intrinsics(const std::string& serial, std::array<double, 4>* out) {
+  // rise-policy/RISE dataset/constants.py INTRINSICS (1280x720 colour streams).
+  static const std::map<std::string, std::array<double, 4>> k = {
+      {"043322070878", {909.72656250, 909.66497803, 645.75042725, 349.66162109}},
+      {"750612070851", {922.37457275, 922.46069336, 637.55419922, 368.37557983}}};
+  auto it = k.find(serial);
+  if (it == k.end()) return false;
+  *out = it->second;
+  return true;
+}
+
+double rise_depth_scale(const std::string& serial) {
+  return serial.find('f') == std::string::npos ? 1.0 / 1000.0 : 1.0 / 4000.0;
+}
+
 namespace {
 
 namespace stdfs = std::filesystem;
@@ -47,8 +64,15 @@ Mat4 pose_to_mat(const std::vector<double>& p, const std::string& where) {
 }
 
 std::vector<double> load_numbers(const stdfs::path& p) {
+  if (!stdfs::exists(p)) throw Error(p.string(), "missing");
   auto v = pickle::load_npy_any(p.string());
   return v->numbers(p.string());
+}
+
+// Python's str.rstrip(): trailing blanks of any kind.
+std::string rstrip(std::string s) {
+  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.pop_back();
+  return s;
 }
 
 // Sorted integer timestamps of the PNGs in a directory.
@@ -58,7 +82,10 @@ std::vector<int64_t> png_stamps(const stdfs::path& dir) {
   for (const auto& e : stdfs::directory_iterator(dir, ec)) {
     if (e.path().extension() != ".png") continue;
     try {
-      out.push_back(std::stoll(e.path().stem().string()));
+      size_t used = 0;
+      std::string stem = e.path().stem().string();
+      out.push_back(std::stoll(stem, &used));
+      if (used != stem.size()) throw std::invalid_argument(stem);
     } catch (...) {
       throw Error(e.path().string(), "image name is not a timestamp");
     }
@@ -68,22 +95,325 @@ std::vector<int64_t> png_stamps(const stdfs::path& dir) {
   return out;
 }
 
-std::vector<stdfs::path> find_demos(const stdfs::path& root, const std::string& split) {
-  std::vector<stdfs::path> bases;
-  if (!split.empty()) bases.push_back(root / split);
-  else {
-    for (const char* s : {"train", "val", "all"})
-      if (stdfs::is_directory(root / s)) bases.push_back(root / s);
-    if (bases.empty()) bases.push_back(root);
-  }
+struct Demo {
+  stdfs::path dir;
+  std::string part;  // "train" / "val" / "all" / "" (a flat root)
+};
+
+std::vector<stdfs::path> demos_in(const stdfs::path& base) {
   std::vector<stdfs::path> demos;
-  for (const auto& b : bases) {
-    if (!stdfs::is_directory(b)) throw Error(b.string(), "no such directory");
-    for (const auto& e : stdfs::directory_iterator(b))
-      if (e.is_directory() && stdfs::exists(e.path() / "metadata.json")) demos.push_back(e.path());
-  }
+  for (const auto& e : stdfs::directory_iterator(base))
+    if (e.is_directory() && stdfs::exists(e.path() / "metadata.json")) demos.push_back(e.path());
   std::sort(demos.begin(), demos.end());
   return demos;
+}
+
+std::vector<Demo> find_demos(const stdfs::path& root, const std::string& split) {
+  if (split != "train" && split != "val" && split != "all" && split != "every")
+    throw Error(root.string(), "split '" + split + "' is not one of train, val, all, every");
+  if (!stdfs::is_directory(root)) throw Error(root.string(), "no such directory");
+  std::vector<std::string> present;
+  for (const char* s : {"train", "val", "all"})
+    if (stdfs::is_directory(root / s)) present.push_back(s);
+  std::vector<Demo> out;
+  if (present.empty()) {  // demos directly under the root
+    for (auto& d : demos_in(root)) out.push_back({d, ""});
+    return out;
+  }
+  std::vector<std::string> parts = split == "every" ? present : std::vector<std::string>{split};
+  std::set<std::string> seen;
+  for (const auto& p : parts) {
+    if (!stdfs::is_directory(root / p))
+      throw Error((root / p).string(), fmt::format("no '{}' folder (RISE folders here: {})", p, fmt::join(present, ", ")));
+    for (auto& d : demos_in(root / p)) {
+      // RISE's all/ holds train and val again: a demo is imported once, under its first part.
+      if (!seen.insert(d.filename().string()).second) continue;
+      out.push_back({d, p});
+    }
+  }
+  return out;
+}
+
+// Warnings, each once.
+struct Warnings {
+  std::vector<std::string>* out;
+  std::set<std::string> seen;
+  void add(const std::string& w) {
+    if (seen.insert(w).second) out->push_back(w);
+  }
+};
+
+struct Calibration {
+  stdfs::path dir, extrinsics;
+  std::map<std::string, Mat4> cam_marker;
+  Mat4 tcp;
+  std::map<std::string, std::array<double, 4>> intrinsics;  // intrinsics.npy
+};
+
+Calibration load_calibration(const stdfs::path& dir, const std::string& inhand_serial) {
+  Calibration c;
+  c.dir = dir;
+  c.extrinsics = dir / "extrinsics.npy";
+  auto ext = pickle::load_npy_any(c.extrinsics.string());
+  if (ext->kind != pickle::Value::Kind::kDict) throw Error(c.extrinsics.string(), "extrinsics is not a dict of serial -> matrix");
+  for (const auto& [k, v] : ext->dict) {
+    if (k->kind != pickle::Value::Kind::kStr) throw Error(c.extrinsics.string(), "extrinsics key is not a camera serial string");
+    c.cam_marker[k->s] = mat4_from(v->numbers(c.extrinsics.string()), c.extrinsics.string() + ": " + k->s);
+  }
+  if (!c.cam_marker.count(inhand_serial))
+    throw Error(c.extrinsics.string(), "no extrinsics for the in-hand camera '" + inhand_serial + "' (set --inhand-serial)");
+  c.tcp = pose_to_mat(load_numbers(dir / "tcp.npy"), (dir / "tcp.npy").string());
+  stdfs::path ip = dir / "intrinsics.npy";
+  if (stdfs::exists(ip)) {
+    auto iv = pickle::load_npy_any(ip.string());
+    if (iv->kind != pickle::Value::Kind::kDict) throw Error(ip.string(), "intrinsics is not a dict of serial -> matrix");
+    for (const auto& [k, v] : iv->dict) {
+      if (k->kind != pickle::Value::Kind::kStr) throw Error(ip.string(), "intrinsics key is not a camera serial string");
+      auto n = v->numbers(ip.string());
+      if (n.size() != 9 && n.size() != 12) throw Error(ip.string(), k->s + ": intrinsics must be 3x3 or 3x4");
+      size_t w = n.size() / 3;
+      c.intrinsics[k->s] = {n[0], n[w + 1], n[2], n[w + 2]};
+    }
+  }
+  return c;
+}
+
+// The cameras of a demo, reference first.
+std::vector<std::string> choose_cameras(const stdfs::path& demo, const Calibration& cal, const RiseImportOptions& opt,
+                                        Warnings& warn) {
+  std::vector<std::string> found;
+  for (const auto& e : stdfs::directory_iterator(demo)) {
+    std::string n = e.path().filename().string();
+    if (e.is_directory() && n.rfind("cam_", 0) == 0 && n.substr(4) != opt.inhand_serial &&
+        stdfs::is_directory(e.path() / "color"))
+      found.push_back(n.substr(4));
+  }
+  std::sort(found.begin(), found.end());
+  auto skipped = [&](const std::string& s) {
+    return std::find(opt.skip_cameras.begin(), opt.skip_cameras.end(), s) != opt.skip_cameras.end();
+  };
+  std::vector<std::string> cams;
+  if (!opt.cameras.empty()) {
+    for (const auto& s : opt.cameras) {
+      if (skipped(s)) throw Error(s, "camera is both requested (--camera) and skipped (--skip-camera)");
+      if (std::find(found.begin(), found.end(), s) == found.end())
+        throw Error((demo / ("cam_" + s)).string(), "requested camera has no color/ folder in this demo");
+      if (!cal.cam_marker.count(s)) throw Error(cal.extrinsics.string(), "no extrinsics for requested camera '" + s + "'");
+      cams.push_back(s);
+    }
+    return cams;
+  }
+  for (const auto& s : found) {
+    if (skipped(s)) continue;
+    if (!cal.cam_marker.count(s)) {
+      warn.add(fmt::format("{}: no extrinsics for camera '{}' in {}; camera left out (--skip-camera {} to silence)",
+                           (demo / ("cam_" + s)).string(), s, cal.extrinsics.string(), s));
+      continue;
+    }
+    cams.push_back(s);
+  }
+  if (cams.empty()) throw Error(demo.string(), "no calibrated global camera folders cam_<serial>/color to import");
+  auto obs = std::find(cams.begin(), cams.end(), kRiseObservationCamera);
+  if (obs != cams.end()) std::rotate(cams.begin(), obs, obs + 1);
+  else
+    warn.add(fmt::format("RISE's observation camera {} is not in {}: the reference camera (time base, TCP, gripper) "
+                         "is cam_{} (choose with --camera)",
+                         kRiseObservationCamera, demo.string(), cams[0]));
+  return cams;
+}
+
+std::array<double, 4> intrinsics_of(const std::string& s, const Calibration& cal, const RiseImportOptions& opt,
+                                    Warnings& warn) {
+  if (opt.intrinsics.count(s)) return opt.intrinsics.at(s);
+  std::array<double, 4> builtin{};
+  bool have_builtin = rise_builtin_intrinsics(s, &builtin);
+  if (cal.intrinsics.count(s)) {
+    const auto& k = cal.intrinsics.at(s);
+    if (have_builtin) {
+      double worst = 0;
+      for (int i = 0; i < 4; ++i) worst = std::max(worst, std::abs(k[i] - builtin[i]));
+      if (worst > 1e-3)
+        warn.add(fmt::format("camera {}: {} (fx fy cx cy {} {} {} {}) and RISE's built-in constants ({} {} {} {}) "
+                             "disagree; using intrinsics.npy (RISE's training code uses its constants; --intrinsics "
+                             "overrides both)",
+                             s, (cal.dir / "intrinsics.npy").string(), k[0], k[1], k[2], k[3], builtin[0], builtin[1],
+                             builtin[2], builtin[3]));
+    }
+    return k;
+  }
+  if (have_builtin) return builtin;
+  throw Error(cal.dir.string(), "no intrinsics for camera '" + s + "' (not in intrinsics.npy nor RISE's constants): " +
+                                    "pass --intrinsics " + s + "=fx,fy,cx,cy");
+}
+
+// The low-dim file of stream `name` at stamp t: the reference camera's folder (as RISE reads
+// it), or the demo root for recorders that keep one copy there.
+stdfs::path stream_dir(const stdfs::path& demo, const std::string& ref, const std::string& name, Warnings& warn) {
+  stdfs::path in_cam = demo / ("cam_" + ref) / name;
+  if (stdfs::is_directory(in_cam)) return in_cam;
+  if (stdfs::is_directory(demo / name)) {
+    warn.add(fmt::format("{}: no {}/ in the reference camera's folder; reading {}", demo.string(), name,
+                         (demo / name).string()));
+    return demo / name;
+  }
+  return {};
+}
+
+struct DemoResult {
+  stdfs::path episode;
+  int64_t frames = 0;
+};
+
+DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path& out, const RiseImportOptions& opt,
+                       const Mat4& inhand_tcp, std::map<std::string, Calibration>& calibs, RiseImportReport& rep,
+                       Warnings& warn, std::vector<InputRecord>& inputs) {
+  const stdfs::path& demo = d.dir;
+  stdfs::path mp = demo / "metadata.json";
+  json md;
+  try {
+    md = json::parse(fs::read_file(mp));
+  } catch (const json::parse_error& e) {
+    throw Error(mp.string(), fmt::format("invalid JSON at byte {}", e.byte));
+  }
+  if (!md.contains("finish_time") || !md["finish_time"].is_number()) throw Error(mp.string(), "no numeric 'finish_time'");
+  const int64_t finish = md["finish_time"].get<int64_t>();
+  stdfs::path tsp = demo / "timestamp.txt";
+  if (!stdfs::exists(tsp)) throw Error(tsp.string(), "missing (it names the demo's calibration)");
+  std::string calib_ts = fs::read_file(tsp);
+  calib_ts = rstrip(calib_ts.substr(0, calib_ts.find('\n')));  // f.readline().rstrip()
+  if (calib_ts.empty()) throw Error(tsp.string(), "empty calibration timestamp");
+  stdfs::path cdir = root / "calib" / calib_ts;
+  if (!stdfs::is_directory(cdir)) throw Error(cdir.string(), "calibration directory named by timestamp.txt not found");
+  if (!calibs.count(calib_ts)) {
+    calibs.emplace(calib_ts, load_calibration(cdir, opt.inhand_serial));
+    inputs.push_back({"rise_extrinsics", calibs.at(calib_ts).extrinsics.string(),
+                      sha256_file(calibs.at(calib_ts).extrinsics.string())});
+  }
+  const Calibration& cal = calibs.at(calib_ts);
+  const auto serials = choose_cameras(demo, cal, opt, warn);
+  const std::string& ref_serial = serials[0];
+
+  Meta meta;
+  meta.task = opt.task;
+  meta.source = "import-rise";
+  meta.operator_name = md.value("operator", "");
+  meta.robot = "flexiv_rizon4";
+  meta.control_rate_hz = opt.control_rate_hz;
+  std::vector<std::vector<int64_t>> stamps;
+  for (const auto& s : serials) {
+    stdfs::path cam = demo / ("cam_" + s);
+    auto st = png_stamps(cam / "color");
+    st.erase(std::remove_if(st.begin(), st.end(), [&](int64_t t) { return t > finish; }), st.end());
+    if (st.empty()) throw Error((cam / "color").string(), "no frames up to finish_time");
+    stdfs::path fp = cam / "color" / (std::to_string(st[0]) + ".png");
+    cv::Mat first = cv::imread(fp.string(), cv::IMREAD_COLOR);
+    if (first.empty()) throw Error(fp.string(), "unreadable PNG");
+    CameraInfo ci;
+    ci.name = "cam_" + s;
+    ci.serial = s;
+    ci.model = "realsense";
+    ci.width = first.cols;
+    ci.height = first.rows;
+    auto k = intrinsics_of(s, cal, opt, warn);
+    if (!(k[0] > 0 && k[1] > 0) || k[2] < 0 || k[2] > ci.width || k[3] < 0 || k[3] > ci.height)
+      throw Error(fp.string(), fmt::format("intrinsics of camera {} (fx fy cx cy {} {} {} {}) do not fit its {}x{} "
+                                           "images (pass --intrinsics {}=fx,fy,cx,cy)",
+                                           s, k[0], k[1], k[2], k[3], ci.width, ci.height, s));
+    ci.K = {k[0], 0, k[2], 0, k[1], k[3], 0, 0, 1};
+    ci.depth_scale = opt.depth_scale.count(s) ? opt.depth_scale.at(s) : rise_depth_scale(s);
+    Mat4 c_base = cal.cam_marker.at(s) * cal.cam_marker.at(opt.inhand_serial).inverse() * inhand_tcp * cal.tcp.inverse();
+    Mat4 base_c = c_base.inverse();
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) ci.base_T_cam[r * 4 + c] = base_c(r, c);
+    ci.has_depth = stdfs::is_directory(cam / "depth");
+    meta.cameras.push_back(ci);
+    stamps.push_back(st);
+  }
+  const auto& ref = stamps[0];
+  stdfs::path tcp_dir = stream_dir(demo, ref_serial, "tcp", warn);
+  if (tcp_dir.empty()) throw Error((demo / ("cam_" + ref_serial)).string(), "no tcp/ folder for the reference camera");
+  stdfs::path grip_dir = stream_dir(demo, ref_serial, "gripper_command", warn);
+  if (grip_dir.empty())
+    warn.add(fmt::format("{}: no gripper_command/ folder; imported without a gripper action", demo.string()));
+
+  std::vector<std::array<double, 7>> tcps;
+  std::vector<double> grip;
+  for (int64_t t : ref) {
+    stdfs::path tp = tcp_dir / (std::to_string(t) + ".npy");
+    auto v = load_numbers(tp);
+    pose_to_mat(v, tp.string());  // validates
+    std::array<double, 7> a;
+    std::copy(v.begin(), v.begin() + 7, a.begin());
+    tcps.push_back(a);
+    if (!grip_dir.empty()) {
+      stdfs::path gp = grip_dir / (std::to_string(t) + ".npy");
+      auto g = load_numbers(gp);
+      if (g.empty() || !std::isfinite(g[0])) throw Error(gp.string(), "no finite gripper command");
+      grip.push_back(g[0] * kRiseGripperMetresPerCommand);
+    }
+  }
+  meta.hand = grip_dir.empty() ? "none" : "gripper";
+  meta.extra = {{"rise_demo", demo.string()},
+                {"rise_part", d.part},
+                {"rise_metadata", md},
+                {"calib_timestamp", calib_ts},
+                {"reference_camera", ref_serial},
+                {"action_tcp", "the TCP pose measured at the next frame (RISE's action)"},
+                {"missing_fields", {"joints", "hand", "action_hand"}}};
+  meta.notes = "imported from the RISE layout; joints and hand joints are not recorded there (zeros); the arm "
+               "action is the next measured TCP pose; the gripper action is derived/action_gripper.npy";
+  meta.start_time_unix = ref[0] / 1000.0;
+  stdfs::path epdir = out / Dataset::next_episode_name(out);
+  Writer w(epdir, meta);
+  for (size_t i = 0; i < ref.size(); ++i) {
+    Frame f;
+    f.t = (ref[i] - ref[0]) / 1000.0;
+    f.tcp = tcps[i];
+    f.action_tcp = tcps[std::min(i + 1, tcps.size() - 1)];
+    f.joints.assign(7, 0.0);
+    f.clutch = 1;
+    std::vector<CameraFrame> imgs(serials.size());
+    for (size_t c = 0; c < serials.size(); ++c) {
+      const auto& st = stamps[c];
+      auto it = std::lower_bound(st.begin(), st.end(), ref[i]);
+      int64_t best = -1;
+      double bd = 1e18;
+      for (auto j = (it == st.begin() ? it : it - 1); j != st.end() && j <= it; ++j)
+        if (std::abs(static_cast<double>(*j - ref[i])) < bd) { bd = std::abs(static_cast<double>(*j - ref[i])); best = *j; }
+      if (best < 0 || bd > opt.sync_tolerance_ms) { ++rep.unmatched_images; continue; }
+      stdfs::path cam = demo / ("cam_" + serials[c]);
+      stdfs::path cp = cam / "color" / (std::to_string(best) + ".png");
+      imgs[c].color = cv::imread(cp.string(), cv::IMREAD_COLOR);
+      if (imgs[c].color.empty()) throw Error(cp.string(), "unreadable PNG");
+      if (meta.cameras[c].has_depth) {
+        stdfs::path dp = cam / "depth" / (std::to_string(best) + ".png");
+        imgs[c].depth = cv::imread(dp.string(), cv::IMREAD_UNCHANGED);
+        if (imgs[c].depth.empty()) throw Error(dp.string(), "missing or unreadable depth PNG");
+        if (imgs[c].depth.type() != CV_16UC1) throw Error(dp.string(), "depth PNG is not 16-bit single channel");
+        if (imgs[c].depth.size() != imgs[c].color.size())
+          throw Error(dp.string(), fmt::format("depth is {}x{} but colour is {}x{}: depth must be aligned to colour",
+                                               imgs[c].depth.cols, imgs[c].depth.rows, imgs[c].color.cols,
+                                               imgs[c].color.rows));
+      }
+    }
+    w.append(f, imgs);
+  }
+  Annotations ann;
+  ann.notes = "imported from RISE; outcome not recorded there";
+  w.close(ann);
+  if (!grip.empty()) {
+    // Aligned with action_tcp: frame i's gripper action is the command at frame i+1.
+    std::vector<double> action(grip.size());
+    for (size_t i = 0; i < grip.size(); ++i) action[i] = grip[std::min(i + 1, grip.size() - 1)];
+    Episode ep = Episode::open(epdir);
+    write_derived(ep, "action_gripper",
+                  npy::serialize(npy::from_doubles(action, {static_cast<int64_t>(action.size())})),
+                  {{"source", grip_dir.string()},
+                   {"meaning", "gripper width action (m) of each frame, aligned with action_tcp: the command at the "
+                               "next frame, decoded as command / 1000 * 0.095"}});
+  }
+  inputs.push_back({"rise_demo", demo.string(), sha256_file(mp.string())});
+  return {epdir, static_cast<int64_t>(ref.size())};
 }
 
 }  // namespace
@@ -92,169 +422,46 @@ RiseImportReport import_rise(const stdfs::path& root, const stdfs::path& out, co
   if (stdfs::exists(out) && !stdfs::is_empty(out)) throw Error(out.string(), "output exists and is not empty");
   auto demos = find_demos(root, opt.split);
   if (demos.empty()) throw Error(root.string(), "no RISE demos found (directories with metadata.json)");
+  Mat4 inhand_tcp = mat4_from(std::vector<double>(opt.inhand_cam_tcp.begin(), opt.inhand_cam_tcp.end()), "--inhand-cam-tcp");
+  {
+    Eigen::Matrix3d R = inhand_tcp.block<3, 3>(0, 0);
+    if ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-6 || std::abs(R.determinant() - 1) > 1e-6 ||
+        inhand_tcp.row(3) != Eigen::RowVector4d(0, 0, 0, 1))
+      throw Error("--inhand-cam-tcp", "not a rigid transform (rotation part must be orthonormal, last row 0 0 0 1)");
+  }
   RiseImportReport rep;
+  Warnings warn{&rep.warnings, {}};
   std::vector<InputRecord> inputs;
+  std::map<std::string, Calibration> calibs;
+  std::map<std::string, std::vector<std::string>> parts;  // RISE part -> dq episode names
   Progress prog("import-rise", static_cast<int64_t>(demos.size()), "episodes");
   fs::make_dirs(out);
-  Mat4 inhand_tcp = mat4_from(std::vector<double>(opt.inhand_cam_tcp.begin(), opt.inhand_cam_tcp.end()), "--inhand-cam-tcp");
-
-  for (const auto& demo : demos) {
-    // Metadata and calibration.
-    stdfs::path mp = demo / "metadata.json";
-    json md;
-    try {
-      md = json::parse(fs::read_file(mp));
-    } catch (const json::parse_error& e) {
-      throw Error(mp.string(), fmt::format("invalid JSON at byte {}", e.byte));
-    }
-    if (!md.contains("finish_time") || !md["finish_time"].is_number()) throw Error(mp.string(), "no numeric 'finish_time'");
-    int64_t finish = md["finish_time"].get<int64_t>();
-    stdfs::path tsp = demo / "timestamp.txt";
-    std::string calib_ts = fs::read_file(tsp);
-    calib_ts = calib_ts.substr(0, calib_ts.find_first_of("\r\n"));
-    if (calib_ts.empty()) throw Error(tsp.string(), "empty calibration timestamp");
-    stdfs::path calib = root / "calib" / calib_ts;
-    if (!stdfs::is_directory(calib)) throw Error(calib.string(), "calibration directory named by timestamp.txt not found");
-    stdfs::path ep_ = calib / "extrinsics.npy";
-    auto ext = pickle::load_npy_any(ep_.string());
-    if (ext->kind != pickle::Value::Kind::kDict) throw Error(ep_.string(), "extrinsics is not a dict of serial -> matrix");
-    std::map<std::string, Mat4> cam_marker;
-    for (const auto& [k, v] : ext->dict) {
-      if (k->kind != pickle::Value::Kind::kStr) throw Error(ep_.string(), "extrinsics key is not a camera serial string");
-      cam_marker[k->s] = mat4_from(v->numbers(ep_.string()), ep_.string() + ": " + k->s);
-    }
-    if (!cam_marker.count(opt.inhand_serial))
-      throw Error(ep_.string(), "no extrinsics for the in-hand camera '" + opt.inhand_serial + "' (set --inhand-serial)");
-    Mat4 calib_tcp = pose_to_mat(load_numbers(calib / "tcp.npy"), (calib / "tcp.npy").string());
-    std::map<std::string, std::array<double, 4>> intr = opt.intrinsics;
-    if (stdfs::exists(calib / "intrinsics.npy")) {
-      auto iv = pickle::load_npy_any((calib / "intrinsics.npy").string());
-      if (iv->kind == pickle::Value::Kind::kDict)
-        for (const auto& [k, v] : iv->dict) {
-          if (k->kind != pickle::Value::Kind::kStr || intr.count(k->s)) continue;
-          auto n = v->numbers((calib / "intrinsics.npy").string());
-          if (n.size() != 9 && n.size() != 12) throw Error((calib / "intrinsics.npy").string(), "intrinsics must be 3x3 or 3x4");
-          size_t w = n.size() / 3;
-          intr[k->s] = {n[0], n[w + 1], n[2], n[w + 2]};
-        }
-    }
-
-    // Cameras: global ones (not in-hand) with images.
-    std::vector<std::string> serials;
-    for (const auto& e : stdfs::directory_iterator(demo)) {
-      std::string n = e.path().filename().string();
-      if (e.is_directory() && n.rfind("cam_", 0) == 0 && n.substr(4) != opt.inhand_serial &&
-          stdfs::is_directory(e.path() / "color"))
-        serials.push_back(n.substr(4));
-    }
-    std::sort(serials.begin(), serials.end());
-    if (serials.empty()) throw Error(demo.string(), "no global camera folders cam_<serial>/color");
-    Meta meta;
-    meta.task = opt.task;
-    meta.source = "import-rise";
-    meta.operator_name = md.value("operator", "");
-    meta.robot = "flexiv_rizon4";
-    meta.hand = "gripper";
-    meta.control_rate_hz = opt.control_rate_hz;
-    meta.extra = {{"rise_demo", demo.string()}, {"rise_metadata", md}, {"calib_timestamp", calib_ts},
-                  {"missing_fields", {"joints", "hand", "action_hand"}}};
-    meta.notes = "imported from the RISE layout; joints and hand are not recorded there (zeros), the gripper "
-                 "width is in derived/gripper_width.npy";
-    std::vector<std::vector<int64_t>> stamps;
-    for (const auto& s : serials) {
-      stdfs::path cam = demo / ("cam_" + s);
-      if (!cam_marker.count(s)) throw Error(ep_.string(), "no extrinsics for camera '" + s + "'");
-      if (!intr.count(s))
-        throw Error(demo.string(), "no intrinsics for camera '" + s + "': RISE hard-codes them in dataset/constants.py; "
-                                   "pass --intrinsics " + s + "=fx,fy,cx,cy");
-      auto st = png_stamps(cam / "color");
-      st.erase(std::remove_if(st.begin(), st.end(), [&](int64_t t) { return t > finish; }), st.end());
-      if (st.empty()) throw Error((cam / "color").string(), "no frames up to finish_time");
-      cv::Mat first = cv::imread((cam / "color" / (std::to_string(st[0]) + ".png")).string(), cv::IMREAD_COLOR);
-      if (first.empty()) throw Error((cam / "color" / (std::to_string(st[0]) + ".png")).string(), "unreadable PNG");
-      CameraInfo ci;
-      ci.name = "cam_" + s;
-      ci.serial = s;
-      ci.model = "realsense";
-      ci.width = first.cols;
-      ci.height = first.rows;
-      auto k = intr[s];
-      ci.K = {k[0], 0, k[2], 0, k[1], k[3], 0, 0, 1};
-      ci.depth_scale = opt.depth_scale.count(s) ? opt.depth_scale.at(s) : (s[0] == 'f' ? 0.00025 : 0.001);
-      Mat4 c_base = cam_marker[s] * cam_marker[opt.inhand_serial].inverse() * inhand_tcp * calib_tcp.inverse();
-      Mat4 base_c = c_base.inverse();
-      for (int r = 0; r < 4; ++r)
-        for (int c = 0; c < 4; ++c) ci.base_T_cam[r * 4 + c] = base_c(r, c);
-      ci.has_depth = stdfs::is_directory(cam / "depth");
-      meta.cameras.push_back(ci);
-      stamps.push_back(st);
-    }
-    // The low-dim streams: at the demo root, or in the first camera's folder (as RISE reads them).
-    stdfs::path low = stdfs::is_directory(demo / "tcp") ? demo : demo / ("cam_" + serials[0]);
-    if (!stdfs::is_directory(low / "tcp")) throw Error(demo.string(), "no tcp/ folder (at the demo root or in cam_" + serials[0] + ")");
-
-    const auto& ref = stamps[0];
-    meta.start_time_unix = ref[0] / 1000.0;
-    stdfs::path epdir = out / Dataset::next_episode_name(out);
-    Writer w(epdir, meta);
-    std::vector<std::array<double, 7>> tcps;
-    std::vector<double> grip;
-    for (int64_t t : ref) {
-      stdfs::path tp = low / "tcp" / (std::to_string(t) + ".npy");
-      auto v = load_numbers(tp);
-      pose_to_mat(v, tp.string());  // validates
-      std::array<double, 7> a;
-      std::copy(v.begin(), v.begin() + 7, a.begin());
-      tcps.push_back(a);
-      stdfs::path gp = low / "gripper_command" / (std::to_string(t) + ".npy");
-      grip.push_back(stdfs::exists(gp) ? load_numbers(gp).at(0) / 1000.0 * 0.095 : std::nan(""));
-    }
-    for (size_t i = 0; i < ref.size(); ++i) {
-      Frame f;
-      f.t = (ref[i] - ref[0]) / 1000.0;
-      f.tcp = tcps[i];
-      f.action_tcp = tcps[std::min(i + 1, tcps.size() - 1)];  // RISE's actions are the next TCP poses
-      f.joints.assign(7, 0.0);
-      f.clutch = 1;
-      std::vector<CameraFrame> imgs(serials.size());
-      for (size_t c = 0; c < serials.size(); ++c) {
-        const auto& st = stamps[c];
-        auto it = std::lower_bound(st.begin(), st.end(), ref[i]);
-        int64_t best = -1;
-        double bd = 1e18;
-        for (auto j = (it == st.begin() ? it : it - 1); j != st.end() && j <= it; ++j)
-          if (std::abs(static_cast<double>(*j - ref[i])) < bd) { bd = std::abs(static_cast<double>(*j - ref[i])); best = *j; }
-        if (best < 0 || bd > opt.sync_tolerance_ms) { ++rep.unmatched_images; continue; }
-        stdfs::path cam = demo / ("cam_" + serials[c]);
-        stdfs::path cp = cam / "color" / (std::to_string(best) + ".png");
-        imgs[c].color = cv::imread(cp.string(), cv::IMREAD_COLOR);
-        if (imgs[c].color.empty()) throw Error(cp.string(), "unreadable PNG");
-        if (meta.cameras[c].has_depth) {
-          stdfs::path dp = cam / "depth" / (std::to_string(best) + ".png");
-          imgs[c].depth = cv::imread(dp.string(), cv::IMREAD_UNCHANGED);
-          if (imgs[c].depth.empty()) throw Error(dp.string(), "missing or unreadable depth PNG");
-          if (imgs[c].depth.type() != CV_16UC1) throw Error(dp.string(), "depth PNG is not 16-bit single channel");
-        }
-      }
-      w.append(f, imgs);
-    }
-    Annotations ann;
-    ann.notes = "imported from RISE; outcome not recorded there";
-    w.close(ann);
-    Episode ep = Episode::open(epdir);
-    bool have_grip = std::none_of(grip.begin(), grip.end(), [](double g) { return std::isnan(g); });
-    if (have_grip)
-      write_derived(ep, "gripper_width", npy::serialize(npy::from_doubles(grip, {static_cast<int64_t>(grip.size())})),
-                    {{"source", (low / "gripper_command").string()}, {"decode", "width_m = command / 1000 * 0.095"}});
-    inputs.push_back({"rise_demo", demo.string(), sha256_file(mp.string())});
-    inputs.push_back({"rise_extrinsics", ep_.string(), sha256_file(ep_.string())});
+  for (const auto& d : demos) {
+    auto r = import_demo(d, root, out, opt, inhand_tcp, calibs, rep, warn, inputs);
+    parts[d.part].push_back(r.episode.filename().string());
     rep.episodes++;
-    rep.frames += static_cast<int64_t>(ref.size());
+    rep.frames += r.frames;
     prog.advance();
   }
   prog.finish();
   Dataset::write_index(out);
-  write_provenance(out.string(), inputs, {{"importer", "import-rise"}});
+  if (opt.split == "every" && (parts.count("train") || parts.count("val"))) {
+    // RISE's own split; demos only in all/ count as training data.
+    std::vector<std::string> train = parts["train"], val = parts["val"];
+    train.insert(train.end(), parts["all"].begin(), parts["all"].end());
+    std::sort(train.begin(), train.end());
+    auto ds = Dataset::open(out);
+    json j = {{"schema", "dq.split"},
+              {"train", train},
+              {"val", val},
+              {"source", "RISE's train/ and val/ folders"},
+              {"provenance", make_provenance({{"dataset", out.string(), ds.fingerprint()}})}};
+    stdfs::path sp = out / "splits" / "rise.json";
+    fs::make_dirs(sp.parent_path());
+    fs::atomic_write(sp, j.dump(2) + "\n");
+    rep.split_file = sp.string();
+  }
+  write_provenance(out.string(), inputs, {{"importer", "import-rise"}, {"split", opt.split}});
   return rep;
 }
 
