@@ -46,23 +46,29 @@ struct Opts {
 // One episode replayed through the policy: sums over the compared actions.
 struct ReplayStats {
   std::string episode;
-  int64_t n = 0, n_code = 0, code_ok = 0;
-  double pos = 0, rot = 0, hand = 0;  // metres, radians, radians (sums)
+  int64_t n = 0, n_code = 0, code_ok = 0, n_hand = 0, n_grip = 0;
+  double pos = 0, rot = 0, hand = 0, grip = 0;  // metres, radians, radians, metres (sums)
   int64_t other_labels = 0;           // episodes whose code labels come from another quantizer
   void add(const ReplayStats& o) {
     n += o.n, n_code += o.n_code, code_ok += o.code_ok, other_labels += o.other_labels;
-    pos += o.pos, rot += o.rot, hand += o.hand;
+    n_hand += o.n_hand, n_grip += o.n_grip;
+    pos += o.pos, rot += o.rot, hand += o.hand, grip += o.grip;
   }
   double pos_mm() const { return n ? 1000 * pos / n : 0; }
   double rot_deg() const { return n ? rot / n * 180 / M_PI : 0; }
-  double hand_rad() const { return n ? hand / n : 0; }
+  double hand_rad() const { return n_hand ? hand / n_hand : 0; }
+  double grip_mm() const { return n_grip ? 1000 * grip / n_grip : 0; }
   double code_acc() const { return n_code ? static_cast<double>(code_ok) / n_code : 0; }
   // The report's fields (the names scripts and tests read): means over the compared actions.
   void fill(nlohmann::json& j) const {
     j["actions_compared"] = n;
     j["tcp_position_error_mm"] = pos_mm();
     j["tcp_rotation_error_deg"] = rot_deg();
-    j["hand_joint_error_rad"] = hand_rad();
+    if (n_hand) j["hand_joint_error_rad"] = hand_rad();
+    if (n_grip) {
+      j["gripper_error_mm"] = grip_mm();
+      j["gripper_steps"] = n_grip;
+    }
     if (n_code) {
       j["hand_code_accuracy"] = code_acc();
       j["hand_code_steps"] = n_code;
@@ -98,6 +104,10 @@ ReplayStats replay_episode(const episode::Episode& ep, const Opts& o, deploy::Po
     else
       s.other_labels = 1;
   }
+  // A gripper policy's target: the episode's gripper action (derived/action_gripper, metres).
+  std::vector<double> gripper;
+  if (!runner.predicts_hand_joints() && episode::has_derived(ep, "action_gripper"))
+    gripper = npy::to_doubles(npy::parse(episode::read_derived(ep, "action_gripper"), "action_gripper"), "action_gripper");
   for (int64_t i = 0; i < ep.num_frames(); i += o.replan) {
     std::vector<episode::CameraFrame> frames(ep.meta().cameras.size());
     for (size_t c = 0; c < frames.size(); ++c) frames[c] = ep.images(i, static_cast<int>(c));
@@ -114,9 +124,15 @@ ReplayStats replay_episode(const episode::Episode& ep, const Opts& o, deploy::Po
       s.pos += std::sqrt(std::pow(tcp[0] - target[0], 2) + std::pow(tcp[1] - target[1], 2) + std::pow(tcp[2] - target[2], 2));
       s.rot += geom::rotation_angle(geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]}),
                                     geom::quat_to_matrix({target[3], target[4], target[5], target[6]}));
-      double he = 0;
-      for (int j = 0; j < 6; ++j) he += std::abs(hand[j] - rec.action_hand[j]);
-      s.hand += he / 6;
+      if (runner.predicts_hand_joints()) {
+        double he = 0;
+        for (int j = 0; j < 6; ++j) he += std::abs(hand[j] - rec.action_hand[j]);
+        s.hand += he / 6;
+        ++s.n_hand;
+      } else if (static_cast<size_t>(k) < gripper.size()) {
+        s.grip += std::abs(hand[0] - gripper[static_cast<size_t>(k)]);
+        ++s.n_grip;
+      }
       ++s.n;
       if (code >= 0 && static_cast<size_t>(k) < labels.size()) {
         ++s.n_code;
@@ -200,8 +216,10 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
   all.fill(j);
   if (single) {
     j["episode"] = o.replay;
-    std::printf("replay %s: %lld actions: TCP position error %.1f mm, rotation error %.2f deg, hand joint error %.3f rad\n",
-                o.replay.c_str(), static_cast<long long>(all.n), all.pos_mm(), all.rot_deg(), all.hand_rad());
+    std::string hand_part = all.n_grip ? fmt::format("gripper error {:.1f} mm", all.grip_mm())
+                                       : fmt::format("hand joint error {:.3f} rad", all.hand_rad());
+    std::printf("replay %s: %lld actions: TCP position error %.1f mm, rotation error %.2f deg, %s\n", o.replay.c_str(),
+                static_cast<long long>(all.n), all.pos_mm(), all.rot_deg(), hand_part.c_str());
     if (all.n_code)
       std::printf("hand code accuracy %.1f%% (%lld of %lld steps equal the episode's re-indexed label)\n", 100 * all.code_acc(),
                   static_cast<long long>(all.code_ok), static_cast<long long>(all.n_code));
@@ -319,6 +337,9 @@ int run_deploy(const Opts& o_in) {
   if (!o.split.empty() || !o.part.empty()) throw UsageError("--split / --part go with --replay DATASET");
   if (o.backend != "sim") throw UsageError("--backend must be sim (real-hardware drivers are not part of this build)");
   if (o.task.empty()) throw UsageError("--task is required with --backend sim");
+  if (!runner.predicts_hand_joints())
+    throw Error(o.ckpt, "the policy predicts a 1-D gripper action (trained on a gripper dataset) and the sim backend's hand "
+                        "has 6 joints: score it with dq deploy --replay EPISODE");
   const deploy::Resolution res = deploy::camera_resolution(runner.trained_cameras(), o.width, o.height);
   if (res.trained) log::verbose("cameras at {}x{}, the policy's training resolution", res.width, res.height);
   hw::SimBackendOptions so;

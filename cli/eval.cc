@@ -231,6 +231,9 @@ std::vector<PolicyPlan> plan_policies(const deploy::Protocol& p, const Opts& o) 
   for (const auto& pol : p.policies) {
     PolicyPlan plan;
     deploy::PolicyRunner runner(pol.ckpt);
+    if (!runner.predicts_hand_joints())
+      throw Error(pol.ckpt, fmt::format("policy '{}' predicts a 1-D gripper action (trained on a gripper dataset); the sim "
+                                        "backend's hand has 6 joints", pol.name));
     plan.res = deploy::camera_resolution(runner.trained_cameras(), o.width, o.height);
     if (o.inference_steps >= 0) {
       plan.inference_steps = o.inference_steps;

@@ -67,7 +67,12 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
   }
   if (policy::hand_scheme_name(scheme()) != run.value("hand", std::string()))
     throw Error(rj.string(), "run.json's hand scheme does not match the policy's config");
-  ensemble_dim_ = policy::decoded_dim(scheme(), config().num_codes);
+  if (!policy::uses_codes(scheme()) && norm_.hand_dim() != config().hand_dim)
+    throw Error(rj.string(), fmt::format("normalisation has {} hand values, the policy {}", norm_.hand_dim(),
+                                         config().hand_dim));
+  if (config().hand_dim > policy::kHandDim)
+    throw Error(rj.string(), fmt::format("policy hand_dim {} exceeds the {} hand joints", config().hand_dim, policy::kHandDim));
+  ensemble_dim_ = policy::decoded_dim(scheme(), config().num_codes, norm_.hand_dim());
   if (policy::uses_codes(scheme())) {
     // A run keeps its own copy of the quantizer's re-index (quant_copy, relative to the run
     // folder), so it deploys from anywhere; older runs name the quantizer folder as typed.
@@ -161,7 +166,7 @@ void PolicyRunner::to_command(const double* v, std::array<double, 7>* tcp, std::
   switch (scheme()) {
     case HandScheme::kRaw:
     case HandScheme::kSeparate:
-      for (int j = 0; j < policy::kHandDim; ++j) (*hand)[j] = v[policy::kArmDim + j];
+      for (int j = 0; j < policy::kHandDim; ++j) (*hand)[j] = j < config().hand_dim ? v[policy::kArmDim + j] : 0.0;
       break;
     case HandScheme::kCode: {
       *code = codebook_->nearest_index(v[policy::kArmDim]);

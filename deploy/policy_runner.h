@@ -4,7 +4,9 @@
 // Hand decoding per scheme: code — the continuous code is kept for ensembling and only at
 // execution rounded to the nearest code, whose hand state is sent (the paper's run-time
 // projection); classify — the class probabilities are kept, the argmax code's state is sent;
-// raw / separate — the joints, un-normalised.
+// raw / separate — the joints, un-normalised. A policy trained on a gripper dataset (policy.json
+// hand_dim 1) predicts the gripper's width (m) as its one hand value: replay scores it, but no
+// backend here drives a gripper (predicts_hand_joints() is false; dq deploy / eval refuse it).
 #pragma once
 #include <array>
 #include <memory>
@@ -44,6 +46,11 @@ class PolicyRunner : public ActionSource {
   int ensemble_dim() const override { return ensemble_dim_; }
   const perception::CloudConfig& cloud_config() const { return cloud_; }
   const policy::Normalization& normalization() const { return norm_; }
+  // Hand values a raw / separate policy predicts (config().hand_dim: 6 joints, or 1 for a
+  // gripper's width); code / classify send a codebook state of policy::kHandDim joints.
+  int hand_dim() const { return policy::uses_codes(scheme()) ? policy::kHandDim : config().hand_dim; }
+  // True when the commands drive the 6-joint hand (false for a gripper policy).
+  bool predicts_hand_joints() const { return hand_dim() == policy::kHandDim; }
   // The cameras of the training data (run.json "cameras": names, resolution, intrinsics,
   // extrinsics of the first training episode); empty for runs that predate the record.
   const std::vector<episode::CameraInfo>& trained_cameras() const { return cameras_; }
@@ -77,8 +84,9 @@ class PolicyRunner : public ActionSource {
   void predict_chunk(const policy::Cloud& cloud, int64_t, Rng& rng, DecodedChunk* out, StageTimes* times) override {
     predict_cloud(cloud, rng, out, times);
   }
-  // Splits one ensembled vector into the command: TCP pose (x y z qw qx qy qz) and hand (rad);
-  // *code gets the executed code index (code / classify; -1 otherwise).
+  // Splits one ensembled vector into the command: TCP pose (x y z qw qx qy qz) and hand (rad;
+  // a gripper policy: hand[0] is the width in metres, the rest 0); *code gets the executed code
+  // index (code / classify; -1 otherwise).
   void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const override;
   // The network's output (normalised, policy/codec.h) -> the chunk's ensembled values
   // (predict_cloud's last step).

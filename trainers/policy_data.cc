@@ -48,6 +48,25 @@ PolicyDataset PolicyDataset::open(const PolicyDataConfig& cfg) {
     bool b = false;
     e.clouds = perception::load_or_build_clouds(ep, cfg.cloud, cfg.build_cache, &b);
     built += b;
+    const bool gripper = ep.meta().hand == "gripper";
+    if (!out.episodes_.empty() && gripper != out.gripper())
+      throw Error(ep.dir().string(), fmt::format("a {} episode among {} ones: a dataset trains one kind of hand",
+                                                 gripper ? "gripper" : "hand-joint", gripper ? "hand-joint" : "gripper"));
+    if (gripper) {
+      out.hand_dim_ = 1;
+      if (uses_codes(cfg.hand))
+        throw Error(ep.dir().string(), "a gripper episode (meta.json hand 'gripper') has no hand joints to quantize: "
+                                       "train it with --hand raw or separate");
+      const std::string name = "action_gripper";
+      if (!episode::has_derived(ep, name))
+        throw Error((ep.dir() / "derived" / (name + ".npy")).string(), "a gripper episode without its gripper action");
+      e.gripper = npy::to_doubles(npy::parse(episode::read_derived(ep, name), name), name);
+      if (static_cast<int64_t>(e.gripper.size()) != ep.num_frames())
+        throw Error((ep.dir() / "derived" / (name + ".npy")).string(),
+                    fmt::format("{} gripper actions for {} frames", e.gripper.size(), ep.num_frames()));
+      for (double g : e.gripper)
+        if (!std::isfinite(g)) throw Error((ep.dir() / "derived" / (name + ".npy")).string(), "non-finite gripper action");
+    }
     if (uses_codes(cfg.hand)) {
       if (!episode::has_derived(ep, cfg.hand_label))
         throw Error((ep.dir() / "derived" / (cfg.hand_label + ".npy")).string(),
@@ -89,7 +108,7 @@ Sample PolicyDataset::sample(size_t i) const {
   s.cloud = e.clouds.frame(f);
   s.pos.resize(H, 3);
   s.rot.resize(H);
-  s.hand.resize(H, policy::kHandDim);
+  s.hand.resize(H, hand_dim_);
   for (int h = 0; h < H; ++h) {
     // command: the actions commanded at f, f+1, ...; state: the poses reached at f+1, f+2, ...
     int k = cfg_.action_source == "command" ? std::min(f + h, nf - 1) : std::min(f + 1 + h, nf - 1);
@@ -97,7 +116,8 @@ Sample PolicyDataset::sample(size_t i) const {
     const auto& pose = cfg_.action_source == "command" ? fr.action_tcp : fr.tcp;
     s.pos.row(h) << pose[0], pose[1], pose[2];
     s.rot[h] = geom::quat_to_matrix({pose[3], pose[4], pose[5], pose[6]});
-    for (int j = 0; j < policy::kHandDim; ++j) s.hand(h, j) = fr.action_hand[j];
+    const double* ha = e.hand_action(k);
+    for (int j = 0; j < hand_dim_; ++j) s.hand(h, j) = ha[j];
     if (!e.codes.empty()) s.code.push_back(e.codes[k]);
   }
   return s;
@@ -107,18 +127,20 @@ Normalization PolicyDataset::compute_normalization(double margin) const {
   Normalization n;
   n.xyz_min.setConstant(1e18);
   n.xyz_max.setConstant(-1e18);
-  n.hand_min.setConstant(1e18);
-  n.hand_max.setConstant(-1e18);
+  n.hand_min.setConstant(hand_dim_, 1e18);
+  n.hand_max.setConstant(hand_dim_, -1e18);
   for (const auto& e : episodes_)
-    for (const auto& fr : e.frames) {
+    for (size_t f = 0; f < e.frames.size(); ++f) {
+      const auto& fr = e.frames[f];
       const auto& pose = cfg_.action_source == "command" ? fr.action_tcp : fr.tcp;
       for (int k = 0; k < 3; ++k) {
         n.xyz_min[k] = std::min(n.xyz_min[k], pose[k]);
         n.xyz_max[k] = std::max(n.xyz_max[k], pose[k]);
       }
-      for (int j = 0; j < policy::kHandDim; ++j) {
-        n.hand_min[j] = std::min(n.hand_min[j], fr.action_hand[j]);
-        n.hand_max[j] = std::max(n.hand_max[j], fr.action_hand[j]);
+      const double* ha = e.hand_action(static_cast<int>(f));
+      for (int j = 0; j < hand_dim_; ++j) {
+        n.hand_min[j] = std::min(n.hand_min[j], ha[j]);
+        n.hand_max[j] = std::max(n.hand_max[j], ha[j]);
       }
     }
   n.xyz_min.array() -= margin;
@@ -223,7 +245,8 @@ EncodedSample encode(const Sample& s, const Normalization& n, HandScheme scheme,
   e.feats.resize(v.size(), policy::kFeatureDim);
   policy::point_features(v.xyz.data(), v.rgb.data(), v.size(), e.feats.data());  // (row-major Points)
   const int H = static_cast<int>(s.pos.rows());
-  e.action.resize(H, action_dim(scheme));
+  e.action.resize(H, policy::action_dim(scheme, n.hand_dim()));
+  if (s.hand.cols() != n.hand_dim()) throw Error(fmt::format("sample has {} hand values, the normalisation {}", s.hand.cols(), n.hand_dim()));
   if (uses_codes(scheme) && static_cast<int>(s.code.size()) != H) throw Error("sample has no hand codes");
   bool in_range = true;
   for (int h = 0; h < H; ++h) {

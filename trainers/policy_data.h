@@ -4,7 +4,9 @@
 // (RISE's padding). The arm action is the commanded TCP pose (or, with action_source "state",
 // the measured pose of the following frames, as RISE trains); the hand part depends on the
 // scheme: the 6 commanded joints (raw, separate) or the re-indexed hand-state code written by
-// `dq reindex` (code, classify).
+// `dq reindex` (code, classify). A gripper dataset (meta.json hand "gripper", e.g. imported from
+// RISE) has a 1-D hand action instead, its width (derived/action_gripper): raw and separate train
+// it; the code schemes, which quantize hand joints, refuse it.
 //
 // The network's view of a sample (normalisation, point features, action layout per scheme) is
 // policy/codec.h, the contract deploy decodes with; encode() applies it after voxelising.
@@ -26,7 +28,6 @@ namespace dq::trainers {
 // The schemes and the action contract are the policy's (policy/policy.h, policy/codec.h).
 using policy::HandScheme;
 using policy::Normalization;
-using policy::action_dim;
 using policy::uses_codes;
 
 struct PolicyDataConfig {
@@ -47,7 +48,7 @@ struct Sample {
   perception::PointCloud cloud;        // base frame, voxel means; rgb 0..1
   Eigen::Matrix<double, Eigen::Dynamic, 3> pos;  // horizon x 3
   std::vector<Eigen::Matrix3d> rot;              // horizon rotations
-  Eigen::Matrix<double, Eigen::Dynamic, policy::kHandDim, Eigen::RowMajor> hand;  // horizon x 6 (raw schemes)
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> hand;  // horizon x hand_dim (raw schemes)
   std::vector<int> code;                         // horizon (code schemes)
 };
 
@@ -66,7 +67,7 @@ struct AugmentConfig {
 struct EncodedSample {
   std::vector<int32_t> coords;  // 3 per voxel (x, y, z), units of voxel_size
   Eigen::Matrix<float, Eigen::Dynamic, policy::kFeatureDim, Eigen::RowMajor> feats;  // xyz + normalised rgb
-  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> action;  // horizon x action_dim
+  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> action;  // horizon x policy::action_dim
   std::vector<int> hand_class;  // horizon (classify)
 };
 
@@ -77,6 +78,9 @@ class PolicyDataset {
   static PolicyDataset open(const PolicyDataConfig& cfg);
   size_t size() const { return index_.size(); }
   size_t num_episodes() const { return episodes_.size(); }
+  // Width of a frame's hand action: policy::kHandDim joints, or 1 for a gripper dataset.
+  int hand_dim() const { return hand_dim_; }
+  bool gripper() const { return hand_dim_ == 1; }
   Sample sample(size_t i) const;
   // Statistics over every sample's actions (and the codes' count).
   Normalization compute_normalization(double xyz_margin = 0.0) const;
@@ -91,11 +95,15 @@ class PolicyDataset {
     std::vector<episode::Frame> frames;
     perception::EpisodeClouds clouds;
     std::vector<int> codes;  // per frame, code schemes
+    std::vector<double> gripper;  // per frame, gripper datasets (derived/action_gripper)
+    // Frame k's hand action (hand_dim() values).
+    const double* hand_action(int k) const { return gripper.empty() ? frames[k].action_hand.data() : &gripper[k]; }
   };
   PolicyDataConfig cfg_;
   std::vector<Ep> episodes_;
   std::vector<std::pair<int, int>> index_;  // (episode, frame)
   int num_codes_ = 0;
+  int hand_dim_ = policy::kHandDim;
   std::string fingerprint_;
 };
 

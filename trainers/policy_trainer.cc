@@ -106,7 +106,7 @@ policy::Batch make_batch(const PolicyDataset& data, const std::vector<size_t>& i
   const int64_t H = enc[0].action.rows();
   std::vector<float> arm, hand;
   std::vector<int64_t> cls;
-  const int hand_dim = policy::hand_target_dim(scheme);
+  const int hand_dim = policy::hand_target_dim(scheme, norm.hand_dim());
   constexpr int A = policy::kArmDim;
   for (int64_t k = 0; k < B; ++k) {
     policy::Cloud c;
@@ -488,6 +488,9 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     }
   }
   if (writer) comm.barrier();
+  if (val && val->hand_dim() != train.hand_dim())
+    throw Error(opt.data, fmt::format("validation episodes have a {}-D hand action, training episodes {}-D",
+                                      val->hand_dim(), train.hand_dim()));
   const AugmentConfig aug = augment_config(cfg);
   Normalization norm = train.compute_normalization(aug.enabled ? get<double>(cfg, "augment", "norm_margin") : 0.0);
   if (uses_codes(scheme)) {
@@ -499,6 +502,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   // ---- model ----
   policy::PolicyConfig pc = policy_config(cfg, scheme);
   if (uses_codes(scheme)) pc.num_codes = norm.num_codes;
+  else pc.hand_dim = norm.hand_dim();  // the hand's joints, or 1 for a gripper dataset
   pc.validate();
   Rng init = stream(seed, kInit, 0);
   policy::Policy model(pc, init);

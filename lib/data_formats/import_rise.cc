@@ -399,7 +399,9 @@ DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path
     w.append(f, imgs);
   }
   Annotations ann;
-  ann.notes = "imported from RISE; outcome not recorded there";
+  // RISE's datasets hold the demonstrations it trains on, every one of them: marked success.
+  ann.outcome = "success";
+  ann.notes = "imported from RISE: a demonstration of its training data (RISE records no outcome; finish_time ends it)";
   w.close(ann);
   if (!grip.empty()) {
     // Aligned with action_tcp: frame i's gripper action is the command at frame i+1.

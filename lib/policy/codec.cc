@@ -2,6 +2,8 @@
 
 #include <vector>
 
+#include <fmt/format.h>
+
 #include "core/error.h"
 #include "core/geometry.h"
 #include "data_formats/episode.h"
@@ -14,20 +16,20 @@ static_assert(kHandDim == episode::kHandDof, "the policy's hand is the episode's
 
 bool uses_codes(HandScheme s) { return s == HandScheme::kClassify || s == HandScheme::kCode; }
 
-int hand_target_dim(HandScheme s) {
+int hand_target_dim(HandScheme s, int hand_dim) {
   switch (s) {
     case HandScheme::kRaw:
-    case HandScheme::kSeparate: return kHandDim;
+    case HandScheme::kSeparate: return hand_dim;
     case HandScheme::kCode: return 1;
     case HandScheme::kClassify: return 0;
   }
   return 0;
 }
 
-int action_dim(HandScheme s) { return kArmDim + hand_target_dim(s); }
+int action_dim(HandScheme s, int hand_dim) { return kArmDim + hand_target_dim(s, hand_dim); }
 
-int decoded_dim(HandScheme s, int num_codes) {
-  return s == HandScheme::kClassify ? kArmDim + num_codes : action_dim(s);
+int decoded_dim(HandScheme s, int num_codes, int hand_dim) {
+  return s == HandScheme::kClassify ? kArmDim + num_codes : action_dim(s, hand_dim);
 }
 
 json Normalization::to_json() const {
@@ -41,12 +43,13 @@ Normalization Normalization::from_json(const json& j, const std::string& where) 
   try {
     auto a = j.at("xyz_min").get<std::vector<double>>(), b = j.at("xyz_max").get<std::vector<double>>();
     auto c = j.at("hand_min").get<std::vector<double>>(), d = j.at("hand_max").get<std::vector<double>>();
-    if (a.size() != 3 || b.size() != 3 || c.size() != kHandDim || d.size() != kHandDim)
-      throw Error(where, "normalisation has wrong sizes");
+    if (a.size() != 3 || b.size() != 3 || c.empty() || c.size() != d.size())
+      throw Error(where, fmt::format("normalisation has wrong sizes (xyz_min {}, xyz_max {}: 3; hand_min {}, hand_max {}: "
+                                     "equal, >= 1)", a.size(), b.size(), c.size(), d.size()));
     n.xyz_min = Eigen::Vector3d(a.data());
     n.xyz_max = Eigen::Vector3d(b.data());
-    n.hand_min = Eigen::Matrix<double, kHandDim, 1>(c.data());
-    n.hand_max = Eigen::Matrix<double, kHandDim, 1>(d.data());
+    n.hand_min = Eigen::Map<const Eigen::VectorXd>(c.data(), static_cast<Eigen::Index>(c.size()));
+    n.hand_max = Eigen::Map<const Eigen::VectorXd>(d.data(), static_cast<Eigen::Index>(d.size()));
     n.num_codes = j.at("num_codes").get<int>();
   } catch (const json::exception& e) {
     throw Error(where, std::string("bad normalisation: ") + e.what());
@@ -77,7 +80,7 @@ bool encode_action(const Eigen::Vector3d& pos, const Eigen::Matrix3d& rot, const
   switch (scheme) {
     case HandScheme::kRaw:
     case HandScheme::kSeparate:
-      for (int j = 0; j < kHandDim; ++j) {
+      for (int j = 0; j < n.hand_dim(); ++j) {
         double range = n.hand_max[j] - n.hand_min[j];
         double x = range > 1e-9 ? (hand[j] - n.hand_min[j]) / range * 2 - 1 : 0.0;
         in_range &= x >= -1.0001 && x <= 1.0001;
@@ -92,7 +95,8 @@ bool encode_action(const Eigen::Vector3d& pos, const Eigen::Matrix3d& rot, const
 
 void decode_prediction(const Prediction& p, const Normalization& n, HandScheme scheme, int num_codes, int horizon,
                        double* out) {
-  const int D = decoded_dim(scheme, num_codes);
+  const int D = decoded_dim(scheme, num_codes, n.hand_dim());
+  const int J = n.hand_dim();
   for (int h = 0; h < horizon; ++h) {
     double* o = out + static_cast<int64_t>(h) * D;
     for (int k = 0; k < kArmDim; ++k) o[k] = p.arm[static_cast<int64_t>(h) * kArmDim + k];
@@ -100,8 +104,8 @@ void decode_prediction(const Prediction& p, const Normalization& n, HandScheme s
     switch (scheme) {
       case HandScheme::kRaw:
       case HandScheme::kSeparate:
-        for (int j = 0; j < kHandDim; ++j) {
-          double x = p.hand[static_cast<int64_t>(h) * kHandDim + j];
+        for (int j = 0; j < J; ++j) {
+          double x = p.hand[static_cast<int64_t>(h) * J + j];
           o[kArmDim + j] = (x + 1) / 2 * (n.hand_max[j] - n.hand_min[j]) + n.hand_min[j];
         }
         break;

@@ -8,11 +8,12 @@
 // Action step, as the network predicts it (normalised):
 //   arm   kArmDim = 9: TCP xyz scaled to [-1, 1] by the training actions' min/max, then the 6-D
 //         rotation (core/geometry.h: first two columns of the rotation matrix, column-major);
-//   hand  raw / separate: the kHandDim = 6 joints, each scaled to [-1, 1] by its min/max;
+//   hand  raw / separate: the hand_dim joints (kHandDim = 6 for a dexterous hand, 1 for a
+//         gripper's width), each scaled to [-1, 1] by its min/max;
 //         code: 1 value, the re-indexed code's index scaled to [-1, 1] (quant/reindex.h);
 //         classify: none (the code is a class; the network outputs K probabilities).
 // Decoded step (deploy's ensembled vector, decoded_dim()): xyz in metres, the 6-D rotation, then
-// the 6 joints in radians (raw / separate), the continuous code (code), or the K class
+// the hand_dim joints in radians or gripper width in metres (raw / separate), the continuous code (code), or the K class
 // probabilities (classify). Rounding a code to the nearest codebook entry happens at execution.
 // Normalization is computed by the trainer from its data, stored in run.json and read back by
 // deploy, so both ends scale with the same numbers.
@@ -35,17 +36,19 @@ inline constexpr float kImageNetStd[3] = {0.229f, 0.224f, 0.225f};
 
 // Schemes whose hand target is a re-indexed code (classify, code).
 bool uses_codes(HandScheme s);
-// Width of the hand part of the training target per step: 6 (raw, separate), 1 (code), 0 (classify).
-int hand_target_dim(HandScheme s);
-// Training target per step: kArmDim + hand_target_dim(s).
-int action_dim(HandScheme s);
-// Deploy's decoded (ensembled) vector per step: kArmDim + 6 / 1 / num_codes.
-int decoded_dim(HandScheme s, int num_codes);
+// Width of the hand part of the training target per step: hand_dim (raw, separate; the hand's
+// joints, PolicyConfig::hand_dim), 1 (code), 0 (classify).
+int hand_target_dim(HandScheme s, int hand_dim);
+// Training target per step: kArmDim + hand_target_dim(s, hand_dim).
+int action_dim(HandScheme s, int hand_dim);
+// Deploy's decoded (ensembled) vector per step: kArmDim + hand_dim / 1 / num_codes.
+int decoded_dim(HandScheme s, int num_codes, int hand_dim);
 
 // Normalisation statistics, computed from the training data and stored with the run.
 struct Normalization {
   Eigen::Vector3d xyz_min, xyz_max;
-  Eigen::Matrix<double, kHandDim, 1> hand_min, hand_max;
+  Eigen::VectorXd hand_min, hand_max;  // per hand action dimension (hand_dim())
+  int hand_dim() const { return static_cast<int>(hand_min.size()); }
   int num_codes = 0;
   nlohmann::json to_json() const;
   // Throws dq::Error naming `where` on missing or wrongly sized fields.
@@ -56,14 +59,14 @@ struct Normalization {
 // are row-major, 3 floats per voxel; out holds 6·n floats. Allocates nothing.
 void point_features(const float* xyz, const float* rgb, int64_t n, float* out);
 
-// One action step -> its normalised target (action_dim(scheme) floats at *out). `hand` holds
-// kHandDim joints (raw, separate; ignored otherwise); `code` the re-indexed code (code; ignored
+// One action step -> its normalised target (action_dim(scheme, n.hand_dim()) floats at *out).
+// `hand` holds n.hand_dim() values (raw, separate; ignored otherwise); `code` the re-indexed code (code; ignored
 // otherwise). Returns false when a normalised value falls outside [-1, 1] (beyond rounding).
 bool encode_action(const Eigen::Vector3d& pos, const Eigen::Matrix3d& rot, const double* hand, int code,
                    const Normalization& n, HandScheme scheme, float* out);
 
 // The network's prediction for batch element 0 -> decoded steps, horizon x decoded_dim(scheme,
-// num_codes) doubles at *out (row-major). Allocates nothing.
+// num_codes, n.hand_dim()) doubles at *out (row-major). Allocates nothing.
 void decode_prediction(const Prediction& p, const Normalization& n, HandScheme scheme, int num_codes, int horizon,
                        double* out);
 

@@ -22,20 +22,25 @@ Normalization test_norm(int num_codes = 7) {
   Normalization n;
   n.xyz_min = {0.0, 0.0, 0.0};
   n.xyz_max = {1.0, 2.0, 4.0};
-  n.hand_min.setZero();
+  n.hand_min = Eigen::VectorXd::Zero(6);
+  n.hand_max.resize(6);
   n.hand_max << 0.63, 1.57, 1.57, 1.57, 1.57, 1.5707963;
   n.num_codes = num_codes;
   return n;
 }
 
 TEST(Codec, SizesPerScheme) {
-  EXPECT_EQ(action_dim(HandScheme::kRaw), 15);
-  EXPECT_EQ(action_dim(HandScheme::kSeparate), 15);
-  EXPECT_EQ(action_dim(HandScheme::kCode), 10);
-  EXPECT_EQ(action_dim(HandScheme::kClassify), 9);
-  EXPECT_EQ(decoded_dim(HandScheme::kClassify, 16), 25);
-  EXPECT_EQ(decoded_dim(HandScheme::kCode, 16), 10);
-  EXPECT_EQ(hand_target_dim(HandScheme::kSeparate), 6);
+  EXPECT_EQ(action_dim(HandScheme::kRaw, kHandDim), 15);
+  EXPECT_EQ(action_dim(HandScheme::kSeparate, kHandDim), 15);
+  EXPECT_EQ(action_dim(HandScheme::kCode, kHandDim), 10);
+  EXPECT_EQ(action_dim(HandScheme::kClassify, kHandDim), 9);
+  EXPECT_EQ(decoded_dim(HandScheme::kClassify, 16, kHandDim), 25);
+  EXPECT_EQ(decoded_dim(HandScheme::kCode, 16, kHandDim), 10);
+  EXPECT_EQ(hand_target_dim(HandScheme::kSeparate, kHandDim), 6);
+  // A gripper (1-D hand action): raw and separate carry its width; the code schemes do not use it.
+  EXPECT_EQ(action_dim(HandScheme::kRaw, 1), 10);
+  EXPECT_EQ(decoded_dim(HandScheme::kSeparate, 0, 1), 10);
+  EXPECT_EQ(action_dim(HandScheme::kCode, 1), 10);
   EXPECT_TRUE(uses_codes(HandScheme::kCode));
   EXPECT_TRUE(uses_codes(HandScheme::kClassify));
   EXPECT_FALSE(uses_codes(HandScheme::kRaw));
@@ -88,7 +93,7 @@ TEST(Codec, DecodeInvertsEncodeForEveryScheme) {
       for (int k = 0; k < 6; ++k) j[k] = rng.uniform(0, n.hand_max[k]);
       hand.push_back(j);
       code.push_back(static_cast<int>(rng.uniform(0, K - 0.01)));
-      std::vector<float> a(action_dim(s));
+      std::vector<float> a(action_dim(s, kHandDim));
       ASSERT_TRUE(encode_action(pos[h], rot[h], hand[h].data(), code[h], n, s, a.data()));
       arm.insert(arm.end(), a.begin(), a.begin() + kArmDim);
       if (s == HandScheme::kClassify)  // the network's class probabilities: one-hot here
@@ -98,9 +103,9 @@ TEST(Codec, DecodeInvertsEncodeForEveryScheme) {
     }
     Prediction p;
     p.arm = Tensor::from(Shape{1, H, kArmDim}, arm);
-    const int hd = s == HandScheme::kClassify ? K : hand_target_dim(s);
+    const int hd = s == HandScheme::kClassify ? K : hand_target_dim(s, kHandDim);
     p.hand = Tensor::from(Shape{1, H, hd}, hnd);
-    const int D = decoded_dim(s, K);
+    const int D = decoded_dim(s, K, kHandDim);
     std::vector<double> out(static_cast<size_t>(H) * D);
     decode_prediction(p, n, s, K, H, out.data());
     for (int h = 0; h < H; ++h) {
@@ -116,6 +121,24 @@ TEST(Codec, DecodeInvertsEncodeForEveryScheme) {
   }
 }
 
+TEST(Codec, GripperWidthEncodesAndDecodes) {
+  // A gripper dataset's normalisation has one hand value: the width, 0 .. 0.095 m.
+  Normalization n = test_norm();
+  n.hand_min = Eigen::VectorXd::Constant(1, 0.0);
+  n.hand_max = Eigen::VectorXd::Constant(1, 0.095);
+  const double width = 0.0712;  // (0.0712 / 0.095) * 2 - 1 = 0.498947...
+  float a[10];
+  ASSERT_TRUE(encode_action({0.5, 2.0, 1.0}, Eigen::Matrix3d::Identity(), &width, 0, n, HandScheme::kRaw, a));
+  EXPECT_NEAR(a[9], 0.0712 / 0.095 * 2 - 1, 1e-6);
+  Prediction p;
+  p.arm = Tensor::from(Shape{1, 1, kArmDim}, std::vector<float>(a, a + kArmDim));
+  p.hand = Tensor::from(Shape{1, 1, 1}, std::vector<float>{a[9]});
+  double out[10];
+  decode_prediction(p, n, HandScheme::kRaw, 0, 1, out);
+  EXPECT_NEAR(out[kArmDim], width, 1e-7);
+  EXPECT_EQ(Normalization::from_json(n.to_json(), "run.json").hand_dim(), 1);
+}
+
 TEST(Codec, NormalizationJsonRoundTripAndErrors) {
   const Normalization n = test_norm();
   const Normalization m = Normalization::from_json(n.to_json(), "run.json");
@@ -123,7 +146,7 @@ TEST(Codec, NormalizationJsonRoundTripAndErrors) {
   EXPECT_EQ(m.hand_max, n.hand_max);
   EXPECT_EQ(m.num_codes, n.num_codes);
   nlohmann::json j = n.to_json();
-  j["hand_min"] = std::vector<double>{0, 0};
+  j["hand_min"] = std::vector<double>{0, 0};  // hand_max has 6
   try {
     Normalization::from_json(j, "run.json");
     FAIL() << "wrong sizes accepted";
