@@ -1,6 +1,7 @@
 # dq_hw: the robot backends behind one interface (backend.h). The simulated backend drives the
-# MuJoCo cell (lib/sim); real drivers (Flexiv RDK arm, ROHand over Modbus, RealSense) plug in
-# behind the same interface.
-add_library(dq_hw backend.cc sim_backend.cc)
+# MuJoCo cell (lib/sim); real drivers plug in behind the same interface. The ROHand driver
+# (rohand.h, libmodbus) and its pseudo-terminal emulator (rohand_emulator.h) are here; the arm
+# and camera drivers are not yet.
+add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc)
 target_include_directories(dq_hw PUBLIC ${PROJECT_SOURCE_DIR}/lib ${PROJECT_SOURCE_DIR})
-target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim)
+target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim PRIVATE dq::modbus Threads::Threads)
