@@ -25,6 +25,7 @@
 #include "trainers/data_parallel.h"
 #include "trainers/plots.h"
 #include "trainers/policy_data.h"
+#include "trainers/train_config.h"
 
 namespace dq::trainers {
 
@@ -41,44 +42,27 @@ Rng stream(uint64_t seed, uint64_t purpose, uint64_t a, uint64_t b = 0) {
 }
 enum : uint64_t { kShuffle = 1, kAugment = 2, kStep = 3, kVal = 4, kSplit = 5, kInit = 6 };
 
-template <class T>
-T get(const json& j, const char* section, const char* key) {
-  try {
-    return j.at(section).at(key).get<T>();
-  } catch (const json::exception&) {
-    throw Error(std::string("config ") + section + "." + key, "missing or of the wrong type");
-  }
-}
-
-perception::CloudConfig cloud_config(const json& c) {
+perception::CloudConfig cloud_config(const DataSection& d) {
   perception::CloudConfig cc;
-  cc.voxel_size = get<float>(c, "data", "voxel_size");
-  auto mn = get<std::vector<float>>(c, "data", "workspace_min"), mx = get<std::vector<float>>(c, "data", "workspace_max");
-  if (mn.size() != 3 || mx.size() != 3) throw Error("config data.workspace_min/max", "need 3 numbers each");
-  cc.workspace.min = {mn[0], mn[1], mn[2]};
-  cc.workspace.max = {mx[0], mx[1], mx[2]};
-  cc.backproject.min_depth_m = get<float>(c, "data", "min_depth_m");
-  cc.backproject.max_depth_m = get<float>(c, "data", "max_depth_m");
-  cc.backproject.stride = get<int>(c, "data", "stride");
+  cc.voxel_size = d.voxel_size;
+  cc.workspace.min = {d.workspace_min[0], d.workspace_min[1], d.workspace_min[2]};
+  cc.workspace.max = {d.workspace_max[0], d.workspace_max[1], d.workspace_max[2]};
+  cc.backproject.min_depth_m = d.min_depth_m;
+  cc.backproject.max_depth_m = d.max_depth_m;
+  cc.backproject.stride = d.stride;
   if (!(cc.voxel_size > 0)) throw UsageError("data.voxel_size must be positive");
   return cc;
 }
 
-AugmentConfig augment_config(const json& c) {
+AugmentConfig augment_config(const AugmentSection& s) {
   AugmentConfig a;
-  a.enabled = get<bool>(c, "augment", "enabled");
-  a.translation = get<double>(c, "augment", "translation");
-  a.rotation_deg = get<double>(c, "augment", "rotation_deg");
-  a.jitter_prob = get<double>(c, "augment", "jitter_prob");
-  auto j = get<std::vector<double>>(c, "augment", "jitter");
-  if (j.size() != 4) throw Error("config augment.jitter", "needs 4 numbers");
-  std::copy(j.begin(), j.end(), a.jitter.begin());
-  for (auto [key, dst] : {std::pair{"translation_axes", &a.translation_axes}, std::pair{"rotation_axes", &a.rotation_axes}}) {
-    if (!c.at("augment").contains(key)) continue;  // a run saved before the key existed
-    auto v = get<std::vector<double>>(c, "augment", key);
-    if (v.size() != 3) throw Error(std::string("config augment.") + key, "needs 3 numbers (x, y, z)");
-    std::copy(v.begin(), v.end(), dst->begin());
-  }
+  a.enabled = s.enabled;
+  a.translation = s.translation;
+  a.rotation_deg = s.rotation_deg;
+  a.jitter_prob = s.jitter_prob;
+  std::copy(s.jitter.begin(), s.jitter.end(), a.jitter.begin());
+  std::copy(s.translation_axes.begin(), s.translation_axes.end(), a.translation_axes.begin());
+  std::copy(s.rotation_axes.begin(), s.rotation_axes.end(), a.rotation_axes.begin());
   return a;
 }
 
@@ -224,7 +208,7 @@ std::pair<std::vector<std::string>, std::vector<std::string>> split_episodes(con
     for (const auto& e : ds.episodes()) all.push_back(e.name);
     Rng r = stream(seed, kSplit, 0);
     for (size_t i = all.size(); i > 1; --i) std::swap(all[i - 1], all[r.below(i)]);
-    size_t n_val = static_cast<size_t>(std::lround(get<double>(cfg, "data", "val_fraction") * all.size()));
+    size_t n_val = static_cast<size_t>(std::lround(parse_train_config(cfg).data.val_fraction * all.size()));
     if (n_val >= all.size()) n_val = all.size() - 1;
     val_eps.assign(all.begin(), all.begin() + n_val);
     train_eps.assign(all.begin() + n_val, all.end());
@@ -422,26 +406,18 @@ json resolve_train_config(const TrainOptions& opt) {
   config::apply_overrides(base, strict, true);
   config::apply_overrides(base, loose, false);
   config::check_keys(base, schema, "--set");
-  if (base.value("preset", "") != "small" && base.value("preset", "") != "default")
-    throw Error(where, "preset must be small or default");
-  const json& d = base.at("deploy");
-  const std::string ens = d.value("ensemble", "");
-  if (ens != "new" && ens != "old" && ens != "avg" && ens != "act" && ens != "hato")
-    throw Error(where, fmt::format("deploy.ensemble '{}' must be new, old, avg, act or hato", ens));
-  const int replan = d.value("replan_every", 0), horizon = base.at("data").value("horizon", 0);
-  if (replan < 1 || replan > horizon)
-    throw Error(where, fmt::format("deploy.replan_every {} must be in [1, data.horizon = {}]", replan, horizon));
-  if (d.value("inference_steps", -1) < 0) throw Error(where, "deploy.inference_steps must be >= 0 (0: the trained value)");
+  parse_train_config(base, where);  // types and values
   return base;
 }
 
 policy::PolicyConfig policy_config(const json& cfg, HandScheme scheme) {
-  policy::PolicyConfig pc = policy::PolicyConfig::by_name(cfg.at("preset").get<std::string>());
+  const TrainConfig tc = parse_train_config(cfg);
+  policy::PolicyConfig pc = policy::PolicyConfig::by_name(tc.preset);
   json pj = json::parse(pc.to_json());
-  pj.merge_patch(cfg.at("policy"));
+  pj.merge_patch(tc.policy);
   pc = policy::PolicyConfig::from_json(pj.dump());
   pc.hand = scheme;
-  pc.horizon = get<int>(cfg, "data", "horizon");
+  pc.horizon = tc.data.horizon;
   return pc;
 }
 
@@ -460,15 +436,16 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   const std::string quant_hash = quantizer_hash(opt, scheme);
 
   // ---- data ----
-  const uint64_t seed = get<uint64_t>(cfg, "train", "seed");
+  const TrainConfig tc = parse_train_config(cfg);
+  const uint64_t seed = tc.train.seed;
   PolicyDataConfig dc;
   dc.dataset = opt.data;
   dc.task = opt.task;
-  dc.cloud = cloud_config(cfg);
-  dc.horizon = get<int>(cfg, "data", "horizon");
+  dc.cloud = cloud_config(tc.data);
+  dc.horizon = tc.data.horizon;
   dc.hand = scheme;
-  dc.action_source = get<std::string>(cfg, "data", "action_source");
-  dc.successful_only = get<bool>(cfg, "data", "successful_only");
+  dc.action_source = tc.data.action_source;
+  dc.successful_only = tc.data.successful_only;
   auto ds = episode::Dataset::open(opt.data);
   const auto [train_eps, val_eps] = split_episodes(ds, rs, seed);
   auto open_part = [&](const std::vector<std::string>& names) {
@@ -491,8 +468,8 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   if (val && val->hand_dim() != train.hand_dim())
     throw Error(opt.data, fmt::format("validation episodes have a {}-D hand action, training episodes {}-D",
                                       val->hand_dim(), train.hand_dim()));
-  const AugmentConfig aug = augment_config(cfg);
-  Normalization norm = train.compute_normalization(aug.enabled ? get<double>(cfg, "augment", "norm_margin") : 0.0);
+  const AugmentConfig aug = augment_config(tc.augment);
+  Normalization norm = train.compute_normalization(aug.enabled ? tc.augment.norm_margin : 0.0);
   if (uses_codes(scheme)) {
     int k = quant::HandCodebook::load(opt.quant).num_states();
     if (norm.num_codes > k) throw Error(opt.data, fmt::format("hand labels use {} codes, the quantizer has {}", norm.num_codes, k));
@@ -507,21 +484,19 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   Rng init = stream(seed, kInit, 0);
   policy::Policy model(pc, init);
   auto params = model.parameters();
-  const auto betas = get<std::vector<double>>(cfg, "train", "betas");
-  if (betas.size() != 2) throw Error("config train.betas", "needs 2 numbers");
-  optim::AdamW adam(params, get<double>(cfg, "train", "lr"), betas[0], betas[1], 1e-8, get<double>(cfg, "train", "weight_decay"));
-  const int epochs = get<int>(cfg, "train", "epochs");
-  const int64_t batch_size = get<int64_t>(cfg, "train", "batch_size");
+  const auto& betas = tc.train.betas;
+  optim::AdamW adam(params, tc.train.lr, betas[0], betas[1], 1e-8, tc.train.weight_decay);
+  const int epochs = tc.train.epochs;
+  const int64_t batch_size = tc.train.batch_size;
   if (epochs < 1 || batch_size < 1) throw UsageError("train.epochs and train.batch_size must be >= 1");
   const int64_t steps_per_epoch = (static_cast<int64_t>(train.size()) + batch_size - 1) / batch_size;
-  const auto sched = optim::LrSchedule::cosine(get<double>(cfg, "train", "lr"), get<int64_t>(cfg, "train", "warmup_steps"),
-                                               steps_per_epoch * epochs, get<double>(cfg, "train", "min_lr"));
-  const double clip = get<double>(cfg, "train", "grad_clip");
-  const bool use_ema = get<bool>(cfg, "train", "ema");
+  const auto sched = optim::LrSchedule::cosine(tc.train.lr, tc.train.warmup_steps, steps_per_epoch * epochs, tc.train.min_lr);
+  const double clip = tc.train.grad_clip;
+  const bool use_ema = tc.train.ema;
   std::unique_ptr<optim::Ema> ema;
-  if (use_ema) ema = std::make_unique<optim::Ema>(params, get<double>(cfg, "train", "ema_decay"));
-  const int save_every = std::max(1, get<int>(cfg, "train", "save_every"));
-  const int val_every = std::max(1, get<int>(cfg, "train", "val_every"));
+  if (use_ema) ema = std::make_unique<optim::Ema>(params, tc.train.ema_decay);
+  const int save_every = std::max(1, tc.train.save_every);
+  const int val_every = std::max(1, tc.train.val_every);
 
   // ---- run folder (rank 0 writes it) ----
   if (writer) fs::make_dirs(run / "checkpoints");
@@ -529,11 +504,11 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   int start_epoch = 0;
   int64_t step = 0;
   if (resume_ckpt.empty()) {
-    json tc = {{"config", cfg},          {"data", opt.data},      {"quant", opt.quant},       {"hand", opt.hand},
-               {"split", opt.split},     {"task", opt.task},      {"train_episodes", train_eps},
-               {"val_episodes", val_eps}};
+    json saved = {{"config", cfg},          {"data", opt.data},      {"quant", opt.quant},       {"hand", opt.hand},
+                  {"split", opt.split},     {"task", opt.task},      {"train_episodes", train_eps},
+                  {"val_episodes", val_eps}};
     if (writer) {
-      fs::atomic_write(run / "train_config.json", tc.dump(2) + "\n");
+      fs::atomic_write(run / "train_config.json", saved.dump(2) + "\n");
       std::vector<InputRecord> inputs = {{"dataset", opt.data, ds.fingerprint()}};
       if (!opt.quant.empty()) inputs.push_back({"quantizer", opt.quant, quant_hash});
       write_provenance(run.string(), inputs, {{"training_samples", train.size()}, {"processes", nproc}});

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
+#include "core/config_table.h"
 #include "core/fs.h"
 #include "nn/checkpoint.h"
 
@@ -65,63 +66,69 @@ int PolicyConfig::diffusion_dim() const {
   }
 }
 
-namespace {
-
-json to_j(const PolicyConfig& c) {
-  const auto &e = c.encoder;
-  const auto &t = c.transformer;
-  const auto &u = c.unet;
-  const auto &d = c.diffusion;
-  return json{
-      {"name", c.name},
-      {"encoder",
-       {{"in_channels", e.in_channels}, {"init_dim", e.init_dim}, {"planes", e.planes}, {"out_channels", e.out_channels},
-        {"conv1_kernel", e.conv1_kernel}, {"stem_bn_momentum", e.stem_bn_momentum},
-        {"block_bn_momentum", e.block_bn_momentum}, {"max_tokens", e.max_tokens}, {"pos_max", e.pos_max},
-        {"pos_temperature", e.pos_temperature}}},
-      {"transformer",
-       {{"d_model", t.d_model}, {"heads", t.heads}, {"encoder_layers", t.encoder_layers},
-        {"decoder_layers", t.decoder_layers}, {"dim_feedforward", t.dim_feedforward}, {"dropout", t.dropout}}},
-      {"unet",
-       {{"down_dims", u.down_dims}, {"kernel_size", u.kernel_size}, {"n_groups", u.n_groups},
-        {"step_embed_dim", u.step_embed_dim}}},
-      {"diffusion",
-       {{"num_train_timesteps", d.num_train_timesteps}, {"max_beta", d.max_beta}, {"clip_sample", d.clip_sample},
-        {"clip_sample_range", d.clip_sample_range}, {"set_alpha_to_one", d.set_alpha_to_one},
-        {"steps_offset", d.steps_offset}, {"num_inference_steps", d.num_inference_steps},
-        {"prediction_type", d.prediction_type}}},
-      {"hand", hand_scheme_name(c.hand)},
-      {"horizon", c.horizon},
-      {"arm_dim", c.arm_dim},
-      {"hand_dim", c.hand_dim},
-      {"num_codes", c.num_codes},
-      {"classify_use_arm", c.classify_use_arm},
-      {"classify_hidden", c.classify_hidden},
-      {"classify_weight", c.classify_weight},
-  };
+// The field tables (core/config_table.h): each field of the policy's configuration named once, for
+// policy.json's writing and reading alike. (The hand scheme is a string; PolicyConfig's own.)
+template <class F>
+void fields(EncoderConfig& e, F&& f) {
+  f("in_channels", e.in_channels);
+  f("init_dim", e.init_dim);
+  f("planes", e.planes);
+  f("out_channels", e.out_channels);
+  f("conv1_kernel", e.conv1_kernel);
+  f("stem_bn_momentum", e.stem_bn_momentum);
+  f("block_bn_momentum", e.block_bn_momentum);
+  f("max_tokens", e.max_tokens);
+  f("pos_max", e.pos_max);
+  f("pos_temperature", e.pos_temperature);
+}
+template <class F>
+void fields(TransformerConfig& t, F&& f) {
+  f("d_model", t.d_model);
+  f("heads", t.heads);
+  f("encoder_layers", t.encoder_layers);
+  f("decoder_layers", t.decoder_layers);
+  f("dim_feedforward", t.dim_feedforward);
+  f("dropout", t.dropout);
+}
+template <class F>
+void fields(UnetConfig& u, F&& f) {
+  f("down_dims", u.down_dims);
+  f("kernel_size", u.kernel_size);
+  f("n_groups", u.n_groups);
+  f("step_embed_dim", u.step_embed_dim);
+}
+template <class F>
+void fields(DiffusionConfig& d, F&& f) {
+  f("num_train_timesteps", d.num_train_timesteps);
+  f("max_beta", d.max_beta);
+  f("clip_sample", d.clip_sample);
+  f("clip_sample_range", d.clip_sample_range);
+  f("set_alpha_to_one", d.set_alpha_to_one);
+  f("steps_offset", d.steps_offset);
+  f("num_inference_steps", d.num_inference_steps);
+  f("prediction_type", d.prediction_type);
+}
+template <class F>
+void fields(PolicyConfig& c, F&& f) {
+  f("name", c.name);
+  f("encoder", c.encoder);
+  f("transformer", c.transformer);
+  f("unet", c.unet);
+  f("diffusion", c.diffusion);
+  f("horizon", c.horizon);
+  f("arm_dim", c.arm_dim);
+  f("hand_dim", c.hand_dim);
+  f("num_codes", c.num_codes);
+  f("classify_use_arm", c.classify_use_arm);
+  f("classify_hidden", c.classify_hidden);
+  f("classify_weight", c.classify_weight);
 }
 
-// Reads obj[key] into v when present; records the key as seen.
-template <class V>
-void get(const json& obj, const char* key, V& v, std::vector<std::string>& seen) {
-  seen.push_back(key);
-  if (!obj.contains(key)) return;
-  try {
-    v = obj.at(key).get<V>();
-  } catch (const json::exception& ex) {
-    throw Error(fmt::format("policy config: field '{}': {}", key, ex.what()));
-  }
+std::string PolicyConfig::to_json() const {
+  json j = config_table::to_json(*this);
+  j["hand"] = hand_scheme_name(hand);
+  return j.dump(2);
 }
-
-void check_known(const json& obj, const std::vector<std::string>& seen, const std::string& where) {
-  for (auto it = obj.begin(); it != obj.end(); ++it)
-    if (std::find(seen.begin(), seen.end(), it.key()) == seen.end())
-      throw Error(fmt::format("policy config: unknown field '{}{}'", where, it.key()));
-}
-
-}  // namespace
-
-std::string PolicyConfig::to_json() const { return to_j(*this).dump(2); }
 
 PolicyConfig PolicyConfig::from_json(const std::string& text) {
   json j;
@@ -132,72 +139,17 @@ PolicyConfig PolicyConfig::from_json(const std::string& text) {
   }
   if (!j.is_object()) throw Error("policy config: expected a JSON object");
   PolicyConfig c;
-  std::vector<std::string> seen;
-  get(j, "name", c.name, seen);
-  std::string hand = hand_scheme_name(c.hand);
-  get(j, "hand", hand, seen);
-  try {
-    c.hand = parse_hand_scheme(hand);
-  } catch (const UsageError& e) {
-    throw Error(std::string("policy config: ") + e.what());
+  if (j.contains("hand")) {
+    try {
+      c.hand = parse_hand_scheme(j.at("hand").get<std::string>());
+    } catch (const UsageError& e) {
+      throw Error(std::string("policy config: ") + e.what());
+    } catch (const json::exception& e) {
+      throw Error(std::string("policy config: field 'hand': ") + e.what());
+    }
+    j.erase("hand");
   }
-  get(j, "horizon", c.horizon, seen);
-  get(j, "arm_dim", c.arm_dim, seen);
-  get(j, "hand_dim", c.hand_dim, seen);
-  get(j, "num_codes", c.num_codes, seen);
-  get(j, "classify_use_arm", c.classify_use_arm, seen);
-  get(j, "classify_hidden", c.classify_hidden, seen);
-  get(j, "classify_weight", c.classify_weight, seen);
-  auto section = [&](const char* key, auto&& fill) {
-    seen.push_back(key);
-    if (!j.contains(key)) return;
-    const json& s = j.at(key);
-    if (!s.is_object()) throw Error(fmt::format("policy config: '{}' must be an object", key));
-    std::vector<std::string> ss;
-    fill(s, ss);
-    check_known(s, ss, std::string(key) + ".");
-  };
-  section("encoder", [&](const json& s, std::vector<std::string>& ss) {
-    auto& e = c.encoder;
-    get(s, "in_channels", e.in_channels, ss);
-    get(s, "init_dim", e.init_dim, ss);
-    get(s, "planes", e.planes, ss);
-    get(s, "out_channels", e.out_channels, ss);
-    get(s, "conv1_kernel", e.conv1_kernel, ss);
-    get(s, "stem_bn_momentum", e.stem_bn_momentum, ss);
-    get(s, "block_bn_momentum", e.block_bn_momentum, ss);
-    get(s, "max_tokens", e.max_tokens, ss);
-    get(s, "pos_max", e.pos_max, ss);
-    get(s, "pos_temperature", e.pos_temperature, ss);
-  });
-  section("transformer", [&](const json& s, std::vector<std::string>& ss) {
-    auto& t = c.transformer;
-    get(s, "d_model", t.d_model, ss);
-    get(s, "heads", t.heads, ss);
-    get(s, "encoder_layers", t.encoder_layers, ss);
-    get(s, "decoder_layers", t.decoder_layers, ss);
-    get(s, "dim_feedforward", t.dim_feedforward, ss);
-    get(s, "dropout", t.dropout, ss);
-  });
-  section("unet", [&](const json& s, std::vector<std::string>& ss) {
-    auto& u = c.unet;
-    get(s, "down_dims", u.down_dims, ss);
-    get(s, "kernel_size", u.kernel_size, ss);
-    get(s, "n_groups", u.n_groups, ss);
-    get(s, "step_embed_dim", u.step_embed_dim, ss);
-  });
-  section("diffusion", [&](const json& s, std::vector<std::string>& ss) {
-    auto& d = c.diffusion;
-    get(s, "num_train_timesteps", d.num_train_timesteps, ss);
-    get(s, "max_beta", d.max_beta, ss);
-    get(s, "clip_sample", d.clip_sample, ss);
-    get(s, "clip_sample_range", d.clip_sample_range, ss);
-    get(s, "set_alpha_to_one", d.set_alpha_to_one, ss);
-    get(s, "steps_offset", d.steps_offset, ss);
-    get(s, "num_inference_steps", d.num_inference_steps, ss);
-    get(s, "prediction_type", d.prediction_type, ss);
-  });
-  check_known(j, seen, "");
+  config_table::from_json(j, c, "policy config");
   c.validate();
   return c;
 }
