@@ -157,6 +157,18 @@ int Cell::site(const std::string& name) const {
   return id;
 }
 
+void Cell::set_texture(const std::string& name, const cv::Mat& rgb) {
+  int id = mj_name2id(m_, mjOBJ_TEXTURE, name.c_str());
+  if (id < 0) throw dq::Error("model has no texture '" + name + "'");
+  if (renderer_) throw dq::Error("texture '" + name + "': set_texture() after the first render has no effect");
+  if (m_->tex_type[id] != mjTEXTURE_2D) throw dq::Error("texture '" + name + "' is not a 2d texture");
+  if (rgb.type() != CV_8UC3 || rgb.cols != m_->tex_width[id] || rgb.rows != m_->tex_height[id])
+    throw dq::Error(fmt::format("texture '{}' is {}x{} RGB, got a {}x{} image of type {}", name, m_->tex_width[id],
+                                m_->tex_height[id], rgb.cols, rgb.rows, rgb.type()));
+  mjtByte* dst = mm_->tex_rgb + m_->tex_adr[id];
+  for (int r = 0; r < rgb.rows; ++r) std::memcpy(dst + size_t(3) * rgb.cols * r, rgb.ptr<unsigned char>(r), size_t(3) * rgb.cols);
+}
+
 bool Cell::in_contact(int a, int b) const {
   for (int i = 0; i < d_->ncon; ++i) {
     const mjContact& c = d_->contact[i];

@@ -92,6 +92,12 @@ class Cell {
   std::vector<episode::CameraInfo> camera_infos() const;
   const Renderer* renderer() const { return renderer_.get(); }
 
+  // Replaces the pixels of the model's 2D texture `name` (declared in the scene's assets, e.g.
+  // as builtin="flat" of the same size) with `rgb` (CV_8UC3, RGB order, row 0 = the texture's
+  // first row as MuJoCo stores it). Must be called before the first render (the renderer uploads
+  // textures when it is created); throws dq::Error otherwise or on a size mismatch.
+  void set_texture(const std::string& name, const cv::Mat& rgb);
+
   int body(const std::string& name) const;  // throws if missing
   int geom(const std::string& name) const;
   int joint(const std::string& name) const;

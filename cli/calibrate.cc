@@ -1,0 +1,137 @@
+// dq calibrate capture | solve: camera extrinsics from ChArUco views (lib/calib; docs/calibrate.md).
+#include <memory>
+
+#include <fmt/format.h>
+
+#include "calib/capture.h"
+#include "calib/rig.h"
+#include "calib/solve.h"
+#include "cli/command.h"
+#include "core/error.h"
+#include "core/log.h"
+
+namespace dq::cli {
+namespace {
+
+struct CaptureOpts : calib::SimCaptureOptions {
+  std::string backend, rig, motion_name = "random";
+  bool no_wrist = false, no_board = false, raycast = false;
+};
+
+int run_capture(CaptureOpts o) {
+  if (!o.rig.empty() && !o.backend.empty())
+    throw UsageError("give either --backend or --rig, not both");
+  if (o.rig.empty() && o.backend.empty()) throw UsageError("--backend sim or --rig rig.yaml is required");
+  if (!o.rig.empty()) {
+    calib::Rig rig = calib::load_rig(o.rig);  // throws for a backend that does not exist yet
+    o.width = rig.width;
+    o.height = rig.height;
+    o.wrist = rig.wrist;
+  } else if (o.backend != "sim") {
+    throw UsageError(fmt::format("--backend '{}': only 'sim' is available (real drivers: issue 15)", o.backend));
+  }
+  if (o.no_wrist) o.wrist = false;
+  o.board = !o.no_board;
+  o.allow_egl = !o.raycast;
+  if (o.motion_name == "random")
+    o.motion = calib::Motion::kRandom;
+  else if (o.motion_name == "translation")
+    o.motion = calib::Motion::kTranslation;
+  else
+    throw UsageError(fmt::format("--motion '{}': random or translation", o.motion_name));
+  auto r = calib::capture_sim(o);
+  log::info("wrote {} views ({} candidate poses rejected: unreachable or board out of view) to {}", r.views,
+            r.rejected_poses, o.out);
+  return kExitOk;
+}
+
+int run_solve(calib::SolveOptions o) {
+  auto r = calib::solve(o);
+  log::info("overall reprojection RMS {:.3f} px over {} corners, {} Ceres iterations", r.rms_px, r.observations,
+            r.iterations);
+  for (const auto& c : r.cameras) {
+    std::string line = fmt::format("  {:<13} {:<6} {} RMS {:.3f} px in {} views, std {:.2f}/{:.2f}/{:.2f} mm {:.3f}/{:.3f}/{:.3f} deg",
+                                   c.name, c.serial, c.on_tcp ? "tcp_T_cam " : "base_T_cam", c.rms_px, c.views_seen,
+                                   c.std_mm[0], c.std_mm[1], c.std_mm[2], c.std_deg[0], c.std_deg[1], c.std_deg[2]);
+    if (c.err_mm) line += fmt::format("; error vs truth {:.3f} mm {:.4f} deg", *c.err_mm, *c.err_deg);
+    int outliers = 0;
+    for (const auto& v : c.views) outliers += v.outlier;
+    if (outliers) line += fmt::format("; {} outlier view(s), see report.txt", outliers);
+    log::info("{}", line);
+  }
+  log::info("wrote {} (calibration.json sha256 {})", r.dir, r.sha256);
+  std::printf("%s\n", r.dir.c_str());
+  return kExitOk;
+}
+
+CommandSpec capture_spec() {
+  return {"calibrate capture",
+          "Capture ChArUco views for camera calibration (the arm moves the wrist camera over a board)",
+          "The robot moves the wrist camera through a set of poses looking at a ChArUco board lying on the table;\n"
+          "at each pose every camera's colour and depth image and the measured TCP pose are stored. The sim\n"
+          "backend renders the cell (EGL) with a 7x5 ChArUco board (50 mm squares, DICT_4X4_50) and also writes\n"
+          "the true extrinsics (truth.json). --noise-px warps each image by a smooth random displacement field\n"
+          "(corners move by ~sigma px); --noise-depth adds Gaussian depth noise. --rig reads rig.yaml: its\n"
+          "backend must be 'sim' today (the real drivers are issue 15). Folder format: docs/calibrate.md.\n"
+          "Next: dq calibrate solve CALIB.",
+          {"dq calibrate capture --backend sim --out out/calib", "dq calibrate capture --backend sim --out out/calib --views 20 --noise-px 0.3 --seed 2",
+           "dq calibrate capture --rig rig.yaml --out out/calib"},
+          [](CLI::App& app) {
+            auto o = std::make_shared<CaptureOpts>();
+            app.add_option("--backend", o->backend, "Where the cameras and arm come from: sim");
+            app.add_option("--rig", o->rig, "Rig description (rig.yaml) instead of --backend");
+            app.add_option("-o,--out", o->out, "Capture folder to write")->required();
+            app.add_option("--views", o->views, "Number of views")->capture_default_str()->check(CLI::Range(1, 1000));
+            app.add_option("--seed", o->seed, "Random seed (poses, noise)")->capture_default_str();
+            app.add_option("--noise-px", o->noise_px, "Image warp noise sigma (px)")->capture_default_str()->check(non_negative);
+            app.add_option("--noise-depth", o->noise_depth_m, "Depth noise sigma (m)")->capture_default_str()->check(non_negative);
+            app.add_option("--width", o->width, "Camera width (sim)")->capture_default_str()->check(CLI::Range(64, 4096));
+            app.add_option("--height", o->height, "Camera height (sim)")->capture_default_str()->check(CLI::Range(48, 4096));
+            app.add_option("--motion", o->motion_name, "random, or translation (a degenerate capture, to test solve's check)")
+                ->capture_default_str();
+            app.add_flag("--no-wrist", o->no_wrist, "No wrist camera (sim)");
+            app.add_flag("--no-board", o->no_board, "No board in the cell (sim; to test solve's check)");
+            app.add_flag("--raycast", o->raycast, "Ray-cast cameras instead of EGL (no board texture)");
+            app.add_flag("--force", o->force, "Replace an existing capture in the folder");
+            return [o] { return run_capture(*o); };
+          }};
+}
+
+CommandSpec solve_spec() {
+  return {"calibrate solve",
+          "Solve camera extrinsics from a capture (ChArUco, hand-eye, one joint Ceres refinement)",
+          "Detects the ChArUco corners in every image (OpenCV aruco), estimates the board pose per view (PnP),\n"
+          "initialises the wrist camera by hand-eye calibration (cv::calibrateHandEye, Park) and each fixed\n"
+          "camera from its PnP poses, then refines every fixed camera's base_T_cam, the wrist camera's\n"
+          "tcp_T_cam and the board's pose jointly in Ceres over all corners (Huber loss, SuiteSparse).\n"
+          "Writes a timestamped calibration folder under --out (default CALIB/calibrations): calibration.json\n"
+          "(per camera serial: base_T_cam or tcp_T_cam as 16 row-major numbers, K, std), its sha256, report.txt/\n"
+          "json (RMS per camera and view, outliers flagged, error vs truth.json when present) and a PNG per\n"
+          "camera of detected vs reprojected corners; prints the folder. Errors (exit 1): too few views, a\n"
+          "camera that never sees the board, degenerate motion (no rotation about two axes), a poor fit.",
+          {"dq calibrate solve out/calib", "dq calibrate solve out/calib -o out/calibrations --huber 0.5"},
+          [](CLI::App& app) {
+            auto o = std::make_shared<calib::SolveOptions>();
+            app.add_option("capture", o->capture, "Capture folder (dq calibrate capture)")->required();
+            app.add_option("-o,--out", o->out, "Root folder of calibrations (default CAPTURE/calibrations)");
+            app.add_option("--name", o->timestamp, "Calibration folder name (default: UTC time)");
+            app.add_option("--huber", o->huber_px, "Huber loss scale (px)")->capture_default_str()->check(positive);
+            app.add_option("--min-views", o->min_views, "Views the wrist camera must see the board in")
+                ->capture_default_str()->check(CLI::Range(3, 10000));
+            app.add_option("--min-corners", o->min_corners, "Corners for a detection to count")
+                ->capture_default_str()->check(CLI::Range(4, 10000));
+            app.add_option("--outlier-px", o->outlier_px, "Flag views whose RMS exceeds max(this, 3 x median)")
+                ->capture_default_str()->check(positive);
+            app.add_option("--max-rms", o->max_rms_px, "Refuse a fit whose RMS exceeds this (px)")->capture_default_str()->check(positive);
+            app.add_option("--min-rotation", o->min_rotation_deg, "TCP rotation needed about two axes (deg)")
+                ->capture_default_str()->check(positive);
+            app.add_flag("!--no-images", o->images, "Do not write the reprojection PNGs");
+            return [o] { return run_solve(*o); };
+          }};
+}
+
+DQ_REGISTER_COMMAND(capture_spec());
+DQ_REGISTER_COMMAND(solve_spec());
+
+}  // namespace
+}  // namespace dq::cli

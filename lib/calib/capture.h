@@ -1,0 +1,97 @@
+// dq/calib: a calibration capture — the folder `dq calibrate capture` writes and `solve` reads.
+//
+//   CALIB/capture.json        format "dq-calib-capture" v1: backend, board, cameras (name, serial,
+//                             model, size, K, distortion, depth_scale, mount "fixed" | "tcp"),
+//                             views (index, stamp, tcp [x y z qw qx qy qz] in the base frame,
+//                             base_T_tcp row-major 4x4), the noise that was added (sim)
+//   CALIB/views/NNN/<camera>.color.png   8-bit BGR colour
+//   CALIB/views/NNN/<camera>.depth.png   16-bit depth in depth units (depth_scale m), 0 = none
+//   CALIB/truth.json          sim only: the true extrinsics (fixed cameras' base_T_cam, the wrist
+//                             camera's tcp_T_cam, the board's base_T_board) for checking
+//
+// JSON files are written atomically; capture.json last, so a folder without it is incomplete.
+#pragma once
+#include <array>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "calib/board.h"
+
+namespace dq::calib {
+
+using Mat4 = std::array<double, 16>;  // row-major rigid transform
+
+struct CaptureCamera {
+  std::string name, serial, model;
+  int width = 0, height = 0;
+  std::array<double, 9> K{};
+  std::vector<double> distortion;
+  double depth_scale = 0.001;
+  bool on_tcp = false;  // mounted on the hand (moves with the TCP) or fixed in the cell
+};
+
+struct CaptureView {
+  int index = 0;
+  double stamp = 0;
+  std::array<double, 7> tcp{0, 0, 0, 1, 0, 0, 0};
+  Mat4 base_T_tcp{};
+};
+
+struct Capture {
+  std::string dir;
+  std::string backend;  // "sim"
+  BoardSpec board;
+  std::string board_mount = "table";  // the board is static in the cell ("table")
+  std::vector<CaptureCamera> cameras;
+  std::vector<CaptureView> views;
+  double noise_px = 0, noise_depth_m = 0;
+  uint64_t seed = 0;
+  std::string color_path(int view, const std::string& camera) const;
+  std::string depth_path(int view, const std::string& camera) const;
+};
+
+// The true extrinsics of a simulated capture.
+struct Truth {
+  std::map<std::string, Mat4> base_T_cam;  // fixed cameras, by name
+  std::map<std::string, Mat4> tcp_T_cam;   // cameras on the TCP, by name
+  Mat4 base_T_board{};
+};
+
+// Reads capture.json (and the view list); throws dq::Error naming the file on any problem.
+Capture load_capture(const std::string& dir);
+void save_capture_json(const Capture& c);  // writes <dir>/capture.json atomically
+std::optional<Truth> load_truth(const std::string& dir);  // nullopt if there is no truth.json
+void save_truth(const std::string& dir, const Truth& t);
+
+nlohmann::json mat4_json(const Mat4& T);
+Mat4 mat4_from_json(const nlohmann::json& j, const std::string& where);
+
+// ---- simulated capture -----------------------------------------------------------------------
+enum class Motion { kRandom, kTranslation };  // kTranslation: a degenerate capture (no rotation)
+
+struct SimCaptureOptions {
+  std::string out;
+  int views = 15;
+  uint64_t seed = 0;
+  double noise_px = 0;       // sigma (px) of a smooth random image warp: moves corners by ~sigma px
+  double noise_depth_m = 0;  // sigma (m) of Gaussian depth noise
+  int width = 640, height = 480;
+  bool wrist = true;         // include the wrist camera
+  bool board = true;         // false: no board in the cell (tests the "board never seen" error)
+  Motion motion = Motion::kRandom;
+  bool force = false;        // replace an existing capture in `out`
+  bool allow_egl = true;
+};
+struct SimCaptureResult {
+  int views = 0, rejected_poses = 0;
+};
+// Builds the cell with a ChArUco board on the table, moves the arm so that the wrist camera looks at
+// the board from `views` different poses, renders every camera at each and writes the capture.
+SimCaptureResult capture_sim(const SimCaptureOptions& opt);
+
+}  // namespace dq::calib

@@ -1,0 +1,514 @@
+#include "calib/solve.h"
+
+#include <ceres/ceres.h>
+#include <ceres/manifold.h>
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <ctime>
+#include <filesystem>
+#include <numeric>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "calib/internal/geometry.h"
+#include "calib/internal/reprojection.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/hash.h"
+#include "core/log.h"
+#include "core/progress.h"
+
+namespace dq::calib {
+
+namespace stdfs = std::filesystem;
+using internal::Iso;
+using json = nlohmann::json;
+
+namespace {
+
+cv::Mat cv_K(const std::array<double, 9>& K) {
+  cv::Mat m(3, 3, CV_64F);
+  for (int i = 0; i < 9; ++i) m.at<double>(i / 3, i % 3) = K[i];
+  return m;
+}
+cv::Mat cv_D(const std::vector<double>& d) { return d.empty() ? cv::Mat::zeros(1, 5, CV_64F) : cv::Mat(d).clone().reshape(1, 1); }
+
+Iso from_rt(const cv::Mat& rvec, const cv::Mat& tvec) {
+  cv::Mat R;
+  cv::Rodrigues(rvec, R);
+  Iso T = Iso::Identity();
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) T.linear()(i, j) = R.at<double>(i, j);
+    T.translation()(i) = tvec.at<double>(i);
+  }
+  return T;
+}
+
+internal::Pinhole pinhole(const CaptureCamera& c) {
+  internal::Pinhole p;
+  p.fx = c.K[0];
+  p.fy = c.K[4];
+  p.cx = c.K[2];
+  p.cy = c.K[5];
+  for (size_t i = 0; i < std::min<size_t>(5, c.distortion.size()); ++i) p.dist[i] = c.distortion[i];
+  if (c.distortion.size() > 5)
+    throw dq::Error(fmt::format("camera '{}': {} distortion coefficients; only the 5-term plumb-bob model is supported",
+                                c.name, c.distortion.size()));
+  return p;
+}
+
+Eigen::Vector2d project_point(const internal::Pinhole& c, const Eigen::Vector3d& p) { return internal::project(c, p); }
+
+struct Obs {
+  int cam = 0, view = 0, id = 0;
+  Eigen::Vector2d uv;
+};
+
+std::string utc_stamp() {
+  std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y%m%dT%H%M%SZ", &tm);
+  return buf;
+}
+std::string utc_iso() {
+  std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+std::pair<double, double> pose_error(const Mat4& a, const Mat4& b) {
+  Iso A = internal::to_iso(a), B = internal::to_iso(b);
+  return {1000.0 * (A.translation() - B.translation()).norm(), internal::angle_deg(A.linear().transpose() * B.linear())};
+}
+
+void check_rotation_diversity(const std::vector<Mat4>& base_T_tcp, double min_deg, const std::string& camera) {
+  // Scatter of the relative rotations' rotation vectors: its eigenvalues say how much rotation there
+  // is about the principal axes. Hand-eye needs two non-parallel rotation axes.
+  Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+  double max_angle = 0;
+  int pairs = 0;
+  for (size_t i = 0; i < base_T_tcp.size(); ++i)
+    for (size_t j = i + 1; j < base_T_tcp.size(); ++j) {
+      Eigen::Matrix3d R = internal::to_iso(base_T_tcp[i]).linear().transpose() * internal::to_iso(base_T_tcp[j]).linear();
+      Eigen::AngleAxisd aa(R);
+      Eigen::Vector3d w = aa.axis() * aa.angle() * 180.0 / M_PI;
+      max_angle = std::max(max_angle, aa.angle() * 180.0 / M_PI);
+      S += w * w.transpose();
+      ++pairs;
+    }
+  if (pairs == 0) throw dq::Error(fmt::format("camera '{}': one view is not a motion", camera));
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(S / pairs);
+  const double second = std::sqrt(std::max(0.0, es.eigenvalues()(1)));  // rms rotation about the 2nd axis (deg)
+  if (max_angle < min_deg)
+    throw dq::Error(fmt::format(
+        "camera '{}': degenerate motion: the TCP rotates at most {:.2f} deg between the {} views (pure translation); "
+        "hand-eye calibration needs rotations of >= {:.0f} deg about two non-parallel axes",
+        camera, max_angle, base_T_tcp.size(), min_deg));
+  if (second < 0.5 * min_deg)
+    throw dq::Error(fmt::format(
+        "camera '{}': degenerate motion: the TCP rotates about one axis only (rms {:.2f} deg about the second axis, "
+        "needs >= {:.1f}); hand-eye calibration needs rotations about two non-parallel axes",
+        camera, second, 0.5 * min_deg));
+}
+
+Mat4 hand_eye(const std::vector<Mat4>& base_T_tcp, const std::vector<Mat4>& cam_T_board) {
+  DQ_CHECK(base_T_tcp.size() == cam_T_board.size());
+  std::vector<cv::Mat> Rg, tg, Rt, tt;
+  auto split = [](const Mat4& a, std::vector<cv::Mat>& R, std::vector<cv::Mat>& t) {
+    cv::Mat r(3, 3, CV_64F), v(3, 1, CV_64F);
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) r.at<double>(i, j) = a[4 * i + j];
+      v.at<double>(i) = a[4 * i + 3];
+    }
+    R.push_back(r);
+    t.push_back(v);
+  };
+  for (size_t i = 0; i < base_T_tcp.size(); ++i) {
+    split(base_T_tcp[i], Rg, tg);
+    split(cam_T_board[i], Rt, tt);
+  }
+  cv::Mat R, t;
+  cv::calibrateHandEye(Rg, tg, Rt, tt, R, t, cv::CALIB_HAND_EYE_PARK);
+  Mat4 T{};
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) T[4 * i + j] = R.at<double>(i, j);
+    T[4 * i + 3] = t.at<double>(i);
+  }
+  T[15] = 1;
+  return T;
+}
+
+SolveResult solve(const SolveOptions& opt) {
+  const Capture cap = load_capture(opt.capture);
+  const auto truth = load_truth(opt.capture);
+  const int ncam = static_cast<int>(cap.cameras.size()), nview = static_cast<int>(cap.views.size());
+  const auto P = board_corners(cap.board);
+
+  // ---- detection and per-view PnP --------------------------------------------------------------
+  struct Det {
+    Detection d;
+    bool ok = false;
+    Iso cam_T_board = Iso::Identity();
+    double pnp_rms = 0;
+  };
+  std::vector<std::vector<Det>> det(ncam, std::vector<Det>(nview));
+  std::vector<cv::Mat> best_image(ncam);
+  std::vector<int> best_view(ncam, -1), best_count(ncam, 0);
+  {
+    Progress progress("detect", int64_t(ncam) * nview, "images");
+    for (int v = 0; v < nview; ++v)
+      for (int c = 0; c < ncam; ++c) {
+        const auto& cam = cap.cameras[c];
+        const std::string path = cap.color_path(cap.views[v].index, cam.name);
+        cv::Mat img = cv::imread(path, cv::IMREAD_COLOR);
+        if (img.empty()) throw dq::Error(path, "missing or unreadable colour image");
+        if (img.cols != cam.width || img.rows != cam.height)
+          throw dq::Error(path, fmt::format("image is {}x{}, camera '{}' is {}x{}", img.cols, img.rows, cam.name,
+                                            cam.width, cam.height));
+        Det& d = det[c][v];
+        d.d = detect(img, cap.board, cam.K, cam.distortion);
+        if (d.d.size() > best_count[c]) {
+          best_count[c] = d.d.size();
+          best_view[c] = v;
+          best_image[c] = img;
+        }
+        if (d.d.size() >= std::max(opt.min_corners, 4)) {
+          std::vector<cv::Point3f> obj;
+          for (int id : d.d.ids) obj.emplace_back(P[id].x(), P[id].y(), P[id].z());
+          cv::Mat rvec, tvec;
+          cv::Mat K = cv_K(cam.K), D = cv_D(cam.distortion);
+          bool ok = cv::solvePnP(obj, d.d.corners, K, D, rvec, tvec, false, cv::SOLVEPNP_IPPE);
+          if (ok) ok = cv::solvePnP(obj, d.d.corners, K, D, rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
+          if (ok) {
+            std::vector<cv::Point2f> proj;
+            cv::projectPoints(obj, rvec, tvec, K, D, proj);
+            double s = 0;
+            for (size_t k = 0; k < proj.size(); ++k) s += std::pow(cv::norm(proj[k] - d.d.corners[k]), 2);
+            d.pnp_rms = std::sqrt(s / proj.size());
+            d.cam_T_board = from_rt(rvec, tvec);
+            d.ok = true;
+          }
+        }
+        progress.advance();
+      }
+  }
+
+  // ---- which cameras can be calibrated ---------------------------------------------------------
+  std::vector<int> seen(ncam, 0);
+  for (int c = 0; c < ncam; ++c)
+    for (int v = 0; v < nview; ++v) seen[c] += det[c][v].ok;
+  int ntcp = 0;
+  for (int c = 0; c < ncam; ++c) {
+    const auto& cam = cap.cameras[c];
+    if (cam.on_tcp) ++ntcp;
+    if (seen[c] == 0)
+      throw dq::Error(opt.capture,
+                      fmt::format("camera '{}' ({}): the board was not seen in any of the {} views (at most {} corners "
+                                  "in one image, {} needed)",
+                                  cam.name, cam.serial, nview, best_count[c], opt.min_corners));
+    if (cam.on_tcp && seen[c] < opt.min_views)
+      throw dq::Error(opt.capture, fmt::format("camera '{}' ({}): too few views: the board was seen in {} of {} views, "
+                                               "hand-eye calibration needs at least {}",
+                                               cam.name, cam.serial, seen[c], nview, opt.min_views));
+  }
+  if (ntcp == 0)
+    throw dq::Error(opt.capture, "no camera on the TCP: with the board static on the table, a camera on the TCP "
+                                 "is what ties the board to the robot base");
+
+  // ---- initialisation --------------------------------------------------------------------------
+  std::vector<Iso> T(ncam, Iso::Identity());  // base_T_cam or tcp_T_cam
+  std::vector<Iso> board_estimates;
+  for (int c = 0; c < ncam; ++c) {
+    const auto& cam = cap.cameras[c];
+    if (!cam.on_tcp) continue;
+    std::vector<Mat4> g, t;
+    for (int v = 0; v < nview; ++v)
+      if (det[c][v].ok) {
+        g.push_back(cap.views[v].base_T_tcp);
+        t.push_back(internal::to_array(det[c][v].cam_T_board));
+      }
+    check_rotation_diversity(g, opt.min_rotation_deg, cam.name);
+    T[c] = internal::to_iso(hand_eye(g, t));
+    for (int v = 0; v < nview; ++v)
+      if (det[c][v].ok) board_estimates.push_back(internal::to_iso(cap.views[v].base_T_tcp) * T[c] * det[c][v].cam_T_board);
+  }
+  Iso base_T_board = internal::mean_pose(board_estimates);
+  for (int c = 0; c < ncam; ++c) {
+    if (cap.cameras[c].on_tcp) continue;
+    std::vector<Iso> est;
+    for (int v = 0; v < nview; ++v)
+      if (det[c][v].ok) est.push_back(base_T_board * det[c][v].cam_T_board.inverse());
+    T[c] = internal::mean_pose(est);
+  }
+  std::vector<Iso> T_init = T;
+
+  // ---- joint refinement ------------------------------------------------------------------------
+  std::vector<Obs> obs;
+  for (int c = 0; c < ncam; ++c)
+    for (int v = 0; v < nview; ++v) {
+      const auto& d = det[c][v];
+      if (!d.ok) continue;
+      for (int k = 0; k < d.d.size(); ++k) obs.push_back({c, v, d.d.ids[k], Eigen::Vector2d(d.d.corners[k].x, d.d.corners[k].y)});
+    }
+  std::vector<std::array<double, 4>> q(ncam + 1);  // Eigen order x y z w; [ncam] = board
+  std::vector<std::array<double, 3>> t(ncam + 1);
+  auto store = [&](int i, const Iso& X) {
+    Eigen::Quaterniond qq(X.linear());
+    qq.normalize();
+    q[i] = {qq.x(), qq.y(), qq.z(), qq.w()};
+    t[i] = {X.translation().x(), X.translation().y(), X.translation().z()};
+  };
+  auto load = [&](int i) {
+    Iso X = Iso::Identity();
+    X.linear() = Eigen::Quaterniond(q[i][3], q[i][0], q[i][1], q[i][2]).normalized().toRotationMatrix();
+    X.translation() = Eigen::Vector3d(t[i][0], t[i][1], t[i][2]);
+    return X;
+  };
+  for (int c = 0; c < ncam; ++c) store(c, T[c]);
+  store(ncam, base_T_board);
+
+  std::vector<internal::Pinhole> pin;
+  for (const auto& cam : cap.cameras) pin.push_back(pinhole(cam));
+  ceres::Problem problem;
+  for (int i = 0; i <= ncam; ++i) {
+    problem.AddParameterBlock(q[i].data(), 4, new ceres::EigenQuaternionManifold);
+    problem.AddParameterBlock(t[i].data(), 3);
+  }
+  for (const auto& o : obs) {
+    auto* f = new internal::ReprojectionCost;
+    f->cam = pin[o.cam];
+    f->P = P[o.id];
+    f->uv = o.uv;
+    f->on_tcp = cap.cameras[o.cam].on_tcp;
+    if (f->on_tcp) {
+      Iso X = internal::to_iso(cap.views[o.view].base_T_tcp);
+      f->R_tcp = X.linear();
+      f->t_tcp = X.translation();
+    }
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<internal::ReprojectionCost, 2, 4, 3, 4, 3>(f),
+                             new ceres::HuberLoss(opt.huber_px), q[o.cam].data(), t[o.cam].data(), q[ncam].data(),
+                             t[ncam].data());
+  }
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  so.max_num_iterations = 200;
+  so.function_tolerance = 1e-12;
+  so.gradient_tolerance = 1e-12;
+  so.parameter_tolerance = 1e-12;
+  so.num_threads = 1;
+  ceres::Solver::Summary summary;
+  log::info("refining {} cameras and the board over {} corner observations (Ceres, SuiteSparse)", ncam, obs.size());
+  ceres::Solve(so, &problem, &summary);
+  if (!summary.IsSolutionUsable())
+    throw dq::Error(opt.capture, "Ceres refinement failed: " + summary.message);
+  for (int c = 0; c < ncam; ++c) T[c] = load(c);
+  base_T_board = load(ncam);
+
+  // ---- residuals -------------------------------------------------------------------------------
+  SolveResult res;
+  res.observations = static_cast<int>(obs.size());
+  res.iterations = static_cast<int>(summary.iterations.size());
+  res.base_T_board = internal::to_array(base_T_board);
+  auto cam_T_board_of = [&](int c, int v) {
+    if (cap.cameras[c].on_tcp) return (internal::to_iso(cap.views[v].base_T_tcp) * T[c]).inverse() * base_T_board;
+    return T[c].inverse() * base_T_board;
+  };
+  std::vector<std::vector<double>> view_ss(ncam, std::vector<double>(nview, 0));
+  std::vector<std::vector<int>> view_n(ncam, std::vector<int>(nview, 0));
+  double total_ss = 0;
+  for (const auto& o : obs) {
+    Eigen::Vector2d e = project_point(pin[o.cam], cam_T_board_of(o.cam, o.view) * P[o.id]) - o.uv;
+    view_ss[o.cam][o.view] += e.squaredNorm();
+    view_n[o.cam][o.view] += 1;
+    total_ss += e.squaredNorm();
+  }
+  res.rms_px = std::sqrt(total_ss / std::max<size_t>(1, obs.size()));
+
+  // ---- covariance ------------------------------------------------------------------------------
+  // Ceres' covariance assumes unit-variance residuals; scale by the estimated pixel variance.
+  const int nparams = 6 * (ncam + 1);
+  const double dof = std::max(1.0, 2.0 * obs.size() - nparams);
+  const double sigma2 = total_ss / dof;
+  ceres::Covariance::Options copt;
+  copt.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  copt.algorithm_type = ceres::SPARSE_QR;
+  ceres::Covariance cov(copt);
+  std::vector<std::pair<const double*, const double*>> blocks;
+  for (int c = 0; c < ncam; ++c) {
+    blocks.emplace_back(q[c].data(), q[c].data());
+    blocks.emplace_back(t[c].data(), t[c].data());
+  }
+  const bool have_cov = cov.Compute(blocks, &problem);
+  if (!have_cov) log::warn("the covariance of the extrinsics could not be computed (rank-deficient problem)");
+
+  for (int c = 0; c < ncam; ++c) {
+    const auto& cam = cap.cameras[c];
+    CameraResult r;
+    r.name = cam.name;
+    r.serial = cam.serial;
+    r.on_tcp = cam.on_tcp;
+    r.T = internal::to_array(T[c]);
+    r.T_init = internal::to_array(T_init[c]);
+    r.views_seen = seen[c];
+    double ss = 0;
+    int n = 0;
+    std::vector<double> rms;
+    for (int v = 0; v < nview; ++v) {
+      if (view_n[c][v] == 0) continue;
+      ViewResidual vr;
+      vr.view = cap.views[v].index;
+      vr.corners = view_n[c][v];
+      vr.rms_px = std::sqrt(view_ss[c][v] / view_n[c][v]);
+      rms.push_back(vr.rms_px);
+      r.views.push_back(vr);
+      ss += view_ss[c][v];
+      n += view_n[c][v];
+    }
+    r.observations = n;
+    r.rms_px = std::sqrt(ss / std::max(1, n));
+    const double thr = std::max(opt.outlier_px, 3.0 * median(rms));
+    for (auto& vr : r.views) vr.outlier = vr.rms_px > thr;
+    if (have_cov) {
+      double cq[9], ct[9];
+      cov.GetCovarianceMatrixInTangentSpace({q[c].data()}, cq);  // 3x3: the manifold's tangent
+      cov.GetCovarianceBlock(t[c].data(), t[c].data(), ct);
+      for (int i = 0; i < 3; ++i) {
+        r.std_mm[i] = 1000.0 * std::sqrt(std::max(0.0, sigma2 * ct[4 * i]));
+        // EigenQuaternionManifold: q + d = [cos|d|, sin|d| d/|d|] * q, a rotation by 2|d|.
+        r.std_deg[i] = 2.0 * std::sqrt(std::max(0.0, sigma2 * cq[4 * i])) * 180.0 / M_PI;
+      }
+    }
+    if (truth) {
+      const auto& m = cam.on_tcp ? truth->tcp_T_cam : truth->base_T_cam;
+      auto it = m.find(cam.name);
+      if (it != m.end()) {
+        auto [emm, edeg] = pose_error(r.T, it->second);
+        r.err_mm = emm;
+        r.err_deg = edeg;
+        auto [imm, ideg] = pose_error(r.T_init, it->second);
+        r.init_err_mm = imm;
+        r.init_err_deg = ideg;
+      }
+    }
+    res.cameras.push_back(r);
+  }
+  {
+    const CameraResult* worst = &res.cameras[0];
+    for (const auto& r : res.cameras)
+      if (r.rms_px > worst->rms_px) worst = &r;
+    if (worst->rms_px > opt.max_rms_px)
+      throw dq::Error(opt.capture, fmt::format("the fit is poor: camera '{}' reprojects with {:.2f} px RMS (limit {:.2f} "
+                                               "px); check the intrinsics, the board size and the TCP poses",
+                                               worst->name, worst->rms_px, opt.max_rms_px));
+  }
+
+  // ---- the calibration folder ------------------------------------------------------------------
+  const stdfs::path root = opt.out.empty() ? stdfs::path(opt.capture) / "calibrations" : stdfs::path(opt.out);
+  std::string stamp = opt.timestamp.empty() ? utc_stamp() : opt.timestamp;
+  stdfs::path dir = root / stamp;
+  for (int k = 2; stdfs::exists(dir); ++k) dir = root / fmt::format("{}-{}", stamp, k);
+  fs::make_dirs(dir);
+  res.dir = dir.string();
+
+  json cams = json::object();
+  for (int c = 0; c < ncam; ++c) {
+    const auto& cam = cap.cameras[c];
+    const auto& r = res.cameras[c];
+    json e = {{"name", cam.name},          {"model", cam.model},         {"mount", cam.on_tcp ? "tcp" : "fixed"},
+              {"width", cam.width},        {"height", cam.height},       {"K", cam.K},
+              {"distortion", cam.distortion}, {"depth_scale", cam.depth_scale}, {"rms_px", r.rms_px},
+              {"std_mm", r.std_mm},        {"std_deg", r.std_deg}};
+    e[cam.on_tcp ? "tcp_T_cam" : "base_T_cam"] = mat4_json(r.T);
+    cams[cam.serial] = e;
+  }
+  const std::string capture_json = (stdfs::path(opt.capture) / "capture.json").string();
+  json calib = {{"format", "dq-calibration"},
+                {"version", 1},
+                {"created_utc", utc_iso()},
+                {"capture", stdfs::absolute(opt.capture).lexically_normal().string()},
+                {"capture_sha256", sha256_file(capture_json)},
+                {"base_frame", "robot base (x forward, y left, z up); camera optical frame x right, y down, z forward"},
+                {"board", to_json(cap.board)},
+                {"base_T_board", mat4_json(res.base_T_board)},
+                {"rms_px", res.rms_px},
+                {"cameras", cams}};
+  const std::string calib_text = calib.dump(2) + "\n";
+  fs::atomic_write(dir / "calibration.json", calib_text);
+  res.sha256 = sha256_hex(calib_text);
+  fs::atomic_write(dir / "calibration.json.sha256", res.sha256 + "  calibration.json\n");
+
+  json rep_cams = json::array();
+  std::string txt = fmt::format("dq calibrate solve {}\n{} views, {} corner observations, {} Ceres iterations ({}), "
+                                "overall RMS {:.3f} px\n\n",
+                                opt.capture, nview, obs.size(), res.iterations, summary.termination_type == ceres::CONVERGENCE ? "converged" : "stopped", res.rms_px);
+  for (const auto& r : res.cameras) {
+    json vj = json::array();
+    for (const auto& v : r.views) vj.push_back({{"view", v.view}, {"corners", v.corners}, {"rms_px", v.rms_px}, {"outlier", v.outlier}});
+    json cj = {{"name", r.name},   {"serial", r.serial},          {"mount", r.on_tcp ? "tcp" : "fixed"},
+               {"rms_px", r.rms_px}, {"views_seen", r.views_seen}, {"observations", r.observations},
+               {"std_mm", r.std_mm}, {"std_deg", r.std_deg},     {"views", vj},
+               {r.on_tcp ? "tcp_T_cam" : "base_T_cam", mat4_json(r.T)}};
+    txt += fmt::format("{} ({}, {}): {} views, {} corners, RMS {:.3f} px, std [{:.3f} {:.3f} {:.3f}] mm [{:.4f} {:.4f} "
+                       "{:.4f}] deg",
+                       r.name, r.serial, r.on_tcp ? "on the TCP: tcp_T_cam" : "fixed: base_T_cam", r.views_seen,
+                       r.observations, r.rms_px, r.std_mm[0], r.std_mm[1], r.std_mm[2], r.std_deg[0], r.std_deg[1],
+                       r.std_deg[2]);
+    if (r.err_mm) {
+      cj["error_vs_truth"] = {{"mm", *r.err_mm}, {"deg", *r.err_deg}, {"init_mm", *r.init_err_mm}, {"init_deg", *r.init_err_deg}};
+      txt += fmt::format("; vs truth {:.3f} mm {:.4f} deg (init {:.3f} mm {:.4f} deg)", *r.err_mm, *r.err_deg,
+                         *r.init_err_mm, *r.init_err_deg);
+    }
+    txt += "\n";
+    for (const auto& v : r.views)
+      txt += fmt::format("  view {:3d}: {:3d} corners, RMS {:.3f} px{}\n", v.view, v.corners, v.rms_px,
+                         v.outlier ? "  OUTLIER" : "");
+    rep_cams.push_back(cj);
+  }
+  json report = {{"capture", opt.capture},           {"calibration_sha256", res.sha256}, {"rms_px", res.rms_px},
+                 {"observations", res.observations}, {"iterations", res.iterations},    {"ceres", summary.BriefReport()},
+                 {"pixel_sigma_est", std::sqrt(sigma2)}, {"cameras", rep_cams}};
+  fs::atomic_write(dir / "report.json", report.dump(2) + "\n");
+  fs::atomic_write(dir / "report.txt", txt);
+
+  // ---- detected vs reprojected corners, one PNG per camera (its view with the most corners) ------
+  if (opt.images)
+    for (int c = 0; c < ncam; ++c) {
+      int v = best_view[c];
+      if (v < 0 || best_image[c].empty()) continue;
+      cv::Mat img = best_image[c].clone();
+      const auto& d = det[c][v].d;
+      Iso X = cam_T_board_of(c, v);
+      for (int k = 0; k < d.size(); ++k) {
+        Eigen::Vector2d pr = project_point(pin[c], X * P[d.ids[k]]);
+        cv::Point2f det_pt = d.corners[k], rep(static_cast<float>(pr.x()), static_cast<float>(pr.y()));
+        cv::circle(img, det_pt, 4, cv::Scalar(0, 200, 0), 1, cv::LINE_AA);                              // detected
+        cv::drawMarker(img, rep, cv::Scalar(0, 0, 255), cv::MARKER_CROSS, 7, 1, cv::LINE_AA);            // reprojected
+        cv::line(img, det_pt, det_pt + 20.0f * (rep - det_pt), cv::Scalar(255, 0, 255), 1, cv::LINE_AA); // error x20
+      }
+      cv::putText(img, fmt::format("{} view {}: green detected, red reprojected, magenta error x20; RMS {:.3f} px",
+                                   cap.cameras[c].name, cap.views[v].index, res.cameras[c].rms_px),
+                  cv::Point(8, 16), cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
+      const std::string path = (dir / (cap.cameras[c].name + ".reprojection.png")).string();
+      if (!cv::imwrite(path, img)) throw dq::Error(path, "cannot write the image");
+    }
+  return res;
+}
+
+}  // namespace dq::calib

@@ -1,0 +1,59 @@
+// dq calibrate capture / solve through the CLI edge: exit codes and one-line errors.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+
+#include "tests/testing/testing.h"
+
+namespace dq {
+namespace {
+
+using testing::run_dq;
+
+TEST(CalibrateCli, CaptureAndSolveOnTheSimCell) {
+  testing::TempDir tmp("calib_cli");
+  const std::string cap = (tmp / "cap").string();
+  auto r = run_dq({"dq", "calibrate", "capture", "--backend", "sim", "--out", cap, "--views", "8", "--seed", "3"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = run_dq({"dq", "calibrate", "solve", cap, "--name", "run1"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("run1"), std::string::npos) << r.out;
+  EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(cap) / "calibrations" / "run1" / "calibration.json"));
+}
+
+TEST(CalibrateCli, BadInputExitsOneWithOneLine) {
+  testing::TempDir tmp("calib_cli");
+  const std::string cap = (tmp / "cap").string();
+  auto r = run_dq({"dq", "calibrate", "capture", "--backend", "sim", "--out", cap, "--views", "2"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = run_dq({"dq", "calibrate", "solve", cap});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("dq calibrate solve: error: "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("too few views"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  r = run_dq({"dq", "calibrate", "solve", (tmp / "nothing").string()});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("no such capture folder"), std::string::npos) << r.err;
+}
+
+TEST(CalibrateCli, RealRigIsRefusedClearly) {
+  testing::TempDir tmp("calib_cli");
+  const auto rig = tmp / "rig.yaml";
+  std::ofstream(rig) << "backend: real\ncameras:\n  - {name: global_left, serial: '123'}\n";
+  auto r = run_dq({"dq", "calibrate", "capture", "--rig", rig.string(), "--out", (tmp / "cap").string()});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("backend 'real'"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("not implemented"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  r = run_dq({"dq", "calibrate", "capture", "--backend", "flexiv", "--out", (tmp / "cap").string()});
+  EXPECT_EQ(r.code, 2) << r.err;
+  std::ofstream(rig) << "backend: sim\nsim: {width: 320, height: 240, bogus: 1}\n";
+  r = run_dq({"dq", "calibrate", "capture", "--rig", rig.string(), "--out", (tmp / "cap").string()});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("sim.bogus"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace dq

@@ -1,0 +1,152 @@
+// End to end in simulation: rendered ChArUco views -> dq::calib::solve -> extrinsics vs the truth;
+// and the bad-input errors (too few views, board never seen, pure translation).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include <nlohmann/json.hpp>
+
+#include "calib/capture.h"
+#include "calib/solve.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/hash.h"
+#include "tests/testing/testing.h"
+
+namespace dq::calib {
+namespace {
+
+namespace stdfs = std::filesystem;
+
+SimCaptureOptions sim_opts(const stdfs::path& out, int views, uint64_t seed) {
+  SimCaptureOptions o;
+  o.out = out.string();
+  o.views = views;
+  o.seed = seed;
+  return o;
+}
+
+std::string solve_error(const SimCaptureOptions& co) {
+  capture_sim(co);
+  SolveOptions so;
+  so.capture = co.out;
+  so.images = false;
+  try {
+    solve(so);
+  } catch (const dq::Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+void print(const SolveResult& r, const char* label) {
+  std::printf("[%s] overall RMS %.3f px, %d corners\n", label, r.rms_px, r.observations);
+  for (const auto& c : r.cameras)
+    std::printf("[%s]   %-13s RMS %.3f px, %2d views, error %.3f mm %.4f deg (init %.3f mm %.4f deg), std %.3f %.3f %.3f mm "
+                "%.4f %.4f %.4f deg\n",
+                label, c.name.c_str(), c.rms_px, c.views_seen, c.err_mm.value_or(-1), c.err_deg.value_or(-1),
+                c.init_err_mm.value_or(-1), c.init_err_deg.value_or(-1), c.std_mm[0], c.std_mm[1], c.std_mm[2],
+                c.std_deg[0], c.std_deg[1], c.std_deg[2]);
+}
+
+TEST(CalibSolve, NoiseFreeRendersMeetTheTruthWithin2mmAnd0p2deg) {
+  testing::TempDir tmp("calib");
+  auto co = sim_opts(tmp / "cap", 12, 1);
+  capture_sim(co);
+  SolveOptions so;
+  so.capture = co.out;
+  SolveResult r = solve(so);
+  print(r, "noise-free");
+  ASSERT_EQ(r.cameras.size(), 3u);
+  for (const auto& c : r.cameras) {
+    ASSERT_TRUE(c.err_mm.has_value()) << c.name;
+    EXPECT_LT(*c.err_mm, 2.0) << c.name;
+    EXPECT_LT(*c.err_deg, 0.2) << c.name;
+    EXPECT_LT(c.rms_px, 0.5) << c.name;
+    EXPECT_GT(c.std_mm[0], 0) << c.name;
+  }
+  // The calibration folder: JSON with every camera by serial, and its hash.
+  const std::string text = fs::read_file(stdfs::path(r.dir) / "calibration.json");
+  EXPECT_EQ(sha256_hex(text), r.sha256);
+  EXPECT_EQ(fs::read_file(stdfs::path(r.dir) / "calibration.json.sha256").substr(0, 64), r.sha256);
+  auto j = nlohmann::json::parse(text);
+  EXPECT_EQ(j["format"], "dq-calibration");
+  EXPECT_EQ(j["cameras"]["sim-0"]["base_T_cam"].size(), 16u);
+  EXPECT_EQ(j["cameras"]["sim-2"]["mount"], "tcp");
+  EXPECT_EQ(j["cameras"]["sim-2"]["tcp_T_cam"].size(), 16u);
+  for (const char* cam : {"global_left", "global_right", "wrist"})
+    EXPECT_TRUE(stdfs::exists(stdfs::path(r.dir) / (std::string(cam) + ".reprojection.png"))) << cam;
+  EXPECT_TRUE(stdfs::exists(stdfs::path(r.dir) / "report.txt"));
+}
+
+TEST(CalibSolve, PixelNoiseIsReportedAndBounded) {
+  testing::TempDir tmp("calib");
+  auto co = sim_opts(tmp / "cap", 12, 7);
+  co.noise_px = 0.5;
+  co.noise_depth_m = 0.002;
+  capture_sim(co);
+  SolveOptions so;
+  so.capture = co.out;
+  so.images = false;
+  SolveResult r = solve(so);
+  print(r, "noise 0.5 px");
+  for (const auto& c : r.cameras) {
+    EXPECT_LT(*c.err_mm, 10.0) << c.name;
+    EXPECT_LT(*c.err_deg, 1.0) << c.name;
+    EXPECT_GT(c.rms_px, 0.1) << c.name;  // the noise shows in the residuals
+  }
+}
+
+TEST(CalibSolve, TooFewViewsIsAnErrorNamingTheCount) {
+  testing::TempDir tmp("calib");
+  std::string e = solve_error(sim_opts(tmp / "cap", 3, 2));
+  EXPECT_NE(e.find("too few views"), std::string::npos) << e;
+  EXPECT_NE(e.find("seen in 3 of 3 views"), std::string::npos) << e;
+}
+
+TEST(CalibSolve, BoardNeverSeenIsAnErrorNamingTheCamera) {
+  testing::TempDir tmp("calib");
+  auto co = sim_opts(tmp / "cap", 5, 2);
+  co.board = false;
+  std::string e = solve_error(co);
+  EXPECT_NE(e.find("was not seen in any of the 5 views"), std::string::npos) << e;
+  EXPECT_NE(e.find("global_left"), std::string::npos) << e;
+}
+
+TEST(CalibSolve, PureTranslationIsDegenerate) {
+  testing::TempDir tmp("calib");
+  auto co = sim_opts(tmp / "cap", 6, 2);
+  co.motion = Motion::kTranslation;
+  std::string e = solve_error(co);
+  EXPECT_NE(e.find("degenerate motion"), std::string::npos) << e;
+  EXPECT_NE(e.find("wrist"), std::string::npos) << e;
+}
+
+TEST(CalibCapture, FolderFormatRoundTrips) {
+  testing::TempDir tmp("calib");
+  auto co = sim_opts(tmp / "cap", 2, 9);
+  co.width = 320;
+  co.height = 240;
+  capture_sim(co);
+  Capture c = load_capture(co.out);
+  EXPECT_EQ(c.backend, "sim");
+  ASSERT_EQ(c.views.size(), 2u);
+  ASSERT_EQ(c.cameras.size(), 3u);
+  EXPECT_TRUE(c.cameras[2].on_tcp);
+  EXPECT_EQ(c.cameras[0].width, 320);
+  for (const auto& cam : c.cameras) {
+    EXPECT_TRUE(stdfs::exists(c.color_path(1, cam.name))) << cam.name;
+    EXPECT_TRUE(stdfs::exists(c.depth_path(1, cam.name))) << cam.name;
+  }
+  auto t = load_truth(co.out);
+  ASSERT_TRUE(t.has_value());
+  EXPECT_EQ(t->base_T_cam.size(), 2u);
+  EXPECT_EQ(t->tcp_T_cam.size(), 1u);
+  // A second capture into the same folder needs --force.
+  EXPECT_THROW(capture_sim(co), dq::Error);
+  co.force = true;
+  EXPECT_NO_THROW(capture_sim(co));
+}
+
+}  // namespace
+}  // namespace dq::calib
