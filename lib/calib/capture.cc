@@ -303,9 +303,8 @@ SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
   sim::Cell cell(board_scene(board, opt.board), co);
   if (opt.board) {
     cv::Mat grey = board_image(board, kPxPerSquare, kMarginPx), rgb;
-    // MuJoCo maps the texture's first row to t = 0 (the plane's -y edge) while images store the
-    // top row first: flip rows so the board is seen as printed (not mirrored).
-    cv::flip(grey, grey, 0);
+    // MuJoCo's texture rows map onto the plane as an image is printed (checked: the board detects;
+    // a row-flipped texture would be mirrored and its markers would not decode).
     cv::cvtColor(grey, rgb, cv::COLOR_GRAY2RGB);
     cell.set_texture(kTexture, rgb);
   }
