@@ -125,6 +125,7 @@ CommandSpec solve_spec() {
             app.add_option("--max-rms", o->max_rms_px, "Refuse a fit whose RMS exceeds this (px)")->capture_default_str()->check(positive);
             app.add_option("--min-rotation", o->min_rotation_deg, "TCP rotation needed about two axes (deg)")
                 ->capture_default_str()->check(positive);
+            app.add_flag("--refine-board-scale", o->refine_board_scale, "Also refine the board's scale (a print off-scale)");
             app.add_flag("!--no-images", o->images, "Do not write the reprojection PNGs");
             return [o] { return run_solve(*o); };
           }};

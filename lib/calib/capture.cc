@@ -299,6 +299,11 @@ SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
   BoardSpec board;
   sim::CellOptions co;
   co.cameras = sim::default_cameras(opt.width, opt.height, opt.wrist);
+  for (auto& c : co.cameras)
+    if (c.wrist) {
+      c.width = opt.wrist_width;
+      c.height = opt.wrist_height;
+    }
   co.allow_egl = opt.allow_egl;
   sim::Cell cell(board_scene(board, opt.board), co);
   if (opt.board) {
@@ -355,6 +360,15 @@ SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
     truth.base_T_board = internal::to_array(P);
   }
 
+  // The hand's posture during the capture: fingers straight, thumb flexed and rotated across the
+  // palm, which keeps most of the board in the wrist camera's view (closed fingers curl into it).
+  std::array<double, sim::kHandDof> hand{};
+  {
+    const auto& hr = sim::hand_joint_ranges();
+    hand[0] = hr[0].hi;  // thumb flexion
+    hand[5] = hr[5].hi;  // thumb rotation
+  }
+
   Rng rng(opt.seed, 0x0ca1b);
   Rng noise_rng(opt.seed, 0x0015e);
   SimCaptureResult res;
@@ -394,7 +408,7 @@ SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
       ++res.rejected_poses;
       continue;
     }
-    cell.reset(ik.q, {}, 0.05);  // the arm settles at the pose (servos holding it against gravity)
+    cell.reset(ik.q, hand, 0.05);  // the arm settles at the pose (servos holding it against gravity)
     CaptureView v;
     v.index = res.views;
     v.stamp = res.views * 1.0;

@@ -80,7 +80,8 @@ struct SimCaptureOptions {
   uint64_t seed = 0;
   double noise_px = 0;       // sigma (px) of a smooth random image warp: moves corners by ~sigma px
   double noise_depth_m = 0;  // sigma (m) of Gaussian depth noise
-  int width = 640, height = 480;
+  int width = 1280, height = 720;            // fixed cameras (a D415's colour stream)
+  int wrist_width = 640, wrist_height = 480;  // the wrist camera
   bool wrist = true;         // include the wrist camera
   bool board = true;         // false: no board in the cell (tests the "board never seen" error)
   Motion motion = Motion::kRandom;

@@ -282,6 +282,7 @@ SolveResult solve(const SolveOptions& opt) {
   };
   for (int c = 0; c < ncam; ++c) store(c, T[c]);
   store(ncam, base_T_board);
+  double board_scale = 1.0;
 
   std::vector<internal::Pinhole> pin;
   for (const auto& cam : cap.cameras) pin.push_back(pinhole(cam));
@@ -301,10 +302,11 @@ SolveResult solve(const SolveOptions& opt) {
       f->R_tcp = X.linear();
       f->t_tcp = X.translation();
     }
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<internal::ReprojectionCost, 2, 4, 3, 4, 3>(f),
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<internal::ReprojectionCost, 2, 4, 3, 4, 3, 1>(f),
                              new ceres::HuberLoss(opt.huber_px), q[o.cam].data(), t[o.cam].data(), q[ncam].data(),
-                             t[ncam].data());
+                             t[ncam].data(), &board_scale);
   }
+  if (!opt.refine_board_scale) problem.SetParameterBlockConstant(&board_scale);
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
@@ -314,27 +316,32 @@ SolveResult solve(const SolveOptions& opt) {
   so.parameter_tolerance = 1e-12;
   so.num_threads = 1;
   ceres::Solver::Summary summary;
+  double res_scale = 1.0;
   log::info("refining {} cameras and the board over {} corner observations (Ceres, SuiteSparse)", ncam, obs.size());
   ceres::Solve(so, &problem, &summary);
   if (!summary.IsSolutionUsable())
     throw dq::Error(opt.capture, "Ceres refinement failed: " + summary.message);
   for (int c = 0; c < ncam; ++c) T[c] = load(c);
   base_T_board = load(ncam);
+  res_scale = board_scale;
 
   // ---- residuals -------------------------------------------------------------------------------
   SolveResult res;
   res.observations = static_cast<int>(obs.size());
   res.iterations = static_cast<int>(summary.iterations.size());
   res.base_T_board = internal::to_array(base_T_board);
+  res.board_scale = res_scale;
+  if (opt.refine_board_scale) log::info("board scale refined to {:.5f} (squares {:.3f} mm)", res_scale, 1000 * res_scale * cap.board.square_m);
   auto cam_T_board_of = [&](int c, int v) {
     if (cap.cameras[c].on_tcp) return (internal::to_iso(cap.views[v].base_T_tcp) * T[c]).inverse() * base_T_board;
     return T[c].inverse() * base_T_board;
   };
+  auto corner = [&](int id) -> Eigen::Vector3d { return P[id] * res_scale; };
   std::vector<std::vector<double>> view_ss(ncam, std::vector<double>(nview, 0));
   std::vector<std::vector<int>> view_n(ncam, std::vector<int>(nview, 0));
   double total_ss = 0;
   for (const auto& o : obs) {
-    Eigen::Vector2d e = project_point(pin[o.cam], cam_T_board_of(o.cam, o.view) * P[o.id]) - o.uv;
+    Eigen::Vector2d e = project_point(pin[o.cam], cam_T_board_of(o.cam, o.view) * corner(o.id)) - o.uv;
     view_ss[o.cam][o.view] += e.squaredNorm();
     view_n[o.cam][o.view] += 1;
     total_ss += e.squaredNorm();
@@ -447,6 +454,7 @@ SolveResult solve(const SolveOptions& opt) {
                 {"base_frame", "robot base (x forward, y left, z up); camera optical frame x right, y down, z forward"},
                 {"board", to_json(cap.board)},
                 {"base_T_board", mat4_json(res.base_T_board)},
+                {"board_scale", res.board_scale},
                 {"rms_px", res.rms_px},
                 {"cameras", cams}};
   const std::string calib_text = calib.dump(2) + "\n";
@@ -496,7 +504,7 @@ SolveResult solve(const SolveOptions& opt) {
       const auto& d = det[c][v].d;
       Iso X = cam_T_board_of(c, v);
       for (int k = 0; k < d.size(); ++k) {
-        Eigen::Vector2d pr = project_point(pin[c], X * P[d.ids[k]]);
+        Eigen::Vector2d pr = project_point(pin[c], X * corner(d.ids[k]));
         cv::Point2f det_pt = d.corners[k], rep(static_cast<float>(pr.x()), static_cast<float>(pr.y()));
         cv::circle(img, det_pt, 4, cv::Scalar(0, 200, 0), 1, cv::LINE_AA);                              // detected
         cv::drawMarker(img, rep, cv::Scalar(0, 0, 255), cv::MARKER_CROSS, 7, 1, cv::LINE_AA);            // reprojected

@@ -42,6 +42,7 @@ struct SolveOptions {
   double max_rms_px = 3.0;   // a refined RMS above this is an error
   double min_rotation_deg = 5;  // TCP rotation needed about each of two non-parallel axes
   bool images = true;        // write the reprojection PNGs
+  bool refine_board_scale = false;  // also refine one scale factor of the board (a print off-scale)
 };
 
 struct ViewResidual {
@@ -68,6 +69,7 @@ struct CameraResult {
 struct SolveResult {
   std::vector<CameraResult> cameras;
   Mat4 base_T_board{};
+  double board_scale = 1.0;  // 1 unless refined
   double rms_px = 0;
   int observations = 0, iterations = 0;
   std::string dir;      // the calibration folder written

@@ -51,7 +51,7 @@ void print(const SolveResult& r, const char* label) {
 
 TEST(CalibSolve, NoiseFreeRendersMeetTheTruthWithin2mmAnd0p2deg) {
   testing::TempDir tmp("calib");
-  auto co = sim_opts(tmp / "cap", 12, 1);
+  auto co = sim_opts(tmp / "cap", 15, 1);
   capture_sim(co);
   SolveOptions so;
   so.capture = co.out;

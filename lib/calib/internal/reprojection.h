@@ -6,6 +6,7 @@
 //       p_cam = base_T_cam^-1 * base_T_board * P
 //   camera on the TCP: tcp_T_cam (q_cam, t_cam), base_T_board, with the view's measured base_T_tcp
 //       p_cam = tcp_T_cam^-1 * base_T_tcp^-1 * base_T_board * P
+// P is scaled by the board's scale factor (1 = as specified; refined when the print scale is in doubt),
 // then the pinhole with plumb-bob distortion (k1 k2 p1 p2 k3, OpenCV's model); residual = projected -
 // observed, in pixels.
 #pragma once
@@ -40,10 +41,10 @@ struct ReprojectionCost {
   Eigen::Vector3d t_tcp = Eigen::Vector3d::Zero();
 
   template <class T>
-  bool operator()(const T* q_cam, const T* t_cam, const T* q_board, const T* t_board, T* res) const {
+  bool operator()(const T* q_cam, const T* t_cam, const T* q_board, const T* t_board, const T* scale, T* res) const {
     Eigen::Map<const Eigen::Quaternion<T>> qc(q_cam), qb(q_board);
     Eigen::Map<const Eigen::Matrix<T, 3, 1>> tc(t_cam), tb(t_board);
-    Eigen::Matrix<T, 3, 1> p = qb * P.cast<T>() + tb;  // base frame
+    Eigen::Matrix<T, 3, 1> p = qb * (P.cast<T>() * scale[0]) + tb;  // base frame
     if (on_tcp) p = R_tcp.transpose().cast<T>() * (p - t_tcp.cast<T>());  // TCP frame
     Eigen::Matrix<T, 3, 1> pc = qc.conjugate() * (p - tc);                // camera frame
     if (pc.z() <= T(1e-6)) {
