@@ -4,11 +4,16 @@
 #include <fmt/format.h>
 
 #include "calib/capture.h"
+#include "calib/check.h"
 #include "calib/rig.h"
 #include "calib/solve.h"
 #include "cli/command.h"
 #include "core/error.h"
 #include "core/log.h"
+#include "core/fs.h"
+
+#include <filesystem>
+#include <unistd.h>
 
 namespace dq::cli {
 namespace {
@@ -131,7 +136,104 @@ CommandSpec solve_spec() {
           }};
 }
 
+struct CheckOpts {
+  std::string backend, rig, calib, out;
+  std::vector<std::string> move;
+  uint64_t seed = 0;
+  calib::CheckOptions check;
+};
+
+constexpr int kExitMoved = 3;
+
+int run_check(CheckOpts o) {
+  if (o.rig.empty() == o.backend.empty()) throw UsageError("give one of --backend sim or --rig rig.yaml");
+  calib::SimCaptureOptions co;
+  if (!o.rig.empty()) {
+    calib::Rig rig = calib::load_rig(o.rig);
+    co.width = rig.width;
+    co.height = rig.height;
+    co.wrist = rig.wrist;
+    if (o.calib.empty()) o.calib = rig.calibration;
+  } else if (o.backend != "sim") {
+    throw UsageError(fmt::format("--backend '{}': only 'sim' is available (real drivers: issue 15)", o.backend));
+  }
+  if (o.calib.empty()) throw UsageError("--calib: the calibration folder to check (or calibration: in the rig file)");
+  const calib::Calibration cal = calib::load_calibration(o.calib);
+  for (const auto& m : o.move) {  // NAME=dx,dy,dz
+    auto eq = m.find('=');
+    std::array<double, 3> d{};
+    if (eq == std::string::npos || std::sscanf(m.c_str() + eq + 1, "%lf,%lf,%lf", &d[0], &d[1], &d[2]) != 3)
+      throw UsageError(fmt::format("--move-camera '{}': expected NAME=dx,dy,dz (metres)", m));
+    co.camera_offsets[m.substr(0, eq)] = d;
+  }
+  std::string dir = o.out;
+  bool temp = dir.empty();
+  if (temp) dir = (std::filesystem::temp_directory_path() / fmt::format("dq-calib-check-{}", ::getpid())).string();
+  co.out = dir;
+  co.views = 1;
+  co.seed = o.seed;
+  co.force = true;
+  calib::capture_sim(co);
+  const calib::Capture cap = calib::load_capture(dir);
+  auto checks = calib::check_capture(cap, cal, o.check);
+  std::optional<calib::IcpCheck> icp;
+  try {
+    icp = calib::merged_cloud_check(cap, cal, 0);
+  } catch (const dq::Error& e) {
+    log::warn("merged-cloud check skipped: {}", e.what());
+  }
+  if (temp) std::filesystem::remove_all(dir);
+  int moved = 0;
+  std::printf("%-13s %-8s %7s %9s %9s %9s %9s  %s\n", "camera", "serial", "corners", "board mm", "board deg", "plane mm",
+              "plane deg", "status");
+  for (const auto& c : checks) {
+    moved += c.moved;
+    std::printf("%-13s %-8s %7d %9.2f %9.3f %9.2f %9.3f  %s%s\n", c.name.c_str(), c.serial.c_str(), c.corners,
+                c.board_mm, c.board_deg, c.plane_mm, c.plane_deg, c.moved ? "MOVED" : "ok",
+                c.note.empty() ? "" : ("; " + c.note).c_str());
+  }
+  if (icp)
+    std::printf("merged clouds (%s onto %s, %d/%d points): ICP residual %.2f mm %.3f deg, rms %.2f mm%s\n",
+                icp->moving_camera.c_str(), icp->fixed_camera.c_str(), icp->points_moving, icp->points_fixed, icp->mm,
+                icp->deg, icp->rms_mm, icp->converged ? "" : " (ICP did not converge)");
+  for (const auto& c : checks)
+    if (c.moved)
+      log::warn("camera '{}' ({}) has moved since calibration {} (board off by {:.1f} mm / {:.2f} deg, table plane by {:.1f} "
+                "mm / {:.2f} deg; limits {} mm / {} deg): recalibrate before recording or deploying",
+                c.name, c.serial, cal.dir, c.board_mm, c.board_deg, c.plane_mm, c.plane_deg, o.check.max_mm, o.check.max_deg);
+  return moved ? kExitMoved : kExitOk;
+}
+
+CommandSpec check_spec() {
+  return {"calibrate check",
+          "Check a calibration against a fresh capture: warn when a camera has moved (exit 3)",
+          "Captures one view through the rig (sim today) and compares it with the calibration: for every fixed\n"
+          "camera, the board pose it sees through its calibrated base_T_cam against the calibration's board\n"
+          "pose, and the table plane its depth sees against the board's plane; then the two fixed cameras'\n"
+          "clouds merged in the base frame and aligned by ICP (PCL), the residual in mm and degrees. A camera\n"
+          "beyond --max-mm or --max-deg is reported as moved, with a warning, and the exit code is 3.\n"
+          "The board must still lie where it was during the calibration. --move-camera displaces a simulated\n"
+          "camera (to see the warning).",
+          {"dq calibrate check --backend sim --calib out/calib/calibrations/20261217T040000Z",
+           "dq calibrate check --rig rig.yaml", "dq calibrate check --backend sim --calib CAL --move-camera global_left=0.01,0,0"},
+          [](CLI::App& app) {
+            auto o = std::make_shared<CheckOpts>();
+            app.add_option("--backend", o->backend, "Where the cameras come from: sim");
+            app.add_option("--rig", o->rig, "Rig description (rig.yaml); its calibration: is the default --calib");
+            app.add_option("--calib", o->calib, "Calibration folder (dq calibrate solve's output)");
+            app.add_option("-o,--out", o->out, "Keep the check capture in this folder (default: a temporary one)");
+            app.add_option("--seed", o->seed, "Seed of the check pose (sim)")->capture_default_str();
+            app.add_option("--max-mm", o->check.max_mm, "Displacement beyond which a camera has moved (mm)")
+                ->capture_default_str()->check(positive);
+            app.add_option("--max-deg", o->check.max_deg, "Rotation beyond which a camera has moved (deg)")
+                ->capture_default_str()->check(positive);
+            app.add_option("--move-camera", o->move, "Sim: displace a fixed camera, NAME=dx,dy,dz (m)");
+            return [o] { return run_check(*o); };
+          }};
+}
+
 DQ_REGISTER_COMMAND(capture_spec());
+DQ_REGISTER_COMMAND(check_spec());
 DQ_REGISTER_COMMAND(solve_spec());
 
 }  // namespace

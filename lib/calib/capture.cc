@@ -299,6 +299,16 @@ SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
   BoardSpec board;
   sim::CellOptions co;
   co.cameras = sim::default_cameras(opt.width, opt.height, opt.wrist);
+  for (const auto& [name, d] : opt.camera_offsets) {
+    bool found = false;
+    for (auto& c : co.cameras)
+      if (c.name == name && !c.wrist) {
+        c.pos += Eigen::Vector3d(d[0], d[1], d[2]);
+        c.target += Eigen::Vector3d(d[0], d[1], d[2]);
+        found = true;
+      }
+    if (!found) throw dq::UsageError(fmt::format("camera offset: no fixed camera '{}'", name));
+  }
   for (auto& c : co.cameras)
     if (c.wrist) {
       c.width = opt.wrist_width;

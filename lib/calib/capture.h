@@ -86,6 +86,9 @@ struct SimCaptureOptions {
   bool board = true;         // false: no board in the cell (tests the "board never seen" error)
   Motion motion = Motion::kRandom;
   bool force = false;        // replace an existing capture in `out`
+  // Fixed cameras displaced from their nominal mount by name (m, base frame): a camera bumped after
+  // calibration, for `dq calibrate check`'s tests and demos.
+  std::map<std::string, std::array<double, 3>> camera_offsets;
   bool allow_egl = true;
 };
 struct SimCaptureResult {

@@ -426,6 +426,18 @@ SolveResult solve(const SolveOptions& opt) {
                                                worst->name, worst->rms_px, opt.max_rms_px));
   }
 
+  // ---- merged-cloud check: the two fixed cameras' depth of view 0 in the base frame, ICP --------
+  {
+    std::map<std::string, Mat4> fixed;
+    for (const auto& r : res.cameras)
+      if (!r.on_tcp) fixed[r.name] = r.T;
+    if (fixed.size() >= 2) {
+      res.icp = merged_cloud_check(cap, fixed, 0);
+      log::info("merged-cloud check (view {}): ICP moves {}'s cloud onto {}'s by {:.2f} mm, {:.3f} deg (rms {:.2f} mm)",
+                res.icp->view, res.icp->moving_camera, res.icp->fixed_camera, res.icp->mm, res.icp->deg, res.icp->rms_mm);
+    }
+  }
+
   // ---- the calibration folder ------------------------------------------------------------------
   const stdfs::path root = opt.out.empty() ? stdfs::path(opt.capture) / "calibrations" : stdfs::path(opt.out);
   std::string stamp = opt.timestamp.empty() ? utc_stamp() : opt.timestamp;
@@ -489,9 +501,20 @@ SolveResult solve(const SolveOptions& opt) {
                          v.outlier ? "  OUTLIER" : "");
     rep_cams.push_back(cj);
   }
+  if (res.icp)
+    txt += fmt::format("\nmerged-cloud check, view {}: ICP aligns {}'s cloud ({} points) onto {}'s ({} points) by {:.3f} mm "
+                       "and {:.4f} deg; correspondence rms {:.2f} mm{}\n",
+                       res.icp->view, res.icp->moving_camera, res.icp->points_moving, res.icp->fixed_camera,
+                       res.icp->points_fixed, res.icp->mm, res.icp->deg, res.icp->rms_mm,
+                       res.icp->converged ? "" : " (ICP did not converge)");
   json report = {{"capture", opt.capture},           {"calibration_sha256", res.sha256}, {"rms_px", res.rms_px},
                  {"observations", res.observations}, {"iterations", res.iterations},    {"ceres", summary.BriefReport()},
                  {"pixel_sigma_est", std::sqrt(sigma2)}, {"cameras", rep_cams}};
+  if (res.icp)
+    report["merged_cloud_check"] = {{"view", res.icp->view},       {"fixed", res.icp->fixed_camera},
+                                    {"moving", res.icp->moving_camera}, {"mm", res.icp->mm},
+                                    {"deg", res.icp->deg},         {"rms_mm", res.icp->rms_mm},
+                                    {"converged", res.icp->converged}};
   fs::atomic_write(dir / "report.json", report.dump(2) + "\n");
   fs::atomic_write(dir / "report.txt", txt);
 

@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "calib/capture.h"
+#include "calib/check.h"
 
 namespace dq::calib {
 
@@ -72,6 +73,7 @@ struct SolveResult {
   double board_scale = 1.0;  // 1 unless refined
   double rms_px = 0;
   int observations = 0, iterations = 0;
+  std::optional<IcpCheck> icp;  // merged-cloud check of the two fixed cameras at view 0 (if two exist)
   std::string dir;      // the calibration folder written
   std::string sha256;   // of its calibration.json
 };

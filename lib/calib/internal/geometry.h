@@ -1,6 +1,8 @@
 // dq/calib internal: rigid transforms as Eigen::Isometry3d and conversions.
 #pragma once
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <vector>
 
 #include <Eigen/Core>
@@ -28,9 +30,10 @@ inline Iso pose_iso(const std::array<double, 7>& p) {
   r.translation() = Eigen::Vector3d(p[0], p[1], p[2]);
   return r;
 }
+// Rotation angle (deg), precise near zero (atan2 of the quaternion, not acos of the trace).
 inline double angle_deg(const Eigen::Matrix3d& R) {
-  double c = std::clamp((R.trace() - 1.0) / 2.0, -1.0, 1.0);
-  return std::acos(c) * 180.0 / M_PI;
+  Eigen::Quaterniond q(R);
+  return 2.0 * std::atan2(q.vec().norm(), std::abs(q.w())) * 180.0 / M_PI;
 }
 // Chordal L2 mean of rotations (projected back onto SO(3)) and mean of translations.
 Iso mean_pose(const std::vector<Iso>& poses);
