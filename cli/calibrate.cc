@@ -112,7 +112,9 @@ CommandSpec solve_spec() {
           "Writes a timestamped calibration folder under --out (default CALIB/calibrations): calibration.json\n"
           "(per camera serial: base_T_cam or tcp_T_cam as 16 row-major numbers, K, std), its sha256, report.txt/\n"
           "json (RMS per camera and view, outliers flagged, error vs truth.json when present) and a PNG per\n"
-          "camera of detected vs reprojected corners; prints the folder. Errors (exit 1): too few views, a\n"
+          "camera of detected vs reprojected corners; prints the folder. Outlier views (RMS above\n"
+          "max(--outlier-px, 3 x the camera's median)) are left out and the refinement runs once more.\n"
+          "Prints the folder. Errors (exit 1): too few views, a\n"
           "camera that never sees the board, degenerate motion (no rotation about two axes), a poor fit.",
           {"dq calibrate solve out/calib", "dq calibrate solve out/calib -o out/calibrations --huber 0.5"},
           [](CLI::App& app) {
@@ -131,6 +133,7 @@ CommandSpec solve_spec() {
             app.add_option("--min-rotation", o->min_rotation_deg, "TCP rotation needed about two axes (deg)")
                 ->capture_default_str()->check(positive);
             app.add_flag("--refine-board-scale", o->refine_board_scale, "Also refine the board's scale (a print off-scale)");
+            app.add_flag("!--keep-outliers", o->drop_outliers, "Do not leave outlier views out of the final refinement");
             app.add_flag("!--no-images", o->images, "Do not write the reprojection PNGs");
             return [o] { return run_solve(*o); };
           }};

@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <memory>
 #include <chrono>
 #include <ctime>
 #include <filesystem>
@@ -286,72 +287,122 @@ SolveResult solve(const SolveOptions& opt) {
 
   std::vector<internal::Pinhole> pin;
   for (const auto& cam : cap.cameras) pin.push_back(pinhole(cam));
-  ceres::Problem problem;
-  for (int i = 0; i <= ncam; ++i) {
-    problem.AddParameterBlock(q[i].data(), 4, new ceres::EigenQuaternionManifold);
-    problem.AddParameterBlock(t[i].data(), 3);
-  }
-  for (const auto& o : obs) {
-    auto* f = new internal::ReprojectionCost;
-    f->cam = pin[o.cam];
-    f->P = P[o.id];
-    f->uv = o.uv;
-    f->on_tcp = cap.cameras[o.cam].on_tcp;
-    if (f->on_tcp) {
-      Iso X = internal::to_iso(cap.views[o.view].base_T_tcp);
-      f->R_tcp = X.linear();
-      f->t_tcp = X.translation();
-    }
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<internal::ReprojectionCost, 2, 4, 3, 4, 3, 1>(f),
-                             new ceres::HuberLoss(opt.huber_px), q[o.cam].data(), t[o.cam].data(), q[ncam].data(),
-                             t[ncam].data(), &board_scale);
-  }
-  if (!opt.refine_board_scale) problem.SetParameterBlockConstant(&board_scale);
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  so.max_num_iterations = 200;
-  so.function_tolerance = 1e-12;
-  so.gradient_tolerance = 1e-12;
-  so.parameter_tolerance = 1e-12;
-  so.num_threads = 1;
-  ceres::Solver::Summary summary;
-  double res_scale = 1.0;
-  log::info("refining {} cameras and the board over {} corner observations (Ceres, SuiteSparse)", ncam, obs.size());
-  ceres::Solve(so, &problem, &summary);
-  if (!summary.IsSolutionUsable())
-    throw dq::Error(opt.capture, "Ceres refinement failed: " + summary.message);
-  for (int c = 0; c < ncam; ++c) T[c] = load(c);
-  base_T_board = load(ncam);
-  res_scale = board_scale;
-
-  // ---- residuals -------------------------------------------------------------------------------
-  SolveResult res;
-  res.observations = static_cast<int>(obs.size());
-  res.iterations = static_cast<int>(summary.iterations.size());
-  res.base_T_board = internal::to_array(base_T_board);
-  res.board_scale = res_scale;
-  if (opt.refine_board_scale) log::info("board scale refined to {:.5f} (squares {:.3f} mm)", res_scale, 1000 * res_scale * cap.board.square_m);
   auto cam_T_board_of = [&](int c, int v) {
     if (cap.cameras[c].on_tcp) return (internal::to_iso(cap.views[v].base_T_tcp) * T[c]).inverse() * base_T_board;
     return T[c].inverse() * base_T_board;
   };
+  double res_scale = 1.0;
   auto corner = [&](int id) -> Eigen::Vector3d { return P[id] * res_scale; };
-  std::vector<std::vector<double>> view_ss(ncam, std::vector<double>(nview, 0));
-  std::vector<std::vector<int>> view_n(ncam, std::vector<int>(nview, 0));
-  double total_ss = 0;
-  for (const auto& o : obs) {
-    Eigen::Vector2d e = project_point(pin[o.cam], cam_T_board_of(o.cam, o.view) * corner(o.id)) - o.uv;
-    view_ss[o.cam][o.view] += e.squaredNorm();
-    view_n[o.cam][o.view] += 1;
-    total_ss += e.squaredNorm();
+  // Per camera and view: sum of squared residuals and count, over all observations (used or not).
+  std::vector<std::vector<double>> view_ss;
+  std::vector<std::vector<int>> view_n;
+  auto residuals = [&] {
+    view_ss.assign(ncam, std::vector<double>(nview, 0));
+    view_n.assign(ncam, std::vector<int>(nview, 0));
+    for (const auto& o : obs) {
+      Eigen::Vector2d e = project_point(pin[o.cam], cam_T_board_of(o.cam, o.view) * corner(o.id)) - o.uv;
+      view_ss[o.cam][o.view] += e.squaredNorm();
+      view_n[o.cam][o.view] += 1;
+    }
+  };
+  auto view_threshold = [&](int c, const std::vector<std::vector<char>>& skip) {
+    std::vector<double> rms;
+    for (int v = 0; v < nview; ++v)
+      if (view_n[c][v] > 0 && !skip[c][v]) rms.push_back(std::sqrt(view_ss[c][v] / view_n[c][v]));
+    return std::max(opt.outlier_px, 3.0 * median(rms));
+  };
+
+  // One joint refinement; with drop_outliers, the views flagged as outliers are left out and the
+  // refinement runs once more from its own solution.
+  std::vector<std::vector<char>> dropped(ncam, std::vector<char>(nview, 0));
+  std::unique_ptr<ceres::Problem> problem;
+  ceres::Solver::Summary summary;
+  int total_iterations = 0;
+  size_t used_obs = 0;
+  for (int round = 0; round < 2; ++round) {
+    problem = std::make_unique<ceres::Problem>();
+    for (int i = 0; i <= ncam; ++i) {
+      problem->AddParameterBlock(q[i].data(), 4, new ceres::EigenQuaternionManifold);
+      problem->AddParameterBlock(t[i].data(), 3);
+    }
+    used_obs = 0;
+    for (const auto& o : obs) {
+      if (dropped[o.cam][o.view]) continue;
+      auto* f = new internal::ReprojectionCost;
+      f->cam = pin[o.cam];
+      f->P = P[o.id];
+      f->uv = o.uv;
+      f->on_tcp = cap.cameras[o.cam].on_tcp;
+      if (f->on_tcp) {
+        Iso X = internal::to_iso(cap.views[o.view].base_T_tcp);
+        f->R_tcp = X.linear();
+        f->t_tcp = X.translation();
+      }
+      problem->AddResidualBlock(new ceres::AutoDiffCostFunction<internal::ReprojectionCost, 2, 4, 3, 4, 3, 1>(f),
+                                new ceres::HuberLoss(opt.huber_px), q[o.cam].data(), t[o.cam].data(), q[ncam].data(),
+                                t[ncam].data(), &board_scale);
+      ++used_obs;
+    }
+    if (!opt.refine_board_scale) problem->SetParameterBlockConstant(&board_scale);
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+    so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+    so.max_num_iterations = 200;
+    so.function_tolerance = 1e-12;
+    so.gradient_tolerance = 1e-12;
+    so.parameter_tolerance = 1e-12;
+    so.num_threads = 1;
+    log::info("refining {} cameras and the board over {} corner observations (Ceres, SuiteSparse)", ncam, used_obs);
+    ceres::Solve(so, problem.get(), &summary);
+    if (!summary.IsSolutionUsable()) throw dq::Error(opt.capture, "Ceres refinement failed: " + summary.message);
+    total_iterations += static_cast<int>(summary.iterations.size());
+    for (int c = 0; c < ncam; ++c) T[c] = load(c);
+    base_T_board = load(ncam);
+    res_scale = board_scale;
+    residuals();
+    if (!opt.drop_outliers || round == 1) break;
+    int ndrop = 0;
+    std::string which;
+    for (int c = 0; c < ncam; ++c) {
+      const double thr = view_threshold(c, dropped);
+      std::vector<int> bad;
+      int good = 0;
+      for (int v = 0; v < nview; ++v) {
+        if (view_n[c][v] == 0) continue;
+        if (std::sqrt(view_ss[c][v] / view_n[c][v]) > thr)
+          bad.push_back(v);
+        else
+          ++good;
+      }
+      // Keep enough views to calibrate the camera; otherwise the RMS check below decides.
+      if (bad.empty() || good < (cap.cameras[c].on_tcp ? opt.min_views : 1)) continue;
+      for (int v : bad) {
+        dropped[c][v] = 1;
+        which += fmt::format("{}{} view {}", which.empty() ? "" : ", ", cap.cameras[c].name, cap.views[v].index);
+        ++ndrop;
+      }
+    }
+    if (ndrop == 0) break;
+    log::warn("left out {} outlier view(s) ({}) and refined again", ndrop, which);
   }
-  res.rms_px = std::sqrt(total_ss / std::max<size_t>(1, obs.size()));
+
+  // ---- residuals -------------------------------------------------------------------------------
+  SolveResult res;
+  res.observations = static_cast<int>(used_obs);
+  res.iterations = total_iterations;
+  res.base_T_board = internal::to_array(base_T_board);
+  res.board_scale = res_scale;
+  if (opt.refine_board_scale) log::info("board scale refined to {:.5f} (squares {:.3f} mm)", res_scale, 1000 * res_scale * cap.board.square_m);
+  double total_ss = 0;
+  for (int c = 0; c < ncam; ++c)
+    for (int v = 0; v < nview; ++v)
+      if (!dropped[c][v]) total_ss += view_ss[c][v];
+  res.rms_px = std::sqrt(total_ss / std::max<size_t>(1, used_obs));
 
   // ---- covariance ------------------------------------------------------------------------------
   // Ceres' covariance assumes unit-variance residuals; scale by the estimated pixel variance.
   const int nparams = 6 * (ncam + 1);
-  const double dof = std::max(1.0, 2.0 * obs.size() - nparams);
+  const double dof = std::max(1.0, 2.0 * used_obs - nparams);
   const double sigma2 = total_ss / dof;
   ceres::Covariance::Options copt;
   copt.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
@@ -362,7 +413,7 @@ SolveResult solve(const SolveOptions& opt) {
     blocks.emplace_back(q[c].data(), q[c].data());
     blocks.emplace_back(t[c].data(), t[c].data());
   }
-  const bool have_cov = cov.Compute(blocks, &problem);
+  const bool have_cov = cov.Compute(blocks, problem.get());
   if (!have_cov) log::warn("the covariance of the extrinsics could not be computed (rank-deficient problem)");
 
   for (int c = 0; c < ncam; ++c) {
@@ -373,25 +424,25 @@ SolveResult solve(const SolveOptions& opt) {
     r.on_tcp = cam.on_tcp;
     r.T = internal::to_array(T[c]);
     r.T_init = internal::to_array(T_init[c]);
-    r.views_seen = seen[c];
     double ss = 0;
     int n = 0;
-    std::vector<double> rms;
+    const double thr = view_threshold(c, dropped);
     for (int v = 0; v < nview; ++v) {
       if (view_n[c][v] == 0) continue;
       ViewResidual vr;
       vr.view = cap.views[v].index;
       vr.corners = view_n[c][v];
       vr.rms_px = std::sqrt(view_ss[c][v] / view_n[c][v]);
-      rms.push_back(vr.rms_px);
+      vr.dropped = dropped[c][v];
+      vr.outlier = vr.dropped || vr.rms_px > thr;
       r.views.push_back(vr);
+      if (vr.dropped) continue;
       ss += view_ss[c][v];
       n += view_n[c][v];
     }
     r.observations = n;
+    r.views_seen = seen[c] - static_cast<int>(std::count(dropped[c].begin(), dropped[c].end(), 1));
     r.rms_px = std::sqrt(ss / std::max(1, n));
-    const double thr = std::max(opt.outlier_px, 3.0 * median(rms));
-    for (auto& vr : r.views) vr.outlier = vr.rms_px > thr;
     if (have_cov) {
       double cq[9], ct[9];
       cov.GetCovarianceMatrixInTangentSpace({q[c].data()}, cq);  // 3x3: the manifold's tangent
@@ -480,7 +531,7 @@ SolveResult solve(const SolveOptions& opt) {
                                 opt.capture, nview, obs.size(), res.iterations, summary.termination_type == ceres::CONVERGENCE ? "converged" : "stopped", res.rms_px);
   for (const auto& r : res.cameras) {
     json vj = json::array();
-    for (const auto& v : r.views) vj.push_back({{"view", v.view}, {"corners", v.corners}, {"rms_px", v.rms_px}, {"outlier", v.outlier}});
+    for (const auto& v : r.views) vj.push_back({{"view", v.view}, {"corners", v.corners}, {"rms_px", v.rms_px}, {"outlier", v.outlier}, {"left_out", v.dropped}});
     json cj = {{"name", r.name},   {"serial", r.serial},          {"mount", r.on_tcp ? "tcp" : "fixed"},
                {"rms_px", r.rms_px}, {"views_seen", r.views_seen}, {"observations", r.observations},
                {"std_mm", r.std_mm}, {"std_deg", r.std_deg},     {"views", vj},
@@ -498,7 +549,7 @@ SolveResult solve(const SolveOptions& opt) {
     txt += "\n";
     for (const auto& v : r.views)
       txt += fmt::format("  view {:3d}: {:3d} corners, RMS {:.3f} px{}\n", v.view, v.corners, v.rms_px,
-                         v.outlier ? "  OUTLIER" : "");
+                         v.dropped ? "  OUTLIER (left out)" : v.outlier ? "  OUTLIER" : "");
     rep_cams.push_back(cj);
   }
   if (res.icp)

@@ -6,6 +6,7 @@
 //    camera from its PnP poses of the board (base_T_cam = base_T_board * board_T_cam).
 // 3. One joint Ceres refinement of every fixed camera's base_T_cam, the TCP camera's tcp_T_cam and
 //    base_T_board over all corner observations (Huber loss, SPARSE_NORMAL_CHOLESKY on SuiteSparse).
+//    Views flagged as outliers (below) are left out and the refinement runs once more.
 // 4. Reprojection RMS per camera and per view (outliers flagged), covariance-based standard
 //    deviations of every extrinsic (Ceres covariance, scaled by the residual variance), a PNG per
 //    camera of detected vs reprojected corners, the calibration folder.
@@ -44,6 +45,7 @@ struct SolveOptions {
   double min_rotation_deg = 5;  // TCP rotation needed about each of two non-parallel axes
   bool images = true;        // write the reprojection PNGs
   bool refine_board_scale = false;  // also refine one scale factor of the board (a print off-scale)
+  bool drop_outliers = true;  // leave the outlier views out and refine once more
 };
 
 struct ViewResidual {
@@ -51,6 +53,7 @@ struct ViewResidual {
   int corners = 0;
   double rms_px = 0;
   bool outlier = false;
+  bool dropped = false;  // left out of the final refinement
 };
 
 struct CameraResult {

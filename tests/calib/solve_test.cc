@@ -97,6 +97,47 @@ TEST(CalibSolve, PixelNoiseIsReportedAndBounded) {
   }
 }
 
+TEST(CalibSolve, AViewWithAWrongTcpPoseIsFlaggedAsAnOutlier) {
+  testing::TempDir tmp("calib");
+  auto co = sim_opts(tmp / "cap", 12, 5);
+  capture_sim(co);
+  // Corrupt view 4's recorded TCP pose by 15 mm (as a robot reporting a stale pose would).
+  const auto path = tmp / "cap" / "capture.json";
+  auto j = nlohmann::json::parse(fs::read_file(path));
+  j["views"][4]["tcp"][0] = j["views"][4]["tcp"][0].get<double>() + 0.015;
+  j["views"][4]["base_T_tcp"][3] = j["views"][4]["base_T_tcp"][3].get<double>() + 0.015;
+  fs::atomic_write(path, j.dump(2));
+  SolveOptions so;
+  so.capture = co.out;
+  so.images = false;
+  SolveResult r = solve(so);
+  print(r, "one bad TCP pose");
+  const CameraResult& wrist = r.cameras[2];
+  ASSERT_EQ(wrist.name, "wrist");
+  int flagged = 0;
+  for (const auto& v : wrist.views) {
+    if (v.view == 4) {
+      EXPECT_TRUE(v.outlier) << "view 4 RMS " << v.rms_px;
+      EXPECT_TRUE(v.dropped) << "view 4 RMS " << v.rms_px;
+    }
+    flagged += v.outlier;
+  }
+  EXPECT_LE(flagged, 2);
+  // Left out, the bad view does not spoil the result: the noise-free bound still holds.
+  for (const auto& c : r.cameras) {
+    EXPECT_LT(*c.err_mm, 2.0) << c.name;
+    EXPECT_LT(*c.err_deg, 0.2) << c.name;
+  }
+  // Kept in (--keep-outliers), the fit is refused rather than returned: the bad pose is 15 mm off.
+  so.drop_outliers = false;
+  try {
+    solve(so);
+    FAIL() << "a fit with a 15 mm TCP error was accepted";
+  } catch (const dq::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("the fit is poor: camera 'wrist'"), std::string::npos) << e.what();
+  }
+}
+
 TEST(CalibSolve, TooFewViewsIsAnErrorNamingTheCount) {
   testing::TempDir tmp("calib");
   std::string e = solve_error(sim_opts(tmp / "cap", 3, 2));
