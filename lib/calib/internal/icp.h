@@ -1,5 +1,5 @@
 // dq/calib internal: point-to-point ICP of two clouds (PCL). The only translation unit with PCL
-// templates in lib/calib, compiled at the baseline ISA (see lib/perception/CMakeLists.txt).
+// templates in lib/calib, compiled at the baseline ISA into its own shared library with hidden symbols.
 #pragma once
 #include <array>
 #include <vector>
@@ -14,6 +14,7 @@ struct IcpOut {
 };
 
 // Clouds as xyz triples (metres); voxel-downsampled by `voxel` m, correspondences within max_dist m.
-IcpOut icp(const std::vector<float>& fixed_xyz, const std::vector<float>& moving_xyz, float voxel, double max_dist);
+// (Built into the shared library dq_calib_icp; see lib/calib/CMakeLists.txt.)
+__attribute__((visibility("default"))) IcpOut icp(const std::vector<float>& fixed_xyz, const std::vector<float>& moving_xyz, float voxel, double max_dist);
 
 }  // namespace dq::calib::internal
