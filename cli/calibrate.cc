@@ -213,7 +213,7 @@ CommandSpec check_spec() {
           "Captures one view through the rig (sim today) and compares it with the calibration: for every fixed\n"
           "camera, the board pose it sees through its calibrated base_T_cam against the calibration's board\n"
           "pose, and the table plane its depth sees against the board's plane; then the two fixed cameras'\n"
-          "clouds merged in the base frame and aligned by ICP (PCL), the residual in mm and degrees. A camera\n"
+          "clouds merged in the base frame and aligned by ICP, the residual in mm and degrees. A camera\n"
           "beyond --max-mm or --max-deg is reported as moved, with a warning, and the exit code is 3.\n"
           "The board must still lie where it was during the calibration. --move-camera displaces a simulated\n"
           "camera (to see the warning).",

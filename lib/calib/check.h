@@ -2,7 +2,7 @@
 //
 // load_calibration() reads a calibration folder (solve.h). merged_cloud_check() back-projects two
 // fixed cameras' depth images of one view into the base frame with the calibration and aligns them
-// with ICP (PCL): the residual transform (mm, deg) is how far apart the calibration puts the two
+// with ICP (dq's own point-to-point ICP): the residual transform (mm, deg) is how far apart the calibration puts the two
 // cameras' views of the same static scene. check_capture() compares a fresh capture with the
 // calibration: the board pose each fixed camera sees (through its base_T_cam) against the
 // calibration's base_T_board, and the table plane each camera's depth sees against the board's

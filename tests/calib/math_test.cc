@@ -172,3 +172,29 @@ TEST(Board, InvalidSpecsAreRefusedWithTheirValues) {
 
 }  // namespace
 }  // namespace dq::calib
+
+#include "calib/internal/icp.h"
+namespace dq::calib {
+namespace {
+TEST(Icp, RecoversAKnownSmallMotionOfA3dScene) {
+  // A box corner: three orthogonal planes (constrains all six degrees of freedom), 4 mm grid.
+  std::vector<float> fixed;
+  for (int i = 0; i < 50; ++i)
+    for (int j = 0; j < 50; ++j) {
+      float a = 0.004f * i, b = 0.004f * j;
+      fixed.insert(fixed.end(), {a, b, 0.f, a, 0.f, b, 0.f, a, b});
+    }
+  Iso T = make_pose(0.01, -0.008, 0.012, 0.004, -0.003, 0.005);  // moving = T^-1 * fixed
+  std::vector<float> moving;
+  for (size_t k = 0; k < fixed.size(); k += 3) {
+    Eigen::Vector3d p = T.inverse() * Eigen::Vector3d(fixed[k], fixed[k + 1], fixed[k + 2]);
+    moving.insert(moving.end(), {float(p.x()), float(p.y()), float(p.z())});
+  }
+  auto r = internal::icp(fixed, moving, 0.004f, 0.03, 100);
+  auto [mm, deg] = pose_error(r.T, internal::to_array(T));
+  std::printf("icp: %d iterations, %d pairs, error %.3f mm %.4f deg\n", r.iterations, r.pairs, mm, deg);
+  EXPECT_LT(mm, 0.5);
+  EXPECT_LT(deg, 0.05);
+}
+}  // namespace
+}  // namespace dq::calib
