@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "calib/check.h"
 #include "cli/command.h"
 #include "cli/video.h"
 #include "core/error.h"
@@ -32,7 +33,7 @@ namespace {
 namespace stdfs = std::filesystem;
 
 struct Opts {
-  std::string backend = "sim", task, op = "scripted", out;
+  std::string backend = "sim", task, op = "scripted", out, calib;
   int episodes = 1, jobs = 1, width = 640, height = 480, png_level = 1;
   uint64_t seed = 0;
   double control_hz = 10, time_limit = 0;
@@ -66,6 +67,18 @@ Outcome record_one(const Opts& o, const EpisodeJob& job, bool parallel_encode) {
   sim::EpisodeRunner runner(cfg);
   episode::Meta meta = runner.meta();
   meta.start_time_unix = static_cast<double>(std::time(nullptr));
+  if (!o.calib.empty()) {
+    // Record the extrinsics a calibration gives (a real rig knows no others), and cite it.
+    const calib::Calibration cal = calib::load_calibration(o.calib);
+    const auto ext = calib::fixed_extrinsics(cal);
+    for (auto& ci : meta.cameras) {
+      auto it = ext.find(ci.name);
+      if (it != ext.end()) ci.base_T_cam = it->second;
+      else if (!cal.by_name(ci.name) || cal.by_name(ci.name)->mount == "fixed")
+        throw Error(o.calib, fmt::format("the calibration has no extrinsics for camera '{}'", ci.name));
+    }
+    meta.extra["calibration"] = calib::citation(cal);
+  }
   episode::WriterOptions wo;
   wo.png_compression = o.png_level;
   wo.encode_in_parallel = parallel_encode;
@@ -201,6 +214,9 @@ CommandSpec spec() {
             app.add_flag("--video", o->video, "Also write an MP4 (or PNG strip) per episode under DIR/videos/");
             app.add_option("--resolution", *res, "Camera resolution WxH")->capture_default_str();
             app.add_flag("--wrist-camera", o->wrist, "Add the wrist camera (D435-like)");
+            app.add_option("--calib", o->calib,
+                           "Calibration folder (dq calibrate solve): record its extrinsics for the fixed cameras "
+                           "instead of the simulator's true ones, and cite it in meta.json");
             app.add_option("--control-hz", o->control_hz, "Control/recording rate (10-20 Hz)")->check(CLI::Range(10.0, 20.0))->capture_default_str();
             app.add_option("--time-limit", o->time_limit, "Override the task's time limit (s)");
             app.add_flag("--raycast", o->raycast, "Render with mj_ray instead of the EGL offscreen renderer");

@@ -7,6 +7,7 @@
 
 #include <fmt/format.h>
 
+#include "calib/check.h"
 #include "cli/command.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -27,7 +28,7 @@ namespace {
 namespace stdfs = std::filesystem;
 
 struct Opts {
-  std::string backend = "sim", task, ckpt, record, replay, out, split, part, oracle;
+  std::string backend = "sim", task, ckpt, record, replay, out, split, part, oracle, calib;
   bool seed_given = false, steps_given = false, inference_given = false;
   uint64_t seed = 0;
   int steps = 300, replan = 0;  // 0: the run's deploy.replan_every
@@ -348,6 +349,11 @@ int run_deploy(const Opts& o_in) {
   so.width = res.width;
   so.height = res.height;
   so.allow_egl = !o.no_egl;
+  if (!o.calib.empty()) {
+    const calib::Calibration cal = calib::load_calibration(o.calib);
+    for (const auto& [name, T] : calib::fixed_extrinsics(cal)) so.base_T_cam[name] = T;
+    so.calibration = calib::citation(cal);
+  }
   const deploy::InferenceMode mode = deploy::parse_inference_mode(o.inference);
   if (o.realtime && o.no_realtime) throw UsageError("--realtime and --no-realtime exclude each other");
   so.realtime = o.realtime || (mode == deploy::InferenceMode::kAsync && !o.no_realtime);
@@ -453,6 +459,9 @@ CommandSpec spec() {
                            "DDIM steps per prediction (1 .. the trained timesteps; default 0: the trained config's)")
                 ->capture_default_str();
             app.add_flag("--no-egl", o->no_egl, "Ray-cast the simulated cameras instead of EGL rendering");
+            app.add_option("--calib", o->calib,
+                           "Calibration folder (dq calibrate solve): the policy's clouds use its extrinsics instead "
+                           "of the simulator's true ones (and --record cites it)");
             auto* inference =
                 app.add_option("--inference", o->inference,
                                "Policy inference: async (own thread) or sync (inside the tick; the --oracle default)")

@@ -6,6 +6,7 @@
 
 #include <fmt/format.h>
 
+#include "calib/check.h"
 #include "cli/command.h"
 #include "cli/video.h"
 #include "core/error.h"
@@ -28,7 +29,7 @@ namespace stdfs = std::filesystem;
 using nlohmann::json;
 
 struct Opts {
-  std::string protocol, out, record;
+  std::string protocol, out, record, calib;
   int jobs = 1;
   int width = 0, height = 0;  // 0: each policy's training resolution (320x240 for runs without it)
   int inference_steps = -1;   // -1: each policy's protocol option, else the trained value
@@ -98,6 +99,11 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   so.width = plan.res.width;
   so.height = plan.res.height;
   so.allow_egl = !o.no_egl;
+  if (!o.calib.empty()) {
+    const calib::Calibration cal = calib::load_calibration(o.calib);
+    for (const auto& [name, T] : calib::fixed_extrinsics(cal)) so.base_T_cam[name] = T;
+    so.calibration = calib::citation(cal);
+  }
   // Inference: sync by default (deterministic trials; the simulated clock pauses during
   // inference); a policy entry may ask for {inference: async}, which paces the cell in real
   // time (and makes the outcome depend on the machine's speed and load, e.g. --jobs).
@@ -384,6 +390,9 @@ CommandSpec spec() {
             app.add_option("--width", o->width, "Simulated camera width (default: each policy's training resolution, else 320)");
             app.add_option("--height", o->height, "Simulated camera height (default: each policy's training resolution, else 240)");
             app.add_flag("--no-egl", o->no_egl, "Ray-cast the simulated cameras");
+            app.add_option("--calib", o->calib,
+                           "Calibration folder (dq calibrate solve): the policies' clouds use its extrinsics instead "
+                           "of the simulator's true ones");
             app.add_option("--record", o->record, "Save every trial as an episode under DIR/<policy>/ (one dataset per policy)");
             app.add_flag("--video", o->video, "Write a video (MP4, or PNG strip) and a plot per trial under OUT/videos/<policy>/");
             auto* steps = app.add_option("--inference-steps", o->inference_steps,

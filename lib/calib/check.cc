@@ -26,6 +26,15 @@ const CalibratedCamera* Calibration::by_name(const std::string& name) const {
   return nullptr;
 }
 
+std::map<std::string, Mat4> fixed_extrinsics(const Calibration& c) {
+  std::map<std::string, Mat4> out;
+  for (const auto& cam : c.cameras)
+    if (cam.mount == "fixed") out[cam.name] = cam.T;
+  return out;
+}
+
+nlohmann::json citation(const Calibration& c) { return {{"dir", c.dir}, {"sha256", c.sha256}}; }
+
 Calibration load_calibration(const std::string& dir) {
   const std::string path = (stdfs::path(dir) / "calibration.json").string();
   if (!stdfs::exists(path)) throw dq::Error(dir, "not a calibration folder (no calibration.json; run dq calibrate solve)");

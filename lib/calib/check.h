@@ -34,6 +34,11 @@ struct Calibration {
 // Reads <dir>/calibration.json and checks it against calibration.json.sha256 when present.
 Calibration load_calibration(const std::string& dir);
 
+// What recordings and deployments take from a calibration: the fixed cameras' base_T_cam by
+// camera name, and the citation an episode's meta.json carries (extra.calibration: dir, sha256).
+std::map<std::string, Mat4> fixed_extrinsics(const Calibration& c);
+nlohmann::json citation(const Calibration& c);
+
 struct IcpCheck {
   std::string fixed_camera, moving_camera;
   int view = 0;

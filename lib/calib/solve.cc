@@ -21,6 +21,7 @@
 #include "core/hash.h"
 #include "core/log.h"
 #include "core/progress.h"
+#include "core/provenance.h"
 
 namespace dq::calib {
 
@@ -74,14 +75,6 @@ std::string utc_stamp() {
   gmtime_r(&t, &tm);
   char buf[32];
   std::strftime(buf, sizeof buf, "%Y%m%dT%H%M%SZ", &tm);
-  return buf;
-}
-std::string utc_iso() {
-  std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
   return buf;
 }
 
@@ -511,7 +504,7 @@ SolveResult solve(const SolveOptions& opt) {
   const std::string capture_json = (stdfs::path(opt.capture) / "capture.json").string();
   json calib = {{"format", "dq-calibration"},
                 {"version", 1},
-                {"created_utc", utc_iso()},
+                {"created_utc", utc_now_iso8601()},
                 {"capture", stdfs::absolute(opt.capture).lexically_normal().string()},
                 {"capture_sha256", sha256_file(capture_json)},
                 {"base_frame", "robot base (x forward, y left, z up); camera optical frame x right, y down, z forward"},

@@ -10,6 +10,7 @@
 // must keep that property (the control loop's allocation test checks it for sim).
 #pragma once
 #include <array>
+#include <map>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -67,6 +68,12 @@ struct SimBackendOptions {
   // does off its thread (asynchronous inference). Off: the simulation runs as fast as the loop.
   // A period already overrun is not made up: the next boundary is one period after now.
   bool realtime = false;
+  // A calibration's extrinsics (dq calibrate), by camera name: describe() reports these instead
+  // of the cell's true ones — as a real rig knows its cameras only through a calibration — and
+  // cites `calibration` in the metadata (extra.calibration). Rendering is unchanged. Every fixed
+  // camera of the cell must be given; empty = the true extrinsics.
+  std::map<std::string, std::array<double, 16>> base_T_cam;
+  nlohmann::json calibration;
 };
 
 // The MuJoCo cell with a task (lib/sim).

@@ -15,6 +15,8 @@
 #include <thread>
 #include <mutex>
 
+#include <fmt/format.h>
+
 #include "core/error.h"
 #include "hw/backend.h"
 
@@ -39,6 +41,14 @@ class SimBackend : public Backend {
     tracker_ = std::make_unique<sim::PhaseTracker>(*task_);
     limit_ = o.time_limit > 0 ? o.time_limit : task_->time_limit();
     infos_ = cell_->camera_infos();
+    if (!o.base_T_cam.empty())  // a calibration's extrinsics replace the true ones
+      for (auto& ci : infos_) {
+        auto it = o.base_T_cam.find(ci.name);
+        if (it == o.base_T_cam.end())
+          throw Error(o.calibration.is_object() ? o.calibration.value("dir", "calibration") : "calibration",
+                      fmt::format("no extrinsics for the cell's camera '{}'", ci.name));
+        ci.base_T_cam = it->second;
+      }
     pending_.reserve(64);
     render_data_ = mj_makeData(cell_->model());
     cam_frames_.resize(static_cast<size_t>(cell_->num_cameras()));
@@ -72,6 +82,7 @@ class SimBackend : public Backend {
     m.cameras = infos_;
     m.notes = task_->description();
     m.extra = {{"sim", {{"seed", opt_.seed}, {"time_limit", limit_}}}, {"layout", task_->layout()}};
+    if (!opt_.calibration.is_null()) m.extra["calibration"] = opt_.calibration;
     return m;
   }
 

@@ -2,9 +2,13 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
+#include <nlohmann/json.hpp>
+
+#include "core/fs.h"
 #include "tests/testing/testing.h"
 
 namespace dq {
@@ -20,7 +24,39 @@ TEST(CalibrateCli, CaptureAndSolveOnTheSimCell) {
   r = run_dq({"calibrate", "solve", cap, "--name", "run1"});
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.out.find("run1"), std::string::npos) << r.out;
-  EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(cap) / "calibrations" / "run1" / "calibration.json"));
+  const auto cal = std::filesystem::path(cap) / "calibrations" / "run1";
+  EXPECT_TRUE(std::filesystem::exists(cal / "calibration.json"));
+
+  // Recordings take the calibration's extrinsics and cite it (the sim cell renders the truth).
+  r = run_dq({"collect", "--task", "pick_place", "--episodes", "1", "--seed", "0", "--resolution", "64x48",
+              "--out", (tmp / "data").string(), "--calib", cal.string()});
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = run_dq({"collect", "--task", "pick_place", "--episodes", "1", "--seed", "0", "--resolution", "64x48",
+              "--out", (tmp / "truth").string()});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto meta = nlohmann::json::parse(fs::read_file(tmp / "data" / "ep_000000" / "meta.json"));
+  const auto truth = nlohmann::json::parse(fs::read_file(tmp / "truth" / "ep_000000" / "meta.json"));
+  const auto calj = nlohmann::json::parse(fs::read_file(cal / "calibration.json"));
+  EXPECT_EQ(meta["extra"]["calibration"]["sha256"].get<std::string>(), fs::read_file(cal / "calibration.json.sha256").substr(0, 64));
+  ASSERT_EQ(meta["cameras"].size(), 2u);
+  for (size_t c = 0; c < 2; ++c) {
+    const auto& cam = meta["cameras"][c];
+    const nlohmann::json* want = nullptr;
+    for (const auto& [serial, cc] : calj["cameras"].items())
+      if (cc["name"] == cam["name"]) want = &cc;
+    ASSERT_NE(want, nullptr) << cam["name"];
+    double to_cal = 0, to_truth = 0;
+    for (int k = 0; k < 16; ++k) {
+      to_cal += std::abs(cam["base_T_cam"][k].get<double>() - (*want)["base_T_cam"][k].get<double>());
+      to_truth += std::abs(cam["base_T_cam"][k].get<double>() - truth["cameras"][c]["base_T_cam"][k].get<double>());
+    }
+    EXPECT_LT(to_cal, 1e-12) << cam["name"];
+    EXPECT_GT(to_truth, 1e-7) << cam["name"] << ": the calibration is not exactly the truth";
+    EXPECT_LT(to_truth, 0.05) << cam["name"];
+  }
+  r = run_dq({"collect", "--task", "pick_place", "--episodes", "1", "--no-images", "--out", (tmp / "bad").string(),
+              "--calib", (tmp / "nothing").string()});
+  EXPECT_EQ(r.code, 1) << r.err;
 }
 
 TEST(CalibrateCli, BadInputExitsOneWithOneLine) {

@@ -6,6 +6,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "core/error.h"
 #include "hw/backend.h"
 
 namespace dq::hw {
@@ -110,6 +111,30 @@ TEST(SimBackend, SafeStopHoldsTheArm) {
   RobotState e;
   b->read_state(e);
   EXPECT_NEAR(e.tcp[2], s.tcp[2], 0.01);
+}
+
+TEST(SimBackend, ReportsACalibrationsExtrinsicsWhenGiven) {
+  SimBackendOptions o;
+  o.width = 64;
+  o.height = 48;
+  o.allow_egl = false;
+  const episode::Meta truth = make_sim_backend(o)->describe();
+  ASSERT_FALSE(truth.cameras.empty());
+  for (const auto& c : truth.cameras) {
+    auto T = c.base_T_cam;
+    T[3] += 0.004;  // a calibration 4 mm off in x
+    o.base_T_cam[c.name] = T;
+  }
+  o.calibration = {{"dir", "cal/run1"}, {"sha256", "abc"}};
+  const episode::Meta m = make_sim_backend(o)->describe();
+  for (size_t i = 0; i < m.cameras.size(); ++i) {
+    EXPECT_NEAR(m.cameras[i].base_T_cam[3], truth.cameras[i].base_T_cam[3] + 0.004, 1e-15);
+    EXPECT_EQ(m.cameras[i].base_T_cam[7], truth.cameras[i].base_T_cam[7]);
+  }
+  EXPECT_EQ(m.extra["calibration"]["sha256"], "abc");
+  // A camera the calibration does not cover is an error, not the truth in disguise.
+  o.base_T_cam.erase(truth.cameras[0].name);
+  EXPECT_THROW(make_sim_backend(o), Error);
 }
 
 }  // namespace
