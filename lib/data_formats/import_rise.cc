@@ -148,7 +148,57 @@ struct Calibration {
   std::map<std::string, Mat4> cam_marker;
   Mat4 tcp;
   std::map<std::string, std::array<double, 4>> intrinsics;  // intrinsics.npy
+  // Its conversion to a dq calibration folder (written with the first demo that uses it).
+  std::string converted_dir, converted_sha256;
+  std::map<std::string, nlohmann::json> converted_cameras;  // serial -> the camera's entry
 };
+
+std::vector<double> mat_values(const Mat4& m) {
+  std::vector<double> v(16);
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) v[r * 4 + c] = m(r, c);
+  return v;
+}
+
+// The RISE calibration as a dq calibration folder (lib/calib's calibration.json, format
+// "dq-calibration" v1, plus its .sha256): the imported cameras' base_T_cam, K, size and depth
+// scale, and the marker's pose as base_T_board. Episodes cite it like a dq calibrate result.
+void convert_calibration(Calibration& cal, const stdfs::path& out, const std::string& ts, const std::vector<CameraInfo>& cams,
+                         const Mat4& base_T_marker) {
+  if (!cal.converted_dir.empty()) {
+    for (const auto& ci : cams)
+      if (!cal.converted_cameras.count(ci.serial))
+        throw Error(cal.dir.string(), fmt::format("camera {} appears in a later demo than the first one using this "
+                                                  "calibration: import the demos with the same --camera set",
+                                                  ci.serial));
+    return;
+  }
+  json jc = json::object();
+  for (const auto& ci : cams) {
+    json e = {{"name", ci.name},       {"model", ci.model},   {"mount", "fixed"},
+              {"width", ci.width},     {"height", ci.height}, {"K", ci.K},
+              {"distortion", ci.distortion}, {"depth_scale", ci.depth_scale},
+              {"base_T_cam", ci.base_T_cam}};
+    jc[ci.serial] = e;
+    cal.converted_cameras[ci.serial] = e;
+  }
+  json j = {{"format", "dq-calibration"},
+            {"version", 1},
+            {"source", "import-rise"},
+            {"rise_calibration", cal.dir.string()},
+            {"rise_extrinsics_sha256", sha256_file(cal.extrinsics.string())},
+            {"base_frame", "robot base (x forward, y left, z up); camera optical frame x right, y down, z forward"},
+            {"base_T_board", mat_values(base_T_marker)},
+            {"board_scale", 1.0},
+            {"cameras", jc}};
+  const std::string rel = "calibrations/rise_" + ts;
+  fs::make_dirs(out / rel);
+  const std::string text = j.dump(2) + "\n";
+  fs::atomic_write(out / rel / "calibration.json", text);
+  cal.converted_sha256 = sha256_hex(text);
+  fs::atomic_write(out / rel / "calibration.json.sha256", cal.converted_sha256 + "  calibration.json\n");
+  cal.converted_dir = rel;
+}
 
 Calibration load_calibration(const stdfs::path& dir, const std::string& inhand_serial) {
   Calibration c;
@@ -289,7 +339,7 @@ DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path
     inputs.push_back({"rise_extrinsics", calibs.at(calib_ts).extrinsics.string(),
                       sha256_file(calibs.at(calib_ts).extrinsics.string())});
   }
-  const Calibration& cal = calibs.at(calib_ts);
+  Calibration& cal = calibs.at(calib_ts);
   const auto serials = choose_cameras(demo, cal, opt, warn);
   const std::string& ref_serial = serials[0];
 
@@ -329,6 +379,9 @@ DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path
     meta.cameras.push_back(ci);
     stamps.push_back(st);
   }
+  // The marker's pose in the base frame, the same through every camera of the chain.
+  convert_calibration(cal, out, calib_ts, meta.cameras,
+                      cal.tcp * inhand_tcp.inverse() * cal.cam_marker.at(opt.inhand_serial));
   const auto& ref = stamps[0];
   stdfs::path tcp_dir = stream_dir(demo, ref_serial, "tcp", warn);
   if (tcp_dir.empty()) throw Error((demo / ("cam_" + ref_serial)).string(), "no tcp/ folder for the reference camera");
@@ -358,6 +411,7 @@ DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path
                 {"rise_metadata", md},
                 {"calib_timestamp", calib_ts},
                 {"reference_camera", ref_serial},
+                {"calibration", {{"dir", cal.converted_dir}, {"sha256", cal.converted_sha256}}},
                 {"action_tcp", "the TCP pose measured at the next frame (RISE's action)"},
                 {"missing_fields", {"joints", "hand", "action_hand"}}};
   meta.notes = "imported from the RISE layout; joints and hand joints are not recorded there (zeros); the arm "

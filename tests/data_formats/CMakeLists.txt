@@ -19,5 +19,5 @@ add_test(NAME data_formats.python_reader
           ${CMAKE_CURRENT_SOURCE_DIR}/python_reader_test.py ${PROJECT_SOURCE_DIR}/lib/data_formats/EPISODE.md)
 set_tests_properties(data_formats.python_reader PROPERTIES LABELS "data_formats;python" TIMEOUT 120)
 
-dq_add_test(data_formats import_rise LIBS dq_episode LABELS python)
+dq_add_test(data_formats import_rise LIBS dq_episode dq_calib LABELS python)
 target_compile_definitions(test_data_formats_import_rise PRIVATE DQ_PYTHON="${Python3_EXECUTABLE}")

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "calib/check.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "data_formats/episode.h"
@@ -103,6 +104,28 @@ TEST_P(ImportRise, ImportsEveryDemoOnceAsRiseReadsIt) {
     expect_demo(ep, expected["demos"][demo], expected["cameras"], kRiseObservationCamera);
     EXPECT_DOUBLE_EQ(ep.meta().cameras[0].K[0], 400.0);  // 750612070851 from intrinsics.npy
     EXPECT_EQ(ep.meta().extra["rise_part"], expected["demos"][demo]["part"]);
+  }
+  // RISE's calibration, converted into a dq calibration folder that the episodes cite and that
+  // lib/calib reads (its hash checked) with the same extrinsics.
+  {
+    Episode ep = ds.episode(0);
+    const auto& cite = ep.meta().extra["calibration"];
+    const stdfs::path cdir = tmp / "out" / cite["dir"].get<std::string>();
+    const calib::Calibration cal = calib::load_calibration(cdir.string());
+    EXPECT_EQ(cal.sha256, cite["sha256"].get<std::string>());
+    ASSERT_EQ(cal.cameras.size(), 3u);
+    for (const auto& ci : ep.meta().cameras) {
+      const calib::CalibratedCamera* cc = nullptr;
+      for (const auto& c : cal.cameras)
+        if (c.serial == ci.serial) cc = &c;
+      ASSERT_NE(cc, nullptr) << ci.serial;
+      EXPECT_EQ(cc->mount, "fixed");
+      for (int k = 0; k < 16; ++k) EXPECT_DOUBLE_EQ(cc->T[k], ci.base_T_cam[k]) << ci.serial;
+      for (int k = 0; k < 9; ++k) EXPECT_DOUBLE_EQ(cc->K[k], ci.K[k]) << ci.serial;
+    }
+    // The marker's pose is one pose whichever camera's chain gives it: base_T_cam · cam_T_marker.
+    for (const auto& [serial, want] : expected["marker_in_base"].items())
+      for (int k = 0; k < 16; ++k) EXPECT_NEAR(cal.base_T_board[k], want[k].get<double>(), 1e-9) << serial;
   }
   // RISE's split as a dq split.
   EXPECT_EQ(ds.split("rise", "train"), (std::vector<std::string>{"ep_000000", "ep_000001"}));

@@ -86,6 +86,9 @@ for serial in (glob_a, glob_b, glob_f):
     scale = 1000. if 'f' not in serial else 4000.  # realworld.py load_point_cloud
     expected["cameras"][serial] = {"base_T_cam": np.linalg.inv(cam_to_base).ravel().tolist(),
                                    "depth_scale": 1.0 / scale}
+    # The marker in the base frame through this camera: base_T_cam @ cam_T_marker (RISE's E[c]).
+    expected.setdefault("marker_in_base", {})[serial] = (
+        np.linalg.inv(cam_to_base) @ np.array(cam_marker[serial]).squeeze()).ravel().tolist()
 
 rng = np.random.default_rng(0)
 # (part, name, frames, frames kept by finish_time, timestamp.txt contents)
