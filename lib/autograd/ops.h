@@ -6,6 +6,12 @@
 // attention tensors [B, H, L, d] with a key-padding mask [B, Lk] (1 = padding, ignored).
 // Elementwise binary ops broadcast with NumPy rules. Inputs are checked and bad shapes
 // throw dq::Error naming the op and the shapes.
+//
+// Each op has one implementation, which picks its kernel by size: linear and conv1d take
+// autograd/gemm.h's packing-free small_gemm for few output columns (batch-1 inference, FiLM
+// layers) and Eigen's GEMM otherwise; mish is one vectorised exponential. The kernels differ
+// only in summation order (float rounding). Inference with half-precision weights has its
+// forward-only kernels in autograd/half.h.
 #pragma once
 #include <vector>
 

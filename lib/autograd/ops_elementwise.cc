@@ -2,6 +2,8 @@
 #include <cmath>
 #include <numbers>
 
+#include <Eigen/Core>
+
 #include "autograd/internal/kernels.h"
 #include "autograd/ops.h"
 
@@ -148,14 +150,60 @@ inline T sigm(T x) {
 }
 }  // namespace
 
+// mish(x) = x · tanh(softplus(x)) = x · w,  w = n / (n + 2),  n = eˣ (eˣ + 2): one
+// exponential, vectorised by Eigen over fixed chunks of 2¹⁴ elements (so a value does not
+// depend on the thread count). mish'(x) = w + x · dw/dx, dw/dx = 4 eˣ (eˣ + 1) / (n + 2)².
+// x is clamped at 20 inside the exponential (w = 1 to float precision beyond that).
+namespace {
+template <class F>
+void mish_chunks(int64_t n, F f) {
+  constexpr int64_t kChunk = 1 << 14;
+  const int64_t k = (n + kChunk - 1) / kChunk;
+  if (k <= 1) {
+    if (n > 0) f(int64_t(0), n);
+    return;
+  }
+  parallel_for(k, 1, [&](int64_t s, int64_t e) {
+    for (int64_t c = s; c < e; ++c) f(c * kChunk, std::min(n, (c + 1) * kChunk));
+  });
+}
+template <class T>
+using Arr = Eigen::Array<T, Eigen::Dynamic, 1>;
+}  // namespace
+
 template <class T>
 VarT<T> mish(const VarT<T>& a) {
-  return unary(
-      a, "mish", [](T x) { return x * std::tanh(softplus(x)); },
-      [](T x, T) {
-        T t = std::tanh(softplus(x));
-        return t + x * (T(1) - t * t) * sigm(x);
+  using CMap = Eigen::Map<const Arr<T>>;
+  using MMap = Eigen::Map<Arr<T>>;
+  const int64_t n = a.numel();
+  TensorT<T> o(a.shape());
+  const T* px = a.value().data();
+  T* po = o.data();
+  mish_chunks(n, [&](int64_t s, int64_t e) {
+    CMap x(px + s, e - s);
+    Arr<T> ex = x.min(T(20)).exp();
+    Arr<T> nn = ex * (ex + T(2));
+    MMap(po + s, e - s) = x * nn / (nn + T(2));
+  });
+  auto out = make_result(std::move(o), "mish", {&a});
+  if (out.requires_grad())
+    out.node()->backward.set([n](NodeT<T>& node) {
+      TensorT<T> gx(node.input(0)->value.shape());
+      const T* px = node.input(0)->value.data();
+      const T* pg = node.grad.data();
+      T* pgx = gx.data();
+      mish_chunks(n, [&](int64_t s, int64_t e) {
+        CMap x(px + s, e - s);
+        Arr<T> ex = x.min(T(20)).exp();
+        Arr<T> nn = ex * (ex + T(2));
+        Arr<T> d = nn + T(2);
+        Arr<T> w = nn / d;
+        Arr<T> dw = T(4) * ex * (ex + T(1)) / (d * d);
+        MMap(pgx + s, e - s) = CMap(pg + s, e - s) * (w + x * dw);
       });
+      node.accumulate(0, std::move(gx));
+    });
+  return out;
 }
 
 template <class T>

@@ -7,7 +7,7 @@
 #include "autograd/ops.h"
 
 namespace dq::ag {
-using internal::gemm;
+
 using internal::pfor;
 
 // ---- matmul / linear ---------------------------------------------------------------------
@@ -80,7 +80,10 @@ VarT<T> linear(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b) {
   Shape so = sx;
   so[-1] = outf;
   TensorT<T> o(so);
-  gemm(false, true, R, outf, in, x.value().data(), w.value().data(), o.data(), false);
+  // out[R, out] = x[R, in] · Wᵀ: for few rows (FiLM and step-embedding layers, batch-1
+  // inference) small_gemm(W, x) writing C transposed, otherwise Eigen.
+  if (R <= kSmallGemmMaxN) small_gemm<T>(outf, R, in, w.value().data(), x.value().data(), o.data(), 1, outf);
+  else gemm(false, true, R, outf, in, x.value().data(), w.value().data(), o.data(), false);
   if (b.defined()) o.mat(R, outf).rowwise() += b.value().mat(1, outf).row(0);
   auto out = make_result(std::move(o), "linear", {&x, &w, &b});
   if (out.requires_grad())
@@ -546,49 +549,99 @@ void check_conv(const char* op, const VarT<T>& x, const VarT<T>& w, const VarT<T
     throw Error(fmt::format("{}: bias {} for {} output channels", op, b.shape().str(), cout));
   if (stride < 1 || padding < 0) throw Error(fmt::format("{}: stride {} / padding {} invalid", op, stride, padding));
 }
+// colsᵀ[(n·Lout + t), (c·K + k)] = x[n, c, t·stride - padding + k] (0 outside): im2col
+// transposed, one row per output position (conv1d's layout).
+template <class T>
+TensorT<T> im2col_t(const T* x, int64_t N, int64_t Cin, int64_t L, int64_t K, int stride, int padding, int64_t Lout) {
+  TensorT<T> cols(Shape{N * Lout, Cin * K});
+  T* p = cols.data();
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t t = 0; t < Lout; ++t) {
+      T* row = p + (n * Lout + t) * Cin * K;
+      const int64_t base = t * stride - padding;
+      for (int64_t c = 0; c < Cin; ++c) {
+        const T* xc = x + (n * Cin + c) * L;
+        for (int64_t k = 0; k < K; ++k) {
+          const int64_t s = base + k;
+          row[c * K + k] = s >= 0 && s < L ? xc[s] : T(0);
+        }
+      }
+    }
+  return cols;
+}
 }  // namespace
 
+// conv1d as colsᵀ [N·Lout, Cin·K] (one row per output position: im2col transposed), so the
+// forward is Y[Cout, N·Lout] = W[Cout, Cin·K] · cols — small_gemm(W, colsᵀ) when N·Lout is
+// small (batch-1 inference of the UNet), otherwise Eigen over blocks of 64 weight rows.
+//   dW = dY · colsᵀ,   dcolsᵀ = dYᵀ · W  (then scattered back to x),   db = Σ dY.
 template <class T>
 VarT<T> conv1d(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, int stride, int padding) {
   int64_t Cout = w.dim() == 3 ? w.shape()[0] : 0;
   check_conv("conv1d", x, w, b, w.dim() == 3 ? w.shape()[1] : -1, Cout, stride, padding);
-  int64_t N = x.shape()[0], Cin = x.shape()[1], L = x.shape()[2], K = w.shape()[2];
-  int64_t Lout = (L + 2 * padding - K) / stride + 1;
+  const int64_t N = x.shape()[0], Cin = x.shape()[1], L = x.shape()[2], K = w.shape()[2];
   if (L + 2 * padding < K)
     throw Error(fmt::format("conv1d: kernel {} longer than padded input {}", K, L + 2 * padding));
-  TensorT<T> cols = im2col(x.value().data(), N, Cin, L, K, stride, padding, Lout);
-  TensorT<T> y2(Shape{Cout, N * Lout});
-  gemm(false, false, Cout, N * Lout, Cin * K, w.value().data(), cols.data(), y2.data(), false);
+  const int64_t Lout = (L + 2 * padding - K) / stride + 1, P = N * Lout, CK = Cin * K;
+  TensorT<T> cols = im2col_t(x.value().data(), N, Cin, L, K, stride, padding, Lout);
   TensorT<T> o(Shape{N, Cout, Lout});
-  cnl_to_ncl(y2.data(), o.data(), N, Cout, Lout);
+  const T* pw = w.value().data();
+  if (P <= kSmallGemmMaxN) {
+    // C[m = co, j = n·Lout + t] lands at o[(n·Cout + co)·Lout + t]: strides differ per n.
+    for (int64_t n = 0; n < N; ++n)
+      small_gemm<T>(Cout, Lout, CK, pw, cols.data() + n * Lout * CK, o.data() + n * Cout * Lout, Lout, 1);
+  } else {
+    TensorT<T> y(Shape{Cout, P});
+    const int64_t blocks = (Cout + 63) / 64;
+    parallel_for(blocks, 1, [&](int64_t s, int64_t e) {
+      const int64_t r0 = s * 64, r1 = std::min(Cout, e * 64);
+      gemm_serial<T>(false, true, r1 - r0, P, CK, pw + r0 * CK, cols.data(), y.data() + r0 * P, false);
+    });
+    cnl_to_ncl(y.data(), o.data(), N, Cout, Lout);
+  }
   if (b.defined())
     for (int64_t n = 0; n < N; ++n)
-      for (int64_t c = 0; c < Cout; ++c) {
-        T bc = b.value()[c];
-        T* r = o.data() + (n * Cout + c) * Lout;
+      for (int64_t co = 0; co < Cout; ++co) {
+        const T bc = b.value()[co];
+        T* r = o.data() + (n * Cout + co) * Lout;
         for (int64_t t = 0; t < Lout; ++t) r[t] += bc;
       }
   auto out = make_result(std::move(o), "conv1d", {&x, &w, &b});
   if (out.requires_grad())
-    out.node()->backward.set([N, Cin, L, K, Cout, Lout, stride, padding](NodeT<T>& n) {
-      TensorT<T> g2(Shape{Cout, N * Lout});
-      ncl_to_cnl(n.grad.data(), g2.data(), N, Cout, Lout);
+    out.node()->backward.set([cols, N, Cin, L, K, Cout, Lout, stride, padding](NodeT<T>& n) {
+      const int64_t P = N * Lout, CK = Cin * K;
+      TensorT<T> g(Shape{Cout, P});  // dY as [Cout, N·Lout]
+      ncl_to_cnl(n.grad.data(), g.data(), N, Cout, Lout);
       if (n.input(1)->requires_grad) {
-        TensorT<T> cols = im2col(n.input(0)->value.data(), N, Cin, L, K, stride, padding, Lout);
-        TensorT<T> gw(n.input(1)->value.shape());
-        gemm(false, true, Cout, Cin * K, N * Lout, g2.data(), cols.data(), gw.data(), false);
+        TensorT<T> gw(Shape{Cout, Cin, K});
+        gemm_serial<T>(false, false, Cout, CK, P, g.data(), cols.data(), gw.data(), false);
         n.accumulate(1, std::move(gw));
       }
       if (n.input(0)->requires_grad) {
-        TensorT<T> gcols(Shape{Cin * K, N * Lout});
-        gemm(true, false, Cin * K, N * Lout, Cout, n.input(1)->value.data(), g2.data(), gcols.data(), false);
-        TensorT<T> gx(n.input(0)->value.shape());
-        col2im(gcols.data(), gx.data(), N, Cin, L, K, stride, padding, Lout);
+        TensorT<T> gc(Shape{P, CK});
+        gemm_serial<T>(true, false, P, CK, Cout, g.data(), n.input(1)->value.data(), gc.data(), false);
+        TensorT<T> gx = TensorT<T>::zeros(Shape{N, Cin, L});
+        for (int64_t b = 0; b < N; ++b)
+          for (int64_t t = 0; t < Lout; ++t) {
+            const T* row = gc.data() + (b * Lout + t) * CK;
+            const int64_t base = t * stride - padding;
+            for (int64_t c = 0; c < Cin; ++c) {
+              T* xc = gx.data() + (b * Cin + c) * L;
+              for (int64_t k = 0; k < K; ++k) {
+                const int64_t s = base + k;
+                if (s >= 0 && s < L) xc[s] += row[c * K + k];
+              }
+            }
+          }
         n.accumulate(0, std::move(gx));
       }
       if (n.input(2)->requires_grad) {
         TensorT<T> gb(Shape{Cout});
-        gb.mat(Cout, 1).col(0) = g2.mat(Cout, N * Lout).rowwise().sum();
+        for (int64_t co = 0; co < Cout; ++co) {
+          T s = 0;
+          for (int64_t p = 0; p < P; ++p) s += g[co * P + p];
+          gb[co] = s;
+        }
         n.accumulate(2, std::move(gb));
       }
     });

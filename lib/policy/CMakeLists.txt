@@ -3,9 +3,6 @@ add_library(dq_policy
   sparse.cc
   internal/sparse_conv.cc
   internal/sparse_norm.cc
-  internal/activations.cc
-  internal/dense_ops.cc
-  internal/half_ops.cc
   encoder.cc
   transformer.cc
   unet1d.cc

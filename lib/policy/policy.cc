@@ -288,7 +288,7 @@ Var Policy::readout(const std::vector<Cloud>& clouds, SampleStreams* rnd, int64_
 bool Policy::prepare_inference() {
   head_->prepare_inference();
   if (hand_head_) hand_head_->prepare_inference();
-  return half_supported();
+  return ag::half_supported();
 }
 
 void Policy::set_inference_steps(int n) {

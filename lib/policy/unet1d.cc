@@ -5,9 +5,15 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
-#include "policy/internal/small_gemm.h"
+#include "autograd/gemm.h"
 
 namespace dq::policy {
+
+using ag::conv1d_half;
+using ag::half_supported;
+using ag::HalfMatrix;
+using ag::linear_half;
+using ag::to_half;
 
 namespace {
 const HalfMatrix* find_half(const HalfCache* h, const Var& w) {
@@ -17,20 +23,20 @@ const HalfMatrix* find_half(const HalfCache* h, const Var& w) {
 }
 Var conv_op(const nn::Conv1d& c, const Var& x, const HalfCache* h = nullptr) {
   const HalfMatrix* hw = find_half(h, c.weight);
-  if (hw && x.size(0) * x.size(2) <= internal::kSmallN)
+  if (hw && x.size(0) * x.size(2) <= ag::kSmallGemmMaxN)
     return Var(conv1d_half(x.value(), *hw, c.weight.size(2), c.bias.defined() ? &c.bias.value() : nullptr, c.stride,
                            c.padding));
-  return policy::conv1d(x, c.weight, c.bias, c.stride, c.padding);
+  return ag::conv1d(x, c.weight, c.bias, c.stride, c.padding);
 }
 Var lin(const nn::Linear& l, const Var& x, const HalfCache* h = nullptr) {
   const HalfMatrix* hw = find_half(h, l.weight);
-  if (hw && x.numel() / l.in_features <= internal::kSmallN)
+  if (hw && x.numel() / l.in_features <= ag::kSmallGemmMaxN)
     return Var(linear_half(x.value(), *hw, l.bias.defined() ? &l.bias.value() : nullptr));
-  return policy::linear(x, l.weight, l.bias);
+  return ag::linear(x, l.weight, l.bias);
 }
 }  // namespace
 
-Var Conv1dBlock::forward(const Var& x) const { return fast_mish(norm.forward(conv_op(conv, x, half))); }
+Var Conv1dBlock::forward(const Var& x) const { return ag::mish(norm.forward(conv_op(conv, x, half))); }
 
 ConvTranspose1d::ConvTranspose1d(int64_t in, int64_t out, int kernel, int s, int p, Rng& rng) : stride(s), padding(p) {
   double bound = 1.0 / std::sqrt(double(out * kernel));
@@ -59,7 +65,7 @@ ConditionalResidualBlock1D::ConditionalResidualBlock1D(int64_t in, int64_t out, 
   }
 }
 
-Var ConditionalResidualBlock1D::film(const Var& cond) const { return lin(cond_encoder, fast_mish(cond), half); }
+Var ConditionalResidualBlock1D::film(const Var& cond) const { return lin(cond_encoder, ag::mish(cond), half); }
 
 Var ConditionalResidualBlock1D::forward_film(const Var& x, const Var& e) const {
   int64_t B = x.size(0), C = out_channels;
@@ -147,7 +153,7 @@ ConditionalUnet1D::ConditionalUnet1D(int64_t input_dim, int64_t global_cond_dim,
 Var ConditionalUnet1D::step_feature(const std::vector<int>& timesteps) const {
   Var temb(sinusoidal_step_embedding(timesteps, c_.step_embed_dim));
   const HalfCache* hc = half_.empty() ? nullptr : &half_;
-  return lin(step_l2_, fast_mish(lin(step_l1_, temb, hc)), hc);
+  return lin(step_l2_, ag::mish(lin(step_l1_, temb, hc)), hc);
 }
 
 Var ConditionalUnet1D::forward(const Var& sample, const std::vector<int>& timesteps, const Var& global_cond) const {
@@ -164,12 +170,12 @@ ConditionalUnet1D::Sampling ConditionalUnet1D::begin_sampling(const Var& global_
   Sampling s{global_cond, {}};
   if (!prepared_ || !global_cond.defined() || film_split_.size() != blocks_.size()) return s;
   ag::NoGrad ng;
-  Tensor m = fast_mish(global_cond).value();
+  Tensor m = ag::mish(global_cond).value();
   for (size_t k = 0; k < blocks_.size(); ++k) {
     const auto& f = film_split_[k];
     const Var& bias = blocks_[k]->cond_encoder.bias;
     s.obs_film.push_back(half_supported() ? linear_half(m, f.h_obs, bias.defined() ? &bias.value() : nullptr)
-                                          : policy::linear(Var(m), Var(f.w_obs), bias).value());
+                                          : ag::linear(Var(m), Var(f.w_obs), bias).value());
   }
   return s;
 }
@@ -180,10 +186,10 @@ Var ConditionalUnet1D::forward(const Var& sample, int t, const Sampling& s) cons
   ag::NoGrad ng;
   auto it = step_film_.find(t);
   if (it == step_film_.end()) {
-    Tensor m = fast_mish(step_feature({t})).value();  // [1, step_embed_dim]
+    Tensor m = ag::mish(step_feature({t})).value();  // [1, step_embed_dim]
     std::vector<Tensor> per;
     for (const auto& f : film_split_)
-      per.push_back(half_supported() ? linear_half(m, f.h_step, nullptr) : policy::linear(Var(m), Var(f.w_step), Var()).value());
+      per.push_back(half_supported() ? linear_half(m, f.h_step, nullptr) : ag::linear(Var(m), Var(f.w_step), Var()).value());
     it = step_film_.emplace(t, std::move(per)).first;
   }
   std::vector<Var> films;

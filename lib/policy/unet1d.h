@@ -16,7 +16,7 @@
 #include <vector>
 
 #include "nn/layers.h"
-#include "policy/ops.h"
+#include "autograd/half.h"
 
 namespace dq::policy {
 
@@ -30,7 +30,7 @@ struct UnetConfig {
 };
 
 // Half-precision copies of weights for inference, keyed by the weight's graph node.
-using HalfCache = std::map<const void*, HalfMatrix>;
+using HalfCache = std::map<const void*, ag::HalfMatrix>;
 
 // PyTorch ConvTranspose1d: weight [in, out, K], init U(±1/sqrt(out·K)).
 class ConvTranspose1d : public nn::Module {
@@ -116,7 +116,7 @@ class ConditionalUnet1D : public nn::Module {
   // Per residual block: its FiLM weight split into the step and observation columns.
   struct FilmSplit {
     Tensor w_step, w_obs;
-    HalfMatrix h_step, h_obs;
+    ag::HalfMatrix h_step, h_obs;
   };
   std::vector<FilmSplit> film_split_;
   mutable std::map<int, std::vector<Tensor>> step_film_;  // t -> per block [1, 2·out]

@@ -61,6 +61,26 @@ TEST(Activations, Mish) {
   EXPECT_GRAD_OK([](const V& v) { return mish(v[0]); }, {rand_t({4, 5}, 3, -4, 4)});
   // mish(1) = tanh(log(1 + e)) = 0.8650983882673103
   EXPECT_NEAR(mish(VarD(TensorD::scalar(1.0))).item(), 0.8650983882673103, 1e-12);
+  // mish is computed as x·n/(n + 2), n = eˣ(eˣ + 2), the exponential clamped at 20: against
+  // the definition x·tanh(log1p(eˣ)) over a wide range, in double and float.
+  TensorD xd(Shape{201});
+  for (int i = 0; i < 201; ++i) xd[i] = -30.0 + 0.3 * i + 1e-3;
+  Tensor xf(Shape{201});
+  for (int i = 0; i < 201; ++i) xf[i] = static_cast<float>(xd[i]);
+  auto md = mish(VarD(xd)).value();
+  auto mf = mish(Var(xf)).value();
+  for (int i = 0; i < 201; ++i) {
+    double x = xd[i], want = x * std::tanh(std::log1p(std::exp(x)));
+    EXPECT_NEAR(md[i], want, 1e-12 * std::max(1.0, std::abs(x))) << x;
+    EXPECT_NEAR(mf[i], want, 1e-5 * std::max(1.0, std::abs(x))) << x;
+  }
+  // The gradient where the clamp is active (identity, derivative 1) and far below zero.
+  TensorD big(Shape{4});
+  big[0] = 25;
+  big[1] = 60;
+  big[2] = -60;
+  big[3] = -12.5;
+  EXPECT_GRAD_OK([](const V& v) { return mish(v[0]); }, {big});
 }
 TEST(Activations, Silu) {
   EXPECT_GRAD_OK([](const V& v) { return silu(v[0]); }, {rand_t({4, 5}, 4, -4, 4)});

@@ -4,6 +4,8 @@
 
 #include <cmath>
 
+#include "autograd/gemm.h"
+#include "autograd/half.h"
 #include "tests/autograd/gradcheck_util.h"
 
 namespace dq::ag {
@@ -35,6 +37,23 @@ TEST(Linalg, LinearLargeThreaded) {
       for (int k = 0; k < 64; ++k) s += x[i * 64 + k] * w[j * 64 + k];
       EXPECT_NEAR(y[i * 128 + j], s, 1e-12);
     }
+}
+
+// linear takes small_gemm for up to kSmallGemmMaxN rows and Eigen above: both against the
+// sum written out, and finite-difference checked.
+TEST(Linalg, LinearBothKernels) {
+  for (int64_t R : std::vector<int64_t>{1, 3, kSmallGemmMaxN, kSmallGemmMaxN + 22}) {
+    SCOPED_TRACE(::testing::Message() << "rows " << R);
+    TensorD x = rand_t({R, 19}, 4), w = rand_t({13, 19}, 5), b = rand_t({13}, 6);
+    auto y = linear(VarD(x), VarD(w), VarD(b)).value();
+    for (int64_t i = 0; i < R; ++i)
+      for (int64_t j = 0; j < 13; ++j) {
+        double s = b[j];
+        for (int k = 0; k < 19; ++k) s += x[i * 19 + k] * w[j * 19 + k];
+        ASSERT_NEAR(y[i * 13 + j], s, 1e-12);
+      }
+    EXPECT_GRAD_OK([](const V& v) { return linear(v[0], v[1], v[2]); }, {x, w, b});
+  }
 }
 
 TEST(Softmax, SoftmaxAndLogSoftmax) {
@@ -130,6 +149,63 @@ TEST(Conv, Conv1d) {
                .value();
   EXPECT_EQ(y.vec(), (std::vector<double>{-2, -2, -2, 3}));
 }
+// conv1d takes small_gemm when N·Lout ≤ kSmallGemmMaxN and blocked Eigen above: both
+// against the direct sum y[n, o, t] = b[o] + Σ_c Σ_k w[o, c, k] x[n, c, t·s + k − p], and
+// finite-difference checked, in double; and the float path against the double one.
+TEST(Conv, Conv1dBothKernels) {
+  struct Case { int64_t N, Cin, L, Cout, K; int stride, pad; };
+  for (Case c : {Case{1, 5, 20, 10, 5, 1, 2}, Case{2, 3, 9, 7, 3, 2, 1}, Case{8, 6, 20, 9, 5, 1, 2},
+                 Case{1, 33, 10, 6, 1, 1, 0}, Case{3, 4, 40, 70, 3, 1, 1}}) {
+    SCOPED_TRACE(::testing::Message() << "N " << c.N << " L " << c.L << " Cout " << c.Cout);
+    TensorD x = rand_t({c.N, c.Cin, c.L}, 1), w = rand_t({c.Cout, c.Cin, c.K}, 2), b = rand_t({c.Cout}, 3);
+    auto y = conv1d(VarD(x), VarD(w), VarD(b), c.stride, c.pad).value();
+    const int64_t Lout = (c.L + 2 * c.pad - c.K) / c.stride + 1;
+    ASSERT_EQ(y.shape(), (Shape{c.N, c.Cout, Lout}));
+    for (int64_t n = 0; n < c.N; ++n)
+      for (int64_t o = 0; o < c.Cout; ++o)
+        for (int64_t t = 0; t < Lout; ++t) {
+          double s = b[o];
+          for (int64_t ci = 0; ci < c.Cin; ++ci)
+            for (int64_t k = 0; k < c.K; ++k) {
+              int64_t pos = t * c.stride + k - c.pad;
+              if (pos >= 0 && pos < c.L) s += w[(o * c.Cin + ci) * c.K + k] * x[(n * c.Cin + ci) * c.L + pos];
+            }
+          ASSERT_NEAR(y[(n * c.Cout + o) * Lout + t], s, 1e-12);
+        }
+    if (c.Cout <= 10)
+      EXPECT_GRAD_OK([&](const V& v) { return conv1d(v[0], v[1], v[2], c.stride, c.pad); }, {x, w, b});
+    Tensor xf(x.shape()), wf(w.shape());
+    for (int64_t i = 0; i < x.numel(); ++i) xf[i] = static_cast<float>(x[i]);
+    for (int64_t i = 0; i < w.numel(); ++i) wf[i] = static_cast<float>(w[i]);
+    auto yf = conv1d(Var(xf), Var(wf), Var(), c.stride, c.pad).value();
+    auto yd = conv1d(VarD(x), VarD(w), VarD(), c.stride, c.pad).value();
+    for (int64_t i = 0; i < yf.numel(); ++i) ASSERT_NEAR(yf[i], yd[i], 1e-4);
+  }
+}
+
+// The half-precision inference kernels (autograd/half.h) against the float ops.
+TEST(Conv, HalfWeightKernelsMatchFloat) {
+  if (!half_supported()) GTEST_SKIP() << "build without F16C / AVX-512";
+  auto f = [](const TensorD& d) {
+    Tensor t(d.shape());
+    for (int64_t i = 0; i < d.numel(); ++i) t[i] = static_cast<float>(d[i]);
+    return t;
+  };
+  Tensor x = f(rand_t({1, 37, 20}, 9)), w = f(rand_t({70, 37, 5}, 10)), b = f(rand_t({70}, 11));
+  Tensor y = conv1d_half(x, to_half(w), 5, &b, 1, 2);
+  Var r = conv1d(Var(x), Var(w), Var(b), 1, 2);
+  ASSERT_EQ(y.shape(), r.shape());
+  for (int64_t i = 0; i < y.numel(); ++i) ASSERT_NEAR(y[i], r.value()[i], 2e-2) << i;
+  Tensor y2 = conv1d_half(x, to_half(w.clone().reshaped(Shape{70, 37 * 5})), 5, nullptr, 2, 1);
+  Var r2 = conv1d(Var(x), Var(w), Var(), 2, 1);
+  for (int64_t i = 0; i < y2.numel(); ++i) ASSERT_NEAR(y2[i], r2.value()[i], 2e-2) << i;
+  Tensor xl = f(rand_t({3, 50}, 12)), wl = f(rand_t({33, 50}, 13)), bl = f(rand_t({33}, 14));
+  Tensor yl = linear_half(xl, to_half(wl), &bl);
+  Var rl = linear(Var(xl), Var(wl), Var(bl));
+  for (int64_t i = 0; i < yl.numel(); ++i) ASSERT_NEAR(yl[i], rl.value()[i], 1e-2) << i;
+  EXPECT_THROW(linear_half(xl, to_half(w), nullptr), Error);
+}
+
 TEST(Conv, ConvTranspose1d) {
   for (int stride : {1, 2})
     for (int pad : {0, 1}) {

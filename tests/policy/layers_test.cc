@@ -11,7 +11,6 @@
 #include "core/error.h"
 #include "autograd/gradcheck.h"
 #include "policy/encoder.h"
-#include "policy/ops.h"
 #include "policy/transformer.h"
 #include "policy/unet1d.h"
 
@@ -60,85 +59,6 @@ double fd_check(nn::Module& m, const std::function<Var()>& f, int per_param = 6,
     }
   }
   return worst;
-}
-
-TEST(FastMish, MatchesEngineMishAndGradient) {
-  Tensor x(Shape{200});
-  for (int i = 0; i < 200; ++i) x[i] = -30.0f + 0.3f * i;
-  Var a = fast_mish(Var(x)), b = ag::mish(Var(x));
-  for (int i = 0; i < 200; ++i) EXPECT_NEAR(a.value()[i], b.value()[i], 1e-5 * std::max(1.0f, std::abs(x[i]))) << x[i];
-  TensorD xd(Shape{41});
-  for (int i = 0; i < 41; ++i) xd[i] = -8.0 + 0.4 * i + 0.013;
-  auto r = ag::grad_check([](const std::vector<ag::VarD>& v) { return fast_mish(v[0]); }, {xd}, 1e-6, 1e-7);
-  EXPECT_TRUE(r.ok) << r.max_error << " " << r.worst;
-  // Large inputs: identity, derivative 1.
-  TensorD big(Shape{3});
-  big[0] = 25;
-  big[1] = 60;
-  big[2] = -60;
-  auto r2 = ag::grad_check([](const std::vector<ag::VarD>& v) { return fast_mish(v[0]); }, {big}, 1e-6, 1e-7);
-  EXPECT_TRUE(r2.ok) << r2.max_error << " " << r2.worst;
-}
-
-TensorD rand_d(const Shape& s, uint64_t seed) {
-  Rng rng(seed);
-  TensorD t(s);
-  for (int64_t i = 0; i < t.numel(); ++i) t[i] = rng.uniform(-1, 1);
-  return t;
-}
-
-// policy::conv1d / policy::linear equal the engine's ops on both the packing-free path (few
-// output columns) and the Eigen path, and pass finite-difference checks on both.
-TEST(DenseOps, Conv1dMatchesEngineAndGradients) {
-  struct Case { int64_t N, Cin, L, Cout, K; int stride, pad; };
-  for (Case c : {Case{1, 5, 20, 10, 5, 1, 2}, Case{2, 3, 9, 7, 3, 2, 1}, Case{8, 6, 20, 9, 5, 1, 2},
-                 Case{1, 33, 10, 6, 1, 1, 0}}) {
-    TensorD x = rand_d(Shape{c.N, c.Cin, c.L}, 1), w = rand_d(Shape{c.Cout, c.Cin, c.K}, 2), b = rand_d(Shape{c.Cout}, 3);
-    ag::VarD a = policy::conv1d(ag::VarD(x), ag::VarD(w), ag::VarD(b), c.stride, c.pad);
-    ag::VarD r = ag::conv1d(ag::VarD(x), ag::VarD(w), ag::VarD(b), c.stride, c.pad);
-    ASSERT_EQ(a.shape(), r.shape());
-    for (int64_t i = 0; i < a.numel(); ++i) ASSERT_NEAR(a.value()[i], r.value()[i], 1e-12);
-    auto f = [&](const std::vector<ag::VarD>& v) { return policy::conv1d(v[0], v[1], v[2], c.stride, c.pad); };
-    auto res = ag::grad_check(f, {x, w, b}, 1e-6, 1e-6);
-    EXPECT_TRUE(res.ok) << "N " << c.N << ": " << res.max_error << " " << res.worst;
-  }
-  // Without bias, float path agrees with the engine too.
-  Rng rng(5);
-  Tensor xf = rand_t(Shape{1, 64, 20}, rng), wf = rand_t(Shape{128, 64, 5}, rng);
-  Var a = policy::conv1d(Var(xf), Var(wf), Var(), 1, 2), r = ag::conv1d(Var(xf), Var(wf), Var(), 1, 2);
-  for (int64_t i = 0; i < a.numel(); ++i) ASSERT_NEAR(a.value()[i], r.value()[i], 1e-4);
-}
-
-TEST(DenseOps, LinearMatchesEngineAndGradients) {
-  for (int64_t R : {1, 3, 70}) {
-    TensorD x = rand_d(Shape{R, 19}, 4), w = rand_d(Shape{13, 19}, 5), b = rand_d(Shape{13}, 6);
-    ag::VarD a = policy::linear(ag::VarD(x), ag::VarD(w), ag::VarD(b));
-    ag::VarD r = ag::linear(ag::VarD(x), ag::VarD(w), ag::VarD(b));
-    for (int64_t i = 0; i < a.numel(); ++i) ASSERT_NEAR(a.value()[i], r.value()[i], 1e-12);
-    auto f = [](const std::vector<ag::VarD>& v) { return policy::linear(v[0], v[1], v[2]); };
-    auto res = ag::grad_check(f, {x, w, b}, 1e-6, 1e-6);
-    EXPECT_TRUE(res.ok) << "R " << R << ": " << res.max_error << " " << res.worst;
-  }
-  EXPECT_THROW(policy::linear(ag::VarD(TensorD::zeros(Shape{2, 3})), ag::VarD(TensorD::zeros(Shape{4, 5})), ag::VarD()),
-               Error);
-}
-
-TEST(DenseOps, HalfWeightKernelsMatchFloat) {
-  if (!half_supported()) GTEST_SKIP() << "build without F16C / AVX-512";
-  Rng rng(9);
-  Tensor x = rand_t(Shape{1, 37, 20}, rng), w = rand_t(Shape{70, 37, 5}, rng), b = rand_t(Shape{70}, rng);
-  Tensor y = conv1d_half(x, to_half(w), 5, &b, 1, 2);
-  Var r = policy::conv1d(Var(x), Var(w), Var(b), 1, 2);
-  ASSERT_EQ(y.shape(), r.shape());
-  for (int64_t i = 0; i < y.numel(); ++i) ASSERT_NEAR(y[i], r.value()[i], 2e-2) << i;
-  Tensor y2 = conv1d_half(x, to_half(w.clone().reshaped(Shape{70, 37 * 5})), 5, nullptr, 2, 1);
-  Var r2 = policy::conv1d(Var(x), Var(w), Var(), 2, 1);
-  for (int64_t i = 0; i < y2.numel(); ++i) ASSERT_NEAR(y2[i], r2.value()[i], 2e-2) << i;
-  Tensor xl = rand_t(Shape{3, 50}, rng), wl = rand_t(Shape{33, 50}, rng), bl = rand_t(Shape{33}, rng);
-  Tensor yl = linear_half(xl, to_half(wl), &bl);
-  Var rl = ag::linear(Var(xl), Var(wl), Var(bl));
-  for (int64_t i = 0; i < yl.numel(); ++i) ASSERT_NEAR(yl[i], rl.value()[i], 1e-2) << i;
-  EXPECT_THROW(linear_half(xl, to_half(w), nullptr), Error);
 }
 
 TEST(PositionalEncoding, MatchesFormula) {

@@ -1,4 +1,5 @@
-// Private helpers shared by the op implementations: threading, broadcasting, GEMM.
+// Private helpers shared by the op implementations: threading, broadcasting (the GEMM is
+// autograd/gemm.h).
 #pragma once
 #include <algorithm>
 #include <cmath>
@@ -6,6 +7,7 @@
 
 #include <fmt/format.h>
 
+#include "autograd/gemm.h"
 #include "autograd/var.h"
 #include "core/error.h"
 #include "core/parallel.h"
@@ -193,49 +195,6 @@ void column_sums(const T* a, const T* b, int64_t R, int64_t D, T* out) {
   std::copy(pp, pp + D, out);
   for (int64_t q = 1; q < nb; ++q)
     for (int64_t j = 0; j < D; ++j) out[j] += pp[q * D + j];
-}
-
-// C[M, N] (+)= op(A) op(B), all row-major; op(A) is [M, K] (A stored [K, M] if ta),
-// op(B) is [K, N] (B stored [N, K] if tb). Large products split C's rows over the pool.
-template <class T>
-void gemm(bool ta, bool tb, int64_t M, int64_t N, int64_t K, const T* A, const T* B, T* C, bool accumulate) {
-  using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  using CMap = Eigen::Map<const Mat>;
-  using MMap = Eigen::Map<Mat>;
-  if (M == 0 || N == 0) return;
-  if (K == 0) {
-    if (!accumulate) std::fill(C, C + M * N, T(0));
-    return;
-  }
-  CMap a(A, ta ? K : M, ta ? M : K);
-  CMap b(B, tb ? N : K, tb ? K : N);
-  auto run = [&](int64_t m0, int64_t m1) {
-    MMap c(C + m0 * N, m1 - m0, N);
-    int64_t m = m1 - m0;
-    if (!ta && !tb) {
-      if (accumulate) c.noalias() += a.middleRows(m0, m) * b;
-      else c.noalias() = a.middleRows(m0, m) * b;
-    } else if (!ta && tb) {
-      if (accumulate) c.noalias() += a.middleRows(m0, m) * b.transpose();
-      else c.noalias() = a.middleRows(m0, m) * b.transpose();
-    } else if (ta && !tb) {
-      if (accumulate) c.noalias() += a.middleCols(m0, m).transpose() * b;
-      else c.noalias() = a.middleCols(m0, m).transpose() * b;
-    } else {
-      if (accumulate) c.noalias() += a.middleCols(m0, m).transpose() * b.transpose();
-      else c.noalias() = a.middleCols(m0, m).transpose() * b.transpose();
-    }
-  };
-  // Split only when each thread gets a substantial product (>= ~4 MFLOP) and enough rows.
-  int64_t flops = 2 * M * N * K;
-  int threads = num_threads();
-  if (threads > 1 && flops >= int64_t(8) << 20 && M >= 64) {
-    int64_t grain = std::max<int64_t>(32, M / threads);
-    grain = (grain + 7) / 8 * 8;
-    parallel_for(M, grain, [&](int64_t b0, int64_t e0) { run(b0, e0); });
-  } else {
-    run(0, M);
-  }
 }
 
 }  // namespace dq::ag::internal

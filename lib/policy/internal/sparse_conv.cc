@@ -14,7 +14,7 @@
 #include "autograd/ops.h"
 #include "core/error.h"
 #include "core/parallel.h"
-#include "policy/internal/gemm.h"
+#include "autograd/gemm.h"
 #include "policy/sparse.h"
 
 namespace dq::policy {
@@ -56,7 +56,7 @@ void gather_gemm_scatter(const T* src, int64_t Cs, const T* w, bool trans, int64
     for (int64_t j = 0; j < n; ++j) std::copy_n(src + int64_t(src_idx[b + j]) * Cs, Cs, g.data() + j * Cs);
     const T* wk = w + int64_t(k) * Cs * Cd;
     // W is stored [K, Cin, Cout]; forward multiplies by W_k [Cin, Cout], input-gradient by W_kᵀ.
-    internal::gemm<T>(false, trans, n, Cd, Cs, g.data(), wk, r.data(), false);
+    ag::gemm_serial<T>(false, trans, n, Cd, Cs, g.data(), wk, r.data(), false);
     for (int64_t j = 0; j < n; ++j) {
       T* d = dst + int64_t(dst_idx[b + j]) * Cd;
       const T* rr = r.data() + j * Cd;
@@ -116,7 +116,7 @@ VarT<T> sparse_conv(const VarT<T>& x, const VarT<T>& w, const KernelMapPtr& map)
             if (static_cast<int64_t>(g.size()) < cnt * Cout) g.resize(cnt * Cout);
             if (static_cast<int64_t>(r.size()) < cnt * Cin) r.resize(cnt * Cin);
             for (int64_t j = 0; j < cnt; ++j) std::copy_n(gy + int64_t(m.t_out[b + j]) * Cout, Cout, g.data() + j * Cout);
-            internal::gemm<T>(false, true, cnt, Cin, Cout, g.data(), pw + int64_t(k) * Cin * Cout, r.data(), false);
+            ag::gemm_serial<T>(false, true, cnt, Cin, Cout, g.data(), pw + int64_t(k) * Cin * Cout, r.data(), false);
             for (int64_t j = 0; j < cnt; ++j) {
               T* d = pgx + int64_t(m.t_in[b + j]) * Cin;
               const T* rr = r.data() + j * Cin;
@@ -142,7 +142,7 @@ VarT<T> sparse_conv(const VarT<T>& x, const VarT<T>& w, const KernelMapPtr& map)
               std::copy_n(px + int64_t(m.in_idx[b + j]) * Cin, Cin, g.data() + j * Cin);
               std::copy_n(gy + int64_t(m.out_idx[b + j]) * Cout, Cout, r.data() + j * Cout);
             }
-            internal::gemm<T>(true, false, Cin, Cout, cnt, g.data(), r.data(), pgw + k * Cin * Cout, false);
+            ag::gemm_serial<T>(true, false, Cin, Cout, cnt, g.data(), r.data(), pgw + k * Cin * Cout, false);
           }
         });
         n.accumulate(1, std::move(gw));

@@ -1,4 +1,4 @@
-// Forward-only conv1d / linear with half-precision weights (see ops.h). The weights are kept
+// Forward-only conv1d / linear with half-precision weights (see half.h). The weights are kept
 // in 16-row panels (k-major inside a panel); the kernel converts a panel's 16 weights of one k
 // to float (vcvtph2ps) and multiplies them with broadcast inputs into a 32-row x 10-column
 // register tile (outer products, no horizontal sums).
@@ -16,9 +16,9 @@
 
 #include "core/error.h"
 #include "core/parallel.h"
-#include "policy/ops.h"
+#include "autograd/half.h"
 
-namespace dq::policy {
+namespace dq::ag {
 
 bool half_supported() { return DQ_HAVE_HALF; }
 
@@ -128,6 +128,9 @@ Tensor conv1d_half(const Tensor& x, const HalfMatrix& w, int64_t K, const Tensor
       for (int64_t co = 0; co < Cout; ++co)
         for (int64_t t = 0; t < Lout; ++t) on[co * Lout + t] += (*bias)[co];
   }
+#else
+  (void)N, (void)Cin, (void)L, (void)Cout, (void)CK;
+  throw Error("conv1d_half: this build has no F16C / AVX-512 (half_supported() is false)");
 #endif
   return o;
 }
@@ -144,8 +147,11 @@ Tensor linear_half(const Tensor& x, const HalfMatrix& w, const Tensor* bias) {
   if (bias)
     for (int64_t r = 0; r < R; ++r)
       for (int64_t j = 0; j < w.rows; ++j) o[r * w.rows + j] += (*bias)[j];
+#else
+  (void)R;
+  throw Error("linear_half: this build has no F16C / AVX-512 (half_supported() is false)");
 #endif
   return o;
 }
 
-}  // namespace dq::policy
+}  // namespace dq::ag
