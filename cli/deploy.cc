@@ -118,13 +118,13 @@ ReplayStats replay_episode(const episode::Episode& ep, const Opts& o, deploy::Po
       const int64_t k = state_targets ? std::min(i + 1 + h, ep.num_frames() - 1) : i + h;
       const auto& rec = ep.frame(k);
       const auto& target = state_targets ? rec.tcp : rec.action_tcp;
-      std::array<double, 7> tcp;
+      deploy::TcpPose tcp;
       std::array<double, 6> hand;
       int code;
       runner.to_command(&chunk.values[static_cast<size_t>(h) * runner.ensemble_dim()], &tcp, &hand, &code);
-      s.pos += std::sqrt(std::pow(tcp[0] - target[0], 2) + std::pow(tcp[1] - target[1], 2) + std::pow(tcp[2] - target[2], 2));
-      s.rot += geom::rotation_angle(geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]}),
-                                    geom::quat_to_matrix({target[3], target[4], target[5], target[6]}));
+      const deploy::TcpPose want = deploy::tcp_from_array(target);
+      s.pos += (tcp.p - want.p).norm();
+      s.rot += geom::rotation_angle(tcp.R, want.R);
       if (runner.predicts_hand_joints()) {
         double he = 0;
         for (int j = 0; j < 6; ++j) he += std::abs(hand[j] - rec.action_hand[j]);

@@ -108,9 +108,9 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   // inference); a policy entry may ask for {inference: async}, which paces the cell in real
   // time (and makes the outcome depend on the machine's speed and load, e.g. --jobs).
   deploy::LoopConfig lc;
-  if (pol.options.contains("inference")) lc.inference = deploy::parse_inference_mode(pol.options["inference"].get<std::string>());
+  if (pol.inference) lc.inference = deploy::parse_inference_mode(*pol.inference);
   so.realtime = lc.inference == deploy::InferenceMode::kAsync;
-  if (pol.options.contains("realtime")) so.realtime = pol.options["realtime"].get<bool>();
+  if (pol.realtime) so.realtime = *pol.realtime;
   auto backend = hw::make_sim_backend(so);
   const episode::Meta live = backend->describe();
   const auto cam_diff = deploy::camera_differences(runner.trained_cameras(), live.cameras);
@@ -118,9 +118,9 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   lc.max_steps = p.max_steps;
   lc.seed = p.seeds[trial];
   // Unset options take the run's recommended settings (its training config's deploy: section).
-  const std::string ensemble = pol.options.value("ensemble", runner.deploy_defaults().ensemble);
+  const std::string ensemble = pol.ensemble.value_or(runner.deploy_defaults().ensemble);
   lc.ensemble = deploy::parse_ensemble_mode(ensemble);
-  lc.replan_every = pol.options.value("replan_every", runner.deploy_defaults().replan_every);
+  lc.replan_every = pol.replan_every.value_or(runner.deploy_defaults().replan_every);
 
   std::unique_ptr<VideoSink> video;
   const stdfs::path base = media_base(o, pol.name, trial);
@@ -248,8 +248,8 @@ std::vector<PolicyPlan> plan_policies(const deploy::Protocol& p, const Opts& o) 
       } catch (const UsageError& e) {
         throw UsageError(fmt::format("--inference-steps: policy '{}': {}", pol.name, e.what()));
       }
-    } else if (pol.options.contains("inference_steps")) {
-      plan.inference_steps = pol.options["inference_steps"].get<int>();
+    } else if (pol.inference_steps) {
+      plan.inference_steps = *pol.inference_steps;
       try {
         runner.set_inference_steps(plan.inference_steps);
       } catch (const UsageError& e) {
@@ -258,17 +258,9 @@ std::vector<PolicyPlan> plan_policies(const deploy::Protocol& p, const Opts& o) 
     }
     plan.steps_used = runner.inference_steps();
     // Options a trial would refuse, refused here once (not by every worker process).
-    if (pol.options.contains("replan_every")) {
-      const auto& v = pol.options["replan_every"];
-      if (!v.is_number_integer() || v.get<int64_t>() < 1 || v.get<int64_t>() > runner.horizon())
+    if (pol.replan_every) {
+      if (*pol.replan_every < 1 || *pol.replan_every > runner.horizon())
         throw Error(o.protocol, fmt::format("policy '{}': replan_every must be 1..{} (its horizon)", pol.name, runner.horizon()));
-    }
-    if (pol.options.contains("ensemble")) {
-      try {
-        deploy::parse_ensemble_mode(pol.options["ensemble"].is_string() ? pol.options["ensemble"].get<std::string>() : "");
-      } catch (const UsageError& e) {
-        throw Error(o.protocol, fmt::format("policy '{}': {}", pol.name, e.what()));
-      }
     }
     if (runner.scheme() == policy::HandScheme::kCode || runner.scheme() == policy::HandScheme::kClassify)
       plan.num_codes = runner.normalization().num_codes;

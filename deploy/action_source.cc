@@ -45,10 +45,9 @@ void RecordedActions::predict_chunk(const policy::Cloud&, int64_t tick, Rng&, De
   if (times) times->inference_ms = 0;
 }
 
-void RecordedActions::to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand,
-                                 int* code) const {
-  const auto q = geom::matrix_to_quat(geom::sixd_to_matrix(v + 3));
-  *tcp = {v[0], v[1], v[2], q[0], q[1], q[2], q[3]};
+void RecordedActions::to_command(const double* v, TcpPose* tcp, std::array<double, 6>* hand, int* code) const {
+  tcp->p = {v[0], v[1], v[2]};
+  tcp->R = geom::sixd_to_matrix(v + 3);
   for (int j = 0; j < 6; ++j) (*hand)[j] = v[9 + j];
   *code = -1;
 }

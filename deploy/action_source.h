@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "core/rng.h"
+#include "deploy/tcp_pose.h"
 #include "data_formats/episode.h"
 #include "perception/cloud.h"
 #include "perception/voxel.h"
@@ -57,10 +58,9 @@ class ActionSource {
   // The chunk for the observation of control tick `tick` into *out (its storage reused).
   virtual void predict_chunk(const policy::Cloud& cloud, int64_t tick, Rng& rng, DecodedChunk* out,
                              StageTimes* times) = 0;
-  // One ensembled step -> TCP pose (x y z qw qx qy qz, base frame) and hand joints (rad);
-  // *code is the executed hand code (-1 when the source sends joints).
-  virtual void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand,
-                          int* code) const = 0;
+  // One ensembled step -> TCP pose (base frame) and hand joints (rad); *code is the executed
+  // hand code (-1 when the source sends joints).
+  virtual void to_command(const double* v, TcpPose* tcp, std::array<double, 6>* hand, int* code) const = 0;
 };
 
 // A demonstration's recorded commands as a source: the chunk for tick t is the episode's
@@ -76,8 +76,7 @@ class RecordedActions : public ActionSource {
   void build_observation(const std::vector<episode::CameraFrame>&, const std::vector<episode::CameraInfo>&,
                          ObservationBuffers* b, StageTimes* times) const override;
   void predict_chunk(const policy::Cloud&, int64_t tick, Rng&, DecodedChunk* out, StageTimes* times) override;
-  void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand,
-                  int* code) const override;
+  void to_command(const double* v, TcpPose* tcp, std::array<double, 6>* hand, int* code) const override;
 
  private:
   int horizon_;

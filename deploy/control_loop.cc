@@ -438,10 +438,7 @@ class Loop {
     rec_frame_.joints.reserve(64);
     if (recorder) rec_thread_ = std::make_unique<RecorderThread>(*recorder, meta_.cameras, st_.joints.size());
     if (async_) worker_ = std::make_unique<InferenceWorker>(policy, dog_, cfg.seed, obs_.max_points, cfg.before_inference);
-    TcpPose start;
-    start.p = {st_.tcp[0], st_.tcp[1], st_.tcp[2]};
-    start.R = geom::quat_to_matrix({st_.tcp[3], st_.tcp[4], st_.tcp[5], st_.tcp[6]});
-    safety_.reset(start);
+    safety_.reset(tcp_from_array(st_.tcp));
     hand_cmd_ = st_.hand;
   }
 
@@ -542,21 +539,15 @@ class Loop {
 
   // The ensembled action -> safety filter -> the backend (an empty path holds the arm).
   void command(int t) {
-    std::array<double, 7> tcp;
     int code = -1;
     path_.clear();
     if (ens_.get(t, action_.data())) {
-      policy_.to_command(action_.data(), &tcp, &hand_cmd_, &code);
       TcpPose target;
-      target.p = {tcp[0], tcp[1], tcp[2]};
-      target.R = geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]});
+      policy_.to_command(action_.data(), &target, &hand_cmd_, &code);
       safety_.filter(target, &sr_);
       rep_.clipped += sr_.clipped;
       rep_.rate_limited += sr_.rate_limited;
-      for (int i = 0; i < sr_.n; ++i) {
-        auto q = geom::matrix_to_quat(sr_.steps[i].R);
-        path_.push_back({sr_.steps[i].p.x(), sr_.steps[i].p.y(), sr_.steps[i].p.z(), q[0], q[1], q[2], q[3]});
-      }
+      for (int i = 0; i < sr_.n; ++i) path_.push_back(to_array(sr_.steps[i]));
     }
     backend_.command(path_, hand_cmd_);
     rep_.codes.push_back(code);

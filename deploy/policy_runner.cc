@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/config_table.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/geometry.h"
@@ -46,12 +47,7 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
   try {
     norm_ = policy::Normalization::from_json(run.at("normalization"), rj.string());
     cloud_ = perception::CloudConfig::from_json(run.at("cloud"), rj.string());
-    if (run.contains("deploy")) {
-      const json& d = run["deploy"];
-      deploy_.ensemble = d.value("ensemble", deploy_.ensemble);
-      deploy_.replan_every = d.value("replan_every", deploy_.replan_every);
-      deploy_.inference_steps = d.value("inference_steps", deploy_.inference_steps);
-    }
+    if (run.contains("deploy")) config_table::from_json(run["deploy"], deploy_, rj.string(), "deploy.");
     if (run.contains("cameras"))
       for (size_t i = 0; i < run["cameras"].size(); ++i)
         cameras_.push_back(episode::camera_from_json(run["cameras"][i], rj.string() + fmt::format(": cameras[{}]", i)));
@@ -158,10 +154,9 @@ void PolicyRunner::predict_cloud(const policy::Cloud& cloud, Rng& rng, DecodedCh
   if (times) times->inference_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
 }
 
-void PolicyRunner::to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const {
-  Eigen::Matrix3d R = geom::sixd_to_matrix(v + 3);
-  auto q = geom::matrix_to_quat(R);
-  *tcp = {v[0], v[1], v[2], q[0], q[1], q[2], q[3]};
+void PolicyRunner::to_command(const double* v, TcpPose* tcp, std::array<double, 6>* hand, int* code) const {
+  tcp->p = {v[0], v[1], v[2]};
+  tcp->R = geom::sixd_to_matrix(v + 3);
   *code = -1;
   switch (scheme()) {
     case HandScheme::kRaw:

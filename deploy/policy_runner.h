@@ -25,13 +25,8 @@
 
 namespace dq::deploy {
 
-// The run-time settings a run recommends (its training config's `deploy:` section, recorded in
-// run.json); dq deploy / dq eval use them unless an option or the protocol says otherwise.
-struct DeployDefaults {
-  std::string ensemble = "new";
-  int replan_every = 4;
-  int inference_steps = 0;  // 0: the trained num_inference_steps
-};
+// The run-time settings a run recommends (lib/policy/codec.h).
+using DeployDefaults = policy::DeploySettings;
 
 class PolicyRunner : public ActionSource {
  public:
@@ -87,7 +82,7 @@ class PolicyRunner : public ActionSource {
   // Splits one ensembled vector into the command: TCP pose (x y z qw qx qy qz) and hand (rad;
   // a gripper policy: hand[0] is the width in metres, the rest 0); *code gets the executed code
   // index (code / classify; -1 otherwise).
-  void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const override;
+  void to_command(const double* v, TcpPose* tcp, std::array<double, 6>* hand, int* code) const override;
   // The network's output (normalised, policy/codec.h) -> the chunk's ensembled values
   // (predict_cloud's last step).
   void decode(const policy::Prediction& p, DecodedChunk* out) const;

@@ -4,11 +4,13 @@
 #include <set>
 
 #include <fmt/format.h>
-#include <yaml-cpp/yaml.h>
 
 #include "core/config.h"
+#include "core/config_table.h"
 #include "core/error.h"
 #include "core/fs.h"
+#include "deploy/control_loop.h"
+#include "deploy/ensemble.h"
 
 namespace dq::deploy {
 
@@ -17,75 +19,40 @@ using nlohmann::json;
 
 
 Protocol parse_protocol(const std::string& text, const std::string& where) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(text);
-  } catch (const YAML::Exception& e) {
-    throw Error(fmt::format("{}:{}", where, e.mark.line + 1), "invalid YAML: " + e.msg);
-  }
-  if (!root.IsMap()) throw Error(where, "protocol must be a YAML mapping");
-  static const std::set<std::string> known = {"task", "trials", "seeds", "seed_start", "phases", "max_steps", "policies", "backend"};
-  for (const auto& kv : root)
-    if (!known.count(kv.first.as<std::string>()))
-      throw Error(where, "unknown key '" + kv.first.as<std::string>() + "'");
+  const json root = config::parse_yaml(text, where);
+  if (!root.is_object()) throw Error(where, "protocol must be a YAML mapping");
   Protocol p;
-  try {
-    if (!root["task"]) throw Error(where, "missing 'task'");
-    p.task = root["task"].as<std::string>();
-    if (root["trials"]) p.trials = root["trials"].as<int>();
-    if (p.trials < 1) throw Error(where, "'trials' must be >= 1");
-    if (root["max_steps"]) p.max_steps = root["max_steps"].as<int>();
-    if (p.max_steps < 1) throw Error(where, "'max_steps' must be >= 1");
-    if (root["backend"]) p.backend = root["backend"].as<std::string>();
-    if (root["seeds"] && root["seed_start"]) throw Error(where, "give either 'seeds' or 'seed_start', not both");
-    if (root["seeds"]) {
-      for (const auto& s : root["seeds"]) p.seeds.push_back(s.as<uint64_t>());
-      if (static_cast<int>(p.seeds.size()) != p.trials)
-        throw Error(where, fmt::format("{} seeds for {} trials", p.seeds.size(), p.trials));
-      if (std::set<uint64_t>(p.seeds.begin(), p.seeds.end()).size() != p.seeds.size())
-        throw Error(where, "seeds repeat: each trial needs its own placement");
-    } else {
-      uint64_t s0 = root["seed_start"] ? root["seed_start"].as<uint64_t>() : 1000;
-      for (int i = 0; i < p.trials; ++i) p.seeds.push_back(s0 + static_cast<uint64_t>(i));
+  config_table::from_json(root, p, where);
+  if (p.task.empty()) throw Error(where, "missing 'task'");
+  if (p.trials < 1) throw Error(where, "'trials' must be >= 1");
+  if (p.max_steps < 1) throw Error(where, "'max_steps' must be >= 1");
+  if (!p.seeds.empty() && p.seed_start) throw Error(where, "give either 'seeds' or 'seed_start', not both");
+  if (root.contains("seeds")) {
+    if (static_cast<int>(p.seeds.size()) != p.trials)
+      throw Error(where, fmt::format("{} seeds for {} trials", p.seeds.size(), p.trials));
+    if (std::set<uint64_t>(p.seeds.begin(), p.seeds.end()).size() != p.seeds.size())
+      throw Error(where, "seeds repeat: each trial needs its own placement");
+  } else {
+    const uint64_t s0 = p.seed_start.value_or(1000);
+    for (int i = 0; i < p.trials; ++i) p.seeds.push_back(s0 + static_cast<uint64_t>(i));
+  }
+  if (p.phases.empty()) throw Error(where, "'phases' must list the phases scored");
+  if (p.policies.empty()) throw Error(where, "'policies' must list at least one {name, ckpt}");
+  std::set<std::string> names;
+  for (const auto& e : p.policies) {
+    if (e.name.empty() || e.ckpt.empty()) throw Error(where, "each policy needs 'name' and 'ckpt'");
+    if (e.name.find('/') != std::string::npos) throw Error(where, "invalid policy name '" + e.name + "'");
+    if (!names.insert(e.name).second) throw Error(where, "policy name '" + e.name + "' repeats");
+    try {
+      if (e.inference) parse_inference_mode(*e.inference);
+      if (e.ensemble) parse_ensemble_mode(*e.ensemble);
+    } catch (const UsageError& u) {
+      throw Error(where, fmt::format("policy '{}': {}", e.name, u.what()));
     }
-    if (!root["phases"] || !root["phases"].IsSequence() || root["phases"].size() == 0)
-      throw Error(where, "'phases' must list the phases scored");
-    for (const auto& s : root["phases"]) p.phases.push_back(s.as<std::string>());
-    if (!root["policies"] || !root["policies"].IsSequence() || root["policies"].size() == 0)
-      throw Error(where, "'policies' must list at least one {name, ckpt}");
-    std::set<std::string> names;
-    for (const auto& pol : root["policies"]) {
-      PolicyEntry e;
-      if (!pol["name"] || !pol["ckpt"]) throw Error(where, "each policy needs 'name' and 'ckpt'");
-      e.name = pol["name"].as<std::string>();
-      e.ckpt = pol["ckpt"].as<std::string>();
-      if (e.name.empty() || e.name.find('/') != std::string::npos) throw Error(where, "invalid policy name '" + e.name + "'");
-      if (!names.insert(e.name).second) throw Error(where, "policy name '" + e.name + "' repeats");
-      for (const auto& kv : pol) {
-        std::string k = kv.first.as<std::string>();
-        if (k == "name" || k == "ckpt") continue;
-        static const std::set<std::string> known_opts = {"ensemble", "replan_every", "inference", "realtime", "inference_steps"};
-        if (!known_opts.count(k))
-          throw Error(where, "policy '" + e.name + "': unknown option '" + k +
-                                 "' (ensemble, replan_every, inference, realtime, inference_steps)");
-        e.options[k] = config::parse_yaml(YAML::Dump(kv.second), where);
-      }
-      if (e.options.contains("inference")) {
-        const auto& v = e.options["inference"];
-        if (!v.is_string() || (v != "sync" && v != "async"))
-          throw Error(where, "policy '" + e.name + "': inference must be sync or async");
-      }
-      if (e.options.contains("inference_steps")) {
-        const auto& v = e.options["inference_steps"];
-        if (!v.is_number_integer() || v.get<int64_t>() < 0)
-          throw Error(where, "policy '" + e.name + "': inference_steps must be a whole number >= 0 (0: the trained value)");
-      }
-      if (e.options.contains("realtime") && !e.options["realtime"].is_boolean())
-        throw Error(where, "policy '" + e.name + "': realtime must be true or false");
-      p.policies.push_back(e);
-    }
-  } catch (const YAML::Exception& e) {
-    throw Error(fmt::format("{}:{}", where, e.mark.line + 1), "bad value: " + e.msg);
+    if (e.inference_steps && *e.inference_steps < 0)
+      throw Error(where, "policy '" + e.name + "': inference_steps must be a whole number >= 0 (0: the trained value)");
+    if (e.replan_every && *e.replan_every < 1)
+      throw Error(where, "policy '" + e.name + "': replan_every must be >= 1");
   }
   return p;
 }

@@ -31,24 +31,54 @@
 #include <string>
 #include <vector>
 
+#include <optional>
+
 #include <nlohmann/json.hpp>
 
 namespace dq::deploy {
 
+// One policy of a protocol. The options left unset take the run's deploy: settings.
 struct PolicyEntry {
   std::string name, ckpt;
-  nlohmann::json options = nlohmann::json::object();  // e.g. ensemble mode, replan interval
+  std::optional<std::string> ensemble;   // new | old | avg | act | hato
+  std::optional<int> replan_every;       // 1 .. the policy's horizon
+  std::optional<std::string> inference;  // sync | async
+  std::optional<bool> realtime;
+  std::optional<int> inference_steps;    // 0: the trained value
 };
+template <class F>
+void fields(PolicyEntry& e, F&& f) {
+  f("name", e.name);
+  f("ckpt", e.ckpt);
+  f("ensemble", e.ensemble);
+  f("replan_every", e.replan_every);
+  f("inference", e.inference);
+  f("realtime", e.realtime);
+  f("inference_steps", e.inference_steps);
+}
 
 struct Protocol {
   std::string task;
   int trials = 20;
-  std::vector<uint64_t> seeds;  // one per trial
+  std::vector<uint64_t> seeds;          // one per trial (from seeds, or seed_start + k)
+  std::optional<uint64_t> seed_start;   // as read; seeds is what the trials use
   std::vector<std::string> phases;
   int max_steps = 300;
   std::vector<PolicyEntry> policies;
   std::string backend = "sim";
 };
+// The protocol file's field table (core/config_table.h): one definition of its keys.
+template <class F>
+void fields(Protocol& p, F&& f) {
+  f("task", p.task);
+  f("trials", p.trials);
+  f("seeds", p.seeds);
+  f("seed_start", p.seed_start);
+  f("phases", p.phases);
+  f("max_steps", p.max_steps);
+  f("policies", p.policies);
+  f("backend", p.backend);
+}
 
 Protocol load_protocol(const std::string& path);  // throws dq::Error naming the file and key
 Protocol parse_protocol(const std::string& yaml_text, const std::string& where);

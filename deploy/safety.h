@@ -8,6 +8,8 @@
 
 #include <Eigen/Core>
 
+#include "deploy/tcp_pose.h"
+
 namespace dq::deploy {
 
 struct SafetyConfig {
@@ -16,11 +18,6 @@ struct SafetyConfig {
   double max_translation_per_tick = 0.05;  // metres
   double max_rotation_per_tick = 0.5;      // radians
   double max_rot_step = M_PI / 16;         // radians per sub-step sent to the arm
-};
-
-struct TcpPose {
-  Eigen::Vector3d p = Eigen::Vector3d::Zero();
-  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
 };
 
 struct SafetyResult {

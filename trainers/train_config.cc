@@ -48,12 +48,6 @@ void fields(AugmentSection& a, F&& f) {
   f("norm_margin", a.norm_margin);
 }
 template <class F>
-void fields(DeploySection& d, F&& f) {
-  f("ensemble", d.ensemble);
-  f("replan_every", d.replan_every);
-  f("inference_steps", d.inference_steps);
-}
-template <class F>
 void fields(TrainConfig& c, F&& f) {
   f("preset", c.preset);
   f("policy", c.policy);

@@ -12,6 +12,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "policy/codec.h"
+
 namespace dq::trainers {
 
 struct DataSection {
@@ -49,11 +51,7 @@ struct AugmentSection {
   double norm_margin = 0.2;
 };
 
-struct DeploySection {
-  std::string ensemble = "new";
-  int replan_every = 4;
-  int inference_steps = 0;
-};
+using DeploySection = policy::DeploySettings;  // lib/policy/codec.h: shared with deploy/
 
 struct TrainConfig {
   std::string preset = "default";

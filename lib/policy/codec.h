@@ -70,4 +70,19 @@ bool encode_action(const Eigen::Vector3d& pos, const Eigen::Matrix3d& rot, const
 void decode_prediction(const Prediction& p, const Normalization& n, HandScheme scheme, int num_codes, int horizon,
                        double* out);
 
+// The run-time settings a run recommends (its training config's `deploy:` section, recorded in
+// run.json by the trainer); dq deploy / dq eval use them unless an option or the protocol says
+// otherwise. One field table (core/config_table.h) for the config and run.json.
+struct DeploySettings {
+  std::string ensemble = "new";  // new | old | avg | act | hato
+  int replan_every = 4;          // 1 .. horizon
+  int inference_steps = 0;       // 0: the trained num_inference_steps
+};
+template <class F>
+void fields(DeploySettings& d, F&& f) {
+  f("ensemble", d.ensemble);
+  f("replan_every", d.replan_every);
+  f("inference_steps", d.inference_steps);
+}
+
 }  // namespace dq::policy

@@ -39,8 +39,9 @@ class EncodingSource : public ActionSource {
       v[9] = static_cast<double>(t0 + h);
     }
   }
-  void to_command(const double* v, std::array<double, 7>* tcp, std::array<double, 6>* hand, int* code) const override {
-    *tcp = {v[0], v[1], v[2], 1, 0, 0, 0};
+  void to_command(const double* v, TcpPose* tcp, std::array<double, 6>* hand, int* code) const override {
+    tcp->p = {v[0], v[1], v[2]};
+    tcp->R.setIdentity();
     for (int j = 0; j < 6; ++j) (*hand)[j] = v[9 + j];
     *code = -1;
   }

@@ -137,7 +137,7 @@ TEST_F(DeployOptions, ProtocolInferenceStepsPerPolicy) {
   // The protocol refuses what is not a step count.
   EXPECT_THROW(deploy::parse_protocol(head + "  - {name: a, ckpt: b, inference_steps: -1}\n", "p.yaml"), Error);
   EXPECT_THROW(deploy::parse_protocol(head + "  - {name: a, ckpt: b, inference_steps: fast}\n", "p.yaml"), Error);
-  EXPECT_EQ(deploy::parse_protocol(head + "  - {name: a, ckpt: b, inference_steps: 0}\n", "p.yaml").policies[0].options["inference_steps"], 0);
+  EXPECT_EQ(deploy::parse_protocol(head + "  - {name: a, ckpt: b, inference_steps: 0}\n", "p.yaml").policies[0].inference_steps, 0);
 }
 
 // ---- cameras -----------------------------------------------------------------------------

@@ -207,12 +207,12 @@ Errors sample_errors(PolicyRunner& runner, HandScheme h, uint64_t seed) {
     runner.predict_cloud(scene(i), rng, &chunk);
     Target t = target(i);
     for (int s = 0; s < kH; ++s) {
-      std::array<double, 7> tcp;
+      TcpPose tcp;
       std::array<double, 6> hand;
       int code = -1;
       runner.to_command(&chunk.values[static_cast<size_t>(s) * runner.ensemble_dim()], &tcp, &hand, &code);
-      const double pe = 1000 * (Eigen::Vector3d(tcp[0], tcp[1], tcp[2]) - t.p[s]).norm();
-      const double re = geom::rotation_angle(geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]}), t.R[s]) * 180 / M_PI;
+      const double pe = 1000 * (tcp.p - t.p[s]).norm();
+      const double re = geom::rotation_angle(tcp.R, t.R[s]) * 180 / M_PI;
       e.pos_mean_mm += pe;
       e.rot_mean_deg += re;
       e.pos_max_mm = std::max(e.pos_max_mm, pe);
@@ -419,15 +419,14 @@ TEST(PolicyRunnerTest, TrainingAndDeploymentAgreeOnARecordedEpisode) {
     DecodedChunk chunk;
     runner.decode(pr, &chunk);
     for (int h = 0; h < kH; ++h) {
-      std::array<double, 7> tcp;
+      TcpPose tcp;
       std::array<double, 6> hj;
       int code;
       runner.to_command(&chunk.values[static_cast<size_t>(h) * runner.ensemble_dim()], &tcp, &hj, &code);
       const auto& rec = ep.frame(std::min<int64_t>(f + h, ep.num_frames() - 1));
-      for (int k = 0; k < 3; ++k) EXPECT_NEAR(tcp[k], rec.action_tcp[k], 1e-6) << "step " << h;
-      const double ang = geom::rotation_angle(geom::quat_to_matrix({tcp[3], tcp[4], tcp[5], tcp[6]}),
-                                              geom::quat_to_matrix({rec.action_tcp[3], rec.action_tcp[4],
-                                                                    rec.action_tcp[5], rec.action_tcp[6]}));
+      const TcpPose want = tcp_from_array(rec.action_tcp);
+      for (int k = 0; k < 3; ++k) EXPECT_NEAR(tcp.p[k], want.p[k], 1e-6) << "step " << h;
+      const double ang = geom::rotation_angle(tcp.R, want.R);
       EXPECT_LT(ang, 1e-5) << "step " << h;
       for (int k = 0; k < 6; ++k) EXPECT_NEAR(hj[k], rec.action_hand[k], 1e-5) << "step " << h;
       ++compared;
@@ -466,7 +465,7 @@ TEST(PolicyRunnerTest, CodeLabelsSurviveEncodeAndDecode) {
   runner.decode(pr, &chunk);
   const json rj = reindex_json();
   for (int h = 0; h < kH; ++h) {
-    std::array<double, 7> tcp;
+    TcpPose tcp;
     std::array<double, 6> hj;
     int code = -1;
     runner.to_command(&chunk.values[static_cast<size_t>(h) * runner.ensemble_dim()], &tcp, &hj, &code);

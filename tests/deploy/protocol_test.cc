@@ -23,7 +23,8 @@ TEST(Protocol, ParsesAndRefusesBadInput) {
   Protocol p = parse_protocol(kYaml, "p.yaml");
   EXPECT_EQ(p.task, "pick_place");
   EXPECT_EQ(p.seeds, (std::vector<uint64_t>{50, 51, 52}));
-  EXPECT_EQ(p.policies[0].options["ensemble"], "act");
+  EXPECT_EQ(p.policies[0].ensemble, "act");
+  EXPECT_FALSE(p.policies[1].ensemble.has_value());  // unset: the run's deploy default
   EXPECT_EQ(p.max_steps, 120);
   EXPECT_THROW(parse_protocol("task: x\nphases: [a]\n", "p.yaml"), Error);              // no policies
   EXPECT_THROW(parse_protocol(std::string(kYaml) + "bogus: 1\n", "p.yaml"), Error);     // unknown key
@@ -35,11 +36,26 @@ TEST(Protocol, ParsesAndRefusesBadInput) {
 TEST(Protocol, InferenceOptionsAreCheckedPerPolicy) {
   const std::string head = "task: x\nphases: [a]\npolicies:\n  - {name: a, ckpt: b";
   Protocol p = parse_protocol(head + ", inference: async, realtime: false}\n", "p.yaml");
-  EXPECT_EQ(p.policies[0].options["inference"], "async");
-  EXPECT_EQ(p.policies[0].options["realtime"], false);
+  EXPECT_EQ(p.policies[0].inference, "async");
+  EXPECT_EQ(p.policies[0].realtime, false);
   EXPECT_THROW(parse_protocol(head + ", inference: fast}\n", "p.yaml"), Error);
   EXPECT_THROW(parse_protocol(head + ", realtime: maybe}\n", "p.yaml"), Error);
   EXPECT_THROW(parse_protocol(head + ", ensmble: act}\n", "p.yaml"), Error);  // misspelt option
+  EXPECT_THROW(parse_protocol(head + ", ensemble: mean}\n", "p.yaml"), Error);  // not an ensemble mode
+  EXPECT_THROW(parse_protocol(head + ", inference_steps: 2.5}\n", "p.yaml"), Error);  // not whole
+  EXPECT_THROW(parse_protocol(head + ", inference_steps: -1}\n", "p.yaml"), Error);
+  EXPECT_THROW(parse_protocol(head + ", replan_every: 0}\n", "p.yaml"), Error);
+  EXPECT_THROW(parse_protocol("task: x\ntrials: -3\nphases: [a]\npolicies: [{name: a, ckpt: b}]\n", "p.yaml"), Error);
+  EXPECT_THROW(parse_protocol("task: x\nseed_start: -1\nphases: [a]\npolicies: [{name: a, ckpt: b}]\n", "p.yaml"),
+               Error);  // a negative seed would wrap
+  // The error names the file and the key.
+  try {
+    parse_protocol(head + ", ensmble: act}\n", "p.yaml");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), "p.yaml");
+    EXPECT_NE(std::string(e.what()).find("policies[0].ensmble"), std::string::npos) << e.what();
+  }
 }
 
 // Reference values computed independently (Python, the Wilson score formula; 0/20 -> 0.1611
