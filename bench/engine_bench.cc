@@ -1,4 +1,5 @@
-// Engine benchmarks: GEMM peak (plain Eigen, one core) vs linear forward+backward through
+// Engine benchmarks: GEMM peak (plain Eigen, one core); the two GEMM kernels the ops choose
+// between for few columns (small_gemm, Eigen) at the UNet's and transformer's shapes; linear forward+backward through
 // the autograd engine; conv1d, attention, LayerNorm; one quantizer training step.
 // Run: ./build/bench/dq_bench_engine  (threads: env DQ_THREADS, default all cores).
 // GFLOP/s is reported as the "GFLOPs" counter, a rate over wall-clock time (UseRealTime), so
@@ -7,6 +8,7 @@
 
 #include <Eigen/Core>
 
+#include "autograd/gemm.h"
 #include "autograd/ops.h"
 #include "core/parallel.h"
 #include "core/rng.h"
@@ -40,6 +42,27 @@ void BM_EigenGemmPeak(benchmark::State& st) {
   set_flops(st, 2.0 * n * n * n);
 }
 BENCHMARK(BM_EigenGemmPeak)->Arg(256)->Arg(512)->Arg(1024)->Arg(2048)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// C = W · Xᵀ for W [M, K] (weights) and X [n, K] (few columns): small_gemm against Eigen's GEMM
+// (autograd/gemm.h), at batch-1 UNet conv shapes (K = Cin·5), FiLM rows and transformer rows.
+// Args: n, K, M. Which one wins decides kSmallGemmMaxN.
+void gemm_case(benchmark::State& st, bool small) {
+  const int64_t n = st.range(0), K = st.range(1), M = st.range(2);
+  Tensor w = randn(Shape{M, K}, 1), x = randn(Shape{n, K}, 2), c(Shape{M, n});
+  for (auto _ : st) {
+    if (small) ag::small_gemm<float>(M, n, K, w.data(), x.data(), c.data(), n, 1);
+    else ag::gemm<float>(false, true, M, n, K, w.data(), x.data(), c.data(), false);
+    benchmark::DoNotOptimize(c.data());
+  }
+  set_flops(st, 2.0 * n * K * M);
+}
+void BM_SmallGemm(benchmark::State& st) { gemm_case(st, true); }
+void BM_EigenGemm(benchmark::State& st) { gemm_case(st, false); }
+#define DQ_GEMM_SHAPES(B) \
+  B->Args({1, 512, 1024})->Args({16, 2560, 512})->Args({8, 2560, 1024})->Args({32, 256, 512})->Args({40, 512, 2048}) \
+      ->Unit(benchmark::kMicrosecond)->UseRealTime()
+DQ_GEMM_SHAPES(BENCHMARK(BM_SmallGemm));
+DQ_GEMM_SHAPES(BENCHMARK(BM_EigenGemm));
 
 // linear(x [M, K], W [N, K], b) forward + backward (dx, dW, db): 6 M N K flops.
 void BM_LinearFwdBwd(benchmark::State& st) {

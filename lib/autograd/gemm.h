@@ -81,8 +81,15 @@ void gemm(bool ta, bool tb, int64_t M, int64_t N, int64_t K, const T* A, const T
   }
 }
 
-// Number of Bt rows (output columns) up to which small_gemm beats Eigen's packed GEMM.
+// Number of Bt rows (output columns) up to which the ops take small_gemm over Eigen's packed
+// GEMM. Its 64-byte vectors are native only with AVX-512; elsewhere GCC emulates them and
+// small_gemm is 3-7x slower than Eigen at every shape measured (dq_bench_engine
+// BM_SmallGemm / BM_EigenGemm on an AVX2 host), so the ops never pick it there.
+#if defined(__AVX512F__)
 inline constexpr int64_t kSmallGemmMaxN = 48;
+#else
+inline constexpr int64_t kSmallGemmMaxN = 0;
+#endif
 
 namespace gemm_detail {
 // 64-byte GCC vectors in inline functions: the ABI note (-Wpsabi) for builds without AVX-512

@@ -22,6 +22,9 @@ struct HalfMatrix {
 };
 // True when the build has the F16C / AVX-512 conversions the kernels use.
 bool half_supported();
+// The kernels pay off for few output columns (batch-1 inference); above this many, the float
+// ops are used.
+inline constexpr int64_t kHalfMaxColumns = 48;
 // w viewed as [size(0), numel / size(0)].
 HalfMatrix to_half(const Tensor& w);
 // As conv1d (x [N, Cin, L], weight [Cout, Cin, K] stored as [Cout, Cin·K]); bias may be null.

@@ -5,7 +5,6 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
-#include "autograd/gemm.h"
 
 namespace dq::policy {
 
@@ -23,14 +22,14 @@ const HalfMatrix* find_half(const HalfCache* h, const Var& w) {
 }
 Var conv_op(const nn::Conv1d& c, const Var& x, const HalfCache* h = nullptr) {
   const HalfMatrix* hw = find_half(h, c.weight);
-  if (hw && x.size(0) * x.size(2) <= ag::kSmallGemmMaxN)
+  if (hw && x.size(0) * x.size(2) <= ag::kHalfMaxColumns)
     return Var(conv1d_half(x.value(), *hw, c.weight.size(2), c.bias.defined() ? &c.bias.value() : nullptr, c.stride,
                            c.padding));
   return ag::conv1d(x, c.weight, c.bias, c.stride, c.padding);
 }
 Var lin(const nn::Linear& l, const Var& x, const HalfCache* h = nullptr) {
   const HalfMatrix* hw = find_half(h, l.weight);
-  if (hw && x.numel() / l.in_features <= ag::kSmallGemmMaxN)
+  if (hw && x.numel() / l.in_features <= ag::kHalfMaxColumns)
     return Var(linear_half(x.value(), *hw, l.bias.defined() ? &l.bias.value() : nullptr));
   return ag::linear(x, l.weight, l.bias);
 }

@@ -39,10 +39,10 @@ TEST(Linalg, LinearLargeThreaded) {
     }
 }
 
-// linear takes small_gemm for up to kSmallGemmMaxN rows and Eigen above: both against the
-// sum written out, and finite-difference checked.
+// linear takes small_gemm for up to kSmallGemmMaxN rows (AVX-512 builds) and Eigen above:
+// against the sum written out, and finite-difference checked.
 TEST(Linalg, LinearBothKernels) {
-  for (int64_t R : std::vector<int64_t>{1, 3, kSmallGemmMaxN, kSmallGemmMaxN + 22}) {
+  for (int64_t R : std::vector<int64_t>{1, 3, 48, 70}) {
     SCOPED_TRACE(::testing::Message() << "rows " << R);
     TensorD x = rand_t({R, 19}, 4), w = rand_t({13, 19}, 5), b = rand_t({13}, 6);
     auto y = linear(VarD(x), VarD(w), VarD(b)).value();
@@ -149,6 +149,39 @@ TEST(Conv, Conv1d) {
                .value();
   EXPECT_EQ(y.vec(), (std::vector<double>{-2, -2, -2, 3}));
 }
+// The kernels themselves, whichever the ops pick on this build: small_gemm (with strided
+// output) and gemm / gemm_serial in every transpose combination against the sums written out.
+TEST(Linalg, GemmKernels) {
+  TensorD a = rand_t({13, 37}, 1), bt = rand_t({9, 37}, 2), bk = rand_t({37, 9}, 3);
+  std::vector<double> c(13 * 9), ct(9 * 13);
+  small_gemm<double>(13, 9, 37, a.data(), bt.data(), c.data(), 9, 1);
+  small_gemm<double>(13, 9, 37, a.data(), bt.data(), ct.data(), 1, 13);  // C written transposed
+  for (int m = 0; m < 13; ++m)
+    for (int j = 0; j < 9; ++j) {
+      double s = 0;
+      for (int k = 0; k < 37; ++k) s += a[m * 37 + k] * bt[j * 37 + k];
+      ASSERT_NEAR(c[m * 9 + j], s, 1e-12);
+      ASSERT_NEAR(ct[j * 13 + m], s, 1e-12);
+    }
+  TensorD at = rand_t({37, 13}, 4);  // A stored [K, M]
+  for (bool ta : {false, true})
+    for (bool tb : {false, true}) {
+      const double* pa = ta ? at.data() : a.data();
+      const double* pb = tb ? bt.data() : bk.data();
+      std::vector<double> g(13 * 9, 1.0), s(13 * 9, 1.0);
+      gemm<double>(ta, tb, 13, 9, 37, pa, pb, g.data(), true);  // accumulate onto ones
+      gemm_serial<double>(ta, tb, 13, 9, 37, pa, pb, s.data(), false);
+      for (int m = 0; m < 13; ++m)
+        for (int j = 0; j < 9; ++j) {
+          double want = 0;
+          for (int k = 0; k < 37; ++k)
+            want += (ta ? at[k * 13 + m] : a[m * 37 + k]) * (tb ? bt[j * 37 + k] : bk[k * 9 + j]);
+          ASSERT_NEAR(g[m * 9 + j], want + 1, 1e-12) << ta << tb;
+          ASSERT_NEAR(s[m * 9 + j], want, 1e-12) << ta << tb;
+        }
+    }
+}
+
 // conv1d takes small_gemm when N·Lout ≤ kSmallGemmMaxN and blocked Eigen above: both
 // against the direct sum y[n, o, t] = b[o] + Σ_c Σ_k w[o, c, k] x[n, c, t·s + k − p], and
 // finite-difference checked, in double; and the float path against the double one.
