@@ -94,7 +94,7 @@ Cloud sim_scene(int variant) {
 PolicyConfig sim_config() {
   trainers::TrainOptions o;
   o.config = "sim";
-  PolicyConfig c = trainers::policy_config(trainers::resolve_train_config(o), HandScheme::kCode);
+  PolicyConfig c = trainers::policy_config(trainers::parse_train_config(trainers::resolve_train_config(o)), HandScheme::kCode);
   c.num_codes = 16;
   return c;
 }

@@ -382,6 +382,91 @@ void write_curves(const stdfs::path& run, const json& history) {
   save_panels((run / "loss.png").string(), {LinePanel{"policy training loss", "epoch", series, true}}, {});
 }
 
+// ---- run folder at the start ----------------------------------------------------------------
+
+// A new run's train_config.json (the resolved config and what it was trained on) and provenance.
+void write_new_run(const stdfs::path& run, const json& cfg, const TrainOptions& opt, const std::vector<std::string>& train_eps,
+                   const std::vector<std::string>& val_eps, const episode::Dataset& ds, const std::string& quant_hash,
+                   size_t samples, int processes) {
+  json saved = {{"config", cfg},      {"data", opt.data}, {"quant", opt.quant},           {"hand", opt.hand},
+                {"split", opt.split}, {"task", opt.task}, {"train_episodes", train_eps}, {"val_episodes", val_eps}};
+  fs::atomic_write(run / "train_config.json", saved.dump(2) + "\n");
+  std::vector<InputRecord> inputs = {{"dataset", opt.data, ds.fingerprint()}};
+  if (!opt.quant.empty()) inputs.push_back({"quantizer", opt.quant, quant_hash});
+  write_provenance(run.string(), inputs, {{"training_samples", samples}, {"processes", processes}});
+}
+
+// The cameras of the training data (those of its first episode that is trained on), recorded in
+// run.json so deployment renders at the training resolution.
+json training_cameras(const episode::Dataset& ds, const std::vector<std::string>& train_eps, bool successful_only) {
+  json cameras = json::array();
+  for (const auto& name : train_eps) {
+    auto ep = episode::Episode::open(ds.dir() / name);
+    if (ep.annotations().outcome != "success" && successful_only) continue;
+    for (const auto& c : ep.meta().cameras) cameras.push_back(episode::to_json(c));
+    break;
+  }
+  return cameras;
+}
+
+// ---- one step, validation ----------------------------------------------------------------------
+
+// Summed over the ranks: the global batch's loss terms (each rank's share weighted), sites
+// dropped by the token cap, samples with actions outside the normalisation range.
+struct StepTerms {
+  double loss = 0, arm = 0, hand = 0, dropped_sites = 0, out_of_range = 0;
+};
+
+// Forward + backward of this rank's part of the global batch (weight: its share of the batch's
+// mean loss; BatchNorm statistics summed over the ranks when distributed), gradients summed
+// over the ranks, clipped, one AdamW step and the EMA update.
+StepTerms distributed_step(policy::Policy& model, const policy::Batch& batch, double weight, bool real, int oor,
+                           const Comm& comm, DataParallel& dp, optim::AdamW& adam, double lr, double clip,
+                           const std::vector<ag::Var>& params, optim::Ema* ema) {
+  adam.set_lr(lr);
+  adam.zero_grad();
+  Rng unused(0);
+  policy::LossTerms l;
+  {
+    std::unique_ptr<policy::BatchNormSync> sync;
+    if (comm.distributed())
+      sync = std::make_unique<policy::BatchNormSync>([&](double* d, int64_t n) { comm.sum(d, n); }, real);
+    l = model.compute_loss(batch, unused);
+    (weight == 1.0 ? l.total : ag::mul_scalar(l.total, weight)).backward();
+  }
+  dp.sum_gradients();
+  double terms[5] = {l.total.item() * weight, l.arm * weight, l.hand * weight,
+                     real ? static_cast<double>(l.dropped_sites) : 0.0, real ? static_cast<double>(oor) : 0.0};
+  comm.sum(terms, 5);
+  if (clip > 0) optim::clip_grad_norm(params, clip);
+  adam.step();
+  if (ema) ema->update();
+  return {terms[0], terms[1], terms[2], terms[3], terms[4]};
+}
+
+// Mean validation loss over every rank's share (every nproc-th sample; eval mode, no collective
+// inside the model); NaN without validation data.
+double validation_loss(policy::Policy& model, const PolicyDataset* val, const Normalization& norm, HandScheme scheme,
+                       double voxel_size, int64_t batch_size, uint64_t seed, const Comm& comm) {
+  if (!val) return std::nan("");
+  model.eval();
+  ag::NoGrad ng;
+  std::vector<size_t> idx;
+  for (size_t i = static_cast<size_t>(comm.rank()); i < val->size(); i += static_cast<size_t>(comm.size())) idx.push_back(i);
+  double acc[2] = {0, 0};  // loss sum, samples
+  Rng unused(0);
+  for (size_t b = 0; b < idx.size(); b += static_cast<size_t>(batch_size)) {
+    size_t e = std::min(idx.size(), b + static_cast<size_t>(batch_size));
+    auto batch = make_batch(*val, idx, b, e, norm, scheme, voxel_size, nullptr, seed, kVal, 0, nullptr);
+    auto l = model.compute_loss(batch, unused);
+    acc[0] += l.total.item() * static_cast<double>(e - b);
+    acc[1] += static_cast<double>(e - b);
+  }
+  comm.sum(acc, 2);
+  model.train();
+  return acc[0] / acc[1];
+}
+
 }  // namespace
 
 json resolve_train_config(const TrainOptions& opt) {
@@ -410,8 +495,7 @@ json resolve_train_config(const TrainOptions& opt) {
   return base;
 }
 
-policy::PolicyConfig policy_config(const json& cfg, HandScheme scheme) {
-  const TrainConfig tc = parse_train_config(cfg);
+policy::PolicyConfig policy_config(const TrainConfig& tc, HandScheme scheme) {
   policy::PolicyConfig pc = policy::PolicyConfig::by_name(tc.preset);
   json pj = json::parse(pc.to_json());
   pj.merge_patch(tc.policy);
@@ -477,7 +561,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   }
 
   // ---- model ----
-  policy::PolicyConfig pc = policy_config(cfg, scheme);
+  policy::PolicyConfig pc = policy_config(tc, scheme);
   if (uses_codes(scheme)) pc.num_codes = norm.num_codes;
   else pc.hand_dim = norm.hand_dim();  // the hand's joints, or 1 for a gripper dataset
   pc.validate();
@@ -504,15 +588,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   int start_epoch = 0;
   int64_t step = 0;
   if (resume_ckpt.empty()) {
-    json saved = {{"config", cfg},          {"data", opt.data},      {"quant", opt.quant},       {"hand", opt.hand},
-                  {"split", opt.split},     {"task", opt.task},      {"train_episodes", train_eps},
-                  {"val_episodes", val_eps}};
-    if (writer) {
-      fs::atomic_write(run / "train_config.json", saved.dump(2) + "\n");
-      std::vector<InputRecord> inputs = {{"dataset", opt.data, ds.fingerprint()}};
-      if (!opt.quant.empty()) inputs.push_back({"quantizer", opt.quant, quant_hash});
-      write_provenance(run.string(), inputs, {{"training_samples", train.size()}, {"processes", nproc}});
-    }
+    if (writer) write_new_run(run, cfg, opt, train_eps, val_eps, ds, quant_hash, train.size(), nproc);
   } else {
     restore_checkpoint(resume_ckpt, model, params, adam, ema.get(), &start_epoch, &step, &history);
     log::info("resuming {} from epoch {} (step {})", run.string(), start_epoch, step);
@@ -520,13 +596,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   // The run is self-contained for deployment: it keeps a copy of the quantizer's re-index
   // (quant/reindex.json) and the cameras of its training data; run.json is rewritten with the
   // weights' SHA-256 whenever the deploy weights are saved.
-  json cameras = json::array();
-  for (const auto& name : train_eps) {
-    auto ep = episode::Episode::open(ds.dir() / name);
-    if (ep.annotations().outcome != "success" && dc.successful_only) continue;
-    for (const auto& c : ep.meta().cameras) cameras.push_back(episode::to_json(c));
-    break;
-  }
+  const json cameras = training_cameras(ds, train_eps, dc.successful_only);
   if (writer && !opt.quant.empty()) {
     fs::make_dirs(run / "quant");
     fs::atomic_write(run / "quant" / "reindex.json", fs::read_file(stdfs::path(opt.quant) / "reindex.json"));
@@ -553,25 +623,8 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
             val ? val->size() : 0, steps_per_epoch, nproc > 1 ? fmt::format(" on {} processes", nproc) : "");
 
   DataParallel dp(comm, params);
-  auto val_loss = [&]() -> double {
-    if (!val) return std::nan("");
-    model.eval();
-    ag::NoGrad ng;
-    // This rank's validation samples: every nproc-th (eval mode: no collective inside).
-    std::vector<size_t> idx;
-    for (size_t i = static_cast<size_t>(rank); i < val->size(); i += static_cast<size_t>(nproc)) idx.push_back(i);
-    double acc[2] = {0, 0};  // loss sum, samples
-    Rng unused(0);
-    for (size_t b = 0; b < idx.size(); b += static_cast<size_t>(batch_size)) {
-      size_t e = std::min(idx.size(), b + static_cast<size_t>(batch_size));
-      auto batch = make_batch(*val, idx, b, e, norm, scheme, dc.cloud.voxel_size, nullptr, seed, kVal, 0, nullptr);
-      auto l = model.compute_loss(batch, unused);
-      acc[0] += l.total.item() * static_cast<double>(e - b);
-      acc[1] += static_cast<double>(e - b);
-    }
-    comm.sum(acc, 2);
-    model.train();
-    return acc[0] / acc[1];
+  auto val_loss = [&] {
+    return validation_loss(model, val.get(), norm, scheme, dc.cloud.voxel_size, batch_size, seed, comm);
   };
 
   TrainSummary summary;
@@ -596,39 +649,21 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
       int oor = 0;
       auto batch = make_batch(train, mine, 0, mine.size(), norm, scheme, dc.cloud.voxel_size, aug.enabled ? &aug : nullptr,
                               seed, kStep, static_cast<uint64_t>(epoch), &oor);
-      adam.set_lr(sched.at(step));
-      adam.zero_grad();
-      Rng unused(0);
-      policy::LossTerms l;
-      {
-        std::unique_ptr<policy::BatchNormSync> sync;
-        if (comm.distributed())
-          sync = std::make_unique<policy::BatchNormSync>([&](double* d, int64_t n) { comm.sum(d, n); }, real);
-        l = model.compute_loss(batch, unused);
-        (weight == 1.0 ? l.total : ag::mul_scalar(l.total, weight)).backward();
-      }
-      dp.sum_gradients();
-      // Loss terms and warnings over the whole global batch.
-      double terms[5] = {l.total.item() * weight, l.arm * weight, l.hand * weight,
-                         real ? static_cast<double>(l.dropped_sites) : 0.0, real ? static_cast<double>(oor) : 0.0};
-      comm.sum(terms, 5);
-      if (writer && terms[4] > 0 && !warned_range) {
+      const StepTerms t = distributed_step(model, batch, weight, real, oor, comm, dp, adam, sched.at(step), clip, params, ema.get());
+      if (writer && t.out_of_range > 0 && !warned_range) {
         log::warn("training actions fall outside the normalisation range (augmentation beyond norm_margin?)");
         warned_range = true;
       }
-      if (writer && terms[3] > 0 && !warned_tokens) {
+      if (writer && t.dropped_sites > 0 && !warned_tokens) {
         log::warn("clouds exceed the token cap: {} coarsest sites dropped in one batch (coarser voxels or a bigger cap?)",
-                  terms[3]);
+                  t.dropped_sites);
         warned_tokens = true;
       }
-      if (clip > 0) optim::clip_grad_norm(params, clip);
-      adam.step();
-      if (ema) ema->update();
-      double lv = terms[0];
+      const double lv = t.loss;
       if (!std::isfinite(lv)) throw Error(run.string(), fmt::format("loss is not finite at epoch {} step {}", epoch, step));
       loss_sum += lv * static_cast<double>(e - b);
-      arm_sum += terms[1] * static_cast<double>(e - b);
-      hand_sum += terms[2] * static_cast<double>(e - b);
+      arm_sum += t.arm * static_cast<double>(e - b);
+      hand_sum += t.hand * static_cast<double>(e - b);
       samples_seen += static_cast<int64_t>(e - b);
       prog.set_status(fmt::format("epoch {}/{} loss {:.4f}", epoch + 1, epochs, lv));
       prog.advance();

@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "policy/policy.h"
+#include "trainers/train_config.h"
 
 namespace dq::trainers {
 
@@ -36,7 +37,7 @@ std::string builtin_config(const std::string& name);
 nlohmann::json resolve_train_config(const TrainOptions& opt);
 // The policy a resolved training config builds for a scheme (preset + policy overrides +
 // data.horizon; the number of codes is set by the trainer from the data).
-policy::PolicyConfig policy_config(const nlohmann::json& cfg, policy::HandScheme scheme);
+policy::PolicyConfig policy_config(const TrainConfig& cfg, policy::HandScheme scheme);
 
 struct TrainSummary {
   int epochs_run = 0;
