@@ -169,7 +169,7 @@ void convert_calibration(Calibration& cal, const stdfs::path& out, const std::st
     for (const auto& ci : cams)
       if (!cal.converted_cameras.count(ci.serial))
         throw Error(cal.dir.string(), fmt::format("camera {} appears in a later demo than the first one using this "
-                                                  "calibration: import the demos with the same --camera set",
+                                                  "calibration: import the demos with the same set of cameras",
                                                   ci.serial));
     return;
   }
@@ -211,7 +211,7 @@ Calibration load_calibration(const stdfs::path& dir, const std::string& inhand_s
     c.cam_marker[k->s] = mat4_from(v->numbers(c.extrinsics.string()), c.extrinsics.string() + ": " + k->s);
   }
   if (!c.cam_marker.count(inhand_serial))
-    throw Error(c.extrinsics.string(), "no extrinsics for the in-hand camera '" + inhand_serial + "' (set --inhand-serial)");
+    throw Error(c.extrinsics.string(), "no extrinsics for the in-hand camera '" + inhand_serial + "' (name the in-hand camera's serial)");
   c.tcp = pose_to_mat(load_numbers(dir / "tcp.npy"), (dir / "tcp.npy").string());
   stdfs::path ip = dir / "intrinsics.npy";
   if (stdfs::exists(ip)) {
@@ -245,7 +245,7 @@ std::vector<std::string> choose_cameras(const stdfs::path& demo, const Calibrati
   std::vector<std::string> cams;
   if (!opt.cameras.empty()) {
     for (const auto& s : opt.cameras) {
-      if (skipped(s)) throw Error(s, "camera is both requested (--camera) and skipped (--skip-camera)");
+      if (skipped(s)) throw Error(s, "camera is both requested and skipped");
       if (std::find(found.begin(), found.end(), s) == found.end())
         throw Error((demo / ("cam_" + s)).string(), "requested camera has no color/ folder in this demo");
       if (!cal.cam_marker.count(s)) throw Error(cal.extrinsics.string(), "no extrinsics for requested camera '" + s + "'");
@@ -256,8 +256,8 @@ std::vector<std::string> choose_cameras(const stdfs::path& demo, const Calibrati
   for (const auto& s : found) {
     if (skipped(s)) continue;
     if (!cal.cam_marker.count(s)) {
-      warn.add(fmt::format("{}: no extrinsics for camera '{}' in {}; camera left out (--skip-camera {} to silence)",
-                           (demo / ("cam_" + s)).string(), s, cal.extrinsics.string(), s));
+      warn.add(fmt::format("{}: no extrinsics for camera '{}' in {}; camera left out (skip it by name to silence this)",
+                           (demo / ("cam_" + s)).string(), s, cal.extrinsics.string()));
       continue;
     }
     cams.push_back(s);
@@ -267,7 +267,7 @@ std::vector<std::string> choose_cameras(const stdfs::path& demo, const Calibrati
   if (obs != cams.end()) std::rotate(cams.begin(), obs, obs + 1);
   else
     warn.add(fmt::format("RISE's observation camera {} is not in {}: the reference camera (time base, TCP, gripper) "
-                         "is cam_{} (choose with --camera)",
+                         "is cam_{} (name the reference camera to choose another)",
                          kRiseObservationCamera, demo.string(), cams[0]));
   return cams;
 }
@@ -284,8 +284,8 @@ std::array<double, 4> intrinsics_of(const std::string& s, const Calibration& cal
       for (int i = 0; i < 4; ++i) worst = std::max(worst, std::abs(k[i] - builtin[i]));
       if (worst > 1e-3)
         warn.add(fmt::format("camera {}: {} (fx fy cx cy {} {} {} {}) and RISE's built-in constants ({} {} {} {}) "
-                             "disagree; using intrinsics.npy (RISE's training code uses its constants; --intrinsics "
-                             "overrides both)",
+                             "disagree; using intrinsics.npy (RISE's training code uses its constants; intrinsics given "
+                             "for the camera override both)",
                              s, (cal.dir / "intrinsics.npy").string(), k[0], k[1], k[2], k[3], builtin[0], builtin[1],
                              builtin[2], builtin[3]));
     }
@@ -293,7 +293,7 @@ std::array<double, 4> intrinsics_of(const std::string& s, const Calibration& cal
   }
   if (have_builtin) return builtin;
   throw Error(cal.dir.string(), "no intrinsics for camera '" + s + "' (not in intrinsics.npy nor RISE's constants): " +
-                                    "pass --intrinsics " + s + "=fx,fy,cx,cy");
+                                    "give the intrinsics of camera " + s + " (fx, fy, cx, cy)");
 }
 
 // The low-dim file of stream `name` at stamp t: the reference camera's folder (as RISE reads
@@ -367,7 +367,7 @@ DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path
     auto k = intrinsics_of(s, cal, opt, warn);
     if (!(k[0] > 0 && k[1] > 0) || k[2] < 0 || k[2] > ci.width || k[3] < 0 || k[3] > ci.height)
       throw Error(fp.string(), fmt::format("intrinsics of camera {} (fx fy cx cy {} {} {} {}) do not fit its {}x{} "
-                                           "images (pass --intrinsics {}=fx,fy,cx,cy)",
+                                           "images (give the intrinsics of camera {}: fx, fy, cx, cy)",
                                            s, k[0], k[1], k[2], k[3], ci.width, ci.height, s));
     ci.K = {k[0], 0, k[2], 0, k[1], k[3], 0, 0, 1};
     ci.depth_scale = opt.depth_scale.count(s) ? opt.depth_scale.at(s) : rise_depth_scale(s);
@@ -478,12 +478,12 @@ RiseImportReport import_rise(const stdfs::path& root, const stdfs::path& out, co
   if (stdfs::exists(out) && !stdfs::is_empty(out)) throw Error(out.string(), "output exists and is not empty");
   auto demos = find_demos(root, opt.split);
   if (demos.empty()) throw Error(root.string(), "no RISE demos found (directories with metadata.json)");
-  Mat4 inhand_tcp = mat4_from(std::vector<double>(opt.inhand_cam_tcp.begin(), opt.inhand_cam_tcp.end()), "--inhand-cam-tcp");
+  Mat4 inhand_tcp = mat4_from(std::vector<double>(opt.inhand_cam_tcp.begin(), opt.inhand_cam_tcp.end()), "the in-hand camera's TCP transform");
   {
     Eigen::Matrix3d R = inhand_tcp.block<3, 3>(0, 0);
     if ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-6 || std::abs(R.determinant() - 1) > 1e-6 ||
         inhand_tcp.row(3) != Eigen::RowVector4d(0, 0, 0, 1))
-      throw Error("--inhand-cam-tcp", "not a rigid transform (rotation part must be orthonormal, last row 0 0 0 1)");
+      throw Error("in-hand camera TCP transform", "not a rigid transform (rotation part must be orthonormal, last row 0 0 0 1)");
   }
   RiseImportReport rep;
   Warnings warn{&rep.warnings, {}};

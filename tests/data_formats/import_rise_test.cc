@@ -220,7 +220,7 @@ TEST(ImportRiseErrors, InconsistentInputIsNamed) {
   dq::testing::TempDir tmp;
   stdfs::path root = make_fixture(tmp, 3);
   // No intrinsics anywhere for 104122061850.
-  EXPECT_NE(error_of(root, tmp / "o1", {}).find("--intrinsics 104122061850"), std::string::npos);
+  EXPECT_NE(error_of(root, tmp / "o1", {}).find("intrinsics of camera 104122061850"), std::string::npos);
   EXPECT_THROW(import_rise(tmp / "nothing", tmp / "o2", {}), Error);
   // RISE's built-in intrinsics are for 1280x720 images: refused for these 64x48 ones.
   stdfs::remove(root / "calib" / "1700000000000" / "intrinsics.npy");
