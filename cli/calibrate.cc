@@ -1,4 +1,5 @@
 // dq calibrate capture | solve: camera extrinsics from ChArUco views (lib/calib; docs/calibrate.md).
+#include <filesystem>
 #include <memory>
 
 #include <fmt/format.h>
@@ -12,7 +13,6 @@
 #include "core/log.h"
 #include "core/fs.h"
 
-#include <filesystem>
 #include <unistd.h>
 
 namespace dq::cli {
@@ -44,6 +44,8 @@ int run_capture(CaptureOpts o) {
     o.motion = calib::Motion::kTranslation;
   else
     throw UsageError(fmt::format("--motion '{}': random or translation", o.motion_name));
+  if (!o.force && std::filesystem::exists(std::filesystem::path(o.out) / "capture.json"))
+    throw Error(o.out, "already holds a capture (capture.json); --force replaces it");
   auto r = calib::capture_sim(o);
   log::info("wrote {} views ({} candidate poses rejected: unreachable or board out of view) to {}", r.views,
             r.rejected_poses, o.out);
@@ -133,6 +135,8 @@ CommandSpec solve_spec() {
             app.add_option("--min-rotation", o->min_rotation_deg, "TCP rotation needed about two axes (deg)")
                 ->capture_default_str()->check(positive);
             app.add_flag("--refine-board-scale", o->refine_board_scale, "Also refine the board's scale (a print off-scale)");
+            app.add_flag("--refine-intrinsics", o->refine_intrinsics,
+                         "Also refine fx fy cx cy of the camera on the TCP (it sees the board from many poses; distortion kept)");
             app.add_flag("!--keep-outliers", o->drop_outliers, "Do not leave outlier views out of the final refinement");
             app.add_flag("!--no-images", o->images, "Do not write the reprojection PNGs");
             return [o] { return run_solve(*o); };

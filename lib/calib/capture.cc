@@ -287,12 +287,12 @@ bool board_in_view(const Iso& base_T_cam, const std::array<double, 9>& K, int w,
 }  // namespace
 
 SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
-  if (opt.out.empty()) throw dq::UsageError("--out: a capture folder is required");
-  if (opt.views < 1) throw dq::UsageError(fmt::format("--views: must be >= 1, got {}", opt.views));
+  if (opt.out.empty()) throw dq::UsageError("calibration capture: an output folder is required");
+  if (opt.views < 1) throw dq::UsageError(fmt::format("calibration capture: views {} must be >= 1", opt.views));
   if (opt.noise_px < 0 || opt.noise_depth_m < 0)
     throw dq::UsageError(fmt::format("noise must be >= 0, got {} px, {} m", opt.noise_px, opt.noise_depth_m));
   if (stdfs::exists(stdfs::path(opt.out) / "capture.json") && !opt.force)
-    throw dq::Error(opt.out, "already holds a capture (capture.json); use --force to replace it");
+    throw dq::Error(opt.out, "already holds a capture (capture.json); it is replaced only when asked (force)");
   if (stdfs::exists(stdfs::path(opt.out) / "views")) stdfs::remove_all(stdfs::path(opt.out) / "views");
   fs::make_dirs(opt.out);
 

@@ -280,6 +280,20 @@ SolveResult solve(const SolveOptions& opt) {
 
   std::vector<internal::Pinhole> pin;
   for (const auto& cam : cap.cameras) pin.push_back(pinhole(cam));
+  // fx fy cx cy per camera: a parameter block, constant unless refined.
+  std::vector<std::array<double, 4>> kin(ncam);
+  std::vector<char> refine_k(ncam, 0);
+  for (int c = 0; c < ncam; ++c) {
+    kin[c] = {pin[c].fx, pin[c].fy, pin[c].cx, pin[c].cy};
+    refine_k[c] = opt.refine_intrinsics && cap.cameras[c].on_tcp;
+  }
+  if (opt.refine_intrinsics) {
+    if (std::count(refine_k.begin(), refine_k.end(), 1) == 0)
+      throw dq::Error(opt.capture, "intrinsics refinement needs a camera on the TCP: a fixed camera sees the static board "
+                                   "from one pose only, where its focal length and the board's distance cannot be told apart");
+    for (int c = 0; c < ncam; ++c)
+      if (!refine_k[c]) log::info("intrinsics of fixed camera '{}' kept as given (one board pose)", cap.cameras[c].name);
+  }
   auto cam_T_board_of = [&](int c, int v) {
     if (cap.cameras[c].on_tcp) return (internal::to_iso(cap.views[v].base_T_tcp) * T[c]).inverse() * base_T_board;
     return T[c].inverse() * base_T_board;
@@ -318,6 +332,7 @@ SolveResult solve(const SolveOptions& opt) {
       problem->AddParameterBlock(q[i].data(), 4, new ceres::EigenQuaternionManifold);
       problem->AddParameterBlock(t[i].data(), 3);
     }
+    for (int c = 0; c < ncam; ++c) problem->AddParameterBlock(kin[c].data(), 4);
     used_obs = 0;
     for (const auto& o : obs) {
       if (dropped[o.cam][o.view]) continue;
@@ -331,12 +346,14 @@ SolveResult solve(const SolveOptions& opt) {
         f->R_tcp = X.linear();
         f->t_tcp = X.translation();
       }
-      problem->AddResidualBlock(new ceres::AutoDiffCostFunction<internal::ReprojectionCost, 2, 4, 3, 4, 3, 1>(f),
+      problem->AddResidualBlock(new ceres::AutoDiffCostFunction<internal::ReprojectionCost, 2, 4, 3, 4, 3, 1, 4>(f),
                                 new ceres::HuberLoss(opt.huber_px), q[o.cam].data(), t[o.cam].data(), q[ncam].data(),
-                                t[ncam].data(), &board_scale);
+                                t[ncam].data(), &board_scale, kin[o.cam].data());
       ++used_obs;
     }
     if (!opt.refine_board_scale) problem->SetParameterBlockConstant(&board_scale);
+    for (int c = 0; c < ncam; ++c)
+      if (!refine_k[c]) problem->SetParameterBlockConstant(kin[c].data());
     ceres::Solver::Options so;
     so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
     so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
@@ -352,6 +369,12 @@ SolveResult solve(const SolveOptions& opt) {
     for (int c = 0; c < ncam; ++c) T[c] = load(c);
     base_T_board = load(ncam);
     res_scale = board_scale;
+    for (int c = 0; c < ncam; ++c) {
+      pin[c].fx = kin[c][0];
+      pin[c].fy = kin[c][1];
+      pin[c].cx = kin[c][2];
+      pin[c].cy = kin[c][3];
+    }
     residuals();
     if (!opt.drop_outliers || round == 1) break;
     int ndrop = 0;
@@ -394,7 +417,7 @@ SolveResult solve(const SolveOptions& opt) {
 
   // ---- covariance ------------------------------------------------------------------------------
   // Ceres' covariance assumes unit-variance residuals; scale by the estimated pixel variance.
-  const int nparams = 6 * (ncam + 1);
+  const int nparams = 6 * (ncam + 1) + 4 * static_cast<int>(std::count(refine_k.begin(), refine_k.end(), 1));
   const double dof = std::max(1.0, 2.0 * used_obs - nparams);
   const double sigma2 = total_ss / dof;
   ceres::Covariance::Options copt;
@@ -417,6 +440,13 @@ SolveResult solve(const SolveOptions& opt) {
     r.on_tcp = cam.on_tcp;
     r.T = internal::to_array(T[c]);
     r.T_init = internal::to_array(T_init[c]);
+    r.intrinsics = kin[c];
+    r.intrinsics_given = {cam.K[0], cam.K[4], cam.K[2], cam.K[5]};
+    r.intrinsics_refined = refine_k[c];
+    if (r.intrinsics_refined)
+      log::info("camera '{}': intrinsics refined from fx fy cx cy {:.2f} {:.2f} {:.2f} {:.2f} to {:.2f} {:.2f} {:.2f} {:.2f}",
+                cam.name, r.intrinsics_given[0], r.intrinsics_given[1], r.intrinsics_given[2], r.intrinsics_given[3],
+                r.intrinsics[0], r.intrinsics[1], r.intrinsics[2], r.intrinsics[3]);
     double ss = 0;
     int n = 0;
     const double thr = view_threshold(c, dropped);
@@ -494,8 +524,11 @@ SolveResult solve(const SolveOptions& opt) {
   for (int c = 0; c < ncam; ++c) {
     const auto& cam = cap.cameras[c];
     const auto& r = res.cameras[c];
+    std::array<double, 9> K = cam.K;
+    K[0] = r.intrinsics[0], K[4] = r.intrinsics[1], K[2] = r.intrinsics[2], K[5] = r.intrinsics[3];
     json e = {{"name", cam.name},          {"model", cam.model},         {"mount", cam.on_tcp ? "tcp" : "fixed"},
-              {"width", cam.width},        {"height", cam.height},       {"K", cam.K},
+              {"width", cam.width},        {"height", cam.height},       {"K", K},
+              {"intrinsics_refined", r.intrinsics_refined},
               {"distortion", cam.distortion}, {"depth_scale", cam.depth_scale}, {"rms_px", r.rms_px},
               {"std_mm", r.std_mm},        {"std_deg", r.std_deg}};
     e[cam.on_tcp ? "tcp_T_cam" : "base_T_cam"] = mat4_json(r.T);
@@ -534,6 +567,12 @@ SolveResult solve(const SolveOptions& opt) {
                        r.name, r.serial, r.on_tcp ? "on the TCP: tcp_T_cam" : "fixed: base_T_cam", r.views_seen,
                        r.observations, r.rms_px, r.std_mm[0], r.std_mm[1], r.std_mm[2], r.std_deg[0], r.std_deg[1],
                        r.std_deg[2]);
+    if (r.intrinsics_refined) {
+      cj["intrinsics"] = {{"given", r.intrinsics_given}, {"refined", r.intrinsics}};
+      txt += fmt::format("; intrinsics refined: fx fy cx cy {:.2f} {:.2f} {:.2f} {:.2f} (given {:.2f} {:.2f} {:.2f} {:.2f})",
+                         r.intrinsics[0], r.intrinsics[1], r.intrinsics[2], r.intrinsics[3], r.intrinsics_given[0],
+                         r.intrinsics_given[1], r.intrinsics_given[2], r.intrinsics_given[3]);
+    }
     if (r.err_mm) {
       cj["error_vs_truth"] = {{"mm", *r.err_mm}, {"deg", *r.err_deg}, {"init_mm", *r.init_err_mm}, {"init_deg", *r.init_err_deg}};
       txt += fmt::format("; vs truth {:.3f} mm {:.4f} deg (init {:.3f} mm {:.4f} deg)", *r.err_mm, *r.err_deg,

@@ -5,7 +5,8 @@
 //    the views where it sees the static board; the board's base pose from that chain; each fixed
 //    camera from its PnP poses of the board (base_T_cam = base_T_board * board_T_cam).
 // 3. One joint Ceres refinement of every fixed camera's base_T_cam, the TCP camera's tcp_T_cam and
-//    base_T_board over all corner observations (Huber loss, SPARSE_NORMAL_CHOLESKY on SuiteSparse).
+//    base_T_board over all corner observations (Huber loss, SPARSE_NORMAL_CHOLESKY on SuiteSparse);
+//    optionally the TCP camera's fx fy cx cy too (refine_intrinsics).
 //    Views flagged as outliers (below) are left out and the refinement runs once more.
 // 4. Reprojection RMS per camera and per view (outliers flagged), covariance-based standard
 //    deviations of every extrinsic (Ceres covariance, scaled by the residual variance), a PNG per
@@ -46,6 +47,10 @@ struct SolveOptions {
   bool images = true;        // write the reprojection PNGs
   bool refine_board_scale = false;  // also refine one scale factor of the board (a print off-scale)
   bool drop_outliers = true;  // leave the outlier views out and refine once more
+  // Also refine fx fy cx cy of the cameras that see the board from many poses: the camera on the
+  // TCP (a fixed camera sees the static board from one pose only, where focal length and distance
+  // cannot be told apart). The distortion stays as given. An error when no camera qualifies.
+  bool refine_intrinsics = false;
 };
 
 struct ViewResidual {
@@ -68,6 +73,9 @@ struct CameraResult {
   // With a truth.json (simulation): error of T against the truth.
   std::optional<double> err_mm, err_deg;
   std::optional<double> init_err_mm, init_err_deg;
+  std::array<double, 4> intrinsics{};          // fx fy cx cy used (refined when intrinsics_refined)
+  std::array<double, 4> intrinsics_given{};    // as in the capture
+  bool intrinsics_refined = false;
 };
 
 struct SolveResult {

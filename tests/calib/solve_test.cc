@@ -2,6 +2,7 @@
 // and the bad-input errors (too few views, board never seen, pure translation).
 #include <gtest/gtest.h>
 
+#include <array>
 #include <filesystem>
 
 #include <nlohmann/json.hpp>
@@ -136,6 +137,60 @@ TEST(CalibSolve, AViewWithAWrongTcpPoseIsFlaggedAsAnOutlier) {
   } catch (const dq::Error& e) {
     EXPECT_NE(std::string(e.what()).find("the fit is poor: camera 'wrist'"), std::string::npos) << e.what();
   }
+}
+
+// Intrinsics refinement: the capture's wrist intrinsics written 3% off in focal length and a few
+// pixels off in the principal point (a wrong factory calibration). Held as given, the fit is
+// poorer; refined, fx fy cx cy return close to the renderer's and the extrinsics meet the noise-free
+// bound again. The fixed cameras' intrinsics are kept (one board pose each).
+TEST(CalibSolve, RefiningIntrinsicsRecoversAWrongWristCalibration) {
+  testing::TempDir tmp("calib");
+  auto co = sim_opts(tmp / "cap", 15, 1);
+  capture_sim(co);
+  const auto path = tmp / "cap" / "capture.json";
+  auto j = nlohmann::json::parse(fs::read_file(path));
+  std::array<double, 9> truth{};
+  bool found = false;
+  for (auto& cam : j["cameras"])
+    if (cam["mount"] == "tcp") {
+      truth = cam["K"].get<std::array<double, 9>>();
+      cam["K"][0] = truth[0] * 1.03;
+      cam["K"][4] = truth[4] * 1.03;
+      cam["K"][2] = truth[2] + 4.0;
+      cam["K"][5] = truth[5] - 3.0;
+      found = true;
+    }
+  ASSERT_TRUE(found);
+  fs::atomic_write(path, j.dump(2));
+  SolveOptions so;
+  so.capture = co.out;
+  so.images = false;
+  so.max_rms_px = 100;  // the unrefined fit is poor on purpose
+  const SolveResult held = solve(so);
+  print(held, "wrong wrist K, held");
+  so.refine_intrinsics = true;
+  const SolveResult r = solve(so);
+  print(r, "wrong wrist K, refined");
+  const CameraResult& wrist = r.cameras[2];
+  ASSERT_EQ(wrist.name, "wrist");
+  ASSERT_TRUE(wrist.intrinsics_refined);
+  std::printf("[refined] wrist fx fy cx cy %.3f %.3f %.3f %.3f (truth %.3f %.3f %.3f %.3f)\n", wrist.intrinsics[0],
+              wrist.intrinsics[1], wrist.intrinsics[2], wrist.intrinsics[3], truth[0], truth[4], truth[2], truth[5]);
+  EXPECT_NEAR(wrist.intrinsics[0], truth[0], 0.003 * truth[0]);
+  EXPECT_NEAR(wrist.intrinsics[1], truth[4], 0.003 * truth[4]);
+  EXPECT_NEAR(wrist.intrinsics[2], truth[2], 1.0);
+  EXPECT_NEAR(wrist.intrinsics[3], truth[5], 1.0);
+  EXPECT_LT(wrist.rms_px, held.cameras[2].rms_px);
+  for (const auto& c : r.cameras) {
+    EXPECT_LT(*c.err_mm, 2.0) << c.name;
+    EXPECT_LT(*c.err_deg, 0.2) << c.name;
+    if (!c.on_tcp) EXPECT_FALSE(c.intrinsics_refined) << c.name;
+  }
+  EXPECT_GT(*held.cameras[2].err_mm, *wrist.err_mm);
+  // The calibration folder carries the refined K.
+  auto cal = nlohmann::json::parse(fs::read_file(stdfs::path(r.dir) / "calibration.json"));
+  EXPECT_NEAR(cal["cameras"][wrist.serial]["K"][0].get<double>(), wrist.intrinsics[0], 1e-9);
+  EXPECT_TRUE(cal["cameras"][wrist.serial]["intrinsics_refined"].get<bool>());
 }
 
 TEST(CalibSolve, TooFewViewsIsAnErrorNamingTheCount) {

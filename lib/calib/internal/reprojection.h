@@ -8,7 +8,8 @@
 //       p_cam = tcp_T_cam^-1 * base_T_tcp^-1 * base_T_board * P
 // P is scaled by the board's scale factor (1 = as specified; refined when the print scale is in doubt),
 // then the pinhole with plumb-bob distortion (k1 k2 p1 p2 k3, OpenCV's model); residual = projected -
-// observed, in pixels.
+// observed, in pixels. The pinhole's fx fy cx cy are a parameter block of their own (held constant
+// unless the intrinsics are refined); the distortion is fixed.
 #pragma once
 #include <array>
 
@@ -22,14 +23,20 @@ struct Pinhole {
   std::array<double, 5> dist{};  // k1 k2 p1 p2 k3
 };
 
+// k = fx fy cx cy; the distortion from c.
 template <class T>
-Eigen::Matrix<T, 2, 1> project(const Pinhole& c, const Eigen::Matrix<T, 3, 1>& p) {
+Eigen::Matrix<T, 2, 1> project(const Pinhole& c, const T* k, const Eigen::Matrix<T, 3, 1>& p) {
   T x = p.x() / p.z(), y = p.y() / p.z();
   T r2 = x * x + y * y;
   T radial = T(1) + r2 * (T(c.dist[0]) + r2 * (T(c.dist[1]) + r2 * T(c.dist[4])));
   T xd = x * radial + T(2 * c.dist[2]) * x * y + T(c.dist[3]) * (r2 + T(2) * x * x);
   T yd = y * radial + T(c.dist[2]) * (r2 + T(2) * y * y) + T(2 * c.dist[3]) * x * y;
-  return {T(c.fx) * xd + T(c.cx), T(c.fy) * yd + T(c.cy)};
+  return {k[0] * xd + k[2], k[1] * yd + k[3]};
+}
+template <class T>
+Eigen::Matrix<T, 2, 1> project(const Pinhole& c, const Eigen::Matrix<T, 3, 1>& p) {
+  const T k[4] = {T(c.fx), T(c.fy), T(c.cx), T(c.cy)};
+  return project(c, k, p);
 }
 
 struct ReprojectionCost {
@@ -41,7 +48,8 @@ struct ReprojectionCost {
   Eigen::Vector3d t_tcp = Eigen::Vector3d::Zero();
 
   template <class T>
-  bool operator()(const T* q_cam, const T* t_cam, const T* q_board, const T* t_board, const T* scale, T* res) const {
+  bool operator()(const T* q_cam, const T* t_cam, const T* q_board, const T* t_board, const T* scale, const T* k,
+                  T* res) const {
     Eigen::Map<const Eigen::Quaternion<T>> qc(q_cam), qb(q_board);
     Eigen::Map<const Eigen::Matrix<T, 3, 1>> tc(t_cam), tb(t_board);
     Eigen::Matrix<T, 3, 1> p = qb * (P.cast<T>() * scale[0]) + tb;  // base frame
@@ -51,7 +59,7 @@ struct ReprojectionCost {
       res[0] = res[1] = T(1e3);  // behind the camera: a large, smooth-enough penalty
       return true;
     }
-    Eigen::Matrix<T, 2, 1> pr = project(cam, pc);
+    Eigen::Matrix<T, 2, 1> pr = project(cam, k, pc);
     res[0] = pr.x() - T(uv.x());
     res[1] = pr.y() - T(uv.y());
     return true;
