@@ -6,12 +6,12 @@
 
 #include "calib/capture.h"
 #include "calib/check.h"
-#include "calib/rig.h"
 #include "calib/solve.h"
 #include "cli/command.h"
 #include "core/error.h"
 #include "core/log.h"
 #include "core/fs.h"
+#include "hw/rig.h"
 
 #include <unistd.h>
 
@@ -23,15 +23,24 @@ struct CaptureOpts : calib::SimCaptureOptions {
   bool no_wrist = false, no_board = false, raycast = false;
 };
 
+// The rig file, refused unless its backend can be driven here (the sim cell).
+hw::Rig sim_rig(const std::string& path) {
+  hw::Rig rig = hw::load_rig(path);
+  if (rig.backend == "real")
+    throw Error(path, "backend 'real': the real-rig drivers (arm, cameras) are not implemented in this build yet "
+                      "(issue 15); only 'sim' is available");
+  return rig;
+}
+
 int run_capture(CaptureOpts o) {
   if (!o.rig.empty() && !o.backend.empty())
     throw UsageError("give either --backend or --rig, not both");
   if (o.rig.empty() && o.backend.empty()) throw UsageError("--backend sim or --rig rig.yaml is required");
   if (!o.rig.empty()) {
-    calib::Rig rig = calib::load_rig(o.rig);  // throws for a backend that does not exist yet
-    o.width = rig.width;
-    o.height = rig.height;
-    o.wrist = rig.wrist;
+    const hw::Rig rig = sim_rig(o.rig);
+    o.width = rig.sim.width;
+    o.height = rig.sim.height;
+    o.wrist = rig.sim.wrist;
   } else if (o.backend != "sim") {
     throw UsageError(fmt::format("--backend '{}': only 'sim' is available (real drivers: issue 15)", o.backend));
   }
@@ -156,10 +165,10 @@ int run_check(CheckOpts o) {
   if (o.rig.empty() == o.backend.empty()) throw UsageError("give one of --backend sim or --rig rig.yaml");
   calib::SimCaptureOptions co;
   if (!o.rig.empty()) {
-    calib::Rig rig = calib::load_rig(o.rig);
-    co.width = rig.width;
-    co.height = rig.height;
-    co.wrist = rig.wrist;
+    const hw::Rig rig = sim_rig(o.rig);
+    co.width = rig.sim.width;
+    co.height = rig.sim.height;
+    co.wrist = rig.sim.wrist;
     if (o.calib.empty()) o.calib = rig.calibration;
   } else if (o.backend != "sim") {
     throw UsageError(fmt::format("--backend '{}': only 'sim' is available (real drivers: issue 15)", o.backend));

@@ -1,7 +1,8 @@
 # dq_hw: the robot backends behind one interface (backend.h). The simulated backend drives the
 # MuJoCo cell (lib/sim); real drivers plug in behind the same interface. The ROHand driver
-# (rohand.h, libmodbus), the gForce glove (glove.h) and their pseudo-terminal emulators are here; the arm
+# (rohand.h, libmodbus), the gForce glove (glove.h), their pseudo-terminal emulators and the rig file
+# with its device check (rig.h) are here; the arm
 # and camera drivers are not yet.
-add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc)
+add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc)
 target_include_directories(dq_hw PUBLIC ${PROJECT_SOURCE_DIR}/lib ${PROJECT_SOURCE_DIR})
 target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim PRIVATE dq::modbus Threads::Threads)

@@ -33,27 +33,33 @@ TEST(Reprojection, FixedCameraMatchesAHandComputation) {
   f.P = Eigen::Vector3d(0.1, -0.05, 0);
   f.uv = Eigen::Vector2d(370.0, 220.0);
   double qc[4] = {0, 0, 0, 1}, tc[3] = {0, 0, 0}, qb[4] = {0, 0, 0, 1}, tb[3] = {0, 0, 1.0}, r[2], one[1] = {1.0};
-  ASSERT_TRUE(f(qc, tc, qb, tb, one, r));
+  double k[4] = {500, 400, 320, 240};  // the intrinsics block (fx fy cx cy)
+  ASSERT_TRUE(f(qc, tc, qb, tb, one, k, r));
   // u = 500 * 0.1 / 1 + 320 = 370; v = 400 * -0.05 / 1 + 240 = 220.
   EXPECT_NEAR(r[0], 0.0, 1e-12);
   EXPECT_NEAR(r[1], 0.0, 1e-12);
   // Camera moved 0.1 m along +x: the point appears 0.1 m further left -> u = 320.
   tc[0] = 0.1;
-  ASSERT_TRUE(f(qc, tc, qb, tb, one, r));
+  ASSERT_TRUE(f(qc, tc, qb, tb, one, k, r));
   EXPECT_NEAR(r[0], 320.0 - 370.0, 1e-9);
   EXPECT_NEAR(r[1], 0.0, 1e-9);
   // Camera rotated 90 deg about its z (x y z w = 0 0 sin45 cos45): camera x = base y, camera y = -base x.
   tc[0] = 0;
   qc[2] = std::sqrt(0.5);
   qc[3] = std::sqrt(0.5);
-  ASSERT_TRUE(f(qc, tc, qb, tb, one, r));
+  ASSERT_TRUE(f(qc, tc, qb, tb, one, k, r));
   // p_cam = R^T p = (p.y, -p.x, z) = (-0.05, -0.1, 1): u = 500*-0.05+320 = 295, v = 400*-0.1+240 = 200.
   EXPECT_NEAR(r[0], 295.0 - 370.0, 1e-9);
   EXPECT_NEAR(r[1], 200.0 - 220.0, 1e-9);
   // A board printed 2% too large: the corner sits at 1.02 P -> u = 500*(-0.05*1.02)+320.
   double s102[1] = {1.02};
-  ASSERT_TRUE(f(qc, tc, qb, tb, s102, r));
+  ASSERT_TRUE(f(qc, tc, qb, tb, s102, k, r));
   EXPECT_NEAR(r[0], 500 * -0.051 + 320 - 370.0, 1e-9);
+  // The intrinsics come from their parameter block, not from f.cam: fx 510 moves u by 10 * x/z.
+  s102[0] = 1.0;
+  k[0] = 510;
+  ASSERT_TRUE(f(qc, tc, qb, tb, s102, k, r));
+  EXPECT_NEAR(r[0], 510 * -0.05 + 320 - (500 * -0.05 + 320) + (295.0 - 370.0), 1e-9);
 }
 
 TEST(Reprojection, DistortionFollowsOpenCvsPlumbBob) {
@@ -85,8 +91,8 @@ TEST(Reprojection, TcpCameraChainsTheMeasuredTcpPose) {
   Eigen::Quaterniond qc(tcp_T_cam.linear()), qb(base_T_board.linear());
   double qca[4] = {qc.x(), qc.y(), qc.z(), qc.w()}, qba[4] = {qb.x(), qb.y(), qb.z(), qb.w()};
   Eigen::Vector3d tc = tcp_T_cam.translation(), tb = base_T_board.translation();
-  double r[2], one[1] = {1.0};
-  ASSERT_TRUE(f(qca, tc.data(), qba, tb.data(), one, r));
+  double r[2], one[1] = {1.0}, k[4] = {450, 450, 319.5, 239.5};
+  ASSERT_TRUE(f(qca, tc.data(), qba, tb.data(), one, k, r));
   EXPECT_NEAR(r[0], 0, 1e-9);
   EXPECT_NEAR(r[1], 0, 1e-9);
 }

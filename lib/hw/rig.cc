@@ -1,0 +1,172 @@
+#include "hw/rig.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "core/config.h"
+#include "core/config_table.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "hw/backend.h"
+#include "hw/glove.h"
+#include "hw/rohand.h"
+
+namespace dq::hw {
+
+namespace {
+using clock_type = std::chrono::steady_clock;
+
+double seconds_since(clock_type::time_point t0) {
+  return std::chrono::duration<double>(clock_type::now() - t0).count();
+}
+
+// One line for a failure: "<where>: <what>" for dq::Error (the port or file), else what().
+std::string describe(const std::exception& e) {
+  if (const auto* d = dynamic_cast<const Error*>(&e); d && !d->where().empty()) return d->where() + ": " + d->what();
+  return e.what();
+}
+
+void check_device(const std::string& where, const std::string& what, const DeviceSpec& d,
+                  const std::vector<std::string>& drivers) {
+  if (d.driver.empty()) throw Error(where, fmt::format("{}: 'driver' missing ({})", what, fmt::join(drivers, ", ")));
+  if (std::find(drivers.begin(), drivers.end(), d.driver) == drivers.end())
+    throw Error(where, fmt::format("{}: driver '{}' unknown ({})", what, d.driver, fmt::join(drivers, ", ")));
+}
+
+DeviceStatus check_sim(const Rig& rig, const CheckOptions& opt) {
+  DeviceStatus s{"sim cell", "mujoco", "-", false, 0, ""};
+  try {
+    SimBackendOptions so;
+    so.width = rig.sim.width;
+    so.height = rig.sim.height;
+    so.control_hz = rig.control_hz;
+    auto b = make_sim_backend(so);
+    const auto meta = b->describe();
+    std::vector<episode::CameraFrame> frames;
+    double stamp = 0;
+    int n = 0;
+    const auto t0 = clock_type::now();
+    do {
+      b->capture(frames, &stamp);
+      ++n;
+    } while (seconds_since(t0) < opt.seconds);
+    s.rate_hz = n / seconds_since(t0);
+    s.ok = true;
+    s.detail = fmt::format("{} cameras, {} arm joints", meta.cameras.size(), b->state().joints.size());
+  } catch (const std::exception& e) {
+    s.detail = describe(e);
+  }
+  return s;
+}
+
+DeviceStatus check_rohand(const DeviceSpec& d, const CheckOptions& opt) {
+  DeviceStatus s{"hand", d.driver, d.port, false, 0, ""};
+  try {
+    RoHandOptions ro;
+    ro.node_id = d.node;
+    ro.baud = d.baud;
+    RoHand hand(d.port, ro);
+    int n = 0;
+    RoHandState st;
+    const auto t0 = clock_type::now();
+    do {
+      st = hand.read();
+      ++n;
+    } while (seconds_since(t0) < opt.seconds);
+    s.rate_hz = n / seconds_since(t0);
+    s.ok = true;
+    s.detail = fmt::format("protocol {}.{}, thumb {:.1f} deg ({})", hand.protocol_version() >> 8,
+                           hand.protocol_version() & 0xFF, st.angle_rad[0] * 180 / M_PI, rohand_status_name(st.status[0]));
+  } catch (const std::exception& e) {
+    s.detail = describe(e);
+  }
+  return s;
+}
+
+DeviceStatus check_glove(const DeviceSpec& d, const CheckOptions& opt) {
+  DeviceStatus s{"glove", d.driver, d.port, false, 0, ""};
+  try {
+    if (!d.calibration.empty()) GloveCalibration::load(d.calibration);  // a bad file fails the check
+    Glove g(d.port);
+    GloveFrame f;
+    // Frames queued before the port was opened would inflate the rate: drain them first.
+    const auto w0 = clock_type::now();
+    while (seconds_since(w0) < 0.1) g.read(&f, 0.1);
+    int n = 0;
+    const auto t0 = clock_type::now();
+    while (seconds_since(t0) < opt.seconds)
+      if (g.read(&f, opt.seconds)) ++n;
+    if (n == 0) {
+      s.detail = fmt::format("no valid frame in {:.1f} s ({} with a bad LRC, {} malformed)", opt.seconds,
+                             g.parser().bad_lrc(), g.parser().malformed());
+      return s;
+    }
+    s.rate_hz = n / seconds_since(t0);
+    s.ok = true;
+    s.detail = fmt::format("raw {}{}", fmt::join(f.raw, " "), d.calibration.empty() ? ", no operator calibration" : "");
+  } catch (const std::exception& e) {
+    s.detail = describe(e);
+  }
+  return s;
+}
+
+DeviceStatus no_driver(const std::string& device, const std::string& driver, const std::string& port) {
+  return {device, driver, port.empty() ? "-" : port, false, 0,
+          fmt::format("no '{}' driver in this build yet (issue 15: the real rig)", driver)};
+}
+
+}  // namespace
+
+Rig parse_rig(const std::string& text, const std::string& where) {
+  const nlohmann::json j = config::parse_yaml(text, where);
+  if (!j.is_object()) throw Error(where, "a rig file is a YAML map (backend: ..., cameras: ...)");
+  Rig r;
+  config_table::from_json(j, r, where);
+  r.path = where;
+  if (r.backend.empty()) throw Error(where, "backend: missing (sim or real)");
+  if (r.backend != "sim" && r.backend != "real") throw Error(where, fmt::format("backend '{}': unknown (sim or real)", r.backend));
+  if (r.sim.width < 64 || r.sim.height < 48 || r.sim.width > 4096 || r.sim.height > 4096)
+    throw Error(where, fmt::format("sim: camera size {}x{} out of range (64x48 .. 4096x4096)", r.sim.width, r.sim.height));
+  if (!(r.control_hz > 0 && r.control_hz <= 1000)) throw Error(where, fmt::format("control_hz {} must be in (0, 1000]", r.control_hz));
+  if (r.arm) check_device(where, "arm", *r.arm, {"flexiv"});
+  if (r.hand) check_device(where, "hand", *r.hand, {"rohand"});
+  if (r.glove) check_device(where, "glove", *r.glove, {"gforce"});
+  if (r.vr) check_device(where, "vr", *r.vr, {"webxr", "spacemouse"});
+  for (const auto* d : {&r.hand, &r.glove})
+    if (*d && (*d)->port.empty()) throw Error(where, fmt::format("{}: 'port' missing", d == &r.hand ? "hand" : "glove"));
+  std::vector<std::string> names;
+  for (size_t i = 0; i < r.cameras.size(); ++i) {
+    const auto& c = r.cameras[i];
+    if (c.name.empty()) throw Error(where, fmt::format("cameras[{}]: 'name' missing", i));
+    if (std::find(names.begin(), names.end(), c.name) != names.end())
+      throw Error(where, fmt::format("cameras[{}]: name '{}' repeats", i, c.name));
+    names.push_back(c.name);
+    if (c.driver != "realsense") throw Error(where, fmt::format("cameras[{}]: driver '{}' unknown (realsense)", i, c.driver));
+  }
+  if (r.backend == "real" && !r.arm && r.cameras.empty() && !r.hand)
+    throw Error(where, "backend real names no device (arm, hand, cameras)");
+  return r;
+}
+
+Rig load_rig(const std::string& path) {
+  if (!std::filesystem::exists(path)) throw Error(path, "no such rig file");
+  return parse_rig(fs::read_file(path), path);
+}
+
+std::vector<DeviceStatus> check_rig(const Rig& rig, const CheckOptions& opt) {
+  std::vector<DeviceStatus> out;
+  if (rig.backend == "sim") out.push_back(check_sim(rig, opt));
+  if (rig.arm) out.push_back(no_driver("arm", rig.arm->driver, rig.arm->serial));
+  if (rig.hand) out.push_back(check_rohand(*rig.hand, opt));
+  if (rig.glove) out.push_back(check_glove(*rig.glove, opt));
+  if (rig.vr) out.push_back(no_driver("vr", rig.vr->driver, rig.vr->port));
+  for (const auto& c : rig.cameras) out.push_back(no_driver("camera " + c.name, c.driver, c.serial));
+  return out;
+}
+
+}  // namespace dq::hw

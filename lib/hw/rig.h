@@ -1,0 +1,114 @@
+// dq/hw: the rig description (rig.yaml) — which robot backend, which devices on which ports, the
+// calibration in use — and the device check behind `dq rig check`.
+//
+//   backend: sim                     # sim (the MuJoCo cell) | real (the devices below)
+//   calibration: calib/20261217T...  # optional: a dq calibrate solve folder
+//   control_hz: 10
+//   sim: {width: 640, height: 480, wrist: true}          # sim backend's cameras (all optional)
+//   arm: {driver: flexiv, serial: Rizon4-062077}          # real devices: any of these may be absent
+//   hand: {driver: rohand, port: /dev/ttyUSB0, node: 2}
+//   glove: {driver: gforce, port: /dev/ttyACM0}
+//   vr: {driver: webxr, port: 8443}
+//   cameras:
+//     - {name: global_left, driver: realsense, serial: "750612070851"}
+//
+// The file is read through one field table per part (core/config_table.h): unknown keys and values
+// of the wrong type are refused naming the dotted key (e.g. "sim.bogus", "cameras[1].serial").
+//
+// check_rig() connects to every device the file names, reads its state for a moment and reports,
+// per device, the driver, the port, the measured rate and whether it answered. Drivers this build
+// has: the sim cell (backend sim: arm, cameras and hand in one), the ROHand (Modbus-RTU) and the
+// gForce glove (serial). The Flexiv arm, RealSense cameras and the WebXR controller have no driver
+// yet: such a device is reported as failed, naming what is missing.
+#pragma once
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace dq::hw {
+
+// One device on a port or with a serial number; which fields matter depends on the driver.
+struct DeviceSpec {
+  std::string driver;       // flexiv | rohand | gforce | webxr | ...
+  std::string port;         // serial device (rohand, gforce) or TCP port (webxr)
+  std::string serial;       // the device's serial number (flexiv)
+  int node = 2;             // Modbus node id (rohand)
+  int baud = 115200;        // serial speed (rohand)
+  std::string calibration;  // per-operator calibration file (gforce; dq rig calibrate-glove)
+};
+template <class F>
+void fields(DeviceSpec& d, F&& f) {
+  f("driver", d.driver);
+  f("port", d.port);
+  f("serial", d.serial);
+  f("node", d.node);
+  f("baud", d.baud);
+  f("calibration", d.calibration);
+}
+
+struct CameraSpec {
+  std::string name;
+  std::string driver = "realsense";
+  std::string serial;
+};
+template <class F>
+void fields(CameraSpec& c, F&& f) {
+  f("name", c.name);
+  f("driver", c.driver);
+  f("serial", c.serial);
+}
+
+struct SimSpec {
+  int width = 640, height = 480;
+  bool wrist = true;  // the camera on the hand
+};
+template <class F>
+void fields(SimSpec& s, F&& f) {
+  f("width", s.width);
+  f("height", s.height);
+  f("wrist", s.wrist);
+}
+
+struct Rig {
+  std::string path;                  // the file (not a key)
+  std::string backend;               // sim | real
+  std::string calibration;           // may be empty
+  double control_hz = 10;
+  SimSpec sim;
+  std::optional<DeviceSpec> arm, hand, glove, vr;
+  std::vector<CameraSpec> cameras;
+};
+template <class F>
+void fields(Rig& r, F&& f) {
+  f("backend", r.backend);
+  f("calibration", r.calibration);
+  f("control_hz", r.control_hz);
+  f("sim", r.sim);
+  f("arm", r.arm);
+  f("hand", r.hand);
+  f("glove", r.glove);
+  f("vr", r.vr);
+  f("cameras", r.cameras);
+}
+
+// Reads and validates rig.yaml; throws dq::Error(path, ...) naming the bad key or value.
+Rig load_rig(const std::string& path);
+Rig parse_rig(const std::string& yaml_text, const std::string& where);
+
+struct DeviceStatus {
+  std::string device;  // arm, hand, glove, vr, camera <name>, sim cell
+  std::string driver, port;
+  bool ok = false;
+  double rate_hz = 0;  // reads per second measured during the check (0 when it failed)
+  std::string detail;  // what was read, or why it failed (one line)
+};
+
+struct CheckOptions {
+  double seconds = 0.5;  // how long each device is read
+};
+
+// Every device of the rig, in the file's order (the sim cell first for backend sim). Never throws
+// for a device that fails: its status says why.
+std::vector<DeviceStatus> check_rig(const Rig& rig, const CheckOptions& opt = {});
+
+}  // namespace dq::hw

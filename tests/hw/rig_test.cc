@@ -1,0 +1,123 @@
+// The rig file (hw/rig.h): parsing with errors naming the key; the device check against emulated
+// peers (a ROHand and a gForce glove on pseudo-terminals), devices without a driver reported as
+// failed; `dq rig check` prints the table and exits 1 naming the first failed device.
+#include "hw/rig.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <fstream>
+
+#include "core/error.h"
+#include "hw/glove_emulator.h"
+#include "hw/rohand_emulator.h"
+#include "tests/testing/testing.h"
+
+namespace dq::hw {
+namespace {
+
+std::string error_of(const std::string& text) {
+  try {
+    parse_rig(text, "rig.yaml");
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), "rig.yaml");
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Rig, ParsesEveryPartAndRefusesBadKeys) {
+  const Rig r = parse_rig(R"(backend: real
+calibration: calib/20261217T000000Z
+control_hz: 15
+arm: {driver: flexiv, serial: Rizon4-062077}
+hand: {driver: rohand, port: /dev/ttyUSB0, node: 3}
+glove: {driver: gforce, port: /dev/ttyACM0}
+cameras:
+  - {name: global_left, serial: "750612070851"}
+  - {name: global_right, driver: realsense, serial: "104122061850"}
+)",
+                          "rig.yaml");
+  EXPECT_EQ(r.backend, "real");
+  EXPECT_EQ(r.control_hz, 15);
+  ASSERT_TRUE(r.hand.has_value());
+  EXPECT_EQ(r.hand->node, 3);
+  EXPECT_EQ(r.hand->baud, 115200);
+  EXPECT_FALSE(r.vr.has_value());
+  ASSERT_EQ(r.cameras.size(), 2u);
+  EXPECT_EQ(r.cameras[0].serial, "750612070851");
+  EXPECT_EQ(r.cameras[0].driver, "realsense");
+  const Rig s = parse_rig("backend: sim\n", "rig.yaml");
+  EXPECT_EQ(s.sim.width, 640);
+  EXPECT_TRUE(s.sim.wrist);
+
+  EXPECT_NE(error_of("backend: sim\nsim: {width: 320, bogus: 1}\n").find("sim.bogus"), std::string::npos);
+  EXPECT_NE(error_of("backend: sim\nhand: {driver: rohand, port: /dev/x, node: two}\n").find("hand.node"), std::string::npos);
+  EXPECT_NE(error_of("backend: real\ncameras: [{serial: '1'}]\n").find("cameras[0]: 'name' missing"), std::string::npos);
+  EXPECT_NE(error_of("backend: real\ncameras: [{name: a}, {name: a}]\n").find("repeats"), std::string::npos);
+  EXPECT_NE(error_of("backend: real\nhand: {driver: schunk, port: /dev/x}\n").find("driver 'schunk' unknown"),
+            std::string::npos);
+  EXPECT_NE(error_of("backend: real\nhand: {driver: rohand}\n").find("hand: 'port' missing"), std::string::npos);
+  EXPECT_NE(error_of("backend: moon\n").find("backend 'moon'"), std::string::npos);
+  EXPECT_NE(error_of("sim: {}\n").find("backend: missing"), std::string::npos);
+  EXPECT_NE(error_of("backend: sim\ncontrol_hz: -1\n").find("control_hz"), std::string::npos);
+  EXPECT_NE(error_of("backend: real\n").find("names no device"), std::string::npos);
+}
+
+TEST(Rig, CheckReadsTheEmulatedHandAndGloveAndReportsMissingDrivers) {
+  RoHandEmulator hand;
+  GloveEmulator glove;
+  Rig r = parse_rig("backend: real\nhand: {driver: rohand, port: " + hand.port() + "}\nglove: {driver: gforce, port: " +
+                        glove.port() + "}\narm: {driver: flexiv, serial: R4}\ncameras: [{name: global_left, serial: '7'}]\n",
+                    "rig.yaml");
+  CheckOptions co;
+  co.seconds = 0.3;
+  const auto st = check_rig(r, co);
+  ASSERT_EQ(st.size(), 4u);
+  auto find = [&](const std::string& d) {
+    return *std::find_if(st.begin(), st.end(), [&](const DeviceStatus& s) { return s.device == d; });
+  };
+  const auto h = find("hand"), g = find("glove"), a = find("arm"), c = find("camera global_left");
+  EXPECT_TRUE(h.ok) << h.detail;
+  EXPECT_GT(h.rate_hz, 10) << h.detail;  // Modbus round trips on a pty
+  EXPECT_NE(h.detail.find("protocol"), std::string::npos) << h.detail;
+  EXPECT_TRUE(g.ok) << g.detail;
+  EXPECT_GT(g.rate_hz, 50) << g.detail;  // the emulator streams at 100 Hz
+  EXPECT_LT(g.rate_hz, 150) << g.detail;
+  EXPECT_FALSE(a.ok);
+  EXPECT_NE(a.detail.find("no 'flexiv' driver"), std::string::npos) << a.detail;
+  EXPECT_FALSE(c.ok);
+  // A hand that does not answer (wrong node id) and a port that does not exist fail with the reason.
+  r.hand->node = 7;
+  r.glove->port = "/dev/does-not-exist";
+  const auto st2 = check_rig(r, co);
+  EXPECT_FALSE(st2[1].ok);
+  EXPECT_EQ(st2[1].device, "hand");
+  EXPECT_FALSE(st2[1].detail.empty());
+  EXPECT_FALSE(st2[2].ok);
+  EXPECT_NE(st2[2].detail.find("/dev/does-not-exist"), std::string::npos) << st2[2].detail;
+}
+
+TEST(RigCli, CheckPrintsTheTableAndNamesTheFirstFailure) {
+  testing::TempDir tmp("rig");
+  RoHandEmulator hand;
+  const auto path = (tmp / "rig.yaml").string();
+  std::ofstream(path) << "backend: real\nhand: {driver: rohand, port: " << hand.port() << "}\n";
+  auto r = testing::run_dq({"rig", "check", path, "--seconds", "0.2"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("hand"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(" ok "), std::string::npos) << r.out;
+  std::ofstream(path) << "backend: real\nhand: {driver: rohand, port: " << hand.port()
+                      << "}\narm: {driver: flexiv, serial: R4}\n";
+  r = testing::run_dq({"rig", "check", path, "--seconds", "0.2"});
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.out.find("FAILED"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("arm (flexiv"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  r = testing::run_dq({"rig", "check", (tmp / "none.yaml").string()});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("no such rig file"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace dq::hw
