@@ -1,17 +1,15 @@
 // The rig file (hw/rig.h): parsing with errors naming the key; the device check against emulated
 // peers (a ROHand and a gForce glove on pseudo-terminals), devices without a driver reported as
-// failed; `dq rig check` prints the table and exits 1 naming the first failed device.
+// failed (`dq rig check` itself: tests/cli/rig_check_test.cc).
 #include "hw/rig.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <fstream>
 
 #include "core/error.h"
 #include "hw/glove_emulator.h"
 #include "hw/rohand_emulator.h"
-#include "tests/testing/testing.h"
 
 namespace dq::hw {
 namespace {
@@ -96,27 +94,6 @@ TEST(Rig, CheckReadsTheEmulatedHandAndGloveAndReportsMissingDrivers) {
   EXPECT_FALSE(st2[1].detail.empty());
   EXPECT_FALSE(st2[2].ok);
   EXPECT_NE(st2[2].detail.find("/dev/does-not-exist"), std::string::npos) << st2[2].detail;
-}
-
-TEST(RigCli, CheckPrintsTheTableAndNamesTheFirstFailure) {
-  testing::TempDir tmp("rig");
-  RoHandEmulator hand;
-  const auto path = (tmp / "rig.yaml").string();
-  std::ofstream(path) << "backend: real\nhand: {driver: rohand, port: " << hand.port() << "}\n";
-  auto r = testing::run_dq({"rig", "check", path, "--seconds", "0.2"});
-  EXPECT_EQ(r.code, 0) << r.err;
-  EXPECT_NE(r.out.find("hand"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find(" ok "), std::string::npos) << r.out;
-  std::ofstream(path) << "backend: real\nhand: {driver: rohand, port: " << hand.port()
-                      << "}\narm: {driver: flexiv, serial: R4}\n";
-  r = testing::run_dq({"rig", "check", path, "--seconds", "0.2"});
-  EXPECT_EQ(r.code, 1) << r.err;
-  EXPECT_NE(r.out.find("FAILED"), std::string::npos) << r.out;
-  EXPECT_NE(r.err.find("arm (flexiv"), std::string::npos) << r.err;
-  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
-  r = testing::run_dq({"rig", "check", (tmp / "none.yaml").string()});
-  EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("no such rig file"), std::string::npos) << r.err;
 }
 
 }  // namespace

@@ -1,3 +1,5 @@
+# Objects from mesh files (assimp) as MuJoCo mesh assets.
+dq_add_test(sim mesh LIBS dq_sim)
 dq_add_test(sim ik LIBS dq_sim)
 dq_add_test(sim task LIBS dq_sim)
 dq_add_test(sim camera LIBS dq_sim)
