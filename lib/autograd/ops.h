@@ -9,9 +9,9 @@
 //
 // Each op has one implementation, which picks its kernel by size: linear and conv1d take
 // autograd/gemm.h's packing-free small_gemm for few output columns (batch-1 inference, FiLM
-// layers) and Eigen's GEMM otherwise; mish is one vectorised exponential. The kernels differ
-// only in summation order (float rounding). Inference with half-precision weights has its
-// forward-only kernels in autograd/half.h.
+// layers) on AVX-512 builds, where it beats Eigen, and Eigen's GEMM otherwise; mish is one
+// vectorised exponential. The kernels differ only in summation order (float rounding).
+// Inference with half-precision weights has its forward-only kernels in autograd/half.h.
 #pragma once
 #include <vector>
 
