@@ -58,6 +58,10 @@ dq_require(SuiteSparse_FOUND libsuitesparse-dev)
 find_package(assimp QUIET)
 dq_require(assimp_FOUND libassimp-dev)
 
+# Boost.Beast (header-only) for the WebXR teleop server (lib/hw/xr_server.cc).
+find_package(Boost 1.74 QUIET)
+dq_require(Boost_FOUND libboost-dev)
+
 find_path(MUJOCO_INCLUDE_DIR mujoco/mujoco.h)
 find_library(MUJOCO_LIBRARY mujoco)
 if(MUJOCO_INCLUDE_DIR AND MUJOCO_LIBRARY)

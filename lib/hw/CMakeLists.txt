@@ -3,6 +3,6 @@
 # (rohand.h, libmodbus), the gForce glove (glove.h), their pseudo-terminal emulators and the rig file
 # with its device check (rig.h) are here; the arm
 # and camera drivers are not yet.
-add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc xr_teleop.cc)
+add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc xr_teleop.cc xr_server.cc)
 target_include_directories(dq_hw PUBLIC ${PROJECT_SOURCE_DIR}/lib ${PROJECT_SOURCE_DIR})
-target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim PRIVATE dq::modbus Threads::Threads)
+target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim PRIVATE dq::modbus Threads::Threads Boost::headers)

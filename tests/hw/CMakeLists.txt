@@ -5,3 +5,6 @@ dq_add_test(hw glove LIBS dq_hw)
 dq_add_test(hw rig LIBS dq_hw)
 # VR-controller teleoperation: frames, pause clutch, limits, stale/lost streams, the message parser.
 dq_add_test(hw xr_teleop LIBS dq_hw)
+# The WebXR teleop server against a scripted WebSocket client: origin, token, one client, limits.
+dq_add_test(hw xr_server LIBS dq_hw)
+target_link_libraries(test_hw_xr_server PRIVATE Boost::headers)

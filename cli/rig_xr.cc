@@ -1,0 +1,91 @@
+// dq rig xr: serve the WebXR teleop page and show what the controller would command.
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <memory>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "cli/command.h"
+#include "core/error.h"
+#include "hw/xr_server.h"
+#include "hw/xr_teleop.h"
+
+namespace dq::cli {
+namespace {
+
+std::atomic<bool> g_stop{false};
+
+struct XrOpts {
+  int port = 8443;
+  double seconds = 0, scale = 1.0;
+};
+
+double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+int run_xr(const XrOpts& o) {
+  hw::XrServerOptions so;
+  so.port = o.port;
+  hw::XrServer server(so);
+  hw::XrTeleopConfig tc;
+  tc.scale = o.scale;
+  const Eigen::Vector3d start(0.5, 0.0, 0.3);  // a nominal TCP: no arm is driven here
+  hw::XrTeleop tele(tc, start, Eigen::Matrix3d::Identity());
+  std::printf("teleop page on %s (127.0.0.1 only). On the Quest: adb reverse tcp:%d tcp:%d, then open that URL.\n"
+              "No arm is driven: the target below is what the controller would command from (0.5, 0, 0.3).\n",
+              server.url().c_str(), server.port(), server.port());
+  std::fflush(stdout);
+  std::signal(SIGINT, [](int) { g_stop = true; });
+  std::signal(SIGTERM, [](int) { g_stop = true; });
+  const double t0 = now_s(), dt = 0.1;  // 10 Hz, the control rate
+  double last_print = t0, last_seen = -1;
+  while (!g_stop && (o.seconds <= 0 || now_s() - t0 < o.seconds)) {
+    std::this_thread::sleep_for(std::chrono::duration<double>(dt));
+    hw::XrFrame f;
+    double at = 0;
+    if (server.latest(&f, &at) && at != last_seen) {
+      tele.on_frame(f, at);
+      last_seen = at;
+    }
+    tele.update(now_s(), dt);
+    if (tele.state() == hw::XrTeleop::State::kLost) tele.reset(start, Eigen::Matrix3d::Identity());
+    if (now_s() - last_print >= 1.0) {
+      last_print = now_s();
+      const auto st = server.stats();
+      const auto& p = tele.target_position();
+      std::printf("%s, %lld frames, state %s, target %.3f %.3f %.3f; refused %lld origin / %lld token / %lld second, "
+                  "dropped %lld malformed / %lld flood\n",
+                  server.connected() ? "connected" : "no controller", static_cast<long long>(st.frames),
+                  hw::xr_state_name(tele.state()), p.x(), p.y(), p.z(), static_cast<long long>(st.refused_origin),
+                  static_cast<long long>(st.refused_token), static_cast<long long>(st.refused_second),
+                  static_cast<long long>(st.dropped_malformed), static_cast<long long>(st.dropped_flood));
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
+
+CommandSpec xr_spec() {
+  return {"rig xr",
+          "Serve the WebXR teleop page and show what the controller would command",
+          "Serves the teleop page and its WebSocket on 127.0.0.1:PORT (lib/hw/xr_server.h: origin and per-run\n"
+          "token checked, one controller at a time, size and rate limits) and runs the controller -> TCP\n"
+          "mapping (lib/hw/xr_teleop.h: pause clutch on the squeeze button, rate and workspace limits) at\n"
+          "10 Hz from a nominal TCP, printing the connection, frames, state and target every second. No arm\n"
+          "is driven: this checks the headset, the page and the mapping before a recording.",
+          {"dq rig xr", "dq rig xr --port 9000 --scale 0.5"},
+          [](CLI::App& app) {
+            auto o = std::make_shared<XrOpts>();
+            app.add_option("--port", o->port, "TCP port on 127.0.0.1")->capture_default_str()->check(CLI::Range(1, 65535));
+            app.add_option("--scale", o->scale, "Arm motion per controller motion")->capture_default_str()->check(positive);
+            app.add_option("--seconds", o->seconds, "Stop after this long (0: until Ctrl-C)")->capture_default_str();
+            return [o] { return run_xr(*o); };
+          }};
+}
+
+DQ_REGISTER_COMMAND(xr_spec());
+
+}  // namespace
+}  // namespace dq::cli

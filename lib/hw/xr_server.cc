@@ -1,0 +1,304 @@
+// The WebXR server on Boost.Beast (synchronous: one thread accepts, one per connection).
+#include "hw/xr_server.h"
+
+#include <sys/socket.h>
+
+#include <algorithm>
+#include <chrono>
+#include <random>
+#include <vector>
+
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <fmt/format.h>
+
+#include "core/error.h"
+#include "core/log.h"
+
+namespace dq::hw {
+
+namespace net = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = net::ip::tcp;
+
+namespace {
+double steady_s() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+std::string random_token() {
+  std::random_device rd;
+  std::string t;
+  for (int i = 0; i < 4; ++i) t += fmt::format("{:08x}", rd());
+  return t;
+}
+// Constant-time comparison (the token must not leak through timing).
+bool same(const std::string& a, const std::string& b) {
+  if (a.size() != b.size()) return false;
+  unsigned char d = 0;
+  for (size_t i = 0; i < a.size(); ++i) d |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return d == 0;
+}
+std::string query_value(const std::string& target, const std::string& key) {
+  const auto q = target.find('?');
+  if (q == std::string::npos) return "";
+  size_t i = q + 1;
+  while (i < target.size()) {
+    size_t e = target.find('&', i);
+    if (e == std::string::npos) e = target.size();
+    const std::string kv = target.substr(i, e - i);
+    if (kv.rfind(key + "=", 0) == 0) return kv.substr(key.size() + 1);
+    i = e + 1;
+  }
+  return "";
+}
+}  // namespace
+
+struct XrServer::Impl {
+  net::io_context ioc;
+  tcp::acceptor acceptor{ioc};
+  std::mutex mu;
+  struct Handler {
+    std::thread thread;
+    std::shared_ptr<std::atomic<bool>> done;
+  };
+  std::vector<Handler> handlers;  // finished ones are joined at the next accept
+  std::vector<int> open_fds;      // sockets of running handlers (shut down on stop)
+};
+
+XrServer::XrServer(const XrServerOptions& opt) : opt_(opt), impl_(std::make_unique<Impl>()), token_(random_token()) {
+  try {
+    const tcp::endpoint ep(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(opt.port));
+    impl_->acceptor.open(ep.protocol());
+    impl_->acceptor.set_option(net::socket_base::reuse_address(true));
+    impl_->acceptor.bind(ep);
+    impl_->acceptor.listen();
+    port_ = impl_->acceptor.local_endpoint().port();
+  } catch (const std::exception& e) {
+    throw Error(fmt::format("127.0.0.1:{}", opt.port), std::string("cannot serve the teleop page: ") + e.what());
+  }
+  thread_ = std::thread([this] { serve(); });
+}
+
+XrServer::~XrServer() {
+  stop_ = true;
+  try {  // wake the blocking accept
+    net::io_context io;
+    tcp::socket s(io);
+    s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port_)));
+  } catch (const std::exception&) {
+  }
+  if (thread_.joinable()) thread_.join();
+  {
+    std::lock_guard<std::mutex> lk(impl_->mu);
+    for (int fd : impl_->open_fds) ::shutdown(fd, SHUT_RDWR);  // unblocks their reads
+  }
+  for (auto& h : impl_->handlers)
+    if (h.thread.joinable()) h.thread.join();
+}
+
+std::string XrServer::url() const { return fmt::format("http://localhost:{}/", port_); }
+
+bool XrServer::latest(XrFrame* f, double* received_s) const {
+  std::lock_guard<std::mutex> lk(mu_);
+  if (latest_s_ < 0) return false;
+  *f = latest_;
+  if (received_s) *received_s = latest_s_;
+  return true;
+}
+
+XrServerStats XrServer::stats() const {
+  std::lock_guard<std::mutex> lk(mu_);
+  return stats_;
+}
+
+void XrServer::serve() {
+  while (!stop_) {
+    auto sock = std::make_unique<tcp::socket>(impl_->ioc);
+    boost::system::error_code ec;
+    impl_->acceptor.accept(*sock, ec);
+    if (stop_) break;
+    if (ec) continue;
+    std::lock_guard<std::mutex> lk(impl_->mu);
+    for (auto it = impl_->handlers.begin(); it != impl_->handlers.end();)
+      if (it->done->load()) {
+        it->thread.join();
+        it = impl_->handlers.erase(it);
+      } else {
+        ++it;
+      }
+    const int fd = sock->native_handle();
+    impl_->open_fds.push_back(fd);
+    auto done = std::make_shared<std::atomic<bool>>(false);
+    tcp::socket* raw = sock.release();
+    impl_->handlers.push_back({std::thread([this, raw, fd, done] {
+                                 std::unique_ptr<tcp::socket> s(raw);  // closed after fd leaves open_fds
+                                 handle(s.get());
+                                 std::lock_guard<std::mutex> l(impl_->mu);
+                                 impl_->open_fds.erase(std::find(impl_->open_fds.begin(), impl_->open_fds.end(), fd));
+                                 *done = true;
+                               }),
+                               done});
+  }
+}
+
+void XrServer::handle(void* p) {
+  auto& sock = *static_cast<tcp::socket*>(p);
+  auto count = [&](int64_t XrServerStats::*field) {
+    std::lock_guard<std::mutex> lk(mu_);
+    ++(stats_.*field);
+  };
+  try {
+    beast::flat_buffer buf;
+    http::request<http::string_body> req;
+    http::request_parser<http::string_body> parser;
+    parser.header_limit(8192);
+    parser.body_limit(0);
+    http::read(sock, buf, parser);
+    req = parser.release();
+    auto reply = [&](http::status st, const std::string& body, const char* type) {
+      http::response<http::string_body> res{st, req.version()};
+      res.set(http::field::content_type, type);
+      res.set(http::field::cache_control, "no-store");
+      res.keep_alive(false);
+      res.body() = body;
+      res.prepare_payload();
+      http::write(sock, res);
+    };
+    const std::string target(req.target());
+    if (!websocket::is_upgrade(req)) {
+      if (req.method() == http::verb::get && (target == "/" || target == "/index.html")) {
+        count(&XrServerStats::pages);
+        reply(http::status::ok, page_html(port_, token_), "text/html; charset=utf-8");
+      } else {
+        reply(http::status::not_found, "not found\n", "text/plain");
+      }
+      return;
+    }
+    const std::string origin(req[http::field::origin]);
+    if (origin != fmt::format("http://localhost:{}", port_) && origin != fmt::format("http://127.0.0.1:{}", port_)) {
+      count(&XrServerStats::refused_origin);
+      log::warn("teleop: refused a WebSocket from origin '{}' (not this server's page)", origin);
+      reply(http::status::forbidden, "wrong origin\n", "text/plain");
+      return;
+    }
+    if (target.rfind("/ws", 0) != 0 || !same(query_value(target, "token"), token_)) {
+      count(&XrServerStats::refused_token);
+      log::warn("teleop: refused a WebSocket without this run's token");
+      reply(http::status::forbidden, "wrong token\n", "text/plain");
+      return;
+    }
+    bool expected = false;
+    if (!active_.compare_exchange_strong(expected, true)) {
+      count(&XrServerStats::refused_second);
+      log::warn("teleop: refused a second controller connection (one is active)");
+      reply(http::status::conflict, "a controller is already connected\n", "text/plain");
+      return;
+    }
+    struct Release {
+      std::atomic<bool>& a;
+      ~Release() { a = false; }
+    } release{active_};
+    websocket::stream<tcp::socket&> ws(sock);
+    // No limit inside Beast: over its limit Beast sends a close frame and then waits for the
+    // peer's answer, which a hostile client never sends (holding the one controller slot). The
+    // limit is applied below, and an oversized message drops the TCP connection at once.
+    ws.read_message_max(0);
+    ws.accept(req);
+    count(&XrServerStats::connections);
+    log::info("teleop: controller connected");
+    double tokens = 1, last = steady_s();
+    const double burst = std::max(1.0, opt_.max_rate_hz * 0.05);
+    while (!stop_) {
+      beast::flat_buffer msg;
+      beast::error_code ec;
+      bool oversized = false;
+      do {
+        ws.read_some(msg, opt_.max_message + 1 - std::min(msg.size(), opt_.max_message), ec);
+        if (ec) break;
+        oversized = msg.size() > opt_.max_message;
+      } while (!oversized && !ws.is_message_done());
+      if (oversized) {
+        count(&XrServerStats::closed_oversized);
+        log::warn("teleop: dropped the controller connection: a message over {} bytes", opt_.max_message);
+        beast::error_code ignored;
+        sock.shutdown(tcp::socket::shutdown_both, ignored);  // closed when the handler ends
+        return;
+      }
+      if (ec) return;  // closed
+      const double now = steady_s();
+      tokens = std::min(burst, tokens + (now - last) * opt_.max_rate_hz);
+      last = now;
+      if (tokens < 1) {
+        count(&XrServerStats::dropped_flood);
+        continue;
+      }
+      tokens -= 1;
+      try {
+        XrFrame f = parse_xr_message(beast::buffers_to_string(msg.data()), opt_.max_message);
+        std::lock_guard<std::mutex> lk(mu_);
+        latest_ = std::move(f);
+        latest_s_ = now;
+        ++stats_.frames;
+      } catch (const Error&) {
+        count(&XrServerStats::dropped_malformed);
+      }
+    }
+  } catch (const std::exception&) {
+    // a broken connection ends its handler; the arm sees a stale stream (xr_teleop.h)
+  }
+}
+
+std::string XrServer::page_html(int port, const std::string& token) {
+  // The page: connects back with the token, streams the right controller's grip pose and gamepad
+  // each XR frame as dq.xr v1, and shows the connection, the rate and the pause state.
+  return fmt::format(R"HTML(<!doctype html>
+<html><head><meta charset="utf-8"><title>dq teleop</title></head>
+<body style="font: 20px sans-serif; margin: 2em">
+<h1>dq teleop</h1>
+<p id="status">connecting to the robot on port {port}...</p>
+<button id="start" style="font-size: 28px">Start VR</button>
+<p>Squeeze (grip) pauses the arm; on release your hand's pose is the new reference.</p>
+<script>
+const token = "{token}";
+const ws = new WebSocket("ws://" + location.host + "/ws?token=" + token);
+const status = document.getElementById("status");
+let sent = 0, paused = false, t0 = performance.now();
+ws.onopen = () => status.textContent = "connected";
+ws.onclose = () => status.textContent = "disconnected (reload to reconnect)";
+setInterval(() => {{
+  const hz = sent / ((performance.now() - t0) / 1000);
+  sent = 0; t0 = performance.now();
+  if (ws.readyState === 1) status.textContent = "connected, " + hz.toFixed(0) + " Hz" + (paused ? ", PAUSED" : "");
+}}, 1000);
+document.getElementById("start").onclick = async () => {{
+  const session = await navigator.xr.requestSession("immersive-vr");
+  const gl = document.createElement("canvas").getContext("webgl", {{xrCompatible: true}});
+  session.updateRenderState({{baseLayer: new XRWebGLLayer(session, gl)}});
+  const space = await session.requestReferenceSpace("local");
+  const onFrame = (time, frame) => {{
+    session.requestAnimationFrame(onFrame);
+    for (const src of session.inputSources) {{
+      if (src.handedness !== "right" || !src.gripSpace || ws.readyState !== 1) continue;
+      const pose = frame.getPose(src.gripSpace, space);
+      if (!pose) continue;
+      const o = pose.transform.position, q = pose.transform.orientation, g = src.gamepad;
+      const buttons = g ? g.buttons.map(b => ({{pressed: b.pressed, value: b.value}})) : [];
+      paused = buttons.length > 1 && buttons[1].pressed;
+      ws.send(JSON.stringify({{v: 1, t: time / 1000, pose: [o.x, o.y, o.z, q.x, q.y, q.z, q.w],
+                               buttons: buttons, axes: g ? Array.from(g.axes) : []}}));
+      sent++;
+    }}
+  }};
+  session.requestAnimationFrame(onFrame);
+}};
+</script>
+</body></html>
+)HTML",
+                     fmt::arg("port", port), fmt::arg("token", token));
+}
+
+}  // namespace dq::hw
