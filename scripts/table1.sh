@@ -154,10 +154,13 @@ def cpu_flags(): return cpuinfo("flags").split()
 def sec(p):
     try: return int(open(p).read())
     except Exception: return None
-commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
-dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True).stdout.strip() != ""
-# The binary that ran (its build's git describe); HEAD may have moved on while a cell ran.
+# The commit is the binary's (its build's git describe, "dq X.Y.Z (<describe>)"), not the checkout's
+# HEAD, which may have moved on while a cell ran or may not be the tree the binary was built from.
 binary = subprocess.run(["$DQ", "--version"], capture_output=True, text=True).stdout.strip().splitlines()[:1]
+describe = binary[0].rsplit("(", 1)[-1].rstrip(")") if binary and "(" in binary[0] else ""
+dirty = describe.endswith("-dirty")
+rev = describe[:-len("-dirty")] if dirty else describe
+commit = subprocess.run(["git", "rev-parse", "--verify", "-q", rev + "^{commit}"], capture_output=True, text=True).stdout.strip() or rev or None
 cell = {"task": "$t", "scheme": "$s", "operator": "$operator", "name": "$name", "trials": $trials, "eval_seed_start": 100000,
         "demo_seeds": "0-49", "quantizer_seed": 0, "train_seed": 233, "config": "sim",
         "overrides": "${sets[*]:-}".split(), "commit": commit, "tree_dirty": dirty, "dq_version": binary[0] if binary else None,
