@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <memory>
 
 #include <fmt/format.h>
@@ -337,31 +338,51 @@ int run_deploy(const Opts& o_in) {
   if (o.inference_steps > 0) log::info("{} DDIM steps per prediction (trained config: {})", runner.inference_steps(), trained_steps);
   if (!o.replay.empty()) return replay(o, runner);
   if (!o.split.empty() || !o.part.empty()) throw UsageError("--split / --part go with --replay DATASET");
-  if (o.backend != "sim") throw UsageError("--backend must be sim (real-hardware drivers are not part of this build)");
-  if (o.task.empty()) throw UsageError("--task is required with --backend sim");
+  const bool real = o.backend == "real";
+  if (o.backend != "sim" && !real) throw UsageError(fmt::format("--backend {}: sim, or real through --rig rig.yaml", o.backend));
+  if (real && o.rig.empty()) throw UsageError("--backend real needs --rig rig.yaml (its devices)");
+  if (!real && o.task.empty()) throw UsageError("--task is required with --backend sim");
+  if (real && !o.record.empty() && o.task.empty()) throw UsageError("--record on a real rig needs --task (the rollout's task name)");
   if (!runner.predicts_hand_joints())
-    throw Error(o.ckpt, "the policy predicts a 1-D gripper action (trained on a gripper dataset) and the sim backend's hand "
+    throw Error(o.ckpt, "the policy predicts a 1-D gripper action (trained on a gripper dataset) and the robot's hand "
                         "has 6 joints: score it with dq deploy --replay EPISODE");
   const deploy::Resolution res = deploy::camera_resolution(runner.trained_cameras(), o.width, o.height);
-  if (res.trained) log::verbose("cameras at {}x{}, the policy's training resolution", res.width, res.height);
-  hw::SimBackendOptions so;
-  so.task = o.task;
-  so.seed = o.seed;
-  so.width = res.width;
-  so.height = res.height;
-  so.allow_egl = !o.no_egl;
+  std::map<std::string, std::array<double, 16>> base_T_cam;
+  nlohmann::json calibration;
   if (!o.calib.empty()) {
     const calib::Calibration cal = calib::load_calibration(o.calib);
-    for (const auto& [name, T] : calib::fixed_extrinsics(cal)) so.base_T_cam[name] = T;
-    so.calibration = calib::citation(cal);
+    for (const auto& [name, T] : calib::fixed_extrinsics(cal)) base_T_cam[name] = T;
+    calibration = calib::citation(cal);
   }
   const deploy::InferenceMode mode = deploy::parse_inference_mode(o.inference);
   if (o.realtime && o.no_realtime) throw UsageError("--realtime and --no-realtime exclude each other");
-  so.realtime = o.realtime || (mode == deploy::InferenceMode::kAsync && !o.no_realtime);
-  if (mode == deploy::InferenceMode::kAsync && !so.realtime)
-    log::warn("async inference without real-time pacing: the simulation runs ahead of the policy, so chunks arrive "
-              "many ticks late (reported as delay / stale chunks)");
-  auto backend = hw::make_sim_backend(so);
+  std::unique_ptr<hw::Backend> backend;
+  bool realtime = true;
+  if (real) {
+    // The rig's devices, at the rig's rate and the cameras' own resolution; a robot keeps its own pace.
+    if (o.no_realtime) throw UsageError("--no-realtime: a real rig runs at its own pace");
+    if (o.width > 0 || o.height > 0) log::warn("--resolution: a real rig's cameras stream at their own resolution");
+    hw::RealBackendOptions ro;
+    ro.rig = hw::load_rig(o.rig);
+    ro.base_T_cam = base_T_cam;
+    ro.calibration = calibration;
+    backend = hw::make_real_backend(ro);
+  } else {
+    if (res.trained) log::verbose("cameras at {}x{}, the policy's training resolution", res.width, res.height);
+    hw::SimBackendOptions so;
+    so.task = o.task;
+    so.seed = o.seed;
+    so.width = res.width;
+    so.height = res.height;
+    so.allow_egl = !o.no_egl;
+    so.base_T_cam = base_T_cam;
+    so.calibration = calibration;
+    so.realtime = realtime = o.realtime || (mode == deploy::InferenceMode::kAsync && !o.no_realtime);
+    if (mode == deploy::InferenceMode::kAsync && !so.realtime)
+      log::warn("async inference without real-time pacing: the simulation runs ahead of the policy, so chunks arrive "
+                "many ticks late (reported as delay / stale chunks)");
+    backend = hw::make_sim_backend(so);
+  }
   const episode::Meta live = backend->describe();
   const auto cam_diff = deploy::camera_differences(runner.trained_cameras(), live.cameras);
   if (!cam_diff.empty()) log::warn("{}", deploy::camera_warning(cam_diff, o.ckpt));
@@ -374,7 +395,7 @@ int run_deploy(const Opts& o_in) {
   lc.max_steps = o.steps;
   lc.watchdog_s = o.watchdog;
   lc.seed = o.seed;
-  if (mode == deploy::InferenceMode::kSync && so.realtime)
+  if (mode == deploy::InferenceMode::kSync && realtime && !real)
     log::info("sync inference with real-time pacing: ticks with a policy call overrun their period");
   std::unique_ptr<episode::Writer> rec;
   stdfs::path ep_dir;
@@ -382,8 +403,9 @@ int run_deploy(const Opts& o_in) {
     fs::make_dirs(o.record);
     ep_dir = stdfs::path(o.record) / episode::Dataset::next_episode_name(o.record);
     episode::Meta m = live;
+    if (real) m.task = o.task;
     m.extra["policy"] = {{"ckpt", o.ckpt}, {"hand", policy::hand_scheme_name(runner.scheme())}, {"ensemble", o.ensemble},
-                         {"replan_every", o.replan}, {"inference", o.inference}, {"realtime", so.realtime},
+                         {"replan_every", o.replan}, {"inference", o.inference}, {"realtime", realtime},
                          {"inference_steps", runner.inference_steps()}};
     rec = std::make_unique<episode::Writer>(ep_dir, m);
   }
@@ -398,7 +420,8 @@ int run_deploy(const Opts& o_in) {
   if (!o.out.empty()) {
     nlohmann::json j = rep.to_json();
     j["inference_steps"] = runner.inference_steps();
-    j["cameras"] = {{"resolution", {res.width, res.height}}, {"training_resolution", res.trained}, {"differences", cam_diff}};
+    const int w = real ? live.cameras.front().width : res.width, h = real ? live.cameras.front().height : res.height;
+    j["cameras"] = {{"resolution", {w, h}}, {"training_resolution", !real && res.trained}, {"differences", cam_diff}};
     fs::make_dirs(o.out);
     fs::atomic_write(stdfs::path(o.out) / "deploy_report.json", j.dump(2) + "\n");
     write_provenance(o.out, {{"checkpoint", o.ckpt, sha256_file((stdfs::path(o.ckpt) / "policy.safetensors").string())}},
@@ -409,7 +432,7 @@ int run_deploy(const Opts& o_in) {
 
 CommandSpec spec() {
   return {"deploy",
-          "Run a trained policy on a robot backend (sim), or replay an episode through it",
+          "Run a trained policy on a robot backend (sim, or a real rig), or replay an episode through it",
           "The control loop at the backend's rate: cameras -> cloud -> policy every --replan ticks ->\n"
           "temporal ensembling (--ensemble new|old|avg|act|hato) -> safety (box clip, per-tick limits,\n"
           "rotation sub-steps of at most pi/16) -> arm TCP + hand command (code: nearest code's hand state;\n"
@@ -428,7 +451,10 @@ CommandSpec spec() {
           "it, and a chunk that arrives d ticks after its observation is used from its step d on. With the\n"
           "sim backend async implies --realtime (advance() sleeps to each period's boundary, so the robot\n"
           "does not wait for the policy). --inference sync runs the policy inside the tick (deterministic;\n"
-          "the simulated clock pauses while it runs), as dq eval does by default.",
+          "the simulated clock pauses while it runs), as dq eval does by default.\n"
+          "--rig rig.yaml with backend: real drives the rig's arm, ROHand and cameras (lib/hw/rig.h; this\n"
+          "build has the emulated arm and playback cameras, not the Flexiv and RealSense drivers) at the\n"
+          "rig's control rate, always in real time; a device fault stops the arm and ends the run.",
           {"dq deploy --backend sim --task pick_place --ckpt out/run --seed 1000 --record out/rollouts",
            "dq deploy --replay sample_data/pick_place/ep_000000 --ckpt out/run",
            "dq deploy --oracle sample_data/pick_place/ep_000000 --ensemble act --replan 2",
@@ -441,9 +467,9 @@ CommandSpec spec() {
                            "control loop on its own layout (seed from the episode)");
             auto* backend = app.add_option("--backend", o->backend, "Robot backend")->capture_default_str();
             app.add_option("--rig", o->rig,
-                           "Rig description (rig.yaml) instead of --backend: its backend, and its calibration as the "
-                           "default --calib");
-            app.add_option("--task", o->task, "Simulated task");
+                           "Rig description (rig.yaml) instead of --backend: its backend (sim, or real: its devices), and "
+                           "its calibration as the default --calib");
+            app.add_option("--task", o->task, "Simulated task (sim backend); on a real rig, the recorded rollout's task name");
             auto* seed = app.add_option("--seed", o->seed, "Object placement (sim) and sampling seed")->capture_default_str();
             auto* steps = app.add_option("--steps", o->steps, "Maximum control ticks (--oracle: the episode's frames + 30)")
                               ->capture_default_str();
@@ -475,7 +501,7 @@ CommandSpec spec() {
             return [o, seed, steps, inference, backend] {
               if (!o->rig.empty()) {
                 if (backend->count() > 0) throw UsageError("give either --backend or --rig, not both");
-                const hw::Rig rig = load_drivable_rig(o->rig, "dq deploy");
+                const hw::Rig rig = load_drivable_rig(o->rig, "dq deploy", /*real_ok=*/true);
                 o->backend = rig.backend;
                 if (o->calib.empty()) o->calib = rig.calibration;
               }

@@ -6,11 +6,11 @@
 
 namespace dq::cli {
 
-hw::Rig load_drivable_rig(const std::string& path, const std::string& command) {
+hw::Rig load_drivable_rig(const std::string& path, const std::string& command, bool real_ok) {
   hw::Rig rig = hw::load_rig(path);
-  if (rig.backend == "real")
-    throw Error(path, fmt::format("backend 'real': {} needs the arm and camera drivers, which are not implemented in "
-                                  "this build (dq rig check shows which devices answer); only 'sim' is available",
+  if (rig.backend == "real" && !real_ok)
+    throw Error(path, fmt::format("backend 'real': {} cannot drive the real rig in this build (dq deploy can; "
+                                  "teleoperated recording and operator-scored evaluation on the rig are not built yet)",
                                   command));
   return rig;
 }

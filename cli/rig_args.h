@@ -9,8 +9,8 @@
 
 namespace dq::cli {
 
-// Reads the rig for `command`. A backend this build cannot drive ("real": the arm and camera
-// drivers are not implemented yet) is a one-line error naming the file and the command.
-hw::Rig load_drivable_rig(const std::string& path, const std::string& command);
+// Reads the rig for `command`. A real rig (backend: real) is refused in one line naming the file
+// and the command unless the command can drive it (real_ok: dq deploy, through hw::make_real_backend).
+hw::Rig load_drivable_rig(const std::string& path, const std::string& command, bool real_ok = false);
 
 }  // namespace dq::cli

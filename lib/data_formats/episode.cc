@@ -85,7 +85,7 @@ Writer::Writer(const stdfs::path& dir, Meta meta, WriterOptions opt) : impl_(std
   if (stdfs::exists(dir) && !stdfs::is_empty(dir))
     throw Error(dir.string(), "episode directory exists and is not empty (recordings are never overwritten)");
   if (meta.task.empty()) throw Error(dir.string(), "episode meta has no task name");
-  if (meta.arm_dof < 1 || meta.arm_dof > 16) throw Error(dir.string(), "arm_dof out of range");
+  if (meta.arm_dof < 0 || meta.arm_dof > 16) throw Error(dir.string(), "arm_dof out of range 0..16");
   std::set<std::string> names;
   if (meta.cameras.size() > 32) throw Error(dir.string(), "at most 32 cameras per episode");
   for (const auto& c : meta.cameras) {

@@ -110,7 +110,7 @@ Meta meta_from_json(const json& j, const std::string& where) {
   m.robot = opt<std::string>(j, "robot", "");
   m.hand = opt<std::string>(j, "hand", "");
   m.arm_dof = need<int>(j, "arm_dof", where);
-  if (m.arm_dof < 1 || m.arm_dof > 16) throw Error(where, fmt::format("arm_dof {} out of range 1..16", m.arm_dof));
+  if (m.arm_dof < 0 || m.arm_dof > 16) throw Error(where, fmt::format("arm_dof {} out of range 0..16", m.arm_dof));
   m.control_rate_hz = need<double>(j, "control_rate_hz", where);
   if (!(m.control_rate_hz > 0)) throw Error(where, "control_rate_hz must be positive");
   m.start_time_unix = opt<double>(j, "start_time_unix", 0.0);

@@ -2,8 +2,10 @@
 # MuJoCo cell (lib/sim); real drivers plug in behind the same interface. The ROHand driver
 # (rohand.h, libmodbus), the gForce glove (glove.h), their pseudo-terminal emulators and the rig file
 # with its device check (rig.h), VR teleop (xr_teleop.h, xr_server.h) and hand-tracking retargeting
-# (hand_retarget.h, NLopt) are here; the arm
-# and camera drivers are not yet.
-add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc xr_teleop.cc xr_server.cc hand_retarget.cc)
+# (hand_retarget.h, NLopt), the arm (arm.h: an emulated arm) and cameras (camera.h: episode
+# playback), and the real backend composing them (backend.h) are here; the Flexiv RDK and
+# librealsense2 drivers are not.
+add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc xr_teleop.cc xr_server.cc hand_retarget.cc
+  arm.cc camera.cc real_backend.cc)
 target_include_directories(dq_hw PUBLIC ${PROJECT_SOURCE_DIR}/lib ${PROJECT_SOURCE_DIR})
 target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim PRIVATE dq::modbus Threads::Threads Boost::headers NLopt::nlopt)

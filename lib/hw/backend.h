@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "data_formats/episode.h"
+#include "hw/rig.h"
 
 namespace dq::hw {
 
@@ -78,5 +79,20 @@ struct SimBackendOptions {
 
 // The MuJoCo cell with a task (lib/sim).
 std::unique_ptr<Backend> make_sim_backend(const SimBackendOptions& opt);
+
+struct RealBackendOptions {
+  Rig rig;  // backend: real, with an arm, a hand and at least one camera
+  // A calibration's extrinsics by camera name (every camera of the rig), and its citation
+  // (extra.calibration); empty = the cameras' own (a playback camera's: the recording's).
+  std::map<std::string, std::array<double, 16>> base_T_cam;
+  nlohmann::json calibration;
+};
+
+// The rig's devices (rig.h): its arm (arm.h), ROHand (rohand.h) and cameras (camera.h), paced to
+// the wall clock at the rig's control_hz. command()'s path is streamed to the arm at equal
+// fractions of the period; the hand's targets are written when they change; safe_stop() stops
+// the arm. A device that fails throws dq::Error naming it (the control loop then stops the arm).
+// No task outcome: phases() is empty (on the rig, the operator scores trials).
+std::unique_ptr<Backend> make_real_backend(const RealBackendOptions& opt);
 
 }  // namespace dq::hw

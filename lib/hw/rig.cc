@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <thread>
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -12,7 +13,9 @@
 #include "core/config_table.h"
 #include "core/error.h"
 #include "core/fs.h"
+#include "hw/arm.h"
 #include "hw/backend.h"
+#include "hw/camera.h"
 #include "hw/glove.h"
 #include "hw/rohand.h"
 
@@ -115,9 +118,48 @@ DeviceStatus check_glove(const DeviceSpec& d, const CheckOptions& opt) {
   return s;
 }
 
-DeviceStatus no_driver(const std::string& device, const std::string& driver, const std::string& port) {
-  return {device, driver, port.empty() ? "-" : port, false, 0,
-          fmt::format("no '{}' driver in this build yet (issue 15: the real rig)", driver)};
+DeviceStatus check_arm(const Rig& rig, const CheckOptions& opt) {
+  DeviceStatus s{"arm", rig.arm->driver, rig.arm->serial.empty() ? "-" : rig.arm->serial, false, 0, ""};
+  try {
+    auto arm = make_arm(*rig.arm, rig.path);
+    ArmState st;
+    int n = 0;
+    const auto t0 = clock_type::now();
+    do {
+      arm->read(st);
+      ++n;
+    } while (seconds_since(t0) < opt.seconds);
+    s.rate_hz = n / seconds_since(t0);
+    s.ok = true;
+    s.detail = fmt::format("{}, TCP at {:.3f} {:.3f} {:.3f} m", arm->model(), st.tcp[0], st.tcp[1], st.tcp[2]);
+  } catch (const std::exception& e) {
+    s.detail = describe(e);
+  }
+  return s;
+}
+
+DeviceStatus check_camera(const Rig& rig, const CameraSpec& c, const CheckOptions& opt) {
+  DeviceStatus s{"camera " + c.name, c.driver, c.driver == "playback" ? c.source : c.serial, false, 0, ""};
+  try {
+    auto cam = make_camera(c, rig.path);
+    episode::CameraFrame f;
+    double stamp = 0;
+    const int64_t first = cam->grab(f, &stamp);
+    int64_t last = first;
+    const auto t0 = clock_type::now();
+    while (seconds_since(t0) < opt.seconds) {
+      last = cam->grab(f, &stamp);
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    s.rate_hz = (last - first) / seconds_since(t0);
+    s.ok = last > first;
+    const auto& in = cam->info();
+    s.detail = s.ok ? fmt::format("{}x{}, fx {:.1f}", in.width, in.height, in.K[0])
+                    : fmt::format("no new frame in {:.1f} s", opt.seconds);
+  } catch (const std::exception& e) {
+    s.detail = describe(e);
+  }
+  return s;
 }
 
 }  // namespace
@@ -133,7 +175,7 @@ Rig parse_rig(const std::string& text, const std::string& where) {
   if (r.sim.width < 64 || r.sim.height < 48 || r.sim.width > 4096 || r.sim.height > 4096)
     throw Error(where, fmt::format("sim: camera size {}x{} out of range (64x48 .. 4096x4096)", r.sim.width, r.sim.height));
   if (!(r.control_hz > 0 && r.control_hz <= 1000)) throw Error(where, fmt::format("control_hz {} must be in (0, 1000]", r.control_hz));
-  if (r.arm) check_device(where, "arm", *r.arm, {"flexiv"});
+  if (r.arm) check_device(where, "arm", *r.arm, {"flexiv", "emulated"});
   if (r.hand) check_device(where, "hand", *r.hand, {"rohand"});
   if (r.glove) check_device(where, "glove", *r.glove, {"gforce"});
   if (r.vr) check_device(where, "vr", *r.vr, {"webxr", "spacemouse"});
@@ -146,7 +188,10 @@ Rig parse_rig(const std::string& text, const std::string& where) {
     if (std::find(names.begin(), names.end(), c.name) != names.end())
       throw Error(where, fmt::format("cameras[{}]: name '{}' repeats", i, c.name));
     names.push_back(c.name);
-    if (c.driver != "realsense") throw Error(where, fmt::format("cameras[{}]: driver '{}' unknown (realsense)", i, c.driver));
+    if (c.driver != "realsense" && c.driver != "playback")
+      throw Error(where, fmt::format("cameras[{}]: driver '{}' unknown (realsense, playback)", i, c.driver));
+    if (c.driver == "playback" && c.source.empty())
+      throw Error(where, fmt::format("cameras[{}]: driver playback needs 'source' (an episode folder)", i));
   }
   if (r.backend == "real" && !r.arm && r.cameras.empty() && !r.hand)
     throw Error(where, "backend real names no device (arm, hand, cameras)");
@@ -161,11 +206,14 @@ Rig load_rig(const std::string& path) {
 std::vector<DeviceStatus> check_rig(const Rig& rig, const CheckOptions& opt) {
   std::vector<DeviceStatus> out;
   if (rig.backend == "sim") out.push_back(check_sim(rig, opt));
-  if (rig.arm) out.push_back(no_driver("arm", rig.arm->driver, rig.arm->serial));
+  if (rig.arm) out.push_back(check_arm(rig, opt));
   if (rig.hand) out.push_back(check_rohand(*rig.hand, opt));
   if (rig.glove) out.push_back(check_glove(*rig.glove, opt));
-  if (rig.vr) out.push_back(no_driver("vr", rig.vr->driver, rig.vr->port));
-  for (const auto& c : rig.cameras) out.push_back(no_driver("camera " + c.name, c.driver, c.serial));
+  if (rig.vr)  // the controller answers only once the operator opens the page in the headset
+    out.push_back({"vr", rig.vr->driver, rig.vr->port.empty() ? "-" : rig.vr->port, false, 0,
+                   rig.vr->driver == "webxr" ? "not checked here: run dq rig xr and open its page in the headset"
+                                             : fmt::format("no '{}' driver in this build", rig.vr->driver)});
+  for (const auto& c : rig.cameras) out.push_back(check_camera(rig, c, opt));
   return out;
 }
 

@@ -6,20 +6,26 @@
 //   control_hz: 10
 //   sim: {width: 640, height: 480, wrist: true}          # sim backend's cameras (all optional)
 //   arm: {driver: flexiv, serial: Rizon4-062077}          # real devices: any of these may be absent
+//                                                         # (driver: emulated — arm.h — without an arm)
 //   hand: {driver: rohand, port: /dev/ttyUSB0, node: 2}
 //   glove: {driver: gforce, port: /dev/ttyACM0}
 //   vr: {driver: webxr, port: 8443}
 //   cameras:
 //     - {name: global_left, driver: realsense, serial: "750612070851"}
+//     - {name: global_right, driver: playback, source: data/ep_000003}   # a recording's camera (camera.h)
 //
 // The file is read through one field table per part (core/config_table.h): unknown keys and values
 // of the wrong type are refused naming the dotted key (e.g. "sim.bogus", "cameras[1].serial").
 //
+// Paths in the file (calibration, glove calibration, playback sources) are taken relative to the
+// working directory.
+//
 // check_rig() connects to every device the file names, reads its state for a moment and reports,
 // per device, the driver, the port, the measured rate and whether it answered. Drivers this build
-// has: the sim cell (backend sim: arm, cameras and hand in one), the ROHand (Modbus-RTU) and the
-// gForce glove (serial). The Flexiv arm, RealSense cameras and the WebXR controller have no driver
-// yet: such a device is reported as failed, naming what is missing.
+// has: the sim cell (backend sim: arm, cameras and hand in one), the ROHand (Modbus-RTU), the
+// gForce glove (serial), the emulated arm and playback cameras. The Flexiv arm (its RDK) and
+// RealSense cameras (librealsense2) are not in this build, and the WebXR controller is checked by
+// dq rig xr, not here: such a device is reported as failed, naming what is missing.
 #pragma once
 #include <optional>
 #include <string>
@@ -48,14 +54,16 @@ void fields(DeviceSpec& d, F&& f) {
 
 struct CameraSpec {
   std::string name;
-  std::string driver = "realsense";
+  std::string driver = "realsense";  // realsense | playback
   std::string serial;
+  std::string source;  // playback: the episode folder whose camera of this name is played
 };
 template <class F>
 void fields(CameraSpec& c, F&& f) {
   f("name", c.name);
   f("driver", c.driver);
   f("serial", c.serial);
+  f("source", c.source);
 }
 
 struct SimSpec {

@@ -84,7 +84,6 @@ TEST(RigCli, ARealRigIsRefusedByEveryCommandThatDrivesTheRobot) {
   const std::string out = (tmp / "out").string();
   for (const auto& args : std::vector<std::vector<std::string>>{
            {"collect", "--rig", rig.string(), "--task", "pick_place", "--out", out},
-           {"deploy", "--rig", rig.string(), "--task", "pick_place", "--ckpt", out},
            {"eval", "--rig", rig.string(), "nothing.yaml", "--out", out}}) {
     auto r = run_dq(args);
     EXPECT_EQ(r.code, 1) << args[0] << ": " << r.err;
@@ -92,6 +91,11 @@ TEST(RigCli, ARealRigIsRefusedByEveryCommandThatDrivesTheRobot) {
     EXPECT_NE(r.err.find(rig.string()), std::string::npos) << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
+  // dq deploy drives a real rig (tests/cli/rig_deploy_test.cc), but not one it lacks a driver for.
+  auto r = run_dq({"deploy", "--rig", rig.string(), "--ckpt", testing::source_path("sample_data/policies/pick_place_dqrise").string()});
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find(rig.string()), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
 }
 
 TEST(CalibrateCli, BadInputExitsOneWithOneLine) {
@@ -120,7 +124,7 @@ TEST(CalibrateCli, RealRigIsRefusedClearly) {
   auto r = run_dq({"calibrate", "capture", "--rig", rig.string(), "--out", (tmp / "cap").string()});
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("backend 'real'"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("not implemented"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("cannot drive the real rig"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   r = run_dq({"calibrate", "capture", "--backend", "flexiv", "--out", (tmp / "cap").string()});
   EXPECT_EQ(r.code, 2) << r.err;

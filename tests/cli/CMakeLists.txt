@@ -4,3 +4,6 @@ dq_add_test(cli conventions LIBS dq_cli)
 target_sources(test_cli_conventions PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
 dq_add_test(cli rig_check LIBS dq_cli dq_hw)
 target_sources(test_cli_rig_check PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+# dq deploy --rig on a real-backend rig against emulated peers (the shipped policy, playback cameras).
+dq_add_test(cli rig_deploy LIBS dq_cli dq_hw)
+target_sources(test_cli_rig_deploy PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)

@@ -10,3 +10,5 @@ dq_add_test(hw xr_server LIBS dq_hw)
 target_link_libraries(test_hw_xr_server PRIVATE Boost::headers)
 # Hand tracking -> ROHand joints (NLopt): the robot's own poses recovered, a human hand's curl, smoothing.
 dq_add_test(hw hand_retarget LIBS dq_hw)
+# The real backend's parts against emulated peers: emulated arm, playback cameras, an emulated ROHand.
+dq_add_test(hw real_backend LIBS dq_hw)

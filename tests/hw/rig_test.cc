@@ -83,8 +83,9 @@ TEST(Rig, CheckReadsTheEmulatedHandAndGloveAndReportsMissingDrivers) {
   EXPECT_GT(g.rate_hz, 50) << g.detail;  // the emulator streams at 100 Hz
   EXPECT_LT(g.rate_hz, 150) << g.detail;
   EXPECT_FALSE(a.ok);
-  EXPECT_NE(a.detail.find("no 'flexiv' driver"), std::string::npos) << a.detail;
+  EXPECT_NE(a.detail.find("Flexiv RDK"), std::string::npos) << a.detail;
   EXPECT_FALSE(c.ok);
+  EXPECT_NE(c.detail.find("librealsense2"), std::string::npos) << c.detail;
   // A hand that does not answer (wrong node id) and a port that does not exist fail with the reason.
   r.hand->node = 7;
   r.glove->port = "/dev/does-not-exist";

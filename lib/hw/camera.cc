@@ -1,0 +1,132 @@
+// The playback camera (one camera of a recorded episode, streamed at its frame times) and the
+// camera a rig names.
+#include "hw/camera.h"
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <exception>
+#include <mutex>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "core/error.h"
+
+namespace dq::hw {
+
+namespace {
+
+double steady_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+class PlaybackCamera : public Camera {
+ public:
+  PlaybackCamera(const std::string& dir, const std::string& name, const PlaybackOptions& opt)
+      : ep_(episode::Episode::open(dir)), opt_(opt), where_(fmt::format("camera {} (playback of {})", name, dir)) {
+    const auto& cams = ep_.meta().cameras;
+    for (size_t i = 0; i < cams.size(); ++i)
+      if (cams[i].name == name) cam_ = static_cast<int>(i);
+    if (cam_ < 0) {
+      std::string have;
+      for (const auto& c : cams) have += (have.empty() ? "" : ", ") + c.name;
+      throw Error(dir, fmt::format("no camera '{}' in this episode (it has: {})", name, have.empty() ? "none" : have));
+    }
+    if (!(opt.speed > 0)) throw Error(where_, "playback speed must be positive");
+    info_ = cams[cam_];
+    for (int64_t i = 0; i < ep_.num_frames(); ++i)
+      if (ep_.frame(i).cam_mask & (1u << cam_)) with_images_.push_back(i);
+    if (with_images_.empty()) throw Error(dir, fmt::format("camera '{}' has no frame with images", name));
+    thread_ = std::thread([this] { stream(); });
+  }
+  ~PlaybackCamera() override {
+    quit_ = true;
+    cv_.notify_all();
+    thread_.join();
+  }
+
+  std::string driver() const override { return "playback"; }
+  const episode::CameraInfo& info() const override { return info_; }
+
+  int64_t grab(episode::CameraFrame& f, double* stamp, double timeout_s) override {
+    std::unique_lock<std::mutex> l(mu_);
+    if (!cv_.wait_for(l, std::chrono::duration<double>(timeout_s), [this] { return number_ >= 0 || error_; }))
+      throw Error(where_, fmt::format("no frame within {:.1f} s", timeout_s));
+    if (error_) std::rethrow_exception(error_);
+    latest_.color.copyTo(f.color);
+    latest_.depth.copyTo(f.depth);
+    if (stamp) *stamp = stamp_;
+    return number_;
+  }
+
+ private:
+  // The camera's thread: decodes each frame ahead of its time, publishes it at its time.
+  void stream() {
+    const double start = steady_s();
+    const double t_first = ep_.frame(with_images_.front()).t;
+    const double span = ep_.frame(with_images_.back()).t - t_first;
+    const double period = with_images_.size() > 1 ? span / (with_images_.size() - 1) : 0.1;
+    double offset = 0;  // recording time of the loop's start, relative to t_first
+    int64_t n = 0;
+    try {
+      for (size_t k = 0;; ++k) {
+        if (k == with_images_.size()) {
+          if (!opt_.loop) return;  // the last frame stays the latest
+          k = 0;
+          offset += span + period;
+        }
+        episode::CameraFrame next = ep_.images(with_images_[k], cam_);
+        const double due = start + (offset + ep_.frame(with_images_[k]).t - t_first) / opt_.speed;
+        {
+          std::unique_lock<std::mutex> l(mu_);
+          if (cv_.wait_for(l, std::chrono::duration<double>(std::max(0.0, due - steady_s())), [this] { return quit_.load(); }))
+            return;
+          latest_ = std::move(next);
+          stamp_ = steady_s();
+          number_ = n++;
+        }
+        cv_.notify_all();
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> l(mu_);
+      error_ = std::current_exception();
+      cv_.notify_all();
+    }
+  }
+
+  episode::Episode ep_;
+  PlaybackOptions opt_;
+  std::string where_;
+  int cam_ = -1;
+  episode::CameraInfo info_;
+  std::vector<int64_t> with_images_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  episode::CameraFrame latest_;
+  double stamp_ = 0;
+  int64_t number_ = -1;
+  std::exception_ptr error_;
+  std::atomic<bool> quit_{false};
+  std::thread thread_;  // last: started once the members exist
+};
+
+}  // namespace
+
+std::unique_ptr<Camera> make_playback_camera(const std::string& episode_dir, const std::string& camera,
+                                             const PlaybackOptions& opt) {
+  return std::make_unique<PlaybackCamera>(episode_dir, camera, opt);
+}
+
+std::unique_ptr<Camera> make_camera(const CameraSpec& spec, const std::string& rig_path) {
+  if (spec.driver == "playback") {
+    if (spec.source.empty())
+      throw Error(rig_path, fmt::format("camera {}: driver playback needs 'source' (an episode folder)", spec.name));
+    return make_playback_camera(spec.source, spec.name);
+  }
+  if (spec.driver == "realsense")
+    throw Error(rig_path, fmt::format("camera {}: driver 'realsense' needs librealsense2, which this build does not "
+                                      "include (driver: playback plays a recorded episode's camera instead)",
+                                      spec.name));
+  throw Error(rig_path, fmt::format("camera {}: driver '{}' unknown (playback, realsense)", spec.name, spec.driver));
+}
+
+}  // namespace dq::hw

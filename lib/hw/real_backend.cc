@@ -1,0 +1,158 @@
+// The real backend: the rig's arm, hand and cameras (arm.h, rohand.h, camera.h) composed behind
+// the Backend interface, paced to the wall clock at the rig's control rate.
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "core/error.h"
+#include "hw/arm.h"
+#include "hw/backend.h"
+#include "hw/camera.h"
+#include "hw/rohand.h"
+
+namespace dq::hw {
+
+namespace {
+
+class RealBackend : public Backend {
+ public:
+  explicit RealBackend(const RealBackendOptions& o) : opt_(o), rig_(o.rig) {
+    const std::string& where = rig_.path;
+    if (rig_.backend != "real") throw Error(where, "the real backend needs a rig with backend: real");
+    if (!rig_.arm || !rig_.hand || rig_.cameras.empty())
+      throw Error(where, "the real backend needs an arm, a hand and at least one camera");
+    arm_ = make_arm(*rig_.arm, where);
+    if (rig_.hand->driver != "rohand") throw Error(where, fmt::format("hand: driver '{}' unknown (rohand)", rig_.hand->driver));
+    RoHandOptions ro;
+    ro.node_id = rig_.hand->node;
+    ro.baud = rig_.hand->baud;
+    hand_ = std::make_unique<RoHand>(rig_.hand->port, ro);
+    for (const auto& c : rig_.cameras) {
+      cameras_.push_back(make_camera(c, where));
+      episode::CameraInfo ci = cameras_.back()->info();
+      ci.name = c.name;
+      if (!o.base_T_cam.empty()) {  // a calibration's extrinsics replace the device's own
+        auto it = o.base_T_cam.find(c.name);
+        if (it == o.base_T_cam.end())
+          throw Error(o.calibration.is_object() ? o.calibration.value("dir", "calibration") : "calibration",
+                      fmt::format("no extrinsics for the rig's camera '{}'", c.name));
+        ci.base_T_cam = it->second;
+      }
+      infos_.push_back(ci);
+    }
+    period_ = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / rig_.control_hz));
+    pending_.reserve(64);
+  }
+
+  std::string name() const override { return "real"; }
+
+  episode::Meta describe() const override {
+    episode::Meta m;
+    m.operator_name = "policy";
+    m.source = "real";
+    m.robot = arm_->model();
+    m.arm_dof = arm_->dof();
+    m.hand = "rohand";
+    m.control_rate_hz = rig_.control_hz;
+    m.cameras = infos_;
+    nlohmann::json devices = {{"arm", {{"driver", rig_.arm->driver}, {"serial", rig_.arm->serial}}},
+                              {"hand", {{"driver", rig_.hand->driver}, {"port", rig_.hand->port},
+                                        {"protocol", hand_->protocol_version()}}}};
+    for (size_t i = 0; i < rig_.cameras.size(); ++i)
+      devices["cameras"].push_back({{"name", rig_.cameras[i].name}, {"driver", cameras_[i]->driver()},
+                                    {"serial", rig_.cameras[i].serial}, {"source", rig_.cameras[i].source}});
+    m.extra = {{"rig", {{"file", rig_.path}, {"devices", devices}}}};
+    if (!opt_.calibration.is_null()) m.extra["calibration"] = opt_.calibration;
+    return m;
+  }
+
+  // The latest frame of every camera; the stamp is the newest frame's.
+  void capture(std::vector<episode::CameraFrame>& frames, double* stamp) override {
+    frames.resize(cameras_.size());
+    double hi = 0;
+    for (size_t i = 0; i < cameras_.size(); ++i) {
+      double t = 0;
+      cameras_[i]->grab(frames[i], &t);
+      hi = i == 0 ? t : std::max(hi, t);
+    }
+    if (stamp) *stamp = hi;
+    if (!paced_) {  // the first period starts at the first capture
+      next_ = clock::now() + period_;
+      paced_ = true;
+    }
+  }
+
+  RobotState state() override {
+    RobotState s;
+    read_state(s);
+    return s;
+  }
+
+  void read_state(RobotState& s) override {
+    arm_->read(arm_state_);
+    s.stamp = arm_state_.stamp;
+    s.tcp = arm_state_.tcp;
+    s.joints.resize(arm_state_.joints.size());
+    std::copy(arm_state_.joints.begin(), arm_state_.joints.end(), s.joints.begin());
+    s.hand = hand_->read().angle_rad;
+  }
+
+  void command(const std::vector<std::array<double, 7>>& path, const std::array<double, 6>& hand) override {
+    if (stopped_ || path.empty()) return;
+    pending_.assign(path.begin(), path.end());
+    hand_->set_targets(hand);  // sends only when the targets change (rohand.h)
+  }
+
+  // Streams the period's sub-targets at equal fractions of the period (the first now), then
+  // waits for the period's end. An overrun period is not made up.
+  void advance() override {
+    if (!paced_) {
+      next_ = clock::now() + period_;
+      paced_ = true;
+    }
+    const auto start = next_ - period_;
+    const size_t n = pending_.size();
+    for (size_t i = 0; i < n && !stopped_; ++i) {
+      std::this_thread::sleep_until(start + period_ * static_cast<int64_t>(i) / static_cast<int64_t>(n));
+      arm_->move_to(pending_[i]);
+    }
+    pending_.clear();
+    const auto now = clock::now();
+    if (now < next_) {
+      std::this_thread::sleep_until(next_);
+      next_ += period_;
+    } else {
+      next_ = now + period_;
+    }
+  }
+
+  void safe_stop() override {
+    stopped_ = true;
+    arm_->stop();
+  }
+  bool stopped() const override { return stopped_; }
+
+ private:
+  using clock = std::chrono::steady_clock;
+  RealBackendOptions opt_;
+  Rig rig_;
+  std::unique_ptr<Arm> arm_;
+  std::unique_ptr<RoHand> hand_;
+  std::vector<std::unique_ptr<Camera>> cameras_;
+  std::vector<episode::CameraInfo> infos_;
+  ArmState arm_state_;
+  std::vector<std::array<double, 7>> pending_;
+  std::atomic<bool> stopped_{false};
+  clock::duration period_{};
+  clock::time_point next_{};
+  bool paced_ = false;
+};
+
+}  // namespace
+
+std::unique_ptr<Backend> make_real_backend(const RealBackendOptions& opt) { return std::make_unique<RealBackend>(opt); }
+
+}  // namespace dq::hw

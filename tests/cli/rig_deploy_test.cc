@@ -1,0 +1,65 @@
+// dq deploy --rig on a real-backend rig, end to end against emulated peers: the shipped policy
+// sees a recorded episode's cameras (playback), drives the emulated arm and an emulated ROHand on
+// a pseudo-terminal, and the rollout is recorded; a hand that stops answering ends the run with the
+// arm stopped and one line naming the port; collect and eval refuse a real rig in one line.
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "data_formats/episode.h"
+#include "hw/rohand_emulator.h"
+#include "tests/testing/testing.h"
+
+namespace dq::hw {
+namespace {
+
+std::string rig_text(const std::string& hand_port) {
+  const std::string ep = testing::source_path("sample_data/pick_place/ep_000000").string();
+  return "backend: real\ncontrol_hz: 10\narm: {driver: emulated}\nhand: {driver: rohand, port: " + hand_port +
+         "}\ncameras:\n  - {name: global_left, driver: playback, source: " + ep +
+         "}\n  - {name: global_right, driver: playback, source: " + ep + "}\n";
+}
+
+TEST(RigDeploy, TheShippedPolicyDrivesTheEmulatedRig) {
+  testing::TempDir tmp("rigdeploy");
+  RoHandEmulator hand;
+  const auto rig = (tmp / "rig.yaml").string();
+  std::ofstream(rig) << rig_text(hand.port());
+  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  auto r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "12", "--inference", "sync",
+                            "--task", "pick_place", "--record", (tmp / "rollouts").string(), "--out", (tmp / "out").string()});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto ds = episode::Dataset::open(tmp / "rollouts");
+  ASSERT_EQ(ds.episodes().size(), 1u);
+  const auto ep = ds.episode(0);
+  EXPECT_EQ(ep.meta().source, "real");
+  EXPECT_EQ(ep.meta().extra["rig"]["devices"]["arm"]["driver"], "emulated");
+  ASSERT_GE(ep.num_frames(), 10);
+  // The arm followed the policy: the measured TCP moved, toward the commanded targets.
+  const auto& f0 = ep.frame(0);
+  const auto& fl = ep.frame(ep.num_frames() - 1);
+  double moved = 0;
+  for (int k = 0; k < 3; ++k) moved += (fl.tcp[k] - f0.tcp[k]) * (fl.tcp[k] - f0.tcp[k]);
+  EXPECT_GT(std::sqrt(moved), 0.005) << "the emulated arm did not move";
+  EXPECT_GE(hand.target_writes(), 1);  // the hand got targets
+  EXPECT_TRUE(std::filesystem::exists(tmp / "out" / "deploy_report.json"));
+}
+
+TEST(RigDeploy, AHandFaultStopsTheRunAndCollectRefusesARealRig) {
+  testing::TempDir tmp("rigdeploy");
+  RoHandEmulator hand;
+  const auto rig = (tmp / "rig.yaml").string();
+  std::ofstream(rig) << rig_text(hand.port());
+  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  hand.set_stuck(1, true);  // writes answer EC04 (motor stuck), as the hand does
+  auto r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "12", "--inference", "sync"});
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.err.find(hand.port()), std::string::npos) << r.err;
+  r = testing::run_dq({"collect", "--rig", rig, "--task", "pick_place", "--episodes", "1", "--out", (tmp / "data").string()});
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.err.find("rig.yaml"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+}  // namespace
+}  // namespace dq::hw

@@ -1,0 +1,292 @@
+// The real backend's parts against emulated peers: the emulated arm (first-order follower: speed
+// limit, convergence, workspace clamp, stop, faults), the playback camera (a recorded episode's
+// frames at their times, looping, errors naming the episode), and the backend composing them with
+// an emulated ROHand on a pseudo-terminal (pacing, the arm following command(), the hand's targets
+// written, calibration extrinsics, a device fault thrown naming the device).
+#include "hw/backend.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <thread>
+
+#include "core/error.h"
+#include "hw/arm.h"
+#include "hw/camera.h"
+#include "hw/rohand.h"
+#include "hw/rohand_emulator.h"
+#include "tests/testing/episodes.h"
+#include "tests/testing/testing.h"
+
+namespace dq::hw {
+namespace {
+
+using std::chrono::milliseconds;
+
+double dist(const std::array<double, 7>& a, const std::array<double, 7>& b) {
+  return std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) + (a[2] - b[2]) * (a[2] - b[2]));
+}
+double angle_between(const std::array<double, 7>& a, const std::array<double, 7>& b) {
+  const double d = std::abs(a[3] * b[3] + a[4] * b[4] + a[5] * b[5] + a[6] * b[6]);
+  return 2 * std::acos(std::min(1.0, d));
+}
+
+TEST(EmulatedArm, FollowsAtLimitedSpeedAndConverges) {
+  EmulatedArmOptions o;
+  o.max_speed = 0.5;
+  EmulatedArm arm(o);
+  ArmState s;
+  arm.read(s);
+  EXPECT_NEAR(dist(s.tcp, o.start), 0, 1e-9);
+  EXPECT_TRUE(s.joints.empty());
+  // 20 cm away and rotated 60 degrees about z.
+  std::array<double, 7> goal = o.start;
+  goal[1] += 0.2;
+  const Eigen::Quaterniond q = Eigen::AngleAxisd(M_PI / 3, Eigen::Vector3d::UnitZ()) * Eigen::Quaterniond(0, 1, 0, 0);
+  goal[3] = q.w(), goal[4] = q.x(), goal[5] = q.y(), goal[6] = q.z();
+  const auto t0 = std::chrono::steady_clock::now();
+  arm.move_to(goal);
+  std::this_thread::sleep_for(milliseconds(100));
+  arm.read(s);
+  const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double moved = dist(s.tcp, o.start);
+  EXPECT_GT(moved, 0.02);                      // it moves
+  EXPECT_LE(moved, o.max_speed * dt + 1e-6);   // never faster than the limit
+  std::this_thread::sleep_for(milliseconds(900));
+  arm.read(s);
+  EXPECT_LT(dist(s.tcp, goal), 1e-3);
+  EXPECT_LT(angle_between(s.tcp, goal), 1e-3);
+  EXPECT_EQ(arm.targets(), 1);
+}
+
+TEST(EmulatedArm, ClampsToTheWorkspaceStopsAndFaults) {
+  EmulatedArmOptions o;
+  EmulatedArm arm(o);
+  std::array<double, 7> out = o.start;
+  out[2] = -0.5;  // below the table
+  arm.move_to(out);
+  EXPECT_EQ(arm.clamped(), 1);
+  EXPECT_NEAR(arm.target()[2], o.box_min.z(), 1e-12);
+  // stop(): holds where it is, later targets ignored until resume().
+  std::array<double, 7> far = o.start;
+  far[0] += 0.3;
+  arm.move_to(far);
+  std::this_thread::sleep_for(milliseconds(50));
+  arm.stop();
+  ArmState a, b;
+  arm.read(a);
+  arm.move_to(o.start);
+  std::this_thread::sleep_for(milliseconds(100));
+  arm.read(b);
+  EXPECT_TRUE(arm.stopped());
+  EXPECT_LT(dist(a.tcp, b.tcp), 1e-9);
+  arm.resume();
+  arm.move_to(o.start);
+  EXPECT_FALSE(arm.stopped());
+  // Non-finite targets are refused; a fault makes every call throw naming the arm.
+  std::array<double, 7> bad = o.start;
+  bad[0] = std::nan("");
+  EXPECT_THROW(arm.move_to(bad), Error);
+  arm.inject_fault("emergency stop pressed");
+  try {
+    arm.read(a);
+    FAIL() << "read() after a fault must throw";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), "arm");
+    EXPECT_NE(std::string(e.what()).find("emergency stop"), std::string::npos);
+  }
+  arm.stop();  // still safe to call
+}
+
+TEST(EmulatedArm, RigDrivers) {
+  DeviceSpec d;
+  d.driver = "emulated";
+  EXPECT_EQ(make_arm(d, "rig.yaml")->driver(), "emulated");
+  d.driver = "flexiv";
+  try {
+    make_arm(d, "rig.yaml");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), "rig.yaml");
+    EXPECT_NE(std::string(e.what()).find("Flexiv RDK"), std::string::npos);
+  }
+}
+
+// The synthetic episode's camera 0 colour at frame i: the pixel (0, 0) identifies the frame.
+cv::Vec3b pixel_of(const std::filesystem::path& ep, int64_t i) {
+  return episode::Episode::open(ep).images(i, 0).color.at<cv::Vec3b>(0, 0);
+}
+
+TEST(PlaybackCamera, PlaysTheRecordingAtItsTimesAndLoops) {
+  testing::TempDir tmp("playback");
+  const auto ep = tmp / "ep_000000";
+  testing::write_synthetic_episode(ep, 4, 2);  // frames 0.1 s apart, cameras cam0 / cam1 32x24
+  const auto meta = episode::Episode::open(ep).meta();
+  auto cam = make_playback_camera(ep.string(), meta.cameras[0].name);
+  EXPECT_EQ(cam->driver(), "playback");
+  EXPECT_EQ(cam->info().width, 32);
+  EXPECT_EQ(cam->info().K, meta.cameras[0].K);
+  episode::CameraFrame f;
+  double t0 = 0, t = 0;
+  EXPECT_EQ(cam->grab(f, &t0), 0);
+  EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 0));
+  EXPECT_EQ(f.depth.type(), CV_16UC1);
+  // Frame k is due 0.1 k s after the first; after 0.25 s frame 2 is the latest.
+  std::this_thread::sleep_for(milliseconds(250));
+  EXPECT_EQ(cam->grab(f, &t), 2);
+  EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 2));
+  EXPECT_NEAR(t - t0, 0.2, 0.04);
+  // After the last frame (0.3 s) playback starts again at frame 0 one period later.
+  std::this_thread::sleep_for(milliseconds(200));
+  EXPECT_EQ(cam->grab(f, &t), 4);
+  EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 0));
+}
+
+TEST(PlaybackCamera, RefusesWhatItCannotPlay) {
+  testing::TempDir tmp("playback");
+  const auto ep = tmp / "ep_000000";
+  testing::write_synthetic_episode(ep, 2, 1);
+  try {
+    make_playback_camera(ep.string(), "wrist");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), ep.string());
+    EXPECT_NE(std::string(e.what()).find("no camera 'wrist'"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(make_playback_camera((tmp / "none").string(), "cam0"), Error);
+  CameraSpec c;
+  c.name = "global_left";
+  c.driver = "realsense";
+  try {
+    make_camera(c, "rig.yaml");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), "rig.yaml");
+    EXPECT_NE(std::string(e.what()).find("librealsense2"), std::string::npos);
+  }
+}
+
+struct Cell {
+  testing::TempDir tmp{"real"};
+  std::filesystem::path ep = tmp / "ep_000000";
+  RoHandEmulator hand;
+  Rig rig;
+  Cell() {
+    testing::write_synthetic_episode(ep, 5, 2);
+    const auto meta = episode::Episode::open(ep).meta();
+    rig = parse_rig("backend: real\ncontrol_hz: 20\narm: {driver: emulated}\nhand: {driver: rohand, port: " + hand.port() +
+                        "}\ncameras:\n  - {name: " + meta.cameras[0].name + ", driver: playback, source: " + ep.string() +
+                        "}\n  - {name: " + meta.cameras[1].name + ", driver: playback, source: " + ep.string() + "}\n",
+                    (tmp / "rig.yaml").string());
+  }
+};
+
+TEST(RealBackend, DrivesTheEmulatedArmAndHandAtTheRigsRate) {
+  Cell c;
+  RealBackendOptions o;
+  o.rig = c.rig;
+  auto b = make_real_backend(o);
+  EXPECT_EQ(b->name(), "real");
+  const episode::Meta m = b->describe();
+  EXPECT_EQ(m.source, "real");
+  EXPECT_EQ(m.control_rate_hz, 20);
+  EXPECT_EQ(m.arm_dof, 0);
+  ASSERT_EQ(m.cameras.size(), 2u);
+  const auto rec = episode::Episode::open(c.ep).meta();
+  EXPECT_EQ(m.cameras[1].base_T_cam, rec.cameras[1].base_T_cam);  // no calibration: the recording's
+  EXPECT_EQ(m.extra["rig"]["devices"]["cameras"][0]["driver"], "playback");
+
+  std::vector<episode::CameraFrame> frames;
+  double stamp = 0;
+  RobotState s0, s;
+  b->capture(frames, &stamp);
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[0].color.cols, 32);
+  b->read_state(s0);
+  std::array<double, 7> goal = s0.tcp;
+  goal[0] += 0.05;
+  const std::array<double, 6> hand{0.3, 0.5, 0.5, 0.5, 0.5, 0.2};
+  const auto t0 = std::chrono::steady_clock::now();
+  const int ticks = 10;
+  for (int i = 0; i < ticks; ++i) {
+    b->capture(frames, &stamp);
+    b->read_state(s);
+    // First a two-sub-step path to the goal, as the control loop sends an interpolated period;
+    // then the goal held.
+    std::array<double, 7> mid = s0.tcp;
+    mid[0] += 0.025;
+    if (i == 0)
+      b->command({mid, goal}, hand);
+    else
+      b->command({goal}, hand);
+    b->advance();
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_NEAR(wall, ticks / 20.0, 0.05);  // paced to 20 Hz
+  b->read_state(s);
+  EXPECT_LT(dist(s.tcp, goal), 2e-3);
+  // The hand's targets reached the emulator's POS_TARGET registers, once (unchanged targets are not re-sent).
+  const auto& ranges = episode::rohand_default_ranges();
+  for (int j = 0; j < 6; ++j)
+    EXPECT_EQ(c.hand.reg(rohand_reg::kPosTarget + j), episode::rad_to_rohand_position(hand[j], ranges[j])) << j;
+  EXPECT_EQ(c.hand.target_writes(), 1);
+  // safe_stop(): later commands do not move the arm.
+  b->safe_stop();
+  EXPECT_TRUE(b->stopped());
+  RobotState held, after;
+  b->read_state(held);
+  b->command({s0.tcp}, hand);
+  b->advance();
+  b->advance();
+  b->read_state(after);
+  EXPECT_LT(dist(held.tcp, after.tcp), 1e-6);
+}
+
+TEST(RealBackend, CalibrationExtrinsicsAndRefusals) {
+  Cell c;
+  RealBackendOptions o;
+  o.rig = c.rig;
+  std::array<double, 16> T{1, 0, 0, 0.5, 0, 1, 0, 0, 0, 0, 1, 0.7, 0, 0, 0, 1};
+  o.base_T_cam[c.rig.cameras[0].name] = T;
+  o.calibration = {{"dir", "calib/x"}, {"sha256", "00"}};
+  try {
+    make_real_backend(o);  // the second camera has no extrinsics in the calibration
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), "calib/x");
+    EXPECT_NE(std::string(e.what()).find(c.rig.cameras[1].name), std::string::npos);
+  }
+  o.base_T_cam[c.rig.cameras[1].name] = T;
+  const auto m = make_real_backend(o)->describe();
+  EXPECT_EQ(m.cameras[0].base_T_cam, T);
+  EXPECT_EQ(m.extra["calibration"]["dir"], "calib/x");
+  // A rig without a hand, and a hand that does not answer, are refused before anything moves.
+  RealBackendOptions no_hand;
+  no_hand.rig = c.rig;
+  no_hand.rig.hand.reset();
+  EXPECT_THROW(make_real_backend(no_hand), Error);
+  RealBackendOptions deaf;
+  deaf.rig = c.rig;
+  deaf.rig.hand->node = 9;
+  EXPECT_THROW(make_real_backend(deaf), Error);
+}
+
+TEST(RealBackend, AHandThatStopsAnsweringThrowsNamingItsPort) {
+  Cell c;
+  RealBackendOptions o;
+  o.rig = c.rig;
+  auto b = make_real_backend(o);
+  RobotState s;
+  b->read_state(s);
+  c.hand.drop_next(1000);
+  try {
+    b->read_state(s);
+    FAIL() << "a hand that does not answer must throw";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), c.hand.port());
+  }
+}
+
+}  // namespace
+}  // namespace dq::hw
