@@ -11,6 +11,9 @@
 #include <string>
 #include <vector>
 
+#include <termios.h>
+#include <unistd.h>
+
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -25,6 +28,11 @@
 #include "core/progress.h"
 #include "core/provenance.h"
 #include "data_formats/episode.h"
+#include "hw/backend.h"
+#include "hw/glove.h"
+#include "hw/hand_retarget.h"
+#include "hw/teleop_session.h"
+#include "hw/xr_server.h"
 #include "sim/episode_runner.h"
 #include "sim/task.h"
 
@@ -37,8 +45,10 @@ struct Opts {
   std::string backend, rig, task, op = "scripted", out, calib;  // backend "": sim (or the rig's)
   int episodes = 1, jobs = 1, width = 640, height = 480, png_level = 1;
   uint64_t seed = 0;
-  double control_hz = 10, time_limit = 0;
+  double control_hz = 10, time_limit = 0, session_seconds = 0;
   bool video = false, wrist = false, raycast = false, no_images = false;
+  bool episodes_given = false;
+  std::string who = "operator";  // real rig: the person teleoperating (meta.json operator)
 };
 
 struct EpisodeJob {
@@ -120,10 +130,119 @@ Outcome decode(const std::string& line) {
   return r;
 }
 
+// ---- the real rig: teleoperated recording (hw/teleop_session.h) ---------------------------
+
+// Terminal keys, when stdin is a terminal: read one byte at a time without waiting for Enter.
+class TerminalKeys {
+ public:
+  TerminalKeys() {
+    if (!isatty(STDIN_FILENO) || tcgetattr(STDIN_FILENO, &saved_) != 0) return;
+    termios raw = saved_;
+    raw.c_lflag &= ~static_cast<tcflag_t>(ICANON | ECHO);
+    raw.c_cc[VMIN] = 0;
+    raw.c_cc[VTIME] = 0;
+    active_ = tcsetattr(STDIN_FILENO, TCSANOW, &raw) == 0;
+  }
+  ~TerminalKeys() {
+    if (active_) tcsetattr(STDIN_FILENO, TCSANOW, &saved_);
+  }
+  bool active() const { return active_; }
+  hw::TeleopKey poll() {
+    if (!active_) return hw::TeleopKey::kNone;
+    char c = 0;
+    if (read(STDIN_FILENO, &c, 1) != 1) return hw::TeleopKey::kNone;
+    switch (c) {
+      case 's': return hw::TeleopKey::kStart;
+      case 'y': case '\n': return hw::TeleopKey::kSuccess;
+      case 'n': return hw::TeleopKey::kFailure;
+      case 'd': return hw::TeleopKey::kDiscard;
+      case 'q': return hw::TeleopKey::kQuit;
+      default: return hw::TeleopKey::kNone;
+    }
+  }
+
+ private:
+  termios saved_{};
+  bool active_ = false;
+};
+
+int run_collect_real(const Opts& o, const hw::Rig& rig) {
+  if (!rig.vr || rig.vr->driver != "webxr")
+    throw Error(rig.path, "vr: a teleoperated recording needs the VR controller (vr: {driver: webxr, port: 8443})");
+  hw::RealBackendOptions ro;
+  ro.rig = rig;
+  if (!o.calib.empty()) {
+    const calib::Calibration cal = calib::load_calibration(o.calib);
+    for (const auto& [name, T] : calib::fixed_extrinsics(cal)) ro.base_T_cam[name] = T;
+    ro.calibration = calib::citation(cal);
+  }
+  // The hand's input: the glove through its operator calibration, or the headset's hand tracking.
+  std::unique_ptr<hw::Glove> glove;
+  std::unique_ptr<hw::GloveMapper> mapper;
+  hw::HandRetargeter retarget;
+  if (rig.glove) {
+    if (rig.glove->calibration.empty())
+      throw Error(rig.path, "glove: 'calibration' missing (record one with dq rig calibrate-glove)");
+    mapper = std::make_unique<hw::GloveMapper>(hw::GloveCalibration::load(rig.glove->calibration));
+    glove = std::make_unique<hw::Glove>(rig.glove->port);
+  }
+  hw::HandInput hand = [&](const hw::XrFrame* xf, std::array<double, episode::kHandDof>* q) {
+    if (glove) {  // the newest frame that arrived since the last tick
+      hw::GloveFrame f, newest;
+      bool any = false;
+      while (glove->read(&f, 0.0)) newest = f, any = true;
+      if (any) *q = mapper->map(newest);
+      return any;
+    }
+    if (xf && xf->hand) {
+      *q = retarget.retarget(*xf->hand).q;
+      return true;
+    }
+    return false;
+  };
+  int port = 0;
+  if (!rig.vr->port.empty() && std::sscanf(rig.vr->port.c_str(), "%d", &port) != 1)
+    throw Error(rig.path, fmt::format("vr: port '{}' is not a number", rig.vr->port));
+  auto backend = hw::make_real_backend(ro);
+  hw::XrServerOptions xo;
+  xo.port = port;
+  hw::XrServer xr(xo);
+  TerminalKeys keys;
+  hw::TeleopOptions to;
+  to.task = o.task;
+  to.operator_name = o.who;
+  to.out = o.out;
+  to.episodes = o.episodes_given ? o.episodes : 0;
+  if (o.time_limit > 0) to.max_episode_s = o.time_limit;
+  to.max_session_s = o.session_seconds;
+  to.keys = [&] { return keys.poll(); };
+  const bool tty = isatty(STDERR_FILENO);
+  to.status = [&](const std::string& line) {
+    if (tty) std::fprintf(stderr, "\r%s\x1b[K", line.c_str());
+  };
+  to.extra = {{"rig", rig.path}};
+  log::info("teleop page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open that URL", xr.url(),
+            xr.port(), xr.port());
+  log::info("controller: A starts an episode and ends it as a success, B as a failure, squeeze pauses{}",
+            keys.active() ? "; keys: s start, y/Enter success, n failure, d discard, q quit" : "");
+  const hw::TeleopReport rep = hw::run_teleop_session(*backend, xr, hand, to);
+  if (tty) std::fprintf(stderr, "\n");
+  nlohmann::json summary = {{"task", o.task},         {"episodes", rep.episodes}, {"success", rep.succeeded},
+                            {"failure", rep.failed},  {"aborted", rep.aborted},   {"backend", "real"},
+                            {"rig", rig.path},        {"operator", o.who},        {"stop", rep.stop},
+                            {"control_hz", rig.control_hz}};
+  write_provenance(o.out, {}, {{"collect", summary}});
+  log::info("{}: {} episode(s) recorded ({} success, {} failure, {} aborted); {} ticks, {} missed deadlines", o.out,
+            rep.recorded, rep.succeeded, rep.failed, rep.aborted, rep.ticks, rep.missed_deadlines);
+  if (!rep.error.empty())
+    throw Error(fmt::format("stopped the arm: {} ({} episode(s) kept in {})", rep.error, rep.recorded, o.out));
+  return kExitOk;
+}
+
 int run_collect(const Opts& o) {
+  if (o.backend == "real") throw UsageError("--backend real needs --rig rig.yaml (its devices)");
   if (o.backend != "sim" && !o.backend.empty())
-    throw UsageError(fmt::format("--backend {}: only 'sim' is available here (the real rig needs the hardware drivers)",
-                                 o.backend));
+    throw UsageError(fmt::format("--backend {}: sim, or real through --rig rig.yaml", o.backend));
   if (!(o.control_hz >= 10 && o.control_hz <= 20))
     throw UsageError(fmt::format("control rate {} Hz: the recording rate must be 10-20 Hz", o.control_hz));
   sim::parse_hand_style(o.op);  // validates --operator (UsageError names the styles)
@@ -188,7 +307,7 @@ CommandSpec spec() {
   std::string tasks;
   for (auto& t : sim::task_names()) tasks += (tasks.empty() ? "" : ", ") + t;
   return {"collect",
-          "Record demonstrations (sim: MuJoCo cell driven by a scripted teleoperator)",
+          "Record demonstrations (sim: a scripted teleoperator; a real rig: VR controller + glove)",
           "Records episodes in the shared episode format into DIR (continuing its numbering):\n"
           "two global RGB-D cameras like D415s (optionally a wrist camera) with their true\n"
           "intrinsics and extrinsics, arm joints and TCP pose, hand joints (rad, ROHand order),\n"
@@ -198,9 +317,17 @@ CommandSpec spec() {
               tasks +
               " (open_jar is experimental: its scripted\n"
               "operator hooks the lid reliably but often slips while twisting).\n--jobs runs episodes in parallel processes; --video writes DIR/videos/<episode>.mp4\n"
-              "(a PNG strip if no MP4 encoder is available).",
+              "(a PNG strip if no MP4 encoder is available).\n"
+              "--rig rig.yaml with backend: real records teleoperated demonstrations on the rig's devices\n"
+              "(lib/hw/teleop_session.h): the Quest controller (vr: webxr; the page's URL is printed; squeeze\n"
+              "pauses the arm, as the paper's clutch) moves the arm, the glove (its operator calibration from\n"
+              "dq rig calibrate-glove) or hand tracking moves the hand; A starts an episode and ends it as a\n"
+              "success, B as a failure; keys s / y / n / d (discard: outcome aborted, never deleted) / q.\n"
+              "A lost controller stream, an unplugged glove or a device fault stops the arm, keeps the frames\n"
+              "and ends the session in one line.",
           {"dq collect --backend sim --task pick_place --operator scripted --episodes 50 --seed 0 --out data/pick",
-           "dq collect --task pick_place --episodes 10 --resolution 320x240 --video --jobs 2 --out sample_data/pick_place"},
+           "dq collect --task pick_place --episodes 10 --resolution 320x240 --video --jobs 2 --out sample_data/pick_place",
+           "dq collect --rig rig.yaml --task pick_place --who alice --out data/pick_real"},
           [](CLI::App& app) {
             auto o = std::make_shared<Opts>();
             auto res = std::make_shared<std::string>("640x480");
@@ -213,7 +340,8 @@ CommandSpec spec() {
                            "Who operates: scripted (a clean hand) or human (the same plans with a person's glove: "
                            "per-finger lag, noise and glitches, distinct grasp styles, a regrasp while carrying)")
                 ->capture_default_str();
-            app.add_option("-n,--episodes", o->episodes, "Number of episodes")->check(CLI::Range(1, 1000000))->capture_default_str();
+            auto* episodes_opt = app.add_option("-n,--episodes", o->episodes, "Number of episodes (real rig: stop after this many; default until quit)")
+                                     ->check(CLI::Range(1, 1000000))->capture_default_str();
             app.add_option("--seed", o->seed, "Seed of the first episode (episode i uses seed+i)")->capture_default_str();
             app.add_option("-o,--out", o->out, "Dataset directory (created if missing)")->required();
             app.add_option("-j,--jobs", o->jobs, "Episodes recorded in parallel processes")->check(CLI::Range(1, 256))->capture_default_str();
@@ -225,11 +353,14 @@ CommandSpec spec() {
                            "instead of the simulator's true ones, and cite it in meta.json");
             auto* hz_opt = app.add_option("--control-hz", o->control_hz, "Control/recording rate (10-20 Hz)")
                                ->check(CLI::Range(10.0, 20.0))->capture_default_str();
-            app.add_option("--time-limit", o->time_limit, "Override the task's time limit (s)");
+            app.add_option("--time-limit", o->time_limit, "Override the task's time limit (s); real rig: an episode's limit (300)");
             app.add_flag("--raycast", o->raycast, "Render with mj_ray instead of the EGL offscreen renderer");
             app.add_flag("--no-images", o->no_images, "Record low-dim data only (no cameras)");
             app.add_option("--png-level", o->png_level, "PNG compression level 0-9")->check(CLI::Range(0, 9))->capture_default_str();
-            return [o, res, res_opt, wrist_opt, calib_opt, hz_opt] {
+            app.add_option("--who", o->who, "Real rig: the person teleoperating (recorded as the operator)")->capture_default_str();
+            app.add_option("--session-seconds", o->session_seconds, "Real rig: end the session after this long (0: no limit)")
+                ->capture_default_str();
+            return [o, res, res_opt, wrist_opt, calib_opt, hz_opt, episodes_opt] {
               int w = 0, h = 0;
               char x = 0;
               if (std::sscanf(res->c_str(), "%d%c%d", &w, &x, &h) != 3 || (x != 'x' && x != 'X'))
@@ -238,8 +369,13 @@ CommandSpec spec() {
               o->height = h;
               if (!o->rig.empty()) {
                 if (!o->backend.empty()) throw UsageError("give either --backend or --rig, not both");
-                const hw::Rig rig = load_drivable_rig(o->rig, "dq collect");
+                const hw::Rig rig = load_drivable_rig(o->rig, "dq collect", /*real_ok=*/true);
                 o->backend = rig.backend;
+                if (rig.backend == "real") {
+                  if (calib_opt->count() == 0) o->calib = rig.calibration;
+                  o->episodes_given = episodes_opt->count() > 0;
+                  return run_collect_real(*o, rig);
+                }
                 if (res_opt->count() == 0) o->width = rig.sim.width, o->height = rig.sim.height;
                 if (wrist_opt->count() == 0) o->wrist = rig.sim.wrist;
                 if (hz_opt->count() == 0) o->control_hz = rig.control_hz;

@@ -177,7 +177,7 @@ bool Glove::read(GloveFrame* out, double timeout_s) {
     while (buf_pos_ < buf_len_)
       if (parser_.feed(buf_[buf_pos_++], out)) return true;
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - clock::now()).count();
-    if (left <= 0) return false;
+    if (left < 0) return false;  // 0: one poll without waiting (timeout_s 0 still reads what arrived)
     pollfd p{fd_, POLLIN, 0};
     const int r = poll(&p, 1, static_cast<int>(left));
     if (r < 0 && errno == EINTR) continue;

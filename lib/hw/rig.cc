@@ -165,8 +165,12 @@ DeviceStatus check_camera(const Rig& rig, const CameraSpec& c, const CheckOption
 }  // namespace
 
 Rig parse_rig(const std::string& text, const std::string& where) {
-  const nlohmann::json j = config::parse_yaml(text, where);
+  nlohmann::json j = config::parse_yaml(text, where);
   if (!j.is_object()) throw Error(where, "a rig file is a YAML map (backend: ..., cameras: ...)");
+  // A TCP port is written as a number (vr: {port: 8443}); the field holds serial devices too.
+  for (const char* dev : {"arm", "hand", "glove", "vr"})
+    if (j.contains(dev) && j[dev].is_object() && j[dev].contains("port") && j[dev]["port"].is_number_integer())
+      j[dev]["port"] = std::to_string(j[dev]["port"].get<int64_t>());
   Rig r;
   config_table::from_json(j, r, where);
   r.path = where;

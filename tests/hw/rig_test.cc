@@ -45,6 +45,7 @@ cameras:
   ASSERT_EQ(r.cameras.size(), 2u);
   EXPECT_EQ(r.cameras[0].serial, "750612070851");
   EXPECT_EQ(r.cameras[0].driver, "realsense");
+  EXPECT_EQ(parse_rig("backend: sim\nvr: {driver: webxr, port: 8443}\n", "rig.yaml").vr->port, "8443");
   const Rig s = parse_rig("backend: sim\n", "rig.yaml");
   EXPECT_EQ(s.sim.width, 640);
   EXPECT_TRUE(s.sim.wrist);

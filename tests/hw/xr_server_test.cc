@@ -6,66 +6,28 @@
 
 #include <gtest/gtest.h>
 
-#include <chrono>
-#include <thread>
-
-#include <boost/asio/connect.hpp>
-#include <boost/asio/ip/tcp.hpp>
-#include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-#include <boost/beast/websocket.hpp>
+#include <boost/beast/core/error.hpp>
 #include <fmt/format.h>
+
+#include "tests/testing/xr_client.h"
 
 namespace dq::hw {
 namespace {
 
-namespace net = boost::asio;
 namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
-using tcp = net::ip::tcp;
-
-struct Client {
-  net::io_context io;
-  websocket::stream<tcp::socket> ws{io};
-  // Throws on a refused handshake.
-  Client(int port, const std::string& origin, const std::string& target) {
-    ws.next_layer().connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
-    ws.set_option(websocket::stream_base::decorator([origin](websocket::request_type& r) {
-      if (!origin.empty()) r.set(http::field::origin, origin);
-    }));
-    ws.handshake(fmt::format("localhost:{}", port), target);
-  }
-  void send(const std::string& m) { ws.write(net::buffer(m)); }
-};
+using Client = testing::XrClient;
+using testing::wait_for;
 
 std::string msg(double x, bool pause = false) {
   return fmt::format(R"({{"v": 1, "t": 0, "pose": [{}, 1.2, -0.3, 0, 0, 0, 1], "buttons": [{{"pressed": false, "value": 0}}, {{"pressed": {}, "value": 0}}]}})",
                      x, pause ? "true" : "false");
 }
 
-template <class F>
-bool wait_for(F f, double seconds = 2.0) {
-  const auto t0 = std::chrono::steady_clock::now();
-  while (std::chrono::steady_clock::now() - t0 < std::chrono::duration<double>(seconds)) {
-    if (f()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  return f();
-}
-
 std::string get_page(int port) {
-  net::io_context io;
-  tcp::socket s(io);
-  s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
-  http::request<http::empty_body> req{http::verb::get, "/", 11};
-  req.set(http::field::host, "localhost");
-  http::write(s, req);
-  beast::flat_buffer b;
-  http::response<http::string_body> res;
-  http::read(s, b, res);
-  EXPECT_EQ(res.result(), http::status::ok);
-  return res.body();
+  int status = 0;
+  std::string page = testing::xr_get_page(port, &status);
+  EXPECT_EQ(status, 200);
+  return page;
 }
 
 TEST(XrServer, ThePageCarriesTheTokenAndItsOriginStreamsFrames) {

@@ -1,0 +1,194 @@
+// The teleoperated recording loop (teleop_session.h).
+#include "hw/teleop_session.h"
+
+#include <chrono>
+#include <ctime>
+
+#include <fmt/format.h>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "data_formats/episode.h"
+
+namespace dq::hw {
+
+namespace {
+
+std::string one_line(const std::exception& e) {
+  if (const auto* d = dynamic_cast<const Error*>(&e); d && !d->where().empty()) return d->where() + ": " + d->what();
+  return e.what();
+}
+
+Eigen::Matrix3d rotation_of(const std::array<double, 7>& tcp) {
+  return Eigen::Quaterniond(tcp[3], tcp[4], tcp[5], tcp[6]).normalized().toRotationMatrix();
+}
+
+class Session {
+ public:
+  Session(Backend& b, XrServer& xr, const HandInput& hand, const TeleopOptions& o)
+      : b_(b), xr_(xr), hand_(hand), o_(o), meta_(b.describe()) {
+    if (o.task.empty()) throw Error("dq collect", "a teleoperated recording needs a task name");
+    meta_.task = o.task;
+    meta_.operator_name = o.operator_name;
+    for (auto it = o.extra.begin(); o.extra.is_object() && it != o.extra.end(); ++it) meta_.extra[it.key()] = it.value();
+    meta_.extra["teleop"] = {{"input", "webxr"},
+                             {"scale", o.teleop.scale},
+                             {"pause_button", o.teleop.pause_button},
+                             {"max_speed", o.teleop.max_speed},
+                             {"max_angular_speed", o.teleop.max_angular_speed}};
+    fs::make_dirs(o.out);
+  }
+
+  TeleopReport run() {
+    const double dt = 1.0 / meta_.control_rate_hz;
+    const double start = xr_clock_s();
+    double last_status = start, last_seen = -1;
+    b_.read_state(state_);
+    XrTeleop tele(o_.teleop, Eigen::Vector3d(state_.tcp[0], state_.tcp[1], state_.tcp[2]), rotation_of(state_.tcp));
+    hand_q_ = state_.hand;
+    bool have_xr = false;
+    XrFrame xf;
+    try {
+      for (;;) {
+        const auto tick0 = std::chrono::steady_clock::now();
+        const double now = xr_clock_s();
+        // Inputs: the controller, its buttons' edges, the keys, the hand.
+        double at = 0;
+        if (xr_.latest(&xf, &at) && at != last_seen) {
+          tele.on_frame(xf, at);
+          last_seen = at;
+          have_xr = true;
+        }
+        tele.update(now, dt);
+        if (tele.state() == XrTeleop::State::kLost) throw Error("vr", "the controller stream was lost");
+        TeleopKey key = o_.keys ? o_.keys() : TeleopKey::kNone;
+        const bool a = have_xr && xf.button(o_.start_button), bb = have_xr && xf.button(o_.failure_button);
+        if (key == TeleopKey::kNone && a && !a_was_) key = writer_ ? TeleopKey::kSuccess : TeleopKey::kStart;
+        if (key == TeleopKey::kNone && bb && !b_was_ && writer_) key = TeleopKey::kFailure;
+        a_was_ = a, b_was_ = bb;
+        std::array<double, episode::kHandDof> q{};
+        if (hand_ && hand_(have_xr ? &xf : nullptr, &q)) hand_q_ = q;
+        // Episode control.
+        if (key == TeleopKey::kQuit) {
+          if (writer_) end("aborted", "the session was quit while recording");
+          rep_.stop = "quit";
+          break;
+        }
+        if (key == TeleopKey::kStart && !writer_) begin(now);
+        if (writer_ && key == TeleopKey::kSuccess) end("success", "");
+        if (writer_ && key == TeleopKey::kFailure) end("failure", "");
+        if (writer_ && key == TeleopKey::kDiscard) end("aborted", "discarded by the operator");
+        if (writer_ && now - ep_start_ > o_.max_episode_s)
+          end("failure", fmt::format("ended after the episode time limit ({:.0f} s)", o_.max_episode_s));
+        if (o_.episodes > 0 && rep_.recorded >= o_.episodes) {
+          rep_.stop = "episodes";
+          break;
+        }
+        if (o_.max_session_s > 0 && now - start > o_.max_session_s) {
+          if (writer_) end("aborted", "the session time limit was reached while recording");
+          rep_.stop = "time limit";
+          break;
+        }
+        // The robot: observe, command, record, wait for the period.
+        double stamp = 0;
+        b_.capture(images_, &stamp);
+        b_.read_state(state_);
+        const Eigen::Vector3d& p = tele.target_position();
+        const Eigen::Quaterniond qt(tele.target_rotation());
+        const std::array<double, 7> target{p.x(), p.y(), p.z(), qt.w(), qt.x(), qt.y(), qt.z()};
+        b_.command({target}, hand_q_);
+        if (writer_) {
+          episode::Frame f;
+          f.t = now - ep_start_;
+          f.tcp = state_.tcp;
+          f.joints = state_.joints;
+          f.hand = state_.hand;
+          f.action_tcp = target;
+          f.action_hand = hand_q_;
+          f.clutch = tele.state() == XrTeleop::State::kFollowing ? 1 : 0;
+          f.buttons = 0;
+          if (have_xr)
+            for (size_t i = 0; i < xf.pressed.size() && i < 32; ++i)
+              if (xf.pressed[i]) f.buttons |= 1u << i;
+          writer_->append(f, images_);
+          ++frames_;
+        }
+        ++rep_.ticks;
+        if (std::chrono::duration<double>(std::chrono::steady_clock::now() - tick0).count() > dt) ++rep_.missed_deadlines;
+        if (o_.status && now - last_status >= 1.0) {
+          last_status = now;
+          const auto st = xr_.stats();
+          o_.status(fmt::format("{} | {} | {} | {} recorded ({} ok) | vr {} frames{} | {} missed deadlines",
+                                writer_ ? fmt::format("recording {} frame {}", name_, frames_) : "idle (A / s: start)",
+                                xr_state_name(tele.state()), xr_.connected() ? "controller connected" : "no controller",
+                                rep_.recorded, rep_.succeeded, st.frames,
+                                st.dropped_malformed + st.dropped_flood ? fmt::format(", {} dropped", st.dropped_malformed + st.dropped_flood) : "",
+                                rep_.missed_deadlines));
+        }
+        b_.advance();
+      }
+    } catch (const std::exception& e) {
+      b_.safe_stop();
+      rep_.error = one_line(e);
+      rep_.stop = rep_.error;
+      if (writer_) {
+        try {
+          end("aborted", "stopped by a fault: " + rep_.error);
+        } catch (const std::exception&) {
+          writer_.reset();  // the frames so far are on disk; the episode stays un-annotated
+        }
+      }
+    }
+    try {
+      episode::Dataset::write_index(o_.out);
+    } catch (const std::exception&) {
+    }
+    return rep_;
+  }
+
+ private:
+  void begin(double now) {
+    name_ = episode::Dataset::next_episode_name(o_.out);
+    episode::Meta m = meta_;
+    m.start_time_unix = static_cast<double>(std::time(nullptr));
+    writer_ = std::make_unique<episode::Writer>(std::filesystem::path(o_.out) / name_, m);
+    ep_start_ = now;
+    frames_ = 0;
+  }
+  void end(const std::string& outcome, const std::string& notes) {
+    episode::Annotations a;
+    a.outcome = outcome;
+    a.notes = notes;
+    a.extra["frames"] = frames_;
+    auto w = std::move(writer_);
+    w->close(a);
+    rep_.episodes.push_back(name_);
+    ++rep_.recorded;
+    rep_.succeeded += outcome == "success";
+    rep_.failed += outcome == "failure";
+    rep_.aborted += outcome == "aborted";
+  }
+
+  Backend& b_;
+  XrServer& xr_;
+  const HandInput& hand_;
+  const TeleopOptions& o_;
+  episode::Meta meta_;
+  RobotState state_;
+  std::vector<episode::CameraFrame> images_;
+  std::array<double, episode::kHandDof> hand_q_{};
+  std::unique_ptr<episode::Writer> writer_;
+  std::string name_;
+  double ep_start_ = 0;
+  int64_t frames_ = 0;
+  bool a_was_ = false, b_was_ = false;
+  TeleopReport rep_;
+};
+
+}  // namespace
+
+TeleopReport run_teleop_session(Backend& backend, XrServer& xr, const HandInput& hand, const TeleopOptions& opt) {
+  return Session(backend, xr, hand, opt).run();
+}
+
+}  // namespace dq::hw

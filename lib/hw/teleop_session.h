@@ -1,0 +1,61 @@
+// dq/hw: recording demonstrations on a rig by teleoperation (the paper's §III-A): each control
+// tick the VR controller's pose (XrServer -> XrTeleop, with its pause clutch) becomes the arm's
+// TCP target and the hand input (the glove through its operator calibration, or hand tracking
+// retargeted) the hand's joint targets; the backend's cameras and state are recorded with those
+// commands, frame by frame, into a dataset in the episode format.
+//
+// Episodes are started and ended by the operator: with the controller's buttons (A starts an
+// episode, and ends it as a success; B ends it as a failure) or with keys polled from the caller
+// (the terminal in dq collect). "Discard" ends an episode as outcome "aborted" with a note — a
+// recording is never deleted. Per frame: the clutch (1 while the arm follows the controller, 0
+// while paused, waiting or stale) and the controller's buttons as a bit mask.
+//
+// Faults: a VR stream lost for XrTeleopConfig::lost_s, a glove that vanishes, or a device error
+// from the backend stop the arm (Backend::safe_stop), close the episode being recorded as
+// "aborted" with the reason in its notes (every frame written so far is kept — the writer commits
+// each frame), and end the session with that reason (TeleopReport::error).
+#pragma once
+#include <array>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hw/backend.h"
+#include "hw/xr_server.h"
+#include "hw/xr_teleop.h"
+
+namespace dq::hw {
+
+enum class TeleopKey { kNone, kStart, kSuccess, kFailure, kDiscard, kQuit };
+
+// The hand's joint targets each tick: true and `q` set when a new reading arrived (the last
+// targets are kept otherwise). Throws dq::Error when the input device is gone.
+using HandInput = std::function<bool(const XrFrame* latest_xr, std::array<double, episode::kHandDof>* q)>;
+
+struct TeleopOptions {
+  std::string task;
+  std::string operator_name = "operator";
+  std::string out;         // dataset folder (created; numbering continues)
+  int episodes = 0;        // stop after this many recorded episodes (0: until quit)
+  double max_episode_s = 300;  // an episode running this long ends as a failure
+  double max_session_s = 0;    // 0: no limit (tests)
+  XrTeleopConfig teleop;
+  int start_button = 4;    // xr-standard A: start, and end as a success
+  int failure_button = 5;  // xr-standard B: end as a failure
+  std::function<TeleopKey()> keys;                  // polled each tick (may be empty)
+  std::function<void(const std::string&)> status;   // a status line about once a second (may be empty)
+  nlohmann::json extra;    // added to each episode's meta.json extra (rig, calibration, ...)
+};
+
+struct TeleopReport {
+  int recorded = 0, succeeded = 0, failed = 0, aborted = 0;
+  std::vector<std::string> episodes;  // names, in order
+  int64_t ticks = 0, missed_deadlines = 0;
+  std::string stop;   // why the session ended: "episodes", "quit", "time limit", or the error
+  std::string error;  // non-empty when a fault ended it
+};
+
+TeleopReport run_teleop_session(Backend& backend, XrServer& xr, const HandInput& hand, const TeleopOptions& opt);
+
+}  // namespace dq::hw

@@ -1,0 +1,176 @@
+// dq collect --rig on a real-backend rig, end to end against emulated peers on this machine: a
+// scripted controller (the served page's token and origin, WebSocket frames with poses and button
+// presses), an emulated gForce glove and ROHand on pseudo-terminals, the emulated arm and playback
+// cameras. The episode it records validates, starts and ends on the controller's A button, has the
+// clutch at 0 while the squeeze is held (the arm holds, and does not jump on release), and carries
+// the glove's mapped hand targets. An unplugged glove stops the arm, keeps the frames (outcome
+// aborted) and ends the session with one line naming the glove's port.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <fstream>
+#include <thread>
+
+#include <boost/asio/ip/tcp.hpp>
+
+#include "data_formats/episode.h"
+#include "hw/glove.h"
+#include "hw/glove_emulator.h"
+#include "hw/rohand_emulator.h"
+#include "tests/testing/testing.h"
+#include "tests/testing/xr_client.h"
+
+namespace dq::hw {
+namespace {
+
+int free_port() {
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::acceptor a(io, boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), 0));
+  return a.local_endpoint().port();
+}
+
+// A controller frame: the grip at XR x (metres; XR +X is the robot's -y), buttons 1 (squeeze) and 4 (A).
+std::string frame(double x, bool squeeze, bool a) {
+  return fmt::format(
+      R"({{"v": 1, "t": 0, "pose": [{}, 1.2, -0.3, 0, 0, 0, 1], "buttons": [{{"pressed": false, "value": 0}}, )"
+      R"({{"pressed": {}, "value": 0}}, {{"pressed": false, "value": 0}}, {{"pressed": false, "value": 0}}, )"
+      R"({{"pressed": {}, "value": 0}}, {{"pressed": false, "value": 0}}], "axes": [0, 0, 0, 0]}})",
+      x, squeeze ? "true" : "false", a ? "true" : "false");
+}
+
+struct Rig {
+  testing::TempDir tmp{"rigcollect"};
+  RoHandEmulator hand;
+  GloveEmulator glove{std::vector<std::array<uint16_t, kGloveChannels>>{{2000, 2000, 2000, 2000, 2000, 2000}}};
+  int port = free_port();
+  std::string path = (tmp / "rig.yaml").string(), out = (tmp / "data").string();
+  Rig() {
+    GloveCalibration cal;
+    cal.operator_name = "tester";
+    cal.open.fill(800);
+    cal.fist.fill(3200);
+    cal.save((tmp / "glove.json").string());
+    const std::string ep = testing::source_path("sample_data/pick_place/ep_000000").string();
+    std::ofstream(path) << "backend: real\ncontrol_hz: 10\narm: {driver: emulated}\nhand: {driver: rohand, port: "
+                        << hand.port() << "}\nglove: {driver: gforce, port: " << glove.port()
+                        << ", calibration: " << (tmp / "glove.json").string() << "}\nvr: {driver: webxr, port: " << port
+                        << "}\ncameras:\n  - {name: global_left, driver: playback, source: " << ep << "}\n";
+  }
+  // Connects as the page would: its token, its origin.
+  std::unique_ptr<testing::XrClient> connect() {
+    std::string page;
+    EXPECT_TRUE(testing::wait_for(
+        [&] {
+          try {
+            page = testing::xr_get_page(port);
+            return true;
+          } catch (const std::exception&) {
+            return false;
+          }
+        },
+        20.0));
+    const std::string key = "const token = \"";
+    const size_t at = page.find(key);
+    EXPECT_NE(at, std::string::npos);
+    const std::string token = at == std::string::npos ? "" : page.substr(at + key.size(), 32);
+    return std::make_unique<testing::XrClient>(port, fmt::format("http://localhost:{}", port), "/ws?token=" + token);
+  }
+};
+
+// Sends `frame(x(t), ...)` at 50 Hz for `seconds`; stops quietly once the session has closed the
+// connection (it ends when its episodes are recorded, or on a fault).
+template <class X>
+void stream(testing::XrClient& c, double seconds, X x, bool squeeze, bool a) {
+  const int n = static_cast<int>(seconds * 50);
+  for (int i = 0; i < n; ++i) {
+    try {
+      c.send(frame(x(static_cast<double>(i) / n), squeeze, a));
+    } catch (const std::exception&) {
+      return;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+}
+
+TEST(RigCollect, ATeleoperatedEpisodeWithPauseAndGlove) {
+  Rig rig;
+  testing::CliResult r{};
+  std::thread dq([&] {
+    r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--who", "tester", "--episodes", "1",
+                         "--session-seconds", "60", "--out", rig.out});
+  });
+  try {
+    auto c = rig.connect();
+    stream(*c, 0.4, [](double) { return 0.0; }, false, false);   // reference pose
+    stream(*c, 0.3, [](double) { return 0.0; }, false, true);    // A: start
+    stream(*c, 0.3, [](double) { return 0.0; }, false, false);
+    stream(*c, 1.0, [](double u) { return 0.05 * u; }, false, false);        // the arm follows: y -5 cm
+    stream(*c, 0.8, [](double u) { return 0.05 + 0.10 * u; }, true, false);  // paused: the hand moves, the arm holds
+    stream(*c, 1.0, [](double u) { return 0.15 + 0.05 * u; }, false, false); // released: y -5 cm more, no jump
+    stream(*c, 0.5, [](double) { return 0.20; }, false, false);
+    stream(*c, 0.3, [](double) { return 0.20; }, false, true);    // A: end as a success
+    stream(*c, 1.0, [](double) { return 0.20; }, false, false);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "controller: " << e.what();
+  }
+  dq.join();
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto ds = episode::Dataset::open(rig.out);
+  ASSERT_EQ(ds.episodes().size(), 1u);
+  const auto ep = ds.episode(0);
+  EXPECT_EQ(ep.annotations().outcome, "success");
+  EXPECT_EQ(ep.meta().source, "real");
+  EXPECT_EQ(ep.meta().operator_name, "tester");
+  EXPECT_EQ(ep.meta().task, "pick_place");
+  ASSERT_GE(ep.num_frames(), 30);
+  const double y0 = ep.frame(0).action_tcp[1];
+  int paused = 0;
+  double max_step = 0;
+  for (int64_t i = 0; i < ep.num_frames(); ++i) {
+    paused += ep.frame(i).clutch == 0;
+    if (i > 0) max_step = std::max(max_step, std::abs(ep.frame(i).action_tcp[1] - ep.frame(i - 1).action_tcp[1]));
+  }
+  EXPECT_GE(paused, 5);                                   // ~0.8 s of squeeze at 10 Hz
+  const auto& last = ep.frame(ep.num_frames() - 1);
+  EXPECT_NEAR(last.action_tcp[1] - y0, -0.10, 0.015);     // 5 + 5 cm, the paused 10 cm not applied
+  EXPECT_LE(max_step, 0.25 * 0.1 + 1e-6);                 // never faster than the teleop limit
+  EXPECT_NEAR(last.tcp[1], last.action_tcp[1], 0.01);     // the arm followed
+  // The glove's 2000 of 800..3200 is half closed: every hand target half-way through its range.
+  const auto& ranges = episode::rohand_default_ranges();
+  for (int j = 0; j < 6; ++j)
+    EXPECT_NEAR(last.action_hand[j], 0.5 * (ranges[j].open_rad + ranges[j].bent_rad), 0.02) << j;
+  EXPECT_GE(rig.hand.target_writes(), 1);
+  auto v = testing::run_dq({"data", "validate", rig.out});
+  EXPECT_EQ(v.code, 0) << v.out << v.err;
+}
+
+TEST(RigCollect, AnUnpluggedGloveStopsTheArmAndKeepsTheFrames) {
+  Rig rig;
+  testing::CliResult r{};
+  std::thread dq([&] {
+    r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--session-seconds", "30", "--out", rig.out});
+  });
+  try {
+    auto c = rig.connect();
+    stream(*c, 0.4, [](double) { return 0.0; }, false, false);
+    stream(*c, 0.3, [](double) { return 0.0; }, false, true);  // A: start
+    stream(*c, 0.8, [](double u) { return 0.03 * u; }, false, false);
+    rig.glove.unplug();
+    stream(*c, 0.8, [](double) { return 0.03; }, false, false);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "controller: " << e.what();
+  }
+  dq.join();
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find(rig.glove.port()), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("stopped the arm"), std::string::npos) << r.err;
+  const auto ds = episode::Dataset::open(rig.out);
+  ASSERT_EQ(ds.episodes().size(), 1u);
+  const auto ep = ds.episode(0);
+  EXPECT_EQ(ep.annotations().outcome, "aborted");
+  EXPECT_NE(ep.annotations().notes.find("fault"), std::string::npos);
+  EXPECT_GE(ep.num_frames(), 5);
+}
+
+}  // namespace
+}  // namespace dq::hw

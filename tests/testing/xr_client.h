@@ -1,0 +1,62 @@
+// Test helper: a scripted WebXR controller — a WebSocket client of hw::XrServer (Boost.Beast) on
+// 127.0.0.1, as the served page is in the headset — and a plain HTTP GET of the page.
+// Header-only: included by the tests that talk to the server (Boost.Beast is heavy).
+#pragma once
+#include <chrono>
+#include <string>
+#include <thread>
+
+#include <boost/asio/connect.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <fmt/format.h>
+
+namespace dq::testing {
+
+struct XrClient {
+  boost::asio::io_context io;
+  boost::beast::websocket::stream<boost::asio::ip::tcp::socket> ws{io};
+  // Connects to ws://127.0.0.1:port<target> sending `origin` (none if empty); throws
+  // boost::beast::system_error on a refused handshake.
+  XrClient(int port, const std::string& origin, const std::string& target) {
+    namespace http = boost::beast::http;
+    ws.next_layer().connect(
+        boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
+    ws.set_option(boost::beast::websocket::stream_base::decorator([origin](boost::beast::websocket::request_type& r) {
+      if (!origin.empty()) r.set(http::field::origin, origin);
+    }));
+    ws.handshake(fmt::format("localhost:{}", port), target);
+  }
+  void send(const std::string& m) { ws.write(boost::asio::buffer(m)); }
+};
+
+// GET / from the server: the page (status checked by the caller through `status`).
+inline std::string xr_get_page(int port, int* status = nullptr) {
+  namespace http = boost::beast::http;
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::socket s(io);
+  s.connect(boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
+  http::request<http::empty_body> req{http::verb::get, "/", 11};
+  req.set(http::field::host, "localhost");
+  http::write(s, req);
+  boost::beast::flat_buffer b;
+  http::response<http::string_body> res;
+  http::read(s, b, res);
+  if (status) *status = static_cast<int>(res.result_int());
+  return res.body();
+}
+
+// Polls f every 5 ms until it holds or `seconds` pass; returns its last value.
+template <class F>
+bool wait_for(F f, double seconds = 2.0) {
+  const auto t0 = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::duration<double>(seconds)) {
+    if (f()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return f();
+}
+
+}  // namespace dq::testing
