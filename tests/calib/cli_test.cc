@@ -83,7 +83,6 @@ TEST(RigCli, ARealRigIsRefusedByEveryCommandThatDrivesTheRobot) {
   std::ofstream(rig) << "backend: real\narm: {driver: flexiv, serial: Rizon4-1}\n";
   const std::string out = (tmp / "out").string();
   for (const auto& args : std::vector<std::vector<std::string>>{
-           {"collect", "--rig", rig.string(), "--task", "pick_place", "--out", out},
            {"eval", "--rig", rig.string(), "nothing.yaml", "--out", out}}) {
     auto r = run_dq(args);
     EXPECT_EQ(r.code, 1) << args[0] << ": " << r.err;
@@ -91,11 +90,16 @@ TEST(RigCli, ARealRigIsRefusedByEveryCommandThatDrivesTheRobot) {
     EXPECT_NE(r.err.find(rig.string()), std::string::npos) << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
-  // dq deploy drives a real rig (tests/cli/rig_deploy_test.cc), but not one it lacks a driver for.
-  auto r = run_dq({"deploy", "--rig", rig.string(), "--ckpt", testing::source_path("sample_data/policies/pick_place_dqrise").string()});
-  EXPECT_EQ(r.code, 1) << r.err;
-  EXPECT_NE(r.err.find(rig.string()), std::string::npos) << r.err;
-  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  // dq deploy and dq collect drive a real rig (tests/cli/rig_deploy_test.cc, rig_collect_test.cc), but
+  // not one they lack a driver or a device for: one line naming the rig file.
+  for (const auto& args : std::vector<std::vector<std::string>>{
+           {"deploy", "--rig", rig.string(), "--ckpt", testing::source_path("sample_data/policies/pick_place_dqrise").string()},
+           {"collect", "--rig", rig.string(), "--task", "pick_place", "--out", out}}) {
+    auto r = run_dq(args);
+    EXPECT_EQ(r.code, 1) << args[0] << ": " << r.err;
+    EXPECT_NE(r.err.find(rig.string()), std::string::npos) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
 }
 
 TEST(CalibrateCli, BadInputExitsOneWithOneLine) {

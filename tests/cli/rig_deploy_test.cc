@@ -1,7 +1,8 @@
 // dq deploy --rig on a real-backend rig, end to end against emulated peers: the shipped policy
 // sees a recorded episode's cameras (playback), drives the emulated arm and an emulated ROHand on
 // a pseudo-terminal, and the rollout is recorded; a hand that stops answering ends the run with the
-// arm stopped and one line naming the port; collect and eval refuse a real rig in one line.
+// arm stopped and one line naming the port; collect on a rig without a VR controller is refused in
+// one line.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -45,7 +46,7 @@ TEST(RigDeploy, TheShippedPolicyDrivesTheEmulatedRig) {
   EXPECT_TRUE(std::filesystem::exists(tmp / "out" / "deploy_report.json"));
 }
 
-TEST(RigDeploy, AHandFaultStopsTheRunAndCollectRefusesARealRig) {
+TEST(RigDeploy, AHandFaultStopsTheRunAndCollectWithoutAControllerIsRefused) {
   testing::TempDir tmp("rigdeploy");
   RoHandEmulator hand;
   const auto rig = (tmp / "rig.yaml").string();
