@@ -2,7 +2,9 @@
 
 #include <cctype>
 #include <cstdio>
+#include <map>
 #include <memory>
+#include <optional>
 
 #include <fmt/format.h>
 
@@ -31,6 +33,7 @@ using nlohmann::json;
 
 struct Opts {
   std::string protocol, out, record, calib, rig;
+  std::optional<hw::Rig> real_rig;  // --rig with backend: real (trials on the rig, scored by the operator)
   int jobs = 1;
   int width = 0, height = 0;  // 0: each policy's training resolution (320x240 for runs without it)
   int inference_steps = -1;   // -1: each policy's protocol option, else the trained value
@@ -90,29 +93,68 @@ std::string rel_to_out(const Opts& o, const stdfs::path& path) {
   return stdfs::absolute(path).lexically_normal().lexically_relative(stdfs::absolute(o.out).lexically_normal()).generic_string();
 }
 
+// The operator's answers on a real rig: lines from stdin (a terminal, or a pipe for scripted runs).
+// Returns false at the end of the input.
+bool operator_line(const std::string& prompt, std::string* line) {
+  std::fprintf(stderr, "%s ", prompt.c_str());
+  std::fflush(stderr);
+  char buf[256];
+  if (!std::fgets(buf, sizeof buf, stdin)) return false;
+  *line = buf;
+  while (!line->empty() && (line->back() == '\n' || line->back() == '\r' || line->back() == ' ')) line->pop_back();
+  return true;
+}
+
+// Asks until the answer is y or n; throws at the end of the input (the trial is then not written,
+// so a rerun asks again).
+bool operator_scores(const std::string& question) {
+  std::string a;
+  for (;;) {
+    if (!operator_line(question + " [y/n]", &a)) throw Error("dq eval", "the operator's input ended before the trial was scored");
+    if (a == "y" || a == "Y" || a == "yes") return true;
+    if (a == "n" || a == "N" || a == "no") return false;
+  }
+}
+
 deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEntry& pol, const PolicyPlan& plan, int trial,
                               const Opts& o, bool warn_cameras) {
   deploy::PolicyRunner runner(pol.ckpt);
   runner.set_inference_steps(plan.inference_steps);  // checked by the parent
-  hw::SimBackendOptions so;
-  so.task = p.task;
-  so.seed = p.seeds[trial];
-  so.width = plan.res.width;
-  so.height = plan.res.height;
-  so.allow_egl = !o.no_egl;
+  std::map<std::string, std::array<double, 16>> base_T_cam;
+  nlohmann::json calibration;
   if (!o.calib.empty()) {
     const calib::Calibration cal = calib::load_calibration(o.calib);
-    for (const auto& [name, T] : calib::fixed_extrinsics(cal)) so.base_T_cam[name] = T;
-    so.calibration = calib::citation(cal);
+    for (const auto& [name, T] : calib::fixed_extrinsics(cal)) base_T_cam[name] = T;
+    calibration = calib::citation(cal);
   }
   // Inference: sync by default (deterministic trials; the simulated clock pauses during
   // inference); a policy entry may ask for {inference: async}, which paces the cell in real
-  // time (and makes the outcome depend on the machine's speed and load, e.g. --jobs).
+  // time (and makes the outcome depend on the machine's speed and load, e.g. --jobs). A real rig
+  // always runs in real time.
   deploy::LoopConfig lc;
   if (pol.inference) lc.inference = deploy::parse_inference_mode(*pol.inference);
-  so.realtime = lc.inference == deploy::InferenceMode::kAsync;
-  if (pol.realtime) so.realtime = *pol.realtime;
-  auto backend = hw::make_sim_backend(so);
+  bool realtime = lc.inference == deploy::InferenceMode::kAsync;
+  if (pol.realtime) realtime = *pol.realtime;
+  std::unique_ptr<hw::Backend> backend;
+  if (o.real_rig) {
+    hw::RealBackendOptions ro;
+    ro.rig = *o.real_rig;
+    ro.base_T_cam = base_T_cam;
+    ro.calibration = calibration;
+    backend = hw::make_real_backend(ro);
+    realtime = true;
+  } else {
+    hw::SimBackendOptions so;
+    so.task = p.task;
+    so.seed = p.seeds[trial];
+    so.width = plan.res.width;
+    so.height = plan.res.height;
+    so.allow_egl = !o.no_egl;
+    so.base_T_cam = base_T_cam;
+    so.calibration = calibration;
+    so.realtime = realtime;
+    backend = hw::make_sim_backend(so);
+  }
   const episode::Meta live = backend->describe();
   const auto cam_diff = deploy::camera_differences(runner.trained_cameras(), live.cameras);
   if (warn_cameras && !cam_diff.empty()) log::warn("policy '{}': {}", pol.name, deploy::camera_warning(cam_diff, pol.ckpt));
@@ -145,8 +187,9 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
                          {"ensemble", ensemble},
                          {"replan_every", lc.replan_every},
                          {"inference", deploy::to_string(lc.inference)},
-                         {"realtime", so.realtime},
+                         {"realtime", realtime},
                          {"inference_steps", runner.inference_steps()}};
+    if (o.real_rig) m.task = p.task;
     m.extra["eval"] = {{"protocol", o.protocol}, {"trial", trial}, {"seed", p.seeds[trial]}};
     rec = std::make_unique<episode::Writer>(ep_dir, m);
   }
@@ -159,6 +202,10 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   r.steps = rep.steps;
   for (const auto& name : p.phases) {
     bool ok = false, known = false;
+    if (o.real_rig) {  // on the rig, the operator judges each phase
+      ok = operator_scores(fmt::format("trial {} ({}): phase '{}' reached?", trial, pol.name, name));
+      known = true;
+    }
     for (const auto& ph : rep.phases)
       if (ph.name == name) {
         ok = ph.success;
@@ -168,7 +215,8 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
     r.phases.push_back({name, ok});
   }
   r.extra = rep.to_json();
-  r.extra["realtime"] = so.realtime;
+  if (o.real_rig) r.extra["scored_by"] = "operator";
+  r.extra["realtime"] = realtime;
   r.extra["inference_steps"] = runner.inference_steps();
   r.extra["ensemble"] = ensemble;
   r.extra["replan_every"] = lc.replan_every;
@@ -278,9 +326,12 @@ std::vector<PolicyPlan> plan_policies(const deploy::Protocol& p, const Opts& o) 
 
 int run_eval(const Opts& o) {
   auto p = deploy::load_protocol(o.protocol);
-  if (p.backend != "sim")
-    throw Error(o.protocol, "backend '" + p.backend + "': only the simulated backend is available in this build");
+  if (p.backend != "sim" && p.backend != "real")
+    throw Error(o.protocol, "backend '" + p.backend + "': sim, or real (with --rig rig.yaml)");
+  if (p.backend == "real" && !o.real_rig)
+    throw Error(o.protocol, "backend real: give the rig with --rig rig.yaml (a rig with backend: real)");
   if (o.jobs < 1) throw UsageError("--jobs must be >= 1");
+  if (o.real_rig && o.jobs > 1) throw UsageError("--jobs: trials on a real rig run one at a time");
   if (o.width < 0 || o.height < 0) throw UsageError("--width / --height must be positive");
   for (const auto& pol : p.policies)
     if (!stdfs::exists(stdfs::path(pol.ckpt) / "run.json")) throw Error(pol.ckpt, "policy '" + pol.name + "': not a dq train run");
@@ -319,7 +370,31 @@ int run_eval(const Opts& o) {
       if (!seen[todo[i].first]) first[i] = seen[todo[i].first] = true;
   }
   Progress prog("eval", static_cast<int64_t>(todo.size()), "trials");
-  if (o.jobs == 1 || todo.size() <= 1) {
+  if (o.real_rig) {
+    // One trial at a time: the operator sets the scene, starts the trial, and scores its phases.
+    // The devices are connected once first, so a rig that does not answer fails before any prompt.
+    {
+      hw::RealBackendOptions ro;
+      ro.rig = *o.real_rig;
+      hw::make_real_backend(ro);
+    }
+    deploy::install_signal_handlers();
+    for (size_t i = 0; i < todo.size(); ++i) {
+      auto [k, t] = todo[i];
+      std::string line;
+      const bool more = operator_line(fmt::format("trial {} of {} ({}): set the scene for placement {} and press Enter "
+                                                  "to start (q: stop here; rerun to resume)",
+                                                  t + 1, p.trials, p.policies[k].name, p.seeds[t]),
+                                      &line);
+      if (!more || line == "q") {
+        log::info("stopped with {} of {} trials to run; the same command resumes", todo.size() - i, todo.size());
+        break;
+      }
+      deploy::reset_stop_request();  // Ctrl-C ends a trial (the arm stops); the next one starts afresh
+      deploy::write_trial(o.out, run_trial(p, p.policies[k], plans[k], t, o, first[i]));
+      prog.advance();
+    }
+  } else if (o.jobs == 1 || todo.size() <= 1) {
     deploy::install_signal_handlers();
     for (size_t i = 0; i < todo.size(); ++i) {
       auto [k, t] = todo[i];
@@ -372,7 +447,11 @@ CommandSpec spec() {
           "--record DIR saves every trial as an episode, DIR/<policy>/ep_<trial> (one dataset per policy).\n"
           "--video writes OUT/videos/<policy>/trial_<k>.mp4 (or .png strip) and trial_<k>_plot.png (top view\n"
           "of the TCP path against the demonstrations, the task's objects, the hand code over time);\n"
-          "results.md links the failed trials' videos and plots.",
+          "results.md links the failed trials' videos and plots.\n"
+          "--rig rig.yaml with backend: real (or a protocol with backend: real) runs the trials on the rig:\n"
+          "before each trial the operator sets the scene and presses Enter (q stops; the same command\n"
+          "resumes), the policy runs for max_steps ticks (Ctrl-C ends the trial early, the arm stopped),\n"
+          "and the operator answers y/n per phase on stdin; the trial JSONs and the table are the same.",
           {"dq eval protocols/pick_place.yaml --out out/eval --jobs 2",
            "dq eval protocols/pick_place.yaml --out out/eval --record out/eval_rollouts --video --inference-steps 8"},
           [](CLI::App& app) {
@@ -387,8 +466,8 @@ CommandSpec spec() {
                            "Calibration folder (dq calibrate solve): the policies' clouds use its extrinsics instead "
                            "of the simulator's true ones");
             app.add_option("--rig", o->rig,
-                           "Rig description (rig.yaml): its backend must be one this build drives (sim), and its "
-                           "calibration is the default --calib");
+                           "Rig description (rig.yaml): its calibration is the default --calib; with backend: real the "
+                           "trials run on the rig, one at a time, and the operator scores each phase (y/n)");
             app.add_option("--record", o->record, "Save every trial as an episode under DIR/<policy>/ (one dataset per policy)");
             app.add_flag("--video", o->video, "Write a video (MP4, or PNG strip) and a plot per trial under OUT/videos/<policy>/");
             auto* steps = app.add_option("--inference-steps", o->inference_steps,
@@ -397,8 +476,9 @@ CommandSpec spec() {
             return [o, steps] {
               if (steps->count() && o->inference_steps < 0) throw UsageError("--inference-steps must be >= 0 (0: the trained value)");
               if (!o->rig.empty()) {
-                const hw::Rig rig = load_drivable_rig(o->rig, "dq eval");
+                const hw::Rig rig = load_drivable_rig(o->rig, "dq eval", /*real_ok=*/true);
                 if (o->calib.empty()) o->calib = rig.calibration;
+                if (rig.backend == "real") o->real_rig = rig;
               }
               return run_eval(*o);
             };

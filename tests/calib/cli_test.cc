@@ -77,28 +77,23 @@ TEST(CalibrateCli, CaptureAndSolveOnTheSimCell) {
   EXPECT_EQ(r.code, 2) << r.err;
 }
 
-TEST(RigCli, ARealRigIsRefusedByEveryCommandThatDrivesTheRobot) {
+TEST(RigCli, ARealRigWithoutItsDevicesIsRefusedInOneLine) {
   testing::TempDir tmp("rig_cli");
   const auto rig = tmp / "rig.yaml";
   std::ofstream(rig) << "backend: real\narm: {driver: flexiv, serial: Rizon4-1}\n";
-  const std::string out = (tmp / "out").string();
+  const std::string out = (tmp / "out").string(), ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  const auto proto = tmp / "protocol.yaml";
+  std::ofstream(proto) << "task: pick_place\ntrials: 1\nphases: [grasp]\npolicies:\n  - {name: P, ckpt: " << ckpt << "}\n";
+  // deploy, collect and eval drive a real rig (tests/cli/rig_*_test.cc), but not one they lack a
+  // driver or a device for: one line naming the rig file, before anything moves.
   for (const auto& args : std::vector<std::vector<std::string>>{
-           {"eval", "--rig", rig.string(), "nothing.yaml", "--out", out}}) {
+           {"deploy", "--rig", rig.string(), "--ckpt", ckpt},
+           {"collect", "--rig", rig.string(), "--task", "pick_place", "--out", out},
+           {"eval", "--rig", rig.string(), proto.string(), "--out", out}}) {
     auto r = run_dq(args);
     EXPECT_EQ(r.code, 1) << args[0] << ": " << r.err;
-    EXPECT_NE(r.err.find("backend 'real': dq " + args[0]), std::string::npos) << r.err;
-    EXPECT_NE(r.err.find(rig.string()), std::string::npos) << r.err;
-    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
-  }
-  // dq deploy and dq collect drive a real rig (tests/cli/rig_deploy_test.cc, rig_collect_test.cc), but
-  // not one they lack a driver or a device for: one line naming the rig file.
-  for (const auto& args : std::vector<std::vector<std::string>>{
-           {"deploy", "--rig", rig.string(), "--ckpt", testing::source_path("sample_data/policies/pick_place_dqrise").string()},
-           {"collect", "--rig", rig.string(), "--task", "pick_place", "--out", out}}) {
-    auto r = run_dq(args);
-    EXPECT_EQ(r.code, 1) << args[0] << ": " << r.err;
-    EXPECT_NE(r.err.find(rig.string()), std::string::npos) << r.err;
-    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_NE(r.err.find(rig.string()), std::string::npos) << args[0] << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args[0] << ": " << r.err;
   }
 }
 

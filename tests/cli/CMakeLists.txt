@@ -11,3 +11,6 @@ target_sources(test_cli_rig_deploy PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/r
 dq_add_test(cli rig_collect LIBS dq_cli dq_hw)
 target_sources(test_cli_rig_collect PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
 target_link_libraries(test_cli_rig_collect PRIVATE Boost::headers)
+# dq eval --rig on a real-backend rig: operator-scored trials (scripted stdin), resume.
+dq_add_test(cli rig_eval LIBS dq_cli dq_hw)
+target_sources(test_cli_rig_eval PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
