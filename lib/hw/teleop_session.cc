@@ -1,6 +1,7 @@
 // The teleoperated recording loop (teleop_session.h).
 #include "hw/teleop_session.h"
 
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 
@@ -112,6 +113,7 @@ class Session {
               if (xf.pressed[i]) f.buttons |= 1u << i;
           writer_->append(f, images_);
           ++frames_;
+          skews_ms_.push_back(1000.0 * (state_.stamp - stamp));  // the state read after the frames
         }
         ++rep_.ticks;
         if (std::chrono::duration<double>(std::chrono::steady_clock::now() - tick0).count() > dt) ++rep_.missed_deadlines;
@@ -160,6 +162,12 @@ class Session {
     a.outcome = outcome;
     a.notes = notes;
     a.extra["frames"] = frames_;
+    if (!skews_ms_.empty()) {  // how old the cameras' newest frame was when the state was read
+      std::sort(skews_ms_.begin(), skews_ms_.end());
+      a.extra["camera_to_state_ms"] = {{"median", skews_ms_[skews_ms_.size() / 2]}, {"max", skews_ms_.back()},
+                                       {"min", skews_ms_.front()}};
+    }
+    skews_ms_.clear();
     auto w = std::move(writer_);
     w->close(a);
     rep_.episodes.push_back(name_);
@@ -181,6 +189,7 @@ class Session {
   std::string name_;
   double ep_start_ = 0;
   int64_t frames_ = 0;
+  std::vector<double> skews_ms_;
   bool a_was_ = false, b_was_ = false;
   TeleopReport rep_;
 };

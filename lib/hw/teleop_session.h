@@ -8,7 +8,10 @@
 // episode, and ends it as a success; B ends it as a failure) or with keys polled from the caller
 // (the terminal in dq collect). "Discard" ends an episode as outcome "aborted" with a note — a
 // recording is never deleted. Per frame: the clutch (1 while the arm follows the controller, 0
-// while paused, waiting or stale) and the controller's buttons as a bit mask.
+// while paused, waiting or stale) and the controller's buttons as a bit mask. Each frame takes every
+// camera's newest frame (camera.h) and then reads the robot's state; how old the images were at
+// that read (state stamp - newest image stamp, both on the steady clock) is summarised per
+// episode in annotations.json extra.camera_to_state_ms {median, min, max}.
 //
 // Faults: a VR stream lost for XrTeleopConfig::lost_s, a glove that vanishes, or a device error
 // from the backend stop the arm (Backend::safe_stop), close the episode being recorded as

@@ -134,12 +134,18 @@ TEST(RigCollect, ATeleoperatedEpisodeWithPauseAndGlove) {
   const auto& last = ep.frame(ep.num_frames() - 1);
   EXPECT_NEAR(last.action_tcp[1] - y0, -0.10, 0.015);     // 5 + 5 cm, the paused 10 cm not applied
   EXPECT_LE(max_step, 0.25 * 0.1 + 1e-6);                 // never faster than the teleop limit
-  EXPECT_NEAR(last.tcp[1], last.action_tcp[1], 0.01);     // the arm followed
+  // The arm followed: within its lag behind a target moving at up to 0.25 m/s (tau 0.08 s: 2 cm) and a tick.
+  EXPECT_NEAR(last.tcp[1], last.action_tcp[1], 0.03);
   // The glove's 2000 of 800..3200 is half closed: every hand target half-way through its range.
   const auto& ranges = episode::rohand_default_ranges();
   for (int j = 0; j < 6; ++j)
     EXPECT_NEAR(last.action_hand[j], 0.5 * (ranges[j].open_rad + ranges[j].bent_rad), 0.02) << j;
   EXPECT_GE(rig.hand.target_writes(), 1);
+  // The images are at most about a camera period (10 Hz playback) older than the state read after them.
+  const auto& skew = ep.annotations().extra["camera_to_state_ms"];
+  ASSERT_TRUE(skew.is_object()) << ep.annotations().extra.dump();
+  EXPECT_GE(skew["min"].get<double>(), 0);
+  EXPECT_LT(skew["median"].get<double>(), 150);
   auto v = testing::run_dq({"data", "validate", rig.out});
   EXPECT_EQ(v.code, 0) << v.out << v.err;
 }
