@@ -22,6 +22,8 @@ PACKAGES=(
   libpng-dev zlib1g-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3 python3-numpy python3-pil
+  # the teleop page's test runs its JavaScript in a real browser (headless)
+  chromium
 )
 
 if [ "$(id -u)" -ne 0 ]; then

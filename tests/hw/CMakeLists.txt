@@ -12,3 +12,6 @@ target_link_libraries(test_hw_xr_server PRIVATE Boost::headers)
 dq_add_test(hw hand_retarget LIBS dq_hw)
 # The real backend's parts against emulated peers: emulated arm, playback cameras, an emulated ROHand.
 dq_add_test(hw real_backend LIBS dq_hw)
+# The WebXR page's own JavaScript in headless Chromium with a scripted navigator.xr (DevTools protocol).
+dq_add_test(hw xr_page LIBS dq_hw)
+target_link_libraries(test_hw_xr_page PRIVATE Boost::headers)
