@@ -209,6 +209,11 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
   hw::XrServer xr(xo);
   TerminalKeys keys;
   hw::TeleopOptions to;
+  if (rig.safety) {
+    to.teleop.box_min = Eigen::Vector3d(rig.safety->box_min[0], rig.safety->box_min[1], rig.safety->box_min[2]);
+    to.teleop.box_max = Eigen::Vector3d(rig.safety->box_max[0], rig.safety->box_max[1], rig.safety->box_max[2]);
+    to.teleop.max_speed = rig.safety->max_speed;
+  }
   to.task = o.task;
   to.operator_name = o.who;
   to.out = o.out;

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <optional>
 
 #include <fmt/format.h>
 
@@ -31,6 +32,7 @@ namespace stdfs = std::filesystem;
 
 struct Opts {
   std::string backend = "sim", rig, task, ckpt, record, replay, out, split, part, oracle, calib;
+  std::optional<hw::SafetySpec> safety;  // the rig's (--rig)
   bool seed_given = false, steps_given = false, inference_given = false;
   uint64_t seed = 0;
   int steps = 300, replan = 0;  // 0: the run's deploy.replan_every
@@ -394,6 +396,7 @@ int run_deploy(const Opts& o_in) {
   lc.hato_tau = o.hato_tau;
   lc.max_steps = o.steps;
   lc.watchdog_s = o.watchdog;
+  apply_safety(o.safety, &lc.safety);
   lc.seed = o.seed;
   if (mode == deploy::InferenceMode::kSync && realtime && !real)
     log::info("sync inference with real-time pacing: ticks with a policy call overrun their period");
@@ -504,6 +507,7 @@ CommandSpec spec() {
                 const hw::Rig rig = load_drivable_rig(o->rig, "dq deploy", /*real_ok=*/true);
                 o->backend = rig.backend;
                 if (o->calib.empty()) o->calib = rig.calibration;
+                o->safety = rig.safety;
               }
               o->seed_given = seed->count() > 0;
               o->steps_given = steps->count() > 0;

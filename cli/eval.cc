@@ -34,6 +34,7 @@ using nlohmann::json;
 struct Opts {
   std::string protocol, out, record, calib, rig;
   std::optional<hw::Rig> real_rig;  // --rig with backend: real (trials on the rig, scored by the operator)
+  std::optional<hw::SafetySpec> safety;  // the rig's (--rig)
   int jobs = 1;
   int width = 0, height = 0;  // 0: each policy's training resolution (320x240 for runs without it)
   int inference_steps = -1;   // -1: each policy's protocol option, else the trained value
@@ -159,6 +160,7 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   const auto cam_diff = deploy::camera_differences(runner.trained_cameras(), live.cameras);
   if (warn_cameras && !cam_diff.empty()) log::warn("policy '{}': {}", pol.name, deploy::camera_warning(cam_diff, pol.ckpt));
   lc.max_steps = p.max_steps;
+  apply_safety(o.safety, &lc.safety);
   lc.seed = p.seeds[trial];
   // Unset options take the run's recommended settings (its training config's deploy: section).
   const std::string ensemble = pol.ensemble.value_or(runner.deploy_defaults().ensemble);
@@ -479,6 +481,7 @@ CommandSpec spec() {
                 const hw::Rig rig = load_drivable_rig(o->rig, "dq eval", /*real_ok=*/true);
                 if (o->calib.empty()) o->calib = rig.calibration;
                 if (rig.backend == "real") o->real_rig = rig;
+                o->safety = rig.safety;
               }
               return run_eval(*o);
             };

@@ -15,4 +15,10 @@ hw::Rig load_drivable_rig(const std::string& path, const std::string& command, b
   return rig;
 }
 
+void apply_safety(const std::optional<hw::SafetySpec>& s, deploy::SafetyConfig* cfg) {
+  if (!s) return;
+  cfg->box_min = Eigen::Vector3d(s->box_min[0], s->box_min[1], s->box_min[2]);
+  cfg->box_max = Eigen::Vector3d(s->box_max[0], s->box_max[1], s->box_max[2]);
+}
+
 }  // namespace dq::cli

@@ -3,8 +3,10 @@
 // simulated cameras and the control rate. A flag given on the command line wins over the file;
 // --rig and --backend together are a usage error.
 #pragma once
+#include <optional>
 #include <string>
 
+#include "deploy/safety.h"
 #include "hw/rig.h"
 
 namespace dq::cli {
@@ -12,5 +14,8 @@ namespace dq::cli {
 // Reads the rig for `command`. A real rig (backend: real) is refused in one line naming the file
 // and the command unless the command can drive it (real_ok: dq deploy, through hw::make_real_backend).
 hw::Rig load_drivable_rig(const std::string& path, const std::string& command, bool real_ok = false);
+
+// The rig's safety box (rig.yaml safety:) into a safety filter's config; nothing without one.
+void apply_safety(const std::optional<hw::SafetySpec>& s, deploy::SafetyConfig* cfg);
 
 }  // namespace dq::cli

@@ -197,6 +197,15 @@ Rig parse_rig(const std::string& text, const std::string& where) {
     if (c.driver == "playback" && c.source.empty())
       throw Error(where, fmt::format("cameras[{}]: driver playback needs 'source' (an episode folder)", i));
   }
+  if (r.safety) {
+    const auto& b = *r.safety;
+    if (b.box_min.size() != 3 || b.box_max.size() != 3)
+      throw Error(where, "safety: box_min and box_max are [x, y, z] (metres, base frame)");
+    for (int k = 0; k < 3; ++k)
+      if (!(b.box_min[k] < b.box_max[k]))
+        throw Error(where, fmt::format("safety: box_min[{0}] {1} must be below box_max[{0}] {2}", k, b.box_min[k], b.box_max[k]));
+    if (!(b.max_speed > 0 && b.max_speed <= 2)) throw Error(where, fmt::format("safety: max_speed {} must be in (0, 2] m/s", b.max_speed));
+  }
   if (r.backend == "real" && !r.arm && r.cameras.empty() && !r.hand)
     throw Error(where, "backend real names no device (arm, hand, cameras)");
   return r;

@@ -10,6 +10,7 @@
 //   hand: {driver: rohand, port: /dev/ttyUSB0, node: 2}
 //   glove: {driver: gforce, port: /dev/ttyACM0}
 //   vr: {driver: webxr, port: 8443}
+//   safety: {box_min: [0.2, -0.4, 0.0], box_max: [0.8, 0.4, 0.4], max_speed: 0.25}   # optional
 //   cameras:
 //     - {name: global_left, driver: realsense, serial: "750612070851"}
 //     - {name: global_right, driver: playback, source: data/ep_000003}   # a recording's camera (camera.h)
@@ -77,6 +78,19 @@ void fields(SimSpec& s, F&& f) {
   f("wrist", s.wrist);
 }
 
+// Where the arm may go (base frame, metres) and how fast teleoperation may move it; applied by
+// dq deploy / dq eval (the safety filter's box) and dq collect (the teleop target's box and speed).
+struct SafetySpec {
+  std::vector<double> box_min, box_max;  // [x, y, z] each; box_min < box_max
+  double max_speed = 0.25;               // m/s, the teleop target (dq collect)
+};
+template <class F>
+void fields(SafetySpec& s, F&& f) {
+  f("box_min", s.box_min);
+  f("box_max", s.box_max);
+  f("max_speed", s.max_speed);
+}
+
 struct Rig {
   std::string path;                  // the file (not a key)
   std::string backend;               // sim | real
@@ -85,6 +99,7 @@ struct Rig {
   SimSpec sim;
   std::optional<DeviceSpec> arm, hand, glove, vr;
   std::vector<CameraSpec> cameras;
+  std::optional<SafetySpec> safety;  // absent: the commands' defaults
 };
 template <class F>
 void fields(Rig& r, F&& f) {
@@ -97,6 +112,7 @@ void fields(Rig& r, F&& f) {
   f("glove", r.glove);
   f("vr", r.vr);
   f("cameras", r.cameras);
+  f("safety", r.safety);
 }
 
 // Reads and validates rig.yaml; throws dq::Error(path, ...) naming the bad key or value.

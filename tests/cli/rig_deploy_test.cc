@@ -14,9 +14,11 @@
 namespace dq::hw {
 namespace {
 
+// The emulated arm starts at (0.5, 0, 0.3); the rig's safety box keeps it within 6 cm of there.
 std::string rig_text(const std::string& hand_port) {
   const std::string ep = testing::source_path("sample_data/pick_place/ep_000000").string();
-  return "backend: real\ncontrol_hz: 10\narm: {driver: emulated}\nhand: {driver: rohand, port: " + hand_port +
+  return "backend: real\ncontrol_hz: 10\nsafety: {box_min: [0.44, -0.06, 0.24], box_max: [0.56, 0.06, 0.36]}\n"
+         "arm: {driver: emulated}\nhand: {driver: rohand, port: " + hand_port +
          "}\ncameras:\n  - {name: global_left, driver: playback, source: " + ep +
          "}\n  - {name: global_right, driver: playback, source: " + ep + "}\n";
 }
@@ -42,6 +44,11 @@ TEST(RigDeploy, TheShippedPolicyDrivesTheEmulatedRig) {
   double moved = 0;
   for (int k = 0; k < 3; ++k) moved += (fl.tcp[k] - f0.tcp[k]) * (fl.tcp[k] - f0.tcp[k]);
   EXPECT_GT(std::sqrt(moved), 0.005) << "the emulated arm did not move";
+  for (int64_t i = 0; i < ep.num_frames(); ++i) {  // every command inside the rig's safety box
+    const auto& a = ep.frame(i).action_tcp;
+    EXPECT_TRUE(a[0] >= 0.44 && a[0] <= 0.56 && a[1] >= -0.06 && a[1] <= 0.06 && a[2] >= 0.24 && a[2] <= 0.36)
+        << "frame " << i << ": " << a[0] << " " << a[1] << " " << a[2];
+  }
   EXPECT_GE(hand.target_writes(), 1);  // the hand got targets
   EXPECT_TRUE(std::filesystem::exists(tmp / "out" / "deploy_report.json"));
 }

@@ -61,6 +61,13 @@ cameras:
   EXPECT_NE(error_of("sim: {}\n").find("backend: missing"), std::string::npos);
   EXPECT_NE(error_of("backend: sim\ncontrol_hz: -1\n").find("control_hz"), std::string::npos);
   EXPECT_NE(error_of("backend: real\n").find("names no device"), std::string::npos);
+  const Rig b = parse_rig("backend: sim\nsafety: {box_min: [0.3, -0.2, 0.05], box_max: [0.7, 0.2, 0.5]}\n", "rig.yaml");
+  ASSERT_TRUE(b.safety.has_value());
+  EXPECT_EQ(b.safety->box_max[2], 0.5);
+  EXPECT_EQ(b.safety->max_speed, 0.25);
+  EXPECT_NE(error_of("backend: sim\nsafety: {box_min: [0.3, -0.2], box_max: [0.7, 0.2, 0.5]}\n").find("[x, y, z]"), std::string::npos);
+  EXPECT_NE(error_of("backend: sim\nsafety: {box_min: [0.9, -0.2, 0], box_max: [0.7, 0.2, 0.5]}\n").find("box_min[0]"), std::string::npos);
+  EXPECT_NE(error_of("backend: sim\nsafety: {box: 1}\n").find("safety.box"), std::string::npos);
 }
 
 TEST(Rig, CheckReadsTheEmulatedHandAndGloveAndReportsMissingDrivers) {
