@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
@@ -63,9 +64,14 @@ Mat4 mat4_from_json(const json& j, const std::string& where) {
   }
   Eigen::Matrix3d R = internal::to_iso(T).linear();
   double orth = (R * R.transpose() - Eigen::Matrix3d::Identity()).norm();
-  if (orth > 1e-6 || std::abs(R.determinant() - 1) > 1e-6 || T[12] != 0 || T[13] != 0 || T[14] != 0 || T[15] != 1)
-    throw dq::Error(where, fmt::format("not a rigid transform (|R R^T - I| = {:.3g}, det R = {:.6f})", orth,
-                                       R.determinant()));
+  // The last row within rounding of 0 0 0 1 (a product of transforms written as computed can hold
+  // 0.9999999999999998), then made exact.
+  const double last = std::max({std::abs(T[12]), std::abs(T[13]), std::abs(T[14]), std::abs(T[15] - 1)});
+  if (orth > 1e-6 || std::abs(R.determinant() - 1) > 1e-6 || last > 1e-9)
+    throw dq::Error(where, fmt::format("not a rigid transform (|R R^T - I| = {:.3g}, det R = {:.6f}, last row {} {} {} {})",
+                                       orth, R.determinant(), T[12], T[13], T[14], T[15]));
+  T[12] = T[13] = T[14] = 0;
+  T[15] = 1;
   return T;
 }
 

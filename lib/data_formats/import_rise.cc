@@ -373,6 +373,7 @@ DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path
     ci.depth_scale = opt.depth_scale.count(s) ? opt.depth_scale.at(s) : rise_depth_scale(s);
     Mat4 c_base = cal.cam_marker.at(s) * cal.cam_marker.at(opt.inhand_serial).inverse() * inhand_tcp * cal.tcp.inverse();
     Mat4 base_c = c_base.inverse();
+    base_c.row(3) << 0, 0, 0, 1;  // rigid: the general inverse leaves rounding (0.9999999999999998) there
     for (int r = 0; r < 4; ++r)
       for (int c = 0; c < 4; ++c) ci.base_T_cam[r * 4 + c] = base_c(r, c);
     ci.has_depth = stdfs::is_directory(cam / "depth");
