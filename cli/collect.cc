@@ -11,7 +11,6 @@
 #include <string>
 #include <vector>
 
-#include <termios.h>
 #include <unistd.h>
 
 #include <fmt/format.h>
@@ -19,6 +18,7 @@
 
 #include "calib/check.h"
 #include "cli/rig_args.h"
+#include "cli/terminal_keys.h"
 #include "cli/command.h"
 #include "cli/video.h"
 #include "core/error.h"
@@ -132,39 +132,17 @@ Outcome decode(const std::string& line) {
 
 // ---- the real rig: teleoperated recording (hw/teleop_session.h) ---------------------------
 
-// Terminal keys, when stdin is a terminal: read one byte at a time without waiting for Enter.
-class TerminalKeys {
- public:
-  TerminalKeys() {
-    if (!isatty(STDIN_FILENO) || tcgetattr(STDIN_FILENO, &saved_) != 0) return;
-    termios raw = saved_;
-    raw.c_lflag &= ~static_cast<tcflag_t>(ICANON | ECHO);
-    raw.c_cc[VMIN] = 0;
-    raw.c_cc[VTIME] = 0;
-    active_ = tcsetattr(STDIN_FILENO, TCSANOW, &raw) == 0;
+// The operator's keys: s start, y / Enter success, n failure, d discard, q quit.
+hw::TeleopKey episode_key(char c) {
+  switch (c) {
+    case 's': return hw::TeleopKey::kStart;
+    case 'y': case '\n': return hw::TeleopKey::kSuccess;
+    case 'n': return hw::TeleopKey::kFailure;
+    case 'd': return hw::TeleopKey::kDiscard;
+    case 'q': return hw::TeleopKey::kQuit;
+    default: return hw::TeleopKey::kNone;
   }
-  ~TerminalKeys() {
-    if (active_) tcsetattr(STDIN_FILENO, TCSANOW, &saved_);
-  }
-  bool active() const { return active_; }
-  hw::TeleopKey poll() {
-    if (!active_) return hw::TeleopKey::kNone;
-    char c = 0;
-    if (read(STDIN_FILENO, &c, 1) != 1) return hw::TeleopKey::kNone;
-    switch (c) {
-      case 's': return hw::TeleopKey::kStart;
-      case 'y': case '\n': return hw::TeleopKey::kSuccess;
-      case 'n': return hw::TeleopKey::kFailure;
-      case 'd': return hw::TeleopKey::kDiscard;
-      case 'q': return hw::TeleopKey::kQuit;
-      default: return hw::TeleopKey::kNone;
-    }
-  }
-
- private:
-  termios saved_{};
-  bool active_ = false;
-};
+}
 
 int run_collect_real(const Opts& o, const hw::Rig& rig) {
   if (!rig.vr || rig.vr->driver != "webxr")
@@ -220,7 +198,7 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
   to.episodes = o.episodes_given ? o.episodes : 0;
   if (o.time_limit > 0) to.max_episode_s = o.time_limit;
   to.max_session_s = o.session_seconds;
-  to.keys = [&] { return keys.poll(); };
+  to.keys = [&] { return episode_key(keys.poll()); };
   const bool tty = isatty(STDERR_FILENO);
   to.status = [&](const std::string& line) {
     if (tty) std::fprintf(stderr, "\r%s\x1b[K", line.c_str());

@@ -1,16 +1,20 @@
 // dq deploy: run a trained policy on a robot backend (the MuJoCo cell), or replay a recorded
 // episode through it offline.
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <map>
 #include <memory>
 #include <optional>
+#include <thread>
 
 #include <fmt/format.h>
 
 #include "calib/check.h"
 #include "cli/rig_args.h"
+#include "cli/terminal_keys.h"
 #include "cli/command.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -412,8 +416,40 @@ int run_deploy(const Opts& o_in) {
                          {"inference_steps", runner.inference_steps()}};
     rec = std::make_unique<episode::Writer>(ep_dir, m);
   }
+  // On a real rig with a terminal: the arm is enabled by Enter, and any key while it runs stops it.
+  std::unique_ptr<TerminalKeys> keys;
+  std::atomic<bool> loop_done{false};
+  std::thread key_watch;
+  if (real) {
+    keys = std::make_unique<TerminalKeys>();
+    if (keys->active()) {
+      std::fprintf(stderr, "dq deploy: press Enter to enable the arm; any key while it runs stops it (Ctrl-C too)\n");
+      while (keys->poll() != '\n') std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      key_watch = std::thread([&] {
+        while (!loop_done.load()) {
+          if (keys->poll() != 0) {
+            log::warn("stop key pressed: stopping the arm");
+            deploy::request_stop();
+            return;
+          }
+          std::this_thread::sleep_for(std::chrono::milliseconds(10));
+        }
+      });
+    } else {
+      log::warn("stdin is not a terminal: the arm runs without an enable key (stop it with Ctrl-C or SIGTERM)");
+    }
+  }
   deploy::install_signal_handlers();
-  auto rep = deploy::run_loop(*backend, runner, lc, rec.get());
+  deploy::LoopReport rep;
+  try {
+    rep = deploy::run_loop(*backend, runner, lc, rec.get());
+  } catch (...) {
+    loop_done = true;
+    if (key_watch.joinable()) key_watch.join();
+    throw;
+  }
+  loop_done = true;
+  if (key_watch.joinable()) key_watch.join();
   std::printf("%s\n", rep.summary().c_str());
   if (rec) {
     deploy::close_rollout(*rec, rep, "dq deploy", "policy rollout (dq deploy)");

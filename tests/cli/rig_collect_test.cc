@@ -94,6 +94,7 @@ void stream(testing::XrClient& c, double seconds, X x, bool squeeze, bool a) {
 
 TEST(RigCollect, ATeleoperatedEpisodeWithPauseAndGlove) {
   Rig rig;
+  testing::StdinFrom no_terminal;  // episodes by the controller's buttons only
   testing::CliResult r{};
   std::thread dq([&] {
     r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--who", "tester", "--episodes", "1",
@@ -152,6 +153,7 @@ TEST(RigCollect, ATeleoperatedEpisodeWithPauseAndGlove) {
 
 TEST(RigCollect, AnUnpluggedGloveStopsTheArmAndKeepsTheFrames) {
   Rig rig;
+  testing::StdinFrom no_terminal;
   testing::CliResult r{};
   std::thread dq([&] {
     r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--session-seconds", "30", "--out", rig.out});

@@ -5,7 +5,15 @@
 // one line.
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <chrono>
 #include <fstream>
+#include <optional>
+#include <thread>
+
+#include "core/fs.h"
 
 #include "data_formats/episode.h"
 #include "hw/rohand_emulator.h"
@@ -25,6 +33,7 @@ std::string rig_text(const std::string& hand_port) {
 
 TEST(RigDeploy, TheShippedPolicyDrivesTheEmulatedRig) {
   testing::TempDir tmp("rigdeploy");
+  testing::StdinFrom no_terminal;  // no enable key without a terminal
   RoHandEmulator hand;
   const auto rig = (tmp / "rig.yaml").string();
   std::ofstream(rig) << rig_text(hand.port());
@@ -55,6 +64,7 @@ TEST(RigDeploy, TheShippedPolicyDrivesTheEmulatedRig) {
 
 TEST(RigDeploy, AHandFaultStopsTheRunAndCollectWithoutAControllerIsRefused) {
   testing::TempDir tmp("rigdeploy");
+  testing::StdinFrom no_terminal;
   RoHandEmulator hand;
   const auto rig = (tmp / "rig.yaml").string();
   std::ofstream(rig) << rig_text(hand.port());
@@ -67,6 +77,42 @@ TEST(RigDeploy, AHandFaultStopsTheRunAndCollectWithoutAControllerIsRefused) {
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.err.find("rig.yaml"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+// With a terminal on stdin (a pseudo-terminal here), the arm waits for Enter and any key stops it.
+TEST(RigDeploy, EnterEnablesTheArmAndAKeyStopsIt) {
+  testing::TempDir tmp("rigdeploy");
+  RoHandEmulator hand;
+  const auto rig = (tmp / "rig.yaml").string();
+  std::ofstream(rig) << rig_text(hand.port());
+  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  const int master = posix_openpt(O_RDWR | O_NOCTTY);
+  ASSERT_GE(master, 0);
+  ASSERT_EQ(grantpt(master), 0);
+  ASSERT_EQ(unlockpt(master), 0);
+  const int slave = open(ptsname(master), O_RDWR | O_NOCTTY);
+  ASSERT_GE(slave, 0);
+  std::optional<testing::StdinFrom> terminal(std::in_place, slave);
+  const auto t0 = std::chrono::steady_clock::now();
+  std::thread op([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(700));  // the arm waits meanwhile
+    EXPECT_EQ(write(master, "\n", 1), 1);
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    EXPECT_EQ(write(master, "x", 1), 1);
+  });
+  auto r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "200", "--out", (tmp / "out").string()});
+  op.join();
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  terminal.reset();
+  close(slave);
+  close(master);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("press Enter to enable"), std::string::npos) << r.err;
+  const auto rep = nlohmann::json::parse(fs::read_file((tmp / "out" / "deploy_report.json").string()));
+  EXPECT_NE(rep.value("stop_reason", "").find("stop requested"), std::string::npos) << rep.dump();
+  EXPECT_LT(rep.value("steps", 0), 40) << rep.dump();  // stopped about 1.5 s after the start, not at 200 ticks
+  EXPECT_GT(rep.value("steps", 0), 5) << rep.dump();
+  EXPECT_LT(wall, 10.0);
 }
 
 }  // namespace

@@ -23,15 +23,9 @@ testing::CliResult run_with_input(const std::vector<std::string>& args, const st
   EXPECT_EQ(pipe(fds), 0);
   EXPECT_EQ(write(fds[1], answers.data(), answers.size()), static_cast<ssize_t>(answers.size()));
   close(fds[1]);
-  const int saved = dup(STDIN_FILENO);
-  dup2(fds[0], STDIN_FILENO);
+  testing::StdinFrom in(fds[0]);
   close(fds[0]);
-  clearerr(stdin);
-  auto r = testing::run_dq(args);
-  dup2(saved, STDIN_FILENO);
-  close(saved);
-  clearerr(stdin);
-  return r;
+  return testing::run_dq(args);
 }
 
 TEST(RigEval, TheOperatorScoresEachPhaseAndTheProtocolResumes) {

@@ -1,7 +1,9 @@
 #include "tests/testing/testing.h"
 
+#include <fcntl.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <random>
 
@@ -20,6 +22,27 @@ TempDir::~TempDir() {
   if (std::getenv("DQ_KEEP_TEST_DIRS")) return;
   std::error_code ec;
   std::filesystem::remove_all(path_, ec);
+}
+
+StdinFrom::StdinFrom(int fd) : saved_(dup(STDIN_FILENO)) {
+  dup2(fd, STDIN_FILENO);
+  clearerr(stdin);
+}
+
+StdinFrom::StdinFrom(const std::string& path) : saved_(dup(STDIN_FILENO)) {
+  const int fd = open(path.c_str(), O_RDONLY);
+  if (fd >= 0) {
+    dup2(fd, STDIN_FILENO);
+    close(fd);
+  }
+  clearerr(stdin);
+}
+
+StdinFrom::~StdinFrom() {
+  if (saved_ < 0) return;
+  dup2(saved_, STDIN_FILENO);
+  close(saved_);
+  clearerr(stdin);
 }
 
 std::filesystem::path source_path(const std::string& rel) {

@@ -22,6 +22,20 @@ class TempDir {
 // Path of a file in the source tree (e.g. "sample_data").
 std::filesystem::path source_path(const std::string& rel);
 
+// Standard input taken from an open file descriptor (e.g. a pipe, a pseudo-terminal) or from a
+// path (default /dev/null: no terminal, nothing to read) for the object's life, then restored.
+class StdinFrom {
+ public:
+  explicit StdinFrom(int fd);
+  explicit StdinFrom(const std::string& path = "/dev/null");
+  ~StdinFrom();
+  StdinFrom(const StdinFrom&) = delete;
+  StdinFrom& operator=(const StdinFrom&) = delete;
+
+ private:
+  int saved_ = -1;
+};
+
 struct CliResult {
   int code;
   std::string out, err;
