@@ -39,7 +39,10 @@ class PlaybackCamera : public Camera {
     thread_ = std::thread([this] { stream(); });
   }
   ~PlaybackCamera() override {
-    quit_ = true;
+    {
+      std::lock_guard<std::mutex> l(mu_);  // under the lock: the stream thread cannot miss it
+      quit_ = true;
+    }
     cv_.notify_all();
     thread_.join();
   }
