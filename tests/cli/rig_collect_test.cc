@@ -4,7 +4,8 @@
 // cameras. The episode it records validates, starts and ends on the controller's A button, has the
 // clutch at 0 while the squeeze is held (the arm holds, and does not jump on release), and carries
 // the glove's mapped hand targets. An unplugged glove stops the arm, keeps the frames (outcome
-// aborted) and ends the session with one line naming the glove's port.
+// aborted) and ends the session with one line naming the glove's port. And the same recording
+// through the served page itself, in headless Chromium with a scripted navigator.xr.
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -17,6 +18,7 @@
 #include "hw/glove.h"
 #include "hw/glove_emulator.h"
 #include "hw/rohand_emulator.h"
+#include "tests/testing/browser.h"
 #include "tests/testing/testing.h"
 #include "tests/testing/xr_client.h"
 
@@ -178,6 +180,102 @@ TEST(RigCollect, AnUnpluggedGloveStopsTheArmAndKeepsTheFrames) {
   EXPECT_EQ(ep.annotations().outcome, "aborted");
   EXPECT_NE(ep.annotations().notes.find("fault"), std::string::npos);
   EXPECT_GE(ep.num_frames(), 5);
+}
+
+// The issue's end-to-end run: the served page itself in headless Chromium, its navigator.xr a
+// scripted headset (frame k every 20 ms: A pressed for frames 30..44 — start —, the grip moving
+// x = 0.001 (k - 50) from frame 50, the squeeze held for frames 100..139, A again for 200..214 —
+// end as a success), the emulated glove, ROHand and arm and a playback camera -> dq collect records
+// one episode that validates, paused while the script's squeeze was held, with the glove's targets.
+const char* kHeadset = R"JS(
+(() => {
+  let k = 0;
+  const buttons = [0, 1, 2, 3, 4, 5].map(() => ({pressed: false, value: 0, touched: false}));
+  const src = {handedness: "right", gripSpace: {}, targetRaySpace: {}, gamepad: {buttons, axes: [0, 0, 0, 0]}};
+  const x = () => (k < 50 ? 0 : 0.001 * (k - 50));
+  const frame = {getPose: () => ({transform: {position: {x: x(), y: 1.2, z: -0.3}, orientation: {x: 0, y: 0, z: 0, w: 1}}})};
+  const session = {
+    inputSources: [src],
+    updateRenderState: () => {},
+    requestReferenceSpace: async () => ({}),
+    requestAnimationFrame: (cb) => setTimeout(() => {
+      k += 1;
+      buttons[4].pressed = (k >= 30 && k < 45) || (k >= 200 && k < 215);
+      buttons[1].pressed = k >= 100 && k < 140;
+      cb(k * 20, frame);
+    }, 20),
+  };
+  Object.defineProperty(navigator, "xr", {value: {requestSession: async () => session}});
+  window.XRWebGLLayer = function () {};
+})();
+)JS";
+
+TEST(RigCollect, TheServedPageInChromiumRecordsAnEpisode) {
+  const std::string exe = testing::find_chromium();
+  ASSERT_FALSE(exe.empty()) << "chromium is not installed (scripts/install-deps.sh installs Debian's chromium)";
+  Rig rig;
+  testing::StdinFrom no_terminal;
+  testing::CliResult r{};
+  std::thread dq([&] {
+    r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--episodes", "1", "--session-seconds",
+                         "60", "--out", rig.out});
+  });
+  // The browser's part in a lambda: a failed ASSERT returns from it, and dq is still joined below.
+  auto drive = [&] {
+    // The page is served once dq collect is up.
+    ASSERT_TRUE(testing::wait_for(
+        [&] {
+          try {
+            testing::xr_get_page(rig.port);
+            return true;
+          } catch (const std::exception&) {
+            return false;
+          }
+        },
+        20.0));
+    testing::Browser browser(exe);
+    ASSERT_GT(browser.port, 0);
+    const std::string path = testing::first_page_path(browser.port);
+    ASSERT_FALSE(path.empty());
+    testing::DevTools dt(browser.port, path);
+    dt.call("Page.enable");
+    dt.call("Page.addScriptToEvaluateOnNewDocument", {{"source", kHeadset}});
+    dt.call("Page.navigate", {{"url", fmt::format("http://localhost:{}/", rig.port)}});
+    ASSERT_TRUE(testing::wait_for(
+        [&] {
+          const auto v = dt.call("Runtime.evaluate", {{"expression", "document.getElementById('status').textContent"}});
+          return v.dump().find("connected") != std::string::npos;
+        },
+        10.0));
+    dt.call("Runtime.evaluate", {{"expression", "document.getElementById('start').click(); 1"}, {"userGesture", true}});
+    // The script ends the episode at frame 200 (~4 s); dq collect then returns (--episodes 1).
+    testing::wait_for([&] { return std::filesystem::exists(std::filesystem::path(rig.out) / "index.json"); }, 20.0);
+  };
+  try {
+    drive();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "browser: " << e.what();
+  }
+  dq.join();
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto ds = episode::Dataset::open(rig.out);
+  ASSERT_EQ(ds.episodes().size(), 1u);
+  const auto ep = ds.episode(0);
+  EXPECT_EQ(ep.annotations().outcome, "success");
+  ASSERT_GE(ep.num_frames(), 20);
+  // Paused for the script's 40 frames (0.8 s) of squeeze: about 8 ticks at 10 Hz.
+  int paused = 0;
+  for (int64_t i = 0; i < ep.num_frames(); ++i) paused += ep.frame(i).clutch == 0 && (ep.frame(i).buttons & 2u);
+  EXPECT_GE(paused, 5);
+  EXPECT_LE(paused, 11);
+  // The arm moved with the grip (XR +x is the robot's -y) — 150 frames of 1 mm less the 40 paused.
+  const auto& last = ep.frame(ep.num_frames() - 1);
+  EXPECT_NEAR(last.action_tcp[1] - ep.frame(0).action_tcp[1], -0.110, 0.02);
+  const auto& ranges = episode::rohand_default_ranges();
+  for (int j = 0; j < 6; ++j)
+    EXPECT_NEAR(last.action_hand[j], 0.5 * (ranges[j].open_rad + ranges[j].bent_rad), 0.02) << j;
+  auto v = testing::run_dq({"data", "validate", rig.out});
+  EXPECT_EQ(v.code, 0) << v.out << v.err;
 }
 
 }  // namespace
