@@ -149,11 +149,9 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
     throw Error(rig.path, "vr: a teleoperated recording needs the VR controller (vr: {driver: webxr, port: 8443})");
   hw::RealBackendOptions ro;
   ro.rig = rig;
-  if (!o.calib.empty()) {
-    const calib::Calibration cal = calib::load_calibration(o.calib);
-    for (const auto& [name, T] : calib::fixed_extrinsics(cal)) ro.base_T_cam[name] = T;
-    ro.calibration = calib::citation(cal);
-  }
+  const CalibrationInUse cal = calibration_in_use(o.calib);
+  ro.base_T_cam = cal.base_T_cam;
+  ro.calibration = cal.citation;
   // The hand's input: the glove through its operator calibration, or the headset's hand tracking.
   std::unique_ptr<hw::Glove> glove;
   std::unique_ptr<hw::GloveMapper> mapper;

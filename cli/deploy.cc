@@ -353,13 +353,7 @@ int run_deploy(const Opts& o_in) {
     throw Error(o.ckpt, "the policy predicts a 1-D gripper action (trained on a gripper dataset) and the robot's hand "
                         "has 6 joints: score it with dq deploy --replay EPISODE");
   const deploy::Resolution res = deploy::camera_resolution(runner.trained_cameras(), o.width, o.height);
-  std::map<std::string, std::array<double, 16>> base_T_cam;
-  nlohmann::json calibration;
-  if (!o.calib.empty()) {
-    const calib::Calibration cal = calib::load_calibration(o.calib);
-    for (const auto& [name, T] : calib::fixed_extrinsics(cal)) base_T_cam[name] = T;
-    calibration = calib::citation(cal);
-  }
+  const CalibrationInUse cal = calibration_in_use(o.calib);
   const deploy::InferenceMode mode = deploy::parse_inference_mode(o.inference);
   if (o.realtime && o.no_realtime) throw UsageError("--realtime and --no-realtime exclude each other");
   std::unique_ptr<hw::Backend> backend;
@@ -370,8 +364,8 @@ int run_deploy(const Opts& o_in) {
     if (o.width > 0 || o.height > 0) log::warn("--resolution: a real rig's cameras stream at their own resolution");
     hw::RealBackendOptions ro;
     ro.rig = hw::load_rig(o.rig);
-    ro.base_T_cam = base_T_cam;
-    ro.calibration = calibration;
+    ro.base_T_cam = cal.base_T_cam;
+    ro.calibration = cal.citation;
     backend = hw::make_real_backend(ro);
   } else {
     if (res.trained) log::verbose("cameras at {}x{}, the policy's training resolution", res.width, res.height);
@@ -381,8 +375,8 @@ int run_deploy(const Opts& o_in) {
     so.width = res.width;
     so.height = res.height;
     so.allow_egl = !o.no_egl;
-    so.base_T_cam = base_T_cam;
-    so.calibration = calibration;
+    so.base_T_cam = cal.base_T_cam;
+    so.calibration = cal.citation;
     so.realtime = realtime = o.realtime || (mode == deploy::InferenceMode::kAsync && !o.no_realtime);
     if (mode == deploy::InferenceMode::kAsync && !so.realtime)
       log::warn("async inference without real-time pacing: the simulation runs ahead of the policy, so chunks arrive "
@@ -439,17 +433,16 @@ int run_deploy(const Opts& o_in) {
       log::warn("stdin is not a terminal: the arm runs without an enable key (stop it with Ctrl-C or SIGTERM)");
     }
   }
+  struct StopWatchOnExit {  // however the loop ends, the key watcher ends with it
+    std::atomic<bool>& done;
+    std::thread& t;
+    ~StopWatchOnExit() {
+      done = true;
+      if (t.joinable()) t.join();
+    }
+  } stop_watch{loop_done, key_watch};
   deploy::install_signal_handlers();
-  deploy::LoopReport rep;
-  try {
-    rep = deploy::run_loop(*backend, runner, lc, rec.get());
-  } catch (...) {
-    loop_done = true;
-    if (key_watch.joinable()) key_watch.join();
-    throw;
-  }
-  loop_done = true;
-  if (key_watch.joinable()) key_watch.join();
+  auto rep = deploy::run_loop(*backend, runner, lc, rec.get());
   std::printf("%s\n", rep.summary().c_str());
   if (rec) {
     deploy::close_rollout(*rec, rep, "dq deploy", "policy rollout (dq deploy)");

@@ -121,13 +121,7 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
                               const Opts& o, bool warn_cameras) {
   deploy::PolicyRunner runner(pol.ckpt);
   runner.set_inference_steps(plan.inference_steps);  // checked by the parent
-  std::map<std::string, std::array<double, 16>> base_T_cam;
-  nlohmann::json calibration;
-  if (!o.calib.empty()) {
-    const calib::Calibration cal = calib::load_calibration(o.calib);
-    for (const auto& [name, T] : calib::fixed_extrinsics(cal)) base_T_cam[name] = T;
-    calibration = calib::citation(cal);
-  }
+  const CalibrationInUse cal = calibration_in_use(o.calib);
   // Inference: sync by default (deterministic trials; the simulated clock pauses during
   // inference); a policy entry may ask for {inference: async}, which paces the cell in real
   // time (and makes the outcome depend on the machine's speed and load, e.g. --jobs). A real rig
@@ -140,8 +134,8 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   if (o.real_rig) {
     hw::RealBackendOptions ro;
     ro.rig = *o.real_rig;
-    ro.base_T_cam = base_T_cam;
-    ro.calibration = calibration;
+    ro.base_T_cam = cal.base_T_cam;
+    ro.calibration = cal.citation;
     backend = hw::make_real_backend(ro);
     realtime = true;
   } else {
@@ -151,8 +145,8 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
     so.width = plan.res.width;
     so.height = plan.res.height;
     so.allow_egl = !o.no_egl;
-    so.base_T_cam = base_T_cam;
-    so.calibration = calibration;
+    so.base_T_cam = cal.base_T_cam;
+    so.calibration = cal.citation;
     so.realtime = realtime;
     backend = hw::make_sim_backend(so);
   }

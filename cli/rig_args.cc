@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include "calib/check.h"
 #include "core/error.h"
 
 namespace dq::cli {
@@ -13,6 +14,15 @@ hw::Rig load_drivable_rig(const std::string& path, const std::string& command, b
                                   "teleoperated recording and operator-scored evaluation on the rig are not built yet)",
                                   command));
   return rig;
+}
+
+CalibrationInUse calibration_in_use(const std::string& dir) {
+  CalibrationInUse c;
+  if (dir.empty()) return c;
+  const calib::Calibration cal = calib::load_calibration(dir);
+  c.base_T_cam = calib::fixed_extrinsics(cal);
+  c.citation = calib::citation(cal);
+  return c;
 }
 
 void apply_safety(const std::optional<hw::SafetySpec>& s, deploy::SafetyConfig* cfg) {

@@ -3,8 +3,12 @@
 // simulated cameras and the control rate. A flag given on the command line wins over the file;
 // --rig and --backend together are a usage error.
 #pragma once
+#include <array>
+#include <map>
 #include <optional>
 #include <string>
+
+#include <nlohmann/json.hpp>
 
 #include "deploy/safety.h"
 #include "hw/rig.h"
@@ -14,6 +18,15 @@ namespace dq::cli {
 // Reads the rig for `command`. A real rig (backend: real) is refused in one line naming the file
 // and the command unless the command can drive it (real_ok: dq deploy, through hw::make_real_backend).
 hw::Rig load_drivable_rig(const std::string& path, const std::string& command, bool real_ok = false);
+
+// A calibration folder (dq calibrate solve) as the robot commands use it: its fixed cameras'
+// extrinsics by camera name and the citation recordings carry (extra.calibration); both empty for
+// an empty path.
+struct CalibrationInUse {
+  std::map<std::string, std::array<double, 16>> base_T_cam;
+  nlohmann::json citation;
+};
+CalibrationInUse calibration_in_use(const std::string& dir);
 
 // The rig's safety box (rig.yaml safety:) into a safety filter's config; nothing without one.
 void apply_safety(const std::optional<hw::SafetySpec>& s, deploy::SafetyConfig* cfg);
