@@ -132,13 +132,18 @@ TEST(PlaybackCamera, PlaysTheRecordingAtItsTimesAndLoops) {
   EXPECT_EQ(cam->grab(f, &t0), 0);
   EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 0));
   EXPECT_EQ(f.depth.type(), CV_16UC1);
-  // Frame k is due 0.1 k s after the first; after 0.25 s frame 2 is the latest.
-  std::this_thread::sleep_for(milliseconds(250));
+  // Frame k is due 0.1 k s after the first (t0, on the steady clock): 0.25 s after it frame 2 is
+  // the latest. Timed from t0, not from this thread's first grab, which a loaded machine delays.
+  const auto at = [&](double s) {
+    const double now = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+    if (t0 + s > now) std::this_thread::sleep_for(std::chrono::duration<double>(t0 + s - now));
+  };
+  at(0.25);
   EXPECT_EQ(cam->grab(f, &t), 2);
   EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 2));
   EXPECT_NEAR(t - t0, 0.2, 0.04);
-  // After the last frame (0.3 s) playback starts again at frame 0 one period later.
-  std::this_thread::sleep_for(milliseconds(200));
+  // After the last frame (0.3 s) playback starts again at frame 0 one period later (0.4 s).
+  at(0.45);
   EXPECT_EQ(cam->grab(f, &t), 4);
   EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 0));
 }
