@@ -62,9 +62,11 @@ class PlaybackCamera : public Camera {
   }
 
  private:
-  // The camera's thread: decodes each frame ahead of its time, publishes it at its time.
+  // The camera's thread: decodes each frame ahead of its time, publishes it at its time. The
+  // schedule starts when the first frame is published (its decoding, slow on a loaded machine,
+  // would otherwise shorten the first period and every frame would come early relative to it).
   void stream() {
-    const double start = steady_s();
+    double start = -1;
     const double t_first = ep_.frame(with_images_.front()).t;
     const double span = ep_.frame(with_images_.back()).t - t_first;
     const double period = with_images_.size() > 1 ? span / (with_images_.size() - 1) : 0.1;
@@ -78,6 +80,7 @@ class PlaybackCamera : public Camera {
           offset += span + period;
         }
         episode::CameraFrame next = ep_.images(with_images_[k], cam_);
+        if (start < 0) start = steady_s();
         const double due = start + (offset + ep_.frame(with_images_[k]).t - t_first) / opt_.speed;
         {
           std::unique_lock<std::mutex> l(mu_);

@@ -123,7 +123,9 @@ TEST(PlaybackCamera, PlaysTheRecordingAtItsTimesAndLoops) {
   const auto ep = tmp / "ep_000000";
   testing::write_synthetic_episode(ep, 4, 2);  // frames 0.1 s apart, cameras cam0 / cam1 32x24
   const auto meta = episode::Episode::open(ep).meta();
-  auto cam = make_playback_camera(ep.string(), meta.cameras[0].name);
+  PlaybackOptions half;
+  half.speed = 0.5;  // frames 0.2 s apart: 0.1 s of margin either side of each check below
+  auto cam = make_playback_camera(ep.string(), meta.cameras[0].name, half);
   EXPECT_EQ(cam->driver(), "playback");
   EXPECT_EQ(cam->info().width, 32);
   EXPECT_EQ(cam->info().K, meta.cameras[0].K);
@@ -132,18 +134,18 @@ TEST(PlaybackCamera, PlaysTheRecordingAtItsTimesAndLoops) {
   EXPECT_EQ(cam->grab(f, &t0), 0);
   EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 0));
   EXPECT_EQ(f.depth.type(), CV_16UC1);
-  // Frame k is due 0.1 k s after the first (t0, on the steady clock): 0.25 s after it frame 2 is
+  // Frame k is due 0.2 k s after the first (t0, on the steady clock): 0.5 s after it frame 2 is
   // the latest. Timed from t0, not from this thread's first grab, which a loaded machine delays.
   const auto at = [&](double s) {
     const double now = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
     if (t0 + s > now) std::this_thread::sleep_for(std::chrono::duration<double>(t0 + s - now));
   };
-  at(0.25);
+  at(0.5);
   EXPECT_EQ(cam->grab(f, &t), 2);
   EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 2));
-  EXPECT_NEAR(t - t0, 0.2, 0.04);
-  // After the last frame (0.3 s) playback starts again at frame 0 one period later (0.4 s).
-  at(0.45);
+  EXPECT_NEAR(t - t0, 0.4, 0.08);
+  // After the last frame (0.6 s) playback starts again at frame 0 one period later (0.8 s).
+  at(0.9);
   EXPECT_EQ(cam->grab(f, &t), 4);
   EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 0));
 }
