@@ -178,6 +178,7 @@ const char* hand_style_name(HandStyle s) { return s == HandStyle::kHuman ? "huma
 std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style) {
   if (task.name() == "pick_place") return internal::make_pick_place_operator(task, cell, rng, style);
   if (task.name() == "open_jar") return internal::make_open_jar_operator(task, cell, rng, style);
+  if (task.name() == "open_oven") return internal::make_open_oven_operator(task, cell, rng, style);
   throw dq::Error("no scripted operator for task '" + task.name() + "'");
 }
 
