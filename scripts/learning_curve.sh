@@ -27,7 +27,7 @@ done
 [ -d "$run/checkpoints" ] || { echo "learning_curve: error: $run/checkpoints: not a dq train run" >&2; exit 1; }
 case "$task" in
   pick_place) phases="[grasp, place]" ;;
-  open_jar) phases="[hook, open]" ;;
+  open_jar | open_oven) phases="[hook, open]" ;;
   *) echo "learning_curve: error: unknown task '$task'" >&2; exit 2 ;;
 esac
 mkdir -p "$out"

@@ -14,7 +14,7 @@
 #        scripts/table1.sh --all [options]                   every missing cell, in order
 #        scripts/table1.sh --assemble                        the table from the committed cells
 # Options:
-#   --task T        pick_place | open_jar
+#   --task T        pick_place | open_jar | open_oven
 #   --scheme S      code (DQ-RISE) | raw (RISE) | separate (RISE-S) | classify (DQ-RISE-C)
 #                   | code_vq (DQ-RISE without re-indexing: dq reindex --order vq)
 #   --work DIR      data and runs                            [out/table1]
@@ -60,8 +60,8 @@ key_of() { if [ "$operator" = human ]; then echo "$1-human"; else echo "$1"; fi;
 phases_of() {
   case "${1%-human}" in
     pick_place) echo "[grasp, place]" ;;
-    open_jar) echo "[hook, open]" ;;
-    *) echo "table1: error: unknown task '$1' (pick_place, open_jar)" >&2; exit 2 ;;
+    open_jar | open_oven) echo "[hook, open]" ;;
+    *) echo "table1: error: unknown task '$1' (pick_place, open_jar, open_oven)" >&2; exit 2 ;;
   esac
 }
 now() { date +%s; }

@@ -97,6 +97,23 @@ TEST(ScriptedOperator, OpenJarHooksAndTwistsWithClutchRegrips) {
   }
 }
 
+TEST(ScriptedOperator, OpenOvenHooksThenPullsInTwoClutchStrokes) {
+  for (uint64_t seed : {0, 1, 2}) {
+    std::vector<episode::Frame> fr;
+    auto r = run(seed, &fr, 0, "open_oven");
+    EXPECT_TRUE(r.success) << "seed " << seed << ": " << r.reason;
+    ASSERT_EQ(r.phases.size(), 2u);
+    EXPECT_LT(r.phases[0].frame, r.phases[1].frame) << "hook comes before open";
+    bool paused = false, resumed = false;
+    for (const auto& f : fr) {
+      if (f.seq <= r.phases[0].frame) continue;
+      if (f.clutch == 0) paused = true;
+      if (paused && f.clutch == 1) resumed = true;
+    }
+    EXPECT_TRUE(resumed) << "seed " << seed;
+  }
+}
+
 TEST(ScriptedOperator, TimeoutIsRecordedAsFailure) {
   auto r = run(0, nullptr, 2.0);  // far too short to finish
   EXPECT_FALSE(r.success);

@@ -7,6 +7,7 @@
 #include "sim/teleop.h"
 
 #include "sim/cell.h"
+#include "sim/episode_runner.h"
 #include "sim/teleop.h"
 
 namespace dq::sim {
@@ -54,6 +55,19 @@ TEST(Tasks, LayoutDependsOnSeed) {
   a->build(ra), b->build(rb), c->build(rc);
   EXPECT_EQ(a->layout(), b->layout());
   EXPECT_NE(a->layout(), c->layout());
+}
+
+// dq collect (EpisodeRunner) and dq eval / deploy (the sim backend) both build the scene with
+// make_task_cell: for every task, seed s gives one layout, and another seed another.
+TEST(Tasks, EveryTaskLaysOutTheSameSceneForTheSameSeed) {
+  CellOptions o;
+  o.cameras.clear();
+  for (const auto& n : task_names()) {
+    auto a = make_task_cell(n, 7, o), b = make_task_cell(n, 7, o), c = make_task_cell(n, 8, o);
+    EXPECT_EQ(a.task->layout(), b.task->layout()) << n;
+    EXPECT_NE(a.task->layout(), c.task->layout()) << n;
+    EXPECT_EQ(a.cell->model()->nbody, b.cell->model()->nbody) << n;
+  }
 }
 
 TEST(PickPlace, InitialStateReachesNoPhase) {
@@ -161,5 +175,92 @@ TEST(OpenJar, FingersOnTheLidHookIt) {
   EXPECT_TRUE(s.task->phase_condition(0, c)) << s.task->state(c).dump();
 }
 
+
+// open_oven: the door's angle decides "open"; the fingers on the handle decide "hook".
+struct Oven : Scene {
+  Oven() : Scene("open_oven") {}
+  double* door() { return cell->data()->qpos + cell->model()->jnt_qposadr[cell->joint("door_hinge")]; }
+  // The hook pose the scripted operator uses: fingertips in the handle-door gap.
+  Pose hook(double up) {
+    Cell& c = *cell;
+    const Eigen::Quaterniond qd = body_state::quat(c, c.body("door"));
+    const Eigen::Vector3d in = qd * Eigen::Vector3d::UnitX();
+    Pose g;
+    g.q = Eigen::Quaterniond(Eigen::AngleAxisd(std::atan2(in.y(), in.x()), Eigen::Vector3d::UnitZ()) *
+                             Eigen::AngleAxisd(3.14159265 / 2, Eigen::Vector3d::UnitY()));
+    g.p = body_state::pos(c, c.body("handle")) + qd * Eigen::Vector3d(0.008, 0, up - 0.003);
+    return g;
+  }
+  void drive(const Pose& target, const std::array<double, 6>& glove, int n, PhaseTracker* tr = nullptr) {
+    std::array<double, 6> h;
+    for (int i = 0; i < 6; ++i) h[i] = glove_to_rad(i, glove[i]);
+    for (int k = 0; k < n; ++k) {
+      cell->command_tcp(target);
+      cell->command_hand(h);
+      cell->step();
+      if (tr) tr->update(*cell, k);
+    }
+  }
+  // Pulls the TCP along the handle's arc about the hinge, `angle` rad in `n` ticks.
+  void pull(Pose from, double angle, const std::array<double, 6>& glove, int n, PhaseTracker* tr) {
+    Cell& c = *cell;
+    const Eigen::Vector3d hinge = body_state::pos(c, c.body("door"));
+    const Eigen::Vector3d in = body_state::quat(c, c.body("door")) * Eigen::Vector3d::UnitX();
+    const Eigen::Vector3d axis(in.y(), -in.x(), 0);
+    for (int k = 1; k <= n; ++k) {
+      const Eigen::AngleAxisd R(angle * k / n, axis);
+      Pose g;
+      g.p = hinge + R * (from.p - hinge);
+      g.q = Eigen::Quaterniond(Eigen::AngleAxisd(0.6 * angle * k / n, axis)) * from.q;
+      drive(g, glove, 1, tr);
+    }
+  }
+};
+
+const std::array<double, 6> kHookPre = {0.1, 0.5, 0.5, 0.5, 0.5, 0.1}, kHookGrip = {0.1, 0.72, 0.72, 0.72, 0.72, 0.1},
+                            kFlat = {0.1, 0.05, 0.05, 0.05, 0.05, 0.1};
+
+TEST(OpenOven, TheDoorIsOpenPastSixtyDegrees) {
+  Oven s;
+  Cell& c = *s.cell;
+  EXPECT_FALSE(s.task->phase_condition(0, c));  // nobody touches the handle
+  EXPECT_FALSE(s.task->phase_condition(1, c));
+  *s.door() = 0.9;  // 52 degrees
+  mj_forward(c.model(), c.data());
+  EXPECT_FALSE(s.task->phase_condition(1, c));
+  *s.door() = 1.1;
+  mj_forward(c.model(), c.data());
+  EXPECT_TRUE(s.task->phase_condition(1, c));
+  // The spring (stronger than the door's weight) brings a door that is let go back up (until the
+  // hinge's friction holds it): it does not stay open by itself.
+  c.step_physics(1000);
+  EXPECT_LT(*s.door(), 0.5);
+}
+
+TEST(OpenOven, HookedFingersPullItOpenFlatFingersDoNot) {
+  {
+    Oven s;
+    PhaseTracker tr(*s.task);
+    Pose h = s.hook(0);
+    s.drive(s.hook(0.08), kHookPre, 30, &tr);
+    s.drive(h, kHookPre, 25, &tr);
+    s.drive(h, kHookGrip, 10, &tr);
+    EXPECT_EQ(tr.reached(), 1) << s.task->state(*s.cell).dump();
+    s.pull(h, 1.3, kHookGrip, 40, &tr);
+    EXPECT_TRUE(tr.all_reached()) << s.task->state(*s.cell).dump();
+  }
+  {
+    // The wrong operator: the same motion with the fingers flat never hooks the handle (the
+    // straight fingers reach over the door's top edge instead); "hook" fails, and so "open" cannot
+    // count, however far the door comes down: phases come in order.
+    Oven s;
+    PhaseTracker tr(*s.task);
+    Pose h = s.hook(0);
+    s.drive(s.hook(0.08), kFlat, 30, &tr);
+    s.drive(h, kFlat, 25, &tr);
+    s.pull(h, 1.3, kFlat, 40, &tr);
+    EXPECT_EQ(tr.reached(), 0) << s.task->state(*s.cell).dump();
+  }
+}
 }  // namespace
 }  // namespace dq::sim
