@@ -74,11 +74,11 @@ void finish(Mesh& m, const std::string& path) {
   m.closed = std::all_of(edges.begin(), edges.end(), [](const auto& kv) { return kv.second == 2; });
 }
 
-std::vector<Mesh> load(const std::string& path, const MeshOptions& opt, bool split) {
-  if (!std::filesystem::exists(path)) throw Error(path, "no such mesh file");
-  if (!(opt.scale > 0)) throw Error(path, fmt::format("mesh scale {} must be > 0", opt.scale));
-  Assimp::Importer imp;
-  const aiScene* s = imp.ReadFile(path, aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType);
+constexpr unsigned kFlags = aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType;
+
+// The scene assimp read (from a file or from memory) as meshes; `path` names it in errors.
+std::vector<Mesh> convert(const Assimp::Importer& imp, const aiScene* s, const std::string& path, const MeshOptions& opt,
+                          bool split) {
   if (!s || !s->mRootNode || (s->mFlags & AI_SCENE_FLAGS_INCOMPLETE))
     throw Error(path, std::string("cannot read the mesh: ") + imp.GetErrorString());
   if (s->mNumMeshes == 0) throw Error(path, "the file holds no mesh");
@@ -88,6 +88,13 @@ std::vector<Mesh> load(const std::string& path, const MeshOptions& opt, bool spl
   walk(*s, *s->mRootNode, aiMatrix4x4(), opt.scale, split, parts, index, path);
   for (auto& m : parts) finish(m, path);
   return parts;
+}
+
+std::vector<Mesh> load(const std::string& path, const MeshOptions& opt, bool split) {
+  if (!std::filesystem::exists(path)) throw Error(path, "no such mesh file");
+  if (!(opt.scale > 0)) throw Error(path, fmt::format("mesh scale {} must be > 0", opt.scale));
+  Assimp::Importer imp;
+  return convert(imp, imp.ReadFile(path, kFlags), path, opt, split);
 }
 
 }  // namespace
@@ -110,6 +117,14 @@ Eigen::Vector3d Mesh::max() const {
 
 Mesh load_mesh(const std::string& path, const MeshOptions& opt) { return std::move(load(path, opt, false)[0]); }
 std::vector<Mesh> load_mesh_parts(const std::string& path, const MeshOptions& opt) { return load(path, opt, true); }
+
+Mesh load_mesh_from_memory(const std::string& data, const std::string& format, const std::string& name,
+                           const MeshOptions& opt) {
+  if (!(opt.scale > 0)) throw Error(name, fmt::format("mesh scale {} must be > 0", opt.scale));
+  Assimp::Importer imp;
+  const aiScene* s = imp.ReadFileFromMemory(data.data(), data.size(), kFlags, format.c_str());
+  return std::move(convert(imp, s, name, opt, false)[0]);
+}
 
 std::string mjcf_mesh_asset(const std::string& name, const Mesh& m) {
   std::string v, f;

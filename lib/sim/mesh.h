@@ -43,6 +43,11 @@ Mesh load_mesh(const std::string& path, const MeshOptions& opt = {});
 // The file's meshes kept apart: one convex part each (a decomposition saved as one file).
 std::vector<Mesh> load_mesh_parts(const std::string& path, const MeshOptions& opt = {});
 
+// A mesh held in memory (a file's bytes: a mesh shipped inside the program), read by assimp as
+// the given format ("obj", "stl", "ply", ...); `name` stands for the file in errors.
+Mesh load_mesh_from_memory(const std::string& data, const std::string& format, const std::string& name,
+                           const MeshOptions& opt = {});
+
 // <mesh name="NAME" vertex="x y z ..." face="a b c ..."/> for the scene's <asset> section.
 std::string mjcf_mesh_asset(const std::string& name, const Mesh& m);
 // A geom of that mesh (for a body of the scene's <worldbody>): type mesh, the density, rgba.

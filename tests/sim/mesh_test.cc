@@ -117,6 +117,28 @@ TEST(Mesh, PartsOfOneFileStayApart) {
   EXPECT_NEAR(all.volume(), 2 * 3e-5, 1e-12);
 }
 
+// A mesh shipped inside the program (a built-in task's object) reads as the same file would.
+TEST(Mesh, BytesInMemoryReadAsTheirFile) {
+  testing::TempDir tmp("mesh");
+  const std::string obj = (tmp / "box.obj").string();
+  write_obj(obj);
+  MeshOptions mm;
+  mm.scale = 0.001;
+  const Mesh a = load_mesh(obj, mm);
+  const Mesh b = load_mesh_from_memory(fs::read_file(obj), "obj", "box.obj", mm);
+  ASSERT_EQ(a.vertices.size(), b.vertices.size());
+  for (size_t i = 0; i < a.vertices.size(); ++i) EXPECT_EQ(a.vertices[i], b.vertices[i]);
+  EXPECT_EQ(a.faces, b.faces);
+  EXPECT_TRUE(b.closed);
+  EXPECT_NEAR(b.volume(), 3e-5, 1e-12);
+  try {
+    load_mesh_from_memory("v 1 2\nf 1 2 3 4 5\n", "obj", "handle.obj", mm);
+    FAIL() << "a broken mesh was read";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), "handle.obj");
+  }
+}
+
 TEST(Mesh, BadFilesAreErrorsNamingTheFile) {
   testing::TempDir tmp("mesh");
   auto where = [](const std::string& path, const MeshOptions& o = {}) -> std::string {

@@ -223,6 +223,10 @@ const std::array<double, 6> kHookPre = {0.1, 0.5, 0.5, 0.5, 0.5, 0.1}, kHookGrip
 TEST(OpenOven, TheDoorIsOpenPastSixtyDegrees) {
   Oven s;
   Cell& c = *s.cell;
+  // The handle's bar is the mesh file lib/sim/assets/oven_handle.obj (an octagonal prism).
+  const int bar = c.geom("handle_bar");
+  ASSERT_EQ(c.model()->geom_type[bar], mjGEOM_MESH);
+  EXPECT_EQ(c.model()->mesh_vertnum[c.model()->geom_dataid[bar]], 16);
   EXPECT_FALSE(s.task->phase_condition(0, c));  // nobody touches the handle
   EXPECT_FALSE(s.task->phase_condition(1, c));
   *s.door() = 0.9;  // 52 degrees

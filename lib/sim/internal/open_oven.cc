@@ -10,17 +10,30 @@
 #include <cmath>
 #include <numbers>
 
+#include "sim/internal/assets.h"
 #include "sim/internal/operators.h"
+#include "sim/internal/tasks.h"
+#include "sim/mesh.h"
 #include "sim/robot.h"
 #include "sim/teleop.h"
-#include "sim/internal/tasks.h"
 
 namespace dq::sim::internal {
 namespace {
 
 constexpr double kOpenAngle = 60.0 * std::numbers::pi / 180;
 constexpr double kDoorThick = 0.012;   // door slab thickness (m)
-constexpr double kBarRadius = 0.008;   // handle bar
+constexpr double kBarRadius = 0.008;   // handle bar (lib/sim/assets/oven_handle.obj: 140 mm long)
+constexpr double kPostY = 0.062;       // the handle's posts, either side of the door's middle
+
+// The handle's bar, a mesh file shipped in the program, read through assimp like any task object.
+const Mesh& handle_bar() {
+  static const Mesh m = [] {
+    MeshOptions o;
+    o.scale = 0.001;  // the file is in millimetres
+    return load_mesh_from_memory(asset_oven_handle_obj(), "obj", "lib/sim/assets/oven_handle.obj", o);
+  }();
+  return m;
+}
 constexpr double kOvenDepth = 0.22;
 constexpr double kFeet = 0.09;  // height of the hinge (the oven's floor, on its stand) above the table
 // The hand turns with the door by this fraction of its angle (the hooked fingers roll on the
@@ -48,7 +61,7 @@ class OpenOven : public Task {
     const double h = kFeet + door_h_ + 0.015;  // oven height
     const double w2 = width_ / 2, d2 = kOvenDepth / 2, t = 0.006;
     SceneSpec s;
-    s.assets =
+    s.assets = mjcf_mesh_asset("oven_handle_bar", handle_bar()) +
         "    <material name=\"oven_body\" rgba=\"0.78 0.78 0.76 1\" specular=\"0.3\"/>\n"
         "    <material name=\"oven_door\" rgba=\"0.15 0.15 0.17 1\" specular=\"0.6\"/>\n"
         "    <material name=\"oven_handle\" rgba=\"0.85 0.85 0.88 1\" specular=\"0.8\"/>\n";
@@ -63,7 +76,7 @@ class OpenOven : public Task {
         "        <joint name=\"door_hinge\" type=\"hinge\" axis=\"0 -1 0\" range=\"0 1.55\" limited=\"true\" stiffness=\"{k:.4f}\" springref=\"0\" damping=\"0.05\" frictionloss=\"{fr:.4f}\"/>\n"
         "        <geom name=\"door_slab\" type=\"box\" size=\"{dt2:.4f} {dw2:.4f} {dh2:.4f}\" pos=\"{ndt2:.4f} 0 {dh2:.4f}\" material=\"oven_door\" mass=\"0.5\"/>\n"
         "        <body name=\"handle\" pos=\"{hx:.4f} 0 {hz:.4f}\">\n"
-        "          <geom name=\"handle_bar\" type=\"capsule\" fromto=\"0 {nbl:.4f} 0 0 {bl:.4f} 0\" size=\"{br:.4f}\" material=\"oven_handle\" mass=\"0.05\" friction=\"1.2 0.02 0.001\"/>\n"
+        "          <geom name=\"handle_bar\" type=\"mesh\" mesh=\"oven_handle_bar\" material=\"oven_handle\" mass=\"0.05\" friction=\"1.2 0.02 0.001\"/>\n"
         "          <geom name=\"handle_post_l\" type=\"cylinder\" fromto=\"0 {bl:.4f} 0 {post:.4f} {bl:.4f} 0\" size=\"0.005\" material=\"oven_handle\" mass=\"0.01\"/>\n"
         "          <geom name=\"handle_post_r\" type=\"cylinder\" fromto=\"0 {nbl:.4f} 0 {post:.4f} {nbl:.4f} 0\" size=\"0.005\" material=\"oven_handle\" mass=\"0.01\"/>\n"
         "        </body>\n"
@@ -75,7 +88,7 @@ class OpenOven : public Task {
         fmt::arg("fr", friction_), fmt::arg("dt2", kDoorThick / 2), fmt::arg("dw2", w2 - 0.004),
         fmt::arg("dh2", door_h_ / 2), fmt::arg("ndt2", -kDoorThick / 2 - 0.001),
         fmt::arg("hx", -kDoorThick - 0.001 - standoff_), fmt::arg("hz", door_h_ - 0.025),
-        fmt::arg("bl", w2 * 0.55), fmt::arg("nbl", -w2 * 0.55), fmt::arg("br", kBarRadius),
+        fmt::arg("bl", kPostY), fmt::arg("nbl", -kPostY),
         fmt::arg("post", standoff_));
     return s;
   }

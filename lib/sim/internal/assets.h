@@ -1,0 +1,8 @@
+// The built-in tasks' mesh files (lib/sim/assets), compiled into the program by
+// lib/sim/assets/embed.cmake: one accessor per file, named after it.
+#pragma once
+#include <string>
+
+namespace dq::sim::internal {
+const std::string& asset_oven_handle_obj();  // lib/sim/assets/oven_handle.obj (millimetres)
+}  // namespace dq::sim::internal
