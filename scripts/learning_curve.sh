@@ -28,6 +28,7 @@ done
 case "$task" in
   pick_place) phases="[grasp, place]" ;;
   open_jar | open_oven) phases="[hook, open]" ;;
+  pour) phases="[grasp, pour]" ;;
   *) echo "learning_curve: error: unknown task '$task'" >&2; exit 2 ;;
 esac
 mkdir -p "$out"

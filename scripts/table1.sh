@@ -14,7 +14,7 @@
 #        scripts/table1.sh --all [options]                   every missing cell, in order
 #        scripts/table1.sh --assemble                        the table from the committed cells
 # Options:
-#   --task T        pick_place | open_jar | open_oven
+#   --task T        pick_place | open_jar | open_oven | pour
 #   --scheme S      code (DQ-RISE) | raw (RISE) | separate (RISE-S) | classify (DQ-RISE-C)
 #                   | code_vq (DQ-RISE without re-indexing: dq reindex --order vq)
 #   --work DIR      data and runs                            [out/table1]
@@ -61,7 +61,8 @@ phases_of() {
   case "${1%-human}" in
     pick_place) echo "[grasp, place]" ;;
     open_jar | open_oven) echo "[hook, open]" ;;
-    *) echo "table1: error: unknown task '$1' (pick_place, open_jar, open_oven)" >&2; exit 2 ;;
+    pour) echo "[grasp, pour]" ;;
+    *) echo "table1: error: unknown task '$1' (pick_place, open_jar, open_oven, pour)" >&2; exit 2 ;;
   esac
 }
 now() { date +%s; }

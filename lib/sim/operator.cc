@@ -179,6 +179,7 @@ std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const
   if (task.name() == "pick_place") return internal::make_pick_place_operator(task, cell, rng, style);
   if (task.name() == "open_jar") return internal::make_open_jar_operator(task, cell, rng, style);
   if (task.name() == "open_oven") return internal::make_open_oven_operator(task, cell, rng, style);
+  if (task.name() == "pour") return internal::make_pour_operator(task, cell, rng, style);
   throw dq::Error("no scripted operator for task '" + task.name() + "'");
 }
 

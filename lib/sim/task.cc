@@ -7,12 +7,13 @@
 
 namespace dq::sim {
 
-std::vector<std::string> task_names() { return {"pick_place", "open_jar", "open_oven"}; }
+std::vector<std::string> task_names() { return {"pick_place", "open_jar", "open_oven", "pour"}; }
 
 std::unique_ptr<Task> make_task(const std::string& name) {
   if (name == "pick_place") return internal::make_pick_place();
   if (name == "open_jar") return internal::make_open_jar();
   if (name == "open_oven") return internal::make_open_oven();
+  if (name == "pour") return internal::make_pour();
   std::string known;
   for (auto& n : task_names()) known += (known.empty() ? "" : ", ") + n;
   throw dq::UsageError(fmt::format("unknown task '{}' (known: {})", name, known));

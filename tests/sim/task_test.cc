@@ -1,6 +1,7 @@
 // Task success detectors, checked on constructed states.
 #include "sim/task.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "core/error.h"
@@ -265,6 +266,28 @@ TEST(OpenOven, HookedFingersPullItOpenFlatFingersDoNot) {
     s.pull(h, 1.3, kFlat, 40, &tr);
     EXPECT_EQ(tr.reached(), 0) << s.task->state(*s.cell).dump();
   }
+}
+
+// pour: "pour" counts the grains inside the bowl; "grasp" needs the cup held off its stand.
+TEST(Pour, GrainsInTheBowlArePouredTheCupOnItsStandIsNotGrasped) {
+  Scene s("pour");
+  Cell& c = *s.cell;
+  c.step_physics(200);  // the grains settle in the cup
+  EXPECT_FALSE(s.task->phase_condition(0, c));
+  EXPECT_FALSE(s.task->phase_condition(1, c));
+  EXPECT_EQ(s.task->state(c)["grains_in_bowl"], 0);
+  const Eigen::Vector3d bowl = body_state::pos(c, c.body("bowl"));
+  const int n = s.task->state(c)["grains"];
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d p = bowl + Eigen::Vector3d(0.02 * (i % 3) - 0.02, 0.02 * (i / 3 % 3) - 0.02, 0.02 + 0.015 * (i / 9));
+    if (i < 6) s.place_free(fmt::format("grain{}_free", i), p, 0.0);
+  }
+  c.step_physics(300);
+  EXPECT_EQ(s.task->state(c)["grains_in_bowl"], 6);
+  EXPECT_FALSE(s.task->phase_condition(1, c)) << "6 of 10 is short of 70%";
+  s.place_free("grain6_free", bowl + Eigen::Vector3d(0, 0, 0.04), 0.5);
+  EXPECT_TRUE(s.task->phase_condition(1, c)) << s.task->state(c).dump();
+  EXPECT_FALSE(s.task->phase_condition(0, c));  // the cup was never lifted
 }
 }  // namespace
 }  // namespace dq::sim

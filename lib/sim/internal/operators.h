@@ -83,5 +83,6 @@ double travel_time(Rng& rng, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
 std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
 std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
 std::unique_ptr<ScriptedOperator> make_open_oven_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
+std::unique_ptr<ScriptedOperator> make_pour_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
 
 }  // namespace dq::sim::internal
