@@ -81,19 +81,24 @@ TEST(ScriptedOperator, PickPlaceSucceedsOnSeveralSeeds) {
   EXPECT_EQ(ok, 3);
 }
 
+// After frame `after`, the operator paused the arm (clutch released) and engaged it again: the
+// clutch regrip between two strokes.
+bool paused_then_resumed(const std::vector<episode::Frame>& fr, int64_t after) {
+  bool paused = false;
+  for (const auto& f : fr) {
+    if (f.seq <= after) continue;
+    if (f.clutch == 0) paused = true;
+    if (paused && f.clutch == 1) return true;
+  }
+  return false;
+}
+
 TEST(ScriptedOperator, OpenJarHooksAndTwistsWithClutchRegrips) {
   for (uint64_t seed : {0, 1}) {
     std::vector<episode::Frame> fr;
     auto r = run(seed, &fr, 0, "open_jar");
     EXPECT_TRUE(r.success) << "seed " << seed << ": " << r.reason;
-    // The operator pauses the arm (clutch released) between twist strokes and re-engages.
-    bool paused = false, resumed = false;
-    for (const auto& f : fr) {
-      if (f.seq <= r.phases[0].frame) continue;
-      if (f.clutch == 0) paused = true;
-      if (paused && f.clutch == 1) resumed = true;
-    }
-    EXPECT_TRUE(resumed) << "seed " << seed;
+    EXPECT_TRUE(paused_then_resumed(fr, r.phases[0].frame)) << "seed " << seed;
   }
 }
 
@@ -104,13 +109,7 @@ TEST(ScriptedOperator, OpenOvenHooksThenPullsInTwoClutchStrokes) {
     EXPECT_TRUE(r.success) << "seed " << seed << ": " << r.reason;
     ASSERT_EQ(r.phases.size(), 2u);
     EXPECT_LT(r.phases[0].frame, r.phases[1].frame) << "hook comes before open";
-    bool paused = false, resumed = false;
-    for (const auto& f : fr) {
-      if (f.seq <= r.phases[0].frame) continue;
-      if (f.clutch == 0) paused = true;
-      if (paused && f.clutch == 1) resumed = true;
-    }
-    EXPECT_TRUE(resumed) << "seed " << seed;
+    EXPECT_TRUE(paused_then_resumed(fr, r.phases[0].frame)) << "seed " << seed;
   }
 }
 

@@ -56,17 +56,7 @@ class PickPlace : public Task {
         "      <geom name=\"toy_geom\" {} material=\"toy\" mass=\"0.06\" condim=\"6\" friction=\"1.0 0.02 0.004\"/>\n"
         "    </body>\n",
         toy_xy_[0], toy_xy_[1], size_[2] + 0.001, toy_yaw_, geom);
-    const double o = kBinInner + kBinThick;
-    s.worldbody += fmt::format(
-        "    <body name=\"bin\" pos=\"{:.4f} {:.4f} 0\">\n"
-        "      <geom name=\"bin_floor\" type=\"box\" size=\"{o:.4f} {o:.4f} 0.004\" pos=\"0 0 0.004\" material=\"bin\"/>\n"
-        "      <geom name=\"bin_wall_px\" type=\"box\" size=\"{t:.4f} {o:.4f} {h:.4f}\" pos=\"{w:.4f} 0 {h:.4f}\" material=\"bin\"/>\n"
-        "      <geom name=\"bin_wall_nx\" type=\"box\" size=\"{t:.4f} {o:.4f} {h:.4f}\" pos=\"{nw:.4f} 0 {h:.4f}\" material=\"bin\"/>\n"
-        "      <geom name=\"bin_wall_py\" type=\"box\" size=\"{o:.4f} {t:.4f} {h:.4f}\" pos=\"0 {w:.4f} {h:.4f}\" material=\"bin\"/>\n"
-        "      <geom name=\"bin_wall_ny\" type=\"box\" size=\"{o:.4f} {t:.4f} {h:.4f}\" pos=\"0 {nw:.4f} {h:.4f}\" material=\"bin\"/>\n"
-        "    </body>\n",
-        bin_xy_[0], bin_xy_[1], fmt::arg("o", o), fmt::arg("t", kBinThick / 2), fmt::arg("h", kBinWall / 2),
-        fmt::arg("w", kBinInner + kBinThick / 2), fmt::arg("nw", -(kBinInner + kBinThick / 2)));
+    s.worldbody += mjcf_open_box("bin", bin_xy_[0], bin_xy_[1], kBinInner, kBinWall, kBinThick, "bin");
     return s;
   }
 
@@ -119,5 +109,21 @@ class PickPlace : public Task {
 }  // namespace
 
 std::unique_ptr<Task> make_pick_place() { return std::make_unique<PickPlace>(); }
+
+std::string mjcf_open_box(const std::string& name, double x, double y, double inner, double wall_height, double thickness,
+                          const std::string& material) {
+  const double o = inner + thickness;
+  return fmt::format(
+      "    <body name=\"{n}\" pos=\"{x:.4f} {y:.4f} 0\">\n"
+      "      <geom name=\"{n}_floor\" type=\"box\" size=\"{o:.4f} {o:.4f} 0.004\" pos=\"0 0 0.004\" material=\"{m}\"/>\n"
+      "      <geom name=\"{n}_wall_px\" type=\"box\" size=\"{t:.4f} {o:.4f} {h:.4f}\" pos=\"{w:.4f} 0 {h:.4f}\" material=\"{m}\"/>\n"
+      "      <geom name=\"{n}_wall_nx\" type=\"box\" size=\"{t:.4f} {o:.4f} {h:.4f}\" pos=\"{nw:.4f} 0 {h:.4f}\" material=\"{m}\"/>\n"
+      "      <geom name=\"{n}_wall_py\" type=\"box\" size=\"{o:.4f} {t:.4f} {h:.4f}\" pos=\"0 {w:.4f} {h:.4f}\" material=\"{m}\"/>\n"
+      "      <geom name=\"{n}_wall_ny\" type=\"box\" size=\"{o:.4f} {t:.4f} {h:.4f}\" pos=\"0 {nw:.4f} {h:.4f}\" material=\"{m}\"/>\n"
+      "    </body>\n",
+      fmt::arg("n", name), fmt::arg("x", x), fmt::arg("y", y), fmt::arg("m", material), fmt::arg("o", o),
+      fmt::arg("t", thickness / 2), fmt::arg("h", wall_height / 2), fmt::arg("w", inner + thickness / 2),
+      fmt::arg("nw", -(inner + thickness / 2)));
+}
 
 }  // namespace dq::sim::internal

@@ -78,17 +78,7 @@ class Pour : public Task {
           i, cup_xy_[0] + rr * std::cos(a), cup_xy_[1] + rr * std::sin(a), kStandH + 0.0065 + kGrainR + layer * 2.05 * kGrainR,
           kGrainR);
     }
-    const double o = kBowlInner + kBowlThick;
-    s.worldbody += fmt::format(
-        "    <body name=\"bowl\" pos=\"{:.4f} {:.4f} 0\">\n"
-        "      <geom name=\"bowl_floor\" type=\"box\" size=\"{o:.4f} {o:.4f} 0.004\" pos=\"0 0 0.004\" material=\"bowl\"/>\n"
-        "      <geom type=\"box\" size=\"{t:.4f} {o:.4f} {h:.4f}\" pos=\"{w:.4f} 0 {h:.4f}\" material=\"bowl\"/>\n"
-        "      <geom type=\"box\" size=\"{t:.4f} {o:.4f} {h:.4f}\" pos=\"{nw:.4f} 0 {h:.4f}\" material=\"bowl\"/>\n"
-        "      <geom type=\"box\" size=\"{o:.4f} {t:.4f} {h:.4f}\" pos=\"0 {w:.4f} {h:.4f}\" material=\"bowl\"/>\n"
-        "      <geom type=\"box\" size=\"{o:.4f} {t:.4f} {h:.4f}\" pos=\"0 {nw:.4f} {h:.4f}\" material=\"bowl\"/>\n"
-        "    </body>\n",
-        bowl_xy_[0], bowl_xy_[1], fmt::arg("o", o), fmt::arg("t", kBowlThick / 2), fmt::arg("h", kBowlWall / 2),
-        fmt::arg("w", kBowlInner + kBowlThick / 2), fmt::arg("nw", -(kBowlInner + kBowlThick / 2)));
+    s.worldbody += mjcf_open_box("bowl", bowl_xy_[0], bowl_xy_[1], kBowlInner, kBowlWall, kBowlThick, "bowl");
     return s;
   }
 
