@@ -320,7 +320,9 @@ CommandSpec spec() {
             app.add_option("--task", o->task, "Task to demonstrate")->required();
             app.add_option("--operator", o->op,
                            "Who operates: scripted (a clean hand) or human (the same plans with a person's glove: "
-                           "per-finger lag, noise and glitches, distinct grasp styles, a regrasp while carrying)")
+                           "per-finger lag, noise and glitches, distinct grasp styles, a regrasp while carrying) or gesture "
+                           "(the hand through five keyed gestures chosen at collection time: open, power, pinch, "
+                           "hook, index_press — the paper's Q4 alternative to quantizing glove data afterwards)")
                 ->capture_default_str();
             auto* episodes_opt = app.add_option("-n,--episodes", o->episodes, "Number of episodes (real rig: stop after this many; default until quit)")
                                      ->check(CLI::Range(1, 1000000))->capture_default_str();

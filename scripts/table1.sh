@@ -23,7 +23,9 @@
 #   --trials N      evaluation trials                        [20]
 #   --operator O    scripted (a clean hand; the default) | human (a person's glove: per-finger
 #                   lag, noise, glitches, distinct grasp styles, a regrasp; dq collect --help).
-#                   A human-hand cell is the task "<task>-human" (its own data and results).
+#                   | gesture (the hand through five keyed gestures chosen at collection time,
+#                   the paper's Q4). A human-hand or gesture cell is the task "<task>-human" /
+#                   "<task>-gesture" (its own data and results).
 #   --set K=V       extra dq train override (repeatable; recorded in the cell)
 # Env DQ (default build/cli/dq).
 set -euo pipefail
@@ -53,12 +55,13 @@ if [ "$assemble" = 1 ]; then
 fi
 [ -x "$DQ" ] || { echo "table1: error: $DQ: not built (run scripts/build.sh)" >&2; exit 1; }
 
-case "$operator" in scripted|human) ;; *) echo "table1: error: --operator $operator: scripted or human" >&2; exit 2 ;; esac
-# The cell's task key: the task, or <task>-human for the human hand.
-key_of() { if [ "$operator" = human ]; then echo "$1-human"; else echo "$1"; fi; }
+case "$operator" in scripted|human|gesture) ;; *) echo "table1: error: --operator $operator: scripted, human or gesture" >&2; exit 2 ;; esac
+# The cell's task key: the task, or <task>-human / <task>-gesture for another operator.
+key_of() { if [ "$operator" = scripted ]; then echo "$1"; else echo "$1-$operator"; fi; }
 
 phases_of() {
-  case "${1%-human}" in
+  local base="${1%-human}"
+  case "${base%-gesture}" in
     pick_place) echo "[grasp, place]" ;;
     open_jar | open_oven) echo "[hook, open]" ;;
     pour) echo "[grasp, pour]" ;;
@@ -169,7 +172,7 @@ cell = {"task": "$t", "scheme": "$s", "operator": "$operator", "name": "$name", 
                     "train": $((t1 - t0)), "evaluate": $((t2 - t1))},
         "machine": {"host": platform.node(), "cpus": os.cpu_count(), "cpu": cpu_model(), "avx512": "avx512f" in cpu_flags(),
                     "threads": os.environ.get("DQ_THREADS") or "all cores"},
-        "command": "scripts/table1.sh --task $t --scheme $s" + (" --operator human" if "$operator" == "human" else "")}
+        "command": "scripts/table1.sh --task $t --scheme $s" + (" --operator $operator" if "$operator" != "scripted" else "")}
 json.dump(cell, open(sys.argv[1], "w"), indent=2)
 PY
   echo "== [$t/$s] $(sed -n 5p "$cell/results.md")"

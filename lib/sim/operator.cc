@@ -26,6 +26,26 @@ HandShape blend(const HandShape& a, const HandShape& b, double w) {
 }
 }  // namespace shapes
 
+const std::vector<Gesture>& gestures() {
+  static const std::vector<Gesture> g = {{"open", shapes::open(0.75)},
+                                         {"power", shapes::power()},
+                                         {"pinch", shapes::pinch()},
+                                         {"hook", shapes::hook()},
+                                         {"index_press", shapes::index_press()}};
+  return g;
+}
+
+int nearest_gesture(const HandShape& shape) {
+  int best = 0;
+  double best_d = 1e300;
+  for (size_t k = 0; k < gestures().size(); ++k) {
+    double d = 0;
+    for (int i = 0; i < kHandDof; ++i) d += (shape[i] - gestures()[k].shape[i]) * (shape[i] - gestures()[k].shape[i]);
+    if (d < best_d) best_d = d, best = static_cast<int>(k);
+  }
+  return best;
+}
+
 namespace internal {
 
 namespace {
@@ -94,6 +114,14 @@ TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
       cur_.duration = std::max(0.8, std::max((goal_.p - start_.p).norm() / (cur_.speed > 0 ? cur_.speed : speed_), rot / 0.9));
     }
     hand_start_ = hand_;
+    if (style_kind_ == HandStyle::kGesture && cur_.hand) {
+      // A key press: the hand's command is the nearest gesture, at once.
+      const int g = nearest_gesture(*cur_.hand);
+      if (g != gesture_) {
+        gesture_ = g;
+        style_["gestures"].push_back(gestures()[g].name);
+      }
+    }
     ctrl_start_ = controller_;
     if (cur_.on_start) cur_.on_start(cell);
     dq::log::verbose("operator: segment {} ({:.2f} s) from [{:.3f} {:.3f} {:.3f}] to [{:.3f} {:.3f} {:.3f}]", cur_.name,
@@ -104,7 +132,11 @@ TeleopInput SegmentOperator::act(const Cell& cell, const TeleopMapper& mapper) {
   // Hand: smooth, continuous motion toward the segment's shape.
   if (cur_.hand)
     for (int i = 0; i < kHandDof; ++i) hand_[i] = hand_start_[i] + s * ((*cur_.hand)[i] - hand_start_[i]);
-  if (style_kind_ == HandStyle::kHuman) {
+  if (style_kind_ == HandStyle::kGesture) {
+    // Keys, not a glove: the channels are the chosen gesture exactly (open until a key).
+    if (gesture_ < 0) gesture_ = 0, style_["gestures"].push_back(gestures()[0].name);
+    for (int i = 0; i < kHandDof; ++i) in.glove[i] = gestures()[gesture_].shape[i];
+  } else if (style_kind_ == HandStyle::kHuman) {
     // Each finger lags the intended shape at its own pace; the glove adds correlated noise
     // and, now and then, a glitch (one channel off by a tenth or more for a few ticks).
     if (!finger_init_) finger_ = hand_, finger_init_ = true;
@@ -170,10 +202,17 @@ double travel_time(Rng& rng, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
 HandStyle parse_hand_style(const std::string& name) {
   if (name == "scripted") return HandStyle::kScripted;
   if (name == "human") return HandStyle::kHuman;
-  throw UsageError(fmt::format("operator '{}': expected scripted or human", name));
+  if (name == "gesture") return HandStyle::kGesture;
+  throw UsageError(fmt::format("operator '{}': expected scripted, human or gesture", name));
 }
 
-const char* hand_style_name(HandStyle s) { return s == HandStyle::kHuman ? "human" : "scripted"; }
+const char* hand_style_name(HandStyle s) {
+  switch (s) {
+    case HandStyle::kHuman: return "human";
+    case HandStyle::kGesture: return "gesture";
+    default: return "scripted";
+  }
+}
 
 std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style) {
   if (task.name() == "pick_place") return internal::make_pick_place_operator(task, cell, rng, style);

@@ -30,6 +30,16 @@ HandShape index_press();
 HandShape blend(const HandShape& a, const HandShape& b, double w);
 }  // namespace shapes
 
+// The discrete gestures of a keyboard-style hand interface (as HATO and TypeTele define them
+// at collection time): open (thumb mid-rotation), power, pinch, hook, index_press.
+struct Gesture {
+  const char* name;
+  HandShape shape;
+};
+const std::vector<Gesture>& gestures();
+// The gesture nearest (Euclidean, glove space) to a shape.
+int nearest_gesture(const HandShape& shape);
+
 class ScriptedOperator {
  public:
   virtual ~ScriptedOperator() = default;
@@ -47,8 +57,12 @@ class ScriptedOperator {
 // glitches (a finger's reading jumps for a few ticks), grasps come in distinct styles
 // (pinch or power, not a continuum), and the grip shifts once while the object is carried
 // (a regrasp: the fingers not holding move). The arm's motion is the same kind in both.
-enum class HandStyle { kScripted, kHuman };
-// "scripted" | "human"; throws UsageError on anything else.
+// kGesture: the hand through K discrete gestures chosen at collection time (gestures()): when
+// a segment asks for a hand shape the operator presses the key of the nearest gesture, and
+// the glove channels jump to it exactly — the collection-time quantization the paper's Q4
+// compares with quantizing free glove data afterwards. The arm is the scripted operator's.
+enum class HandStyle { kScripted, kHuman, kGesture };
+// "scripted" | "human" | "gesture"; throws UsageError on anything else.
 HandStyle parse_hand_style(const std::string& name);
 const char* hand_style_name(HandStyle s);
 

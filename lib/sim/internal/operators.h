@@ -65,6 +65,8 @@ class SegmentOperator : public ScriptedOperator {
   std::array<double, kHandDof> finger_tau_{}, finger_{}, glitch_{};
   std::array<int, kHandDof> glitch_ticks_{};
   bool finger_init_ = false;
+  // kGesture: the gesture whose key was last pressed (-1: none yet).
+  int gesture_ = -1;
 };
 
 // The human hand's parameters (drawn once per demo from the operator's hand stream).
