@@ -228,6 +228,10 @@ int run_collect(const Opts& o) {
     throw UsageError(fmt::format("control rate {} Hz: the recording rate must be 10-20 Hz", o.control_hz));
   sim::parse_hand_style(o.op);  // validates --operator (UsageError names the styles)
   auto probe = sim::make_task(o.task);  // validates the name (UsageError lists the tasks)
+  if (probe->script().name.empty())
+    throw UsageError(fmt::format("{}: task '{}' has no scripted operator (add operator: to the task file; "
+                                 "without one it can be evaluated or recorded on a real rig)",
+                                 o.task, probe->name()));
   if (o.width < 16 || o.height < 16 || o.width > 1920 || o.height > 1080)
     throw UsageError(fmt::format("--resolution {}x{}: must be between 16x16 and 1920x1080", o.width, o.height));
   fs::make_dirs(o.out);
@@ -317,7 +321,7 @@ CommandSpec spec() {
             app.add_option("--rig", o->rig,
                            "Rig description (rig.yaml) instead of --backend: its backend, calibration, control rate "
                            "and sim cameras are the defaults of --calib, --control-hz, --resolution, --wrist-camera");
-            app.add_option("--task", o->task, "Task to demonstrate")->required();
+            app.add_option("--task", o->task, "Task to demonstrate: a built-in task or a task file FILE.yaml (docs/TASKS.md)")->required();
             app.add_option("--operator", o->op,
                            "Who operates: scripted (a clean hand) or human (the same plans with a person's glove: "
                            "per-finger lag, noise and glitches, distinct grasp styles, a regrasp while carrying) or gesture "

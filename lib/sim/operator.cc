@@ -215,11 +215,14 @@ const char* hand_style_name(HandStyle s) {
 }
 
 std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style) {
-  if (task.name() == "pick_place") return internal::make_pick_place_operator(task, cell, rng, style);
-  if (task.name() == "open_jar") return internal::make_open_jar_operator(task, cell, rng, style);
-  if (task.name() == "open_oven") return internal::make_open_oven_operator(task, cell, rng, style);
-  if (task.name() == "pour") return internal::make_pour_operator(task, cell, rng, style);
-  throw dq::Error("no scripted operator for task '" + task.name() + "'");
+  const Task::Script sc = task.script();
+  if (sc.name == "pick_place") return internal::make_pick_place_operator(task, cell, rng, style, sc.roles);
+  if (sc.name == "open_jar") return internal::make_open_jar_operator(task, cell, rng, style);
+  if (sc.name == "open_oven") return internal::make_open_oven_operator(task, cell, rng, style);
+  if (sc.name == "pour") return internal::make_pour_operator(task, cell, rng, style);
+  if (sc.name.empty())
+    throw dq::Error(fmt::format("task '{}' has no scripted operator (its task file names no operator: script)", task.name()));
+  throw dq::Error(fmt::format("task '{}': no scripted operator '{}'", task.name(), sc.name));
 }
 
 }  // namespace dq::sim

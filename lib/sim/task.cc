@@ -2,21 +2,27 @@
 
 #include <fmt/format.h>
 
+#include "core/config.h"
 #include "core/error.h"
+#include "sim/internal/assets.h"
 #include "sim/internal/tasks.h"
+#include "sim/task_file.h"
 
 namespace dq::sim {
 
 std::vector<std::string> task_names() { return {"pick_place", "open_jar", "open_oven", "pour"}; }
 
 std::unique_ptr<Task> make_task(const std::string& name) {
-  if (name == "pick_place") return internal::make_pick_place();
+  if (is_task_file(name)) return load_task_file(name);
+  if (name == "pick_place")
+    return parse_task_file(config::parse_yaml(internal::asset_pick_place_yaml(), "pick_place.yaml (built in)"),
+                           "pick_place.yaml (built in)", ".");
   if (name == "open_jar") return internal::make_open_jar();
   if (name == "open_oven") return internal::make_open_oven();
   if (name == "pour") return internal::make_pour();
   std::string known;
   for (auto& n : task_names()) known += (known.empty() ? "" : ", ") + n;
-  throw dq::UsageError(fmt::format("unknown task '{}' (known: {})", name, known));
+  throw dq::UsageError(fmt::format("unknown task '{}' (known: {}; or a task file, FILE.yaml)", name, known));
 }
 
 PhaseTracker::PhaseTracker(const Task& task, int dwell) : task_(task), dwell_(dwell), names_(task.phases()) {

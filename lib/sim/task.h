@@ -2,6 +2,7 @@
 // placement from a seed, contributes its objects to the cell's MJCF, has a time limit, and
 // detects the success of each of its phases automatically from the simulated state.
 #pragma once
+#include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -31,9 +32,18 @@ class Task {
   virtual nlohmann::json layout() const = 0;
   // Hand-object contact and similar facts for logs and tests.
   virtual nlohmann::json state(const Cell& cell) const { return nlohmann::json::object(); }
+
+  // Which scripted operator demonstrates the task in sim, and the bodies it acts on (role ->
+  // body name, e.g. object -> toy, container -> bin). A built-in task: its own name's script.
+  struct Script {
+    std::string name;
+    std::map<std::string, std::string> roles;
+  };
+  virtual Script script() const { return {name(), {}}; }
 };
 
 std::vector<std::string> task_names();
+// A built-in task by name, or a task file (a name ending in .yaml/.yml: sim/task_file.h).
 // Throws dq::UsageError for an unknown name (listing the known ones).
 std::unique_ptr<Task> make_task(const std::string& name);
 

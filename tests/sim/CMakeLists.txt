@@ -2,6 +2,8 @@
 dq_add_test(sim mesh LIBS dq_sim)
 dq_add_test(sim ik LIBS dq_sim)
 dq_add_test(sim task LIBS dq_sim)
+# Tasks from YAML files (objects, meshes, joints, phase conditions).
+dq_add_test(sim task_file LIBS dq_sim)
 dq_add_test(sim camera LIBS dq_sim)
 dq_add_test(sim operator LIBS dq_sim)
 dq_add_test(sim collect LIBS dq_sim dq_cli)

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include "core/error.h"
 #include "sim/episode_runner.h"
 #include "sim/teleop.h"
@@ -207,6 +209,27 @@ TEST(HumanHand, GraspsComeInDistinctStylesAndShiftWhileCarrying) {
   EXPECT_GT(power, 0);
   EXPECT_EQ(parse_hand_style("scripted"), HandStyle::kScripted);
   EXPECT_THROW(parse_hand_style("robot"), UsageError);
+}
+
+// Gestures (the paper's Q4 alternative): the hand's commands are keyed gestures, so a demo's hand
+// targets take only the values of the gestures it used, and the task still gets done.
+TEST(GestureHand, HandTargetsAreTheGesturesOnly) {
+  int ok = 0;
+  for (uint64_t seed : {0, 1, 2}) {
+    std::vector<episode::Frame> fr;
+    auto r = run(seed, &fr, 0, "pick_place", HandStyle::kGesture);
+    ok += r.success;
+    std::set<std::vector<double>> distinct;
+    for (const auto& f : fr) distinct.insert(std::vector<double>(f.action_hand.begin(), f.action_hand.end()));
+    EXPECT_GE(distinct.size(), 2u) << "seed " << seed << ": the hand never changed gesture";
+    EXPECT_LE(distinct.size(), gestures().size()) << "seed " << seed << ": hand targets between gestures";
+  }
+  EXPECT_GE(ok, 2) << "gesture demos should still place the toy on most seeds";
+  EXPECT_EQ(parse_hand_style("gesture"), HandStyle::kGesture);
+  EXPECT_STREQ(hand_style_name(HandStyle::kGesture), "gesture");
+  HandShape near_pinch = shapes::pinch();
+  near_pinch[3] += 0.05;
+  EXPECT_STREQ(gestures()[nearest_gesture(near_pinch)].name, "pinch");
 }
 
 }  // namespace

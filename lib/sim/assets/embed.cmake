@@ -1,4 +1,4 @@
-# Writes a C++ source holding each mesh file of lib/sim/assets as a string (the built-in tasks'
+# Writes a C++ source holding each mesh and task file of lib/sim/assets as a string (the built-in tasks'
 # objects ship inside the program; they are still read through assimp like any mesh file).
 # -DOUT=<file.cc> -DFILES=<a;b;...>
 set(body "// Generated from lib/sim/assets by embed.cmake: do not edit.\n#include \"sim/internal/assets.h\"\n\nnamespace dq::sim::internal {\n")

@@ -1,6 +1,7 @@
 // Scripted operators: a segment executor (minimum-jerk motion between goals computed when
 // each segment starts, from what the operator sees) and one plan builder per task.
 #pragma once
+#include <map>
 #include <functional>
 #include <optional>
 #include <string>
@@ -82,7 +83,9 @@ Pose grasp_pose(const Eigen::Vector3d& p, double yaw, double pitch_down);
 double travel_time(Rng& rng, const Eigen::Vector3d& a, const Eigen::Vector3d& b, double speed_lo, double speed_hi,
                    double min_s);
 
-std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
+// pick_place's roles: object (a free object, default "toy"), container (an open box, default "bin").
+std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style,
+                                                           const std::map<std::string, std::string>& roles = {});
 std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
 std::unique_ptr<ScriptedOperator> make_open_oven_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
 std::unique_ptr<ScriptedOperator> make_pour_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);

@@ -8,14 +8,17 @@
 
 namespace dq::sim::internal {
 
-std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style) {
+std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style,
+                                                           const std::map<std::string, std::string>& roles) {
   auto op = std::make_unique<SegmentOperator>(cell, rng.split(), style);
   const bool human = style == HandStyle::kHuman;
   Rng& r = op->rng();
   const auto layout = task.layout();
-  const int toy = cell.body("toy");
-  const int bin = cell.body("bin");
-  const bool is_box = layout["toy"]["shape"] == "box";
+  const std::string object = roles.count("object") ? roles.at("object") : "toy";
+  const std::string container = roles.count("container") ? roles.at("container") : "bin";
+  const int toy = cell.body(object);
+  const int bin = cell.body(container);
+  const bool is_box = layout[object]["shape"] == "box";
   // Style of this demo.
   const double pitch = r.uniform(0.0, 12.0) * std::numbers::pi / 180;
   const double above = r.uniform(0.07, 0.13);
@@ -90,7 +93,7 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
            },
            grasp});
   // Did the toy come up with the hand? If not, open and try again.
-  const double toy_h = layout["toy"]["size"][2];
+  const double toy_h = layout[object]["size"][2];
   auto not_held = [=](const Cell& c) { return body_state::pos(c, toy).z() < toy_h + 0.03; };
   Segment check{"check_grasp", 0.3, nullptr, grasp};
   check.retry_if = not_held;

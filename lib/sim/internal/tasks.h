@@ -1,4 +1,5 @@
-// Task implementations (one file each); public interface in sim/task.h.
+// Task implementations (one file each; pick_place is a task file, assets/pick_place.yaml);
+// public interface in sim/task.h.
 #pragma once
 #include <memory>
 #include <string>
@@ -11,7 +12,6 @@ namespace dq::sim::internal {
 std::string mjcf_open_box(const std::string& name, double x, double y, double inner, double wall_height, double thickness,
                           const std::string& material);
 
-std::unique_ptr<Task> make_pick_place();
 std::unique_ptr<Task> make_open_jar();
 std::unique_ptr<Task> make_open_oven();
 std::unique_ptr<Task> make_pour();
