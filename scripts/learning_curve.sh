@@ -29,6 +29,7 @@ case "$task" in
   pick_place) phases="[grasp, place]" ;;
   open_jar | open_oven) phases="[hook, open]" ;;
   pour) phases="[grasp, pour]" ;;
+  toast_bread) phases="[grasp, insert, press]" ;;
   *) echo "learning_curve: error: unknown task '$task'" >&2; exit 2 ;;
 esac
 mkdir -p "$out"

@@ -5,7 +5,7 @@
 #   each over the same trials -> one comparison table (OUT/eval/results.md).
 #
 # Usage: scripts/pipeline.sh [options]
-#   --task T          simulated task (pick_place, open_jar, open_oven, pour) [pick_place]
+#   --task T          simulated task (pick_place, open_jar, open_oven, pour, toast_bread) [pick_place]
 #   --data DIR        use this dataset instead of collecting one
 #   --episodes N      demonstrations to collect                        [50]
 #   --resolution WxH  camera resolution for collect and eval           [160x120]
@@ -95,6 +95,7 @@ case "$task" in
   pick_place) phases="[grasp, place]" ;;
   open_jar | open_oven) phases="[hook, open]" ;;
   pour) phases="[grasp, pour]" ;;
+  toast_bread) phases="[grasp, insert, press]" ;;
   *) echo "pipeline: error: no phase list for task '$task' (edit scripts/pipeline.sh)" >&2; exit 2 ;;
 esac
 cat > "$out/protocol.yaml" <<YAML

@@ -65,7 +65,8 @@ phases_of() {
     pick_place) echo "[grasp, place]" ;;
     open_jar | open_oven) echo "[hook, open]" ;;
     pour) echo "[grasp, pour]" ;;
-    *) echo "table1: error: unknown task '$1' (pick_place, open_jar, open_oven, pour)" >&2; exit 2 ;;
+    toast_bread) echo "[grasp, insert, press]" ;;
+    *) echo "table1: error: unknown task '$1' (pick_place, open_jar, open_oven, pour, toast_bread)" >&2; exit 2 ;;
   esac
 }
 now() { date +%s; }

@@ -217,6 +217,7 @@ const char* hand_style_name(HandStyle s) {
 std::unique_ptr<ScriptedOperator> make_scripted_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style) {
   const Task::Script sc = task.script();
   if (sc.name == "pick_place") return internal::make_pick_place_operator(task, cell, rng, style, sc.roles);
+  if (sc.name == "toast_bread") return internal::make_toast_bread_operator(task, cell, rng, style, sc.roles);
   if (sc.name == "open_jar") return internal::make_open_jar_operator(task, cell, rng, style);
   if (sc.name == "open_oven") return internal::make_open_oven_operator(task, cell, rng, style);
   if (sc.name == "pour") return internal::make_pour_operator(task, cell, rng, style);

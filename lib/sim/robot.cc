@@ -34,6 +34,8 @@ Eigen::Matrix3d rot_x(double a) { return Eigen::AngleAxisd(a, Eigen::Vector3d::U
 std::string v3(const Eigen::Vector3d& v) { return fmt::format("{:.4f} {:.4f} {:.4f}", v.x(), v.y(), v.z()); }
 }  // namespace
 
+Eigen::Vector3d tcp_in_hand() { return {0.048, 0.006, 0.135}; }
+
 const std::array<JointRange, kArmDof>& arm_joint_limits() {
   // Flexiv Rizon 4: A1 ±160, A2 ±130, A3 ±170, A4 -107..+154, A5 ±170, A6 -80..+260 (we use
   // the part of it reachable with straight-link geometry), A7 ±170 degrees.
@@ -105,8 +107,9 @@ std::string robot_body_xml(bool wrist_camera) {
                 <geom name="hand_mount" class="hand" type="cylinder" size="0.032 0.015" pos="0 0 0.015" material="arm_blue"/>
                 <geom name="palm" class="hand" type="box" size="0.012 0.042 0.045" pos="0 0 0.075"/>
                 <geom name="palm_pad" class="hand" type="box" size="0.002 0.038 0.040" pos="0.013 0 0.078" material="hand_pad"/>
-                <site name="tcp" pos="0.048 0.006 0.135" size="0.006" group="4" rgba="1 0 0 1"/>
 )";
+  hand += fmt::format("                <site name=\"{}\" pos=\"{}\" size=\"0.006\" group=\"4\" rgba=\"1 0 0 1\"/>\n", kTcpSite,
+                      v3(tcp_in_hand()));
   if (wrist_camera)
     hand += R"(                <camera name="wrist" pos="0.045 0 0.01" xyaxes="0 1 0 0.94 0 -0.34" fovy="58"/>
 )";

@@ -69,6 +69,9 @@ HandKeypoints hand_keypoints(const std::array<double, kHandDof>& q);
 // Each digit's length along its links, root to tip (m), same order.
 std::array<double, 5> hand_digit_lengths();
 
+// The TCP in the hand frame (HandKeypoints' frame): between the fingers, 0.135 m along them.
+Eigen::Vector3d tcp_in_hand();
+
 // Name of the TCP site and of the wrist camera.
 inline constexpr const char* kTcpSite = "tcp";
 inline constexpr const char* kWristCamera = "wrist";

@@ -10,13 +10,19 @@
 
 namespace dq::sim {
 
-std::vector<std::string> task_names() { return {"pick_place", "open_jar", "open_oven", "pour"}; }
+std::vector<std::string> task_names() { return {"pick_place", "open_jar", "open_oven", "pour", "toast_bread"}; }
+
+namespace {
+std::unique_ptr<Task> builtin_file(const std::string& text, const std::string& file) {
+  const std::string where = file + " (built in)";
+  return parse_task_file(config::parse_yaml(text, where), where, ".");
+}
+}  // namespace
 
 std::unique_ptr<Task> make_task(const std::string& name) {
   if (is_task_file(name)) return load_task_file(name);
-  if (name == "pick_place")
-    return parse_task_file(config::parse_yaml(internal::asset_pick_place_yaml(), "pick_place.yaml (built in)"),
-                           "pick_place.yaml (built in)", ".");
+  if (name == "pick_place") return builtin_file(internal::asset_pick_place_yaml(), "pick_place.yaml");
+  if (name == "toast_bread") return builtin_file(internal::asset_toast_bread_yaml(), "toast_bread.yaml");
   if (name == "open_jar") return internal::make_open_jar();
   if (name == "open_oven") return internal::make_open_oven();
   if (name == "pour") return internal::make_pour();

@@ -144,6 +144,7 @@ struct BodySpec {
   Range x, y, yaw;
   std::optional<Range> z;  // absent: resting on the table
   std::array<double, 3> pos{0, 0, 0};  // parts: relative to the parent
+  std::string relative_to;             // top-level: xy (and yaw) offset from an earlier object's
   JointSpec joint;
   std::optional<double> mass, density;
   std::optional<std::array<double, 3>> friction;
@@ -159,6 +160,7 @@ struct Condition {
   double value = 0;                // lifted: height; at_rest: speed
   std::array<double, 3> center{}, half{};  // inside an explicit region
   bool region_box = false;
+  std::string of;  // the explicit region is in this object's frame (empty: the base frame)
 };
 
 struct PhaseSpec {
@@ -231,7 +233,7 @@ BodySpec read_body(const Reader& r, const json& j, const std::string& key, const
                    std::set<std::string>& names) {
   std::set<std::string> allowed = {"name",  "shape",   "size",     "mesh",   "open_box", "color", "rgba", "specular",
                                    "joint", "mass",    "density",  "friction", "condim", "parts"};
-  if (top) allowed.insert({"xy", "z", "yaw"});
+  if (top) allowed.insert({"xy", "z", "yaw", "relative_to"});
   else allowed.insert("pos");
   r.keys(j, key, allowed);
   BodySpec b;
@@ -334,6 +336,11 @@ BodySpec read_body(const Reader& r, const json& j, const std::string& key, const
     b.x = read_range(r, xy[0], key + ".xy[0]", -2, 2);
     b.y = read_range(r, xy[1], key + ".xy[1]", -2, 2);
     if (j.contains("z")) b.z = read_range(r, j["z"], key + ".z", -1, 3);
+    if (j.contains("relative_to")) {
+      b.relative_to = r.text(j["relative_to"], key + ".relative_to");
+      if (!names.count(b.relative_to) || b.relative_to == b.name)
+        r.fail(key + ".relative_to", fmt::format("'{}' is not an object listed before this one", b.relative_to));
+    }
     if (j.contains("yaw")) {
       Range g = read_range(r, j["yaw"], key + ".yaw", -360, 360);  // degrees
       b.yaw = {g.lo * std::numbers::pi / 180, g.hi * std::numbers::pi / 180};
@@ -399,7 +406,7 @@ Condition read_condition(const Reader& r, const json& j, const std::string& key,
     movable(k);
     c.value = a.contains("speed") ? r.number(a["speed"], k + ".speed", 0, 10) : 0.05;
   } else if (c.kind == "inside") {
-    r.keys(a, k, {"object", "region", "center", "half_size"});
+    r.keys(a, k, {"object", "region", "center", "half_size", "of"});
     movable(k);
     if (a.contains("region")) {
       if (a.contains("center") || a.contains("half_size")) r.fail(k, "give region or center + half_size, not both");
@@ -413,6 +420,10 @@ Condition read_condition(const Reader& r, const json& j, const std::string& key,
       c.center = {ce[0], ce[1], ce[2]};
       c.half = {h[0], h[1], h[2]};
       c.region_box = true;
+      if (a.contains("of")) {
+        c.of = r.text(a["of"], k + ".of");
+        if (!find_body(s, c.of)) r.fail(k + ".of", fmt::format("no object '{}'", c.of));
+      }
     }
   } else if (c.kind == "joint") {
     r.keys(a, k, {"name", "above", "below"});
@@ -466,17 +477,32 @@ Spec read_spec(const json& doc, const std::string& where, const std::string& bas
   }
   if (doc.contains("operator")) {
     const json& o = doc["operator"];
-    r.keys(o, "operator", {"script", "object", "container"});
-    if (!o.contains("script")) r.fail("operator.script", "missing");
+    if (!o.is_object() || !o.contains("script")) r.fail("operator.script", "missing");
     s.script.name = r.text(o["script"], "operator.script");
-    if (s.script.name != "pick_place") r.fail("operator.script", fmt::format("'{}': the scripts a task file can use: pick_place", s.script.name));
-    for (const char* role : {"object", "container"}) {
-      if (!o.contains(role)) r.fail(std::string("operator.") + role, "missing");
-      const std::string n = r.text(o[role], std::string("operator.") + role);
+    // Each script's roles: the bodies it acts on, and what they must be.
+    struct Role {
+      const char* name;
+      const char* kind;  // free | open_box | any | joint (a hinge or slide)
+    };
+    std::vector<Role> roles;
+    if (s.script.name == "pick_place") roles = {{"object", "free"}, {"container", "open_box"}};
+    else if (s.script.name == "toast_bread") roles = {{"slice", "free"}, {"toaster", "any"}, {"lever", "joint"}};
+    else r.fail("operator.script", fmt::format("'{}': the scripts a task file can use: pick_place, toast_bread", s.script.name));
+    std::set<std::string> allowed = {"script"};
+    for (const auto& role : roles) allowed.insert(role.name);
+    r.keys(o, "operator", allowed);
+    for (const auto& role : roles) {
+      const std::string k = std::string("operator.") + role.name;
+      if (!o.contains(role.name)) r.fail(k, "missing");
+      const std::string n = r.text(o[role.name], k);
       const BodySpec* b = find_body(s, n);
-      const bool ok = b && (std::string(role) == "object" ? (b->top && b->joint.type == "free") : b->open_box);
-      if (!ok) r.fail(std::string("operator.") + role, fmt::format("'{}' is not {} of this task", n, std::string(role) == "object" ? "a free object" : "an open box"));
-      s.script.roles[role] = n;
+      const std::string kind = role.kind;
+      const bool ok = b && (kind == "any" || (kind == "free" && b->top && b->joint.type == "free") ||
+                            (kind == "open_box" && b->open_box) ||
+                            (kind == "joint" && (b->joint.type == "hinge" || b->joint.type == "slide")));
+      const char* what = kind == "free" ? "a free object" : kind == "open_box" ? "an open box" : kind == "joint" ? "a part on a hinge or slide" : "an object";
+      if (!ok) r.fail(k, fmt::format("'{}' is not {} of this task", n, what));
+      s.script.roles[role.name] = n;
     }
   } else {
     s.script.name = "";  // no scripted operator: policies and a real rig only
@@ -617,6 +643,15 @@ class FileTask : public Task {
       d.z = b.z ? b.z->sample(rng) : bottom + 0.001;
       d.rest = b.z ? d.z : bottom;
       d.yaw = b.yaw.sample(rng);
+      if (!b.relative_to.empty()) {
+        // Offsets in the other object's frame (its yaw turns them), its yaw added.
+        const Drawn& o = drawn_.at(b.relative_to);
+        const double c = std::cos(o.yaw), sn = std::sin(o.yaw);
+        const double dx = d.x, dy = d.y;
+        d.x = o.x + c * dx - sn * dy;
+        d.y = o.y + sn * dx + c * dy;
+        d.yaw += o.yaw;
+      }
     }
     drawn_[b.name] = d;
 
@@ -696,8 +731,13 @@ class FileTask : public Task {
     }
     // inside
     if (c.region_box) {
+      Eigen::Vector3d local = p;
+      if (!c.of.empty()) {
+        const int o = ids_.at(c.of);
+        local = body_state::quat(cell, o).conjugate() * (p - body_state::pos(cell, o));
+      }
       for (int k = 0; k < 3; ++k)
-        if (std::abs(p[k] - c.center[k]) > c.half[k]) return false;
+        if (std::abs(local[k] - c.center[k]) > c.half[k]) return false;
       return true;
     }
     const BodySpec* reg = find_body(s_, c.region);

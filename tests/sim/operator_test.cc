@@ -211,6 +211,30 @@ TEST(HumanHand, GraspsComeInDistinctStylesAndShiftWhileCarrying) {
   EXPECT_THROW(parse_hand_style("robot"), UsageError);
 }
 
+// toast_bread: three scripted seeds pinch the slice, insert it and press the lever, in that order,
+// and the hand takes three distinct poses on the way (pinch, open, the two-finger press).
+TEST(ScriptedOperator, ToastBreadInsertsTheSliceThenPressesWithTwoFingers) {
+  for (uint64_t seed : {0, 1, 2}) {
+    std::vector<episode::Frame> fr;
+    auto r = run(seed, &fr, 0, "toast_bread");
+    EXPECT_TRUE(r.success) << "seed " << seed << ": " << r.reason;
+    ASSERT_EQ(r.phases.size(), 3u);
+    EXPECT_LT(r.phases[0].frame, r.phases[1].frame) << "grasp before insert";
+    EXPECT_LT(r.phases[1].frame, r.phases[2].frame) << "insert before press";
+    ASSERT_GT(r.phases[0].frame, 0);
+    ASSERT_GT(r.phases[2].frame, 0);
+    // At the grasp all four fingers are bent; at the press index and middle are half bent and ring
+    // and little tucked further; between them (the release) every finger is open.
+    const auto& grasp = fr[r.phases[0].frame].action_hand;
+    const auto& press = fr[r.phases[2].frame].action_hand;
+    double open_min = 1e9;
+    for (int64_t t = r.phases[1].frame - 15; t <= r.phases[1].frame; ++t) open_min = std::min(open_min, fr[t].action_hand[1]);
+    EXPECT_GT(grasp[1], 1.0) << "seed " << seed;
+    EXPECT_LT(open_min, 0.3) << "seed " << seed << ": the hand never opened to let go";
+    EXPECT_LT(press[1], press[3] - 0.4) << "seed " << seed << ": index not extended relative to ring at the press";
+  }
+}
+
 // Gestures (the paper's Q4 alternative): the hand's commands are keyed gestures, so a demo's hand
 // targets take only the values of the gestures it used, and the task still gets done.
 TEST(GestureHand, HandTargetsAreTheGesturesOnly) {

@@ -4,6 +4,8 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <numbers>
+
 #include "core/error.h"
 #include "sim/teleop.h"
 
@@ -289,5 +291,40 @@ TEST(Pour, GrainsInTheBowlArePouredTheCupOnItsStandIsNotGrasped) {
   EXPECT_TRUE(s.task->phase_condition(1, c)) << s.task->state(c).dump();
   EXPECT_FALSE(s.task->phase_condition(0, c));  // the cup was never lifted
 }
+// toast_bread (a built-in task file): a slice standing in the slot, let go of, is inserted; lying
+// across the walls it is not; the lever counts as pressed once pushed 18 mm of its 30 mm down, and
+// its spring lifts it back.
+TEST(ToastBread, SliceInTheSlotIsInsertedTheLeverPressed) {
+  Scene s("toast_bread");
+  Cell& c = *s.cell;
+  for (int i = 0; i < 3; ++i) EXPECT_FALSE(s.task->phase_condition(i, c));
+  const Eigen::Vector3d toaster = body_state::pos(c, c.body("toaster"));
+  s.place_free("slice_free", toaster + Eigen::Vector3d(0, 0, 0.045), 1.0);  // into the slot
+  EXPECT_TRUE(s.task->phase_condition(1, c));
+  EXPECT_FALSE(s.task->phase_condition(0, c));  // nobody holds it
+  // Lying across the slot's walls (turned on its face, on top of them): not inserted.
+  {
+    const mjModel* m = c.model();
+    double* q = c.data()->qpos + m->jnt_qposadr[c.joint("slice_free")];
+    const Eigen::Quaterniond flat(Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitY()));
+    q[0] = toaster.x() + 0.033, q[1] = toaster.y(), q[2] = 0.07;
+    q[3] = flat.w(), q[4] = flat.x(), q[5] = flat.y(), q[6] = flat.z();
+    mj_forward(m, c.data());
+    c.step_physics(500);
+    EXPECT_FALSE(s.task->phase_condition(1, c));
+  }
+  const int lever = c.model()->jnt_qposadr[c.joint("lever_slide")];
+  EXPECT_FALSE(s.task->phase_condition(2, c));
+  c.data()->qpos[lever] = -0.012;
+  mj_forward(c.model(), c.data());
+  EXPECT_FALSE(s.task->phase_condition(2, c));
+  c.data()->qpos[lever] = -0.025;
+  mj_forward(c.model(), c.data());
+  EXPECT_TRUE(s.task->phase_condition(2, c));
+  c.step_physics(500);  // let go of: the spring brings it back up
+  EXPECT_FALSE(s.task->phase_condition(2, c));
+  EXPECT_GT(c.data()->qpos[lever], -0.005);
+}
+
 }  // namespace
 }  // namespace dq::sim

@@ -6,4 +6,5 @@
 namespace dq::sim::internal {
 const std::string& asset_oven_handle_obj();  // lib/sim/assets/oven_handle.obj (millimetres)
 const std::string& asset_pick_place_yaml();  // lib/sim/assets/pick_place.yaml (the task file)
+const std::string& asset_toast_bread_yaml();  // lib/sim/assets/toast_bread.yaml
 }  // namespace dq::sim::internal

@@ -161,7 +161,7 @@ std::unique_ptr<ScriptedOperator> make_open_oven_operator(const Task& task, cons
                             }())
                                 .distal[1]
                                 .z() -
-                            0.135;
+                            tcp_in_hand().z();
   op->set_speed(speed);
   op->style_json() = {{"pitch_deg", pitch * 180 / std::numbers::pi}, {"drop", drop}, {"across", across},
                       {"strokes", {stroke1, stroke2}}, {"closure", closure}, {"grip_glove", grip}};

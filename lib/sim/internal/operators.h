@@ -86,6 +86,9 @@ double travel_time(Rng& rng, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
 // pick_place's roles: object (a free object, default "toy"), container (an open box, default "bin").
 std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style,
                                                            const std::map<std::string, std::string>& roles = {});
+// toast_bread's roles: slice (a free object), toaster (its slot at the toaster's origin), lever.
+std::unique_ptr<ScriptedOperator> make_toast_bread_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style,
+                                                            const std::map<std::string, std::string>& roles);
 std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
 std::unique_ptr<ScriptedOperator> make_open_oven_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
 std::unique_ptr<ScriptedOperator> make_pour_operator(const Task& task, const Cell& cell, Rng rng, HandStyle style);
