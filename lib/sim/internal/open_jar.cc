@@ -136,11 +136,7 @@ std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const
            pre});
   op->add({"hook", r.uniform(0.7, 1.1), nullptr, grip});
   op->add({"press", r.uniform(0.3, 0.5),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() -= press;
-             return g;
-           },
+           move_up(-press),
            grip});
   auto twist = [=](double angle) {
     return [=](const Cell& c, const Pose& s) {
@@ -166,22 +162,14 @@ std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const
   const int check_i = op->add(check);
   op->add({"release", r.uniform(0.5, 0.8), nullptr, release});
   op->add({"retreat", r.uniform(0.8, 1.2),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() += 0.10;
-             return g;
-           },
+           move_up(0.10),
            release});
   op->add({"done", 0.5, nullptr, release});
   Segment end{"end", 0.0};
   end.end = true;
   op->add(end);
   const int regrasp = op->add({"let_go", r.uniform(0.4, 0.6),
-                               [=](const Cell&, const Pose& s) {
-                                 Pose g = s;
-                                 g.p.z() += 0.03;
-                                 return g;
-                               },
+                               move_up(0.03),
                                release});
   const double back = r.uniform(0.8, 1.0);
   op->add({"turn_back", r.uniform(1.0, 1.4), twist(-back), release});
@@ -194,11 +182,7 @@ std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const
            pre});
   op->add({"hook", r.uniform(0.6, 0.9), nullptr, grip});
   op->add({"press", r.uniform(0.3, 0.5),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() -= press;
-             return g;
-           },
+           move_up(-press),
            grip});
   op->add({"twist", r.uniform(1.2, 1.8), twist(back + 0.1), grip});
   Segment again{"check_again", 0.05, nullptr, grip};

@@ -212,11 +212,7 @@ std::unique_ptr<ScriptedOperator> make_open_oven_operator(const Task& task, cons
   const int check_i = op->add(check);
   op->add({"release", r.uniform(0.4, 0.7), nullptr, release});
   op->add({"retreat", r.uniform(0.8, 1.2),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() += 0.08;
-             return g;
-           },
+           move_up(0.08),
            release});
   op->add({"done", 0.5, nullptr, release});
   Segment end{"end", 0.0};

@@ -77,6 +77,23 @@ struct HumanHand {
   static constexpr double kGlitchPerTick = 0.004;              // per finger
 };
 
+// Segment goals relative to where the segment starts: straight up by dz (down for dz < 0), or
+// straight to height z; the orientation kept.
+inline std::function<Pose(const Cell&, const Pose&)> move_up(double dz) {
+  return [dz](const Cell&, const Pose& s) {
+    Pose g = s;
+    g.p.z() += dz;
+    return g;
+  };
+}
+inline std::function<Pose(const Cell&, const Pose&)> to_height(double z) {
+  return [z](const Cell&, const Pose& s) {
+    Pose g = s;
+    g.p.z() = z;
+    return g;
+  };
+}
+
 // TCP orientation for a top grasp: fingers forward along `yaw`, tilted `pitch_down` rad
 // below horizontal, palm facing down.
 Pose grasp_pose(const Eigen::Vector3d& p, double yaw, double pitch_down);

@@ -86,11 +86,7 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
   op->add({"settle", r.uniform(0.2, 0.5), nullptr, grasp});
   const double lift = r.uniform(0.10, 0.14);
   op->add({"lift", r.uniform(1.0, 1.5),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() += lift;
-             return g;
-           },
+           move_up(lift),
            grasp});
   // Did the toy come up with the hand? If not, open and try again.
   const double toy_h = layout[object]["size"][2];
@@ -112,11 +108,7 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
   check2.retry_from = reach;
   op->add(check2);
   op->add({"lower", r.uniform(0.7, 1.1),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() = release_h;
-             return g;
-           },
+           to_height(release_h),
            carry_grip});
   op->add({"release", r.uniform(0.5, 0.9), nullptr, release});
   // Tip the fingers up a little so a toy caught on the fingertips drops off.
@@ -131,11 +123,7 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
            },
            release});
   op->add({"retreat", r.uniform(0.8, 1.2),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() += 0.10;
-             return g;
-           },
+           move_up(0.10),
            release});
   op->add({"done", 0.6, nullptr, release});
   op->set_speed(speed);

@@ -205,11 +205,7 @@ std::unique_ptr<ScriptedOperator> make_pour_operator(const Task& task, const Cel
            pre});
   op->add({"grasp", r.uniform(0.7, 1.0), nullptr, grip});
   op->add({"lift", r.uniform(0.8, 1.2),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() += 0.10;
-             return g;
-           },
+           move_up(0.10),
            grip});
   op->add({"carry", 0,
            [=](const Cell& c, const Pose& s) {
@@ -233,11 +229,7 @@ std::unique_ptr<ScriptedOperator> make_pour_operator(const Task& task, const Cel
            },
            grip});
   op->add({"set_down", r.uniform(0.8, 1.1),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() -= 0.028;
-             return g;
-           },
+           move_up(-0.028),
            grip});
   op->add({"release", r.uniform(0.5, 0.8), nullptr, release});
   op->add({"withdraw", r.uniform(0.8, 1.2),

@@ -107,11 +107,7 @@ std::unique_ptr<ScriptedOperator> make_toast_bread_operator(const Task& task, co
   op->add({"close", r.uniform(0.6, 1.0), nullptr, grip});
   op->add({"settle", r.uniform(0.2, 0.4), nullptr, grip});
   op->add({"lift", r.uniform(1.0, 1.4),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() = carry_h;
-             return g;
-           },
+           to_height(carry_h),
            grip});
   const double rest_z = body_state::pos(cell, slice).z();
   auto not_held = [=](const Cell& c) { return body_state::pos(c, slice).z() < rest_z + 0.04; };
@@ -158,11 +154,7 @@ std::unique_ptr<ScriptedOperator> make_toast_bread_operator(const Task& task, co
            grip});
   op->add({"release", r.uniform(0.5, 0.8), nullptr, release});
   op->add({"withdraw", r.uniform(0.8, 1.1),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() = carry_h + 0.02;
-             return g;
-           },
+           to_height(carry_h + 0.02),
            release});
   // The pose switch: the press shape forms on the way to the lever.
   op->add({"to_lever", 0, [=](const Cell& c, const Pose&) { return press_pose(c, 0.05); }, press});
@@ -170,11 +162,7 @@ std::unique_ptr<ScriptedOperator> make_toast_bread_operator(const Task& task, co
   op->add({"press", r.uniform(1.0, 1.4), [=](const Cell& c, const Pose&) { return press_pose(c, -press_depth); }, press});
   op->add({"hold", r.uniform(0.4, 0.7), nullptr, press});
   op->add({"rise", r.uniform(0.8, 1.1),
-           [=](const Cell&, const Pose& s) {
-             Pose g = s;
-             g.p.z() += 0.08;
-             return g;
-           },
+           move_up(0.08),
            press});
   op->add({"done", 0.5, nullptr, press});
   return op;
