@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <iterator>
 #include <numbers>
 
 #include "core/config.h"
@@ -146,6 +147,31 @@ phases:
   // The spring closes it again.
   cell.step_physics(1500);
   EXPECT_FALSE(task->phase_condition(0, cell));
+}
+
+// A deliberately wrong operator fails the right phase: toast_bread's own file with the operator's
+// toaster bound to the rack — the slice is taken out of the rack (grasp) and put back into it, so
+// it is never inserted into the toaster, and the lever is never reached in order.
+TEST(TaskFile, ToastBreadWithTheToasterMistakenFailsInsert) {
+  std::ifstream in(testing::source_path("lib/sim/assets/toast_bread.yaml"));
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string right = "toaster: toaster, lever: lever}";
+  const size_t at = text.find(right);
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, right.size(), "toaster: rack, lever: lever}");
+  testing::TempDir dir("taskfile");
+  write(dir / "wrong.yaml", text);
+  EpisodeConfig cfg;
+  cfg.task = (dir / "wrong.yaml").string();
+  cfg.seed = 0;
+  cfg.render = false;
+  EpisodeRunner r(cfg);
+  auto res = r.run([](const episode::Frame&, const std::vector<episode::CameraFrame>&) {});
+  EXPECT_FALSE(res.success);
+  ASSERT_EQ(res.phases.size(), 3u);
+  EXPECT_TRUE(res.phases[0].success) << "the slice is still taken out of the rack";
+  EXPECT_FALSE(res.phases[1].success) << "it was never put into the toaster";
+  EXPECT_FALSE(res.phases[2].success);
 }
 
 // Each broken file is refused with the file and the key in the message.
