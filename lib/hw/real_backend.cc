@@ -72,13 +72,12 @@ class RealBackend : public Backend {
   // The latest frame of every camera; the stamp is the newest frame's.
   void capture(std::vector<episode::CameraFrame>& frames, double* stamp) override {
     frames.resize(cameras_.size());
-    double hi = 0;
-    for (size_t i = 0; i < cameras_.size(); ++i) {
-      double t = 0;
-      cameras_[i]->grab(frames[i], &t);
-      hi = i == 0 ? t : std::max(hi, t);
-    }
-    if (stamp) *stamp = hi;
+    for (size_t i = 0; i < cameras_.size(); ++i) cameras_[i]->grab(frames[i], nullptr);
+    // The capture time is the host's (the steady clock, as the arm's state stamps), not the
+    // newest camera frame's: a camera that has no new frame by this tick (one at the control
+    // rate, under load) hands the same frame again, and its stamp would repeat. The cameras' own
+    // stamps (the skew) are not recorded yet.
+    if (stamp) *stamp = std::chrono::duration<double>(clock::now().time_since_epoch()).count();
     if (!paced_) {  // the first period starts at the first capture
       next_ = clock::now() + period_;
       paced_ = true;
