@@ -115,18 +115,14 @@ TEST(ScriptedOperator, OpenOvenHooksThenPullsInTwoClutchStrokes) {
   }
 }
 
-// pour (experimental: about 80% scripted): most demos grasp the cup, then pour the grains into
-// the bowl, in that order, with the cup turned past 90 degrees on the way.
+// pour: the scripted operator grasps the cup, then pours the grains into the bowl, in that order.
 TEST(ScriptedOperator, PourGraspsThenTurnsTheCupOverTheBowl) {
-  int ok = 0;
   for (uint64_t seed : {0, 2, 3}) {
     auto r = run(seed, nullptr, 0, "pour");
     ASSERT_EQ(r.phases.size(), 2u);
-    if (!r.success) continue;
-    ++ok;
+    EXPECT_TRUE(r.success) << "seed " << seed << ": " << r.reason;
     EXPECT_LT(r.phases[0].frame, r.phases[1].frame) << "grasp comes before pour";
   }
-  EXPECT_GE(ok, 2);
 }
 
 TEST(ScriptedOperator, TimeoutIsRecordedAsFailure) {

@@ -186,19 +186,25 @@ std::unique_ptr<ScriptedOperator> make_pour_operator(const Task& task, const Cel
       return g;
     };
   };
+  // The TCP 1 cm behind the cup's axis (toward the wrist): the thumb, turned across the palm,
+  // then passes the cup's near side with room to spare. Centred on the axis it cleared the cup by
+  // about 2 mm, and in 18 of 150 demonstrations knocked it over on the way in or tipped it as the
+  // fingers closed.
+  const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0);
+  const double ahead = -0.010;
   auto start = std::make_shared<Eigen::Vector3d>();  // where the cup stood (set when the reach starts)
   op->add({"react", r.uniform(0.3, 0.7), nullptr, pre});
   op->add({"reach", 0,
            [=](const Cell& c, const Pose&) {
              *start = cup_pos(c);
-             Eigen::Vector3d p = cup_pos(c) - side * out;
+             Eigen::Vector3d p = cup_pos(c) - side * out + ahead * fwd;
              p.z() += grasp_z + 0.03;
              return side_pose(p);
            },
            pre});
   op->add({"approach", r.uniform(1.0, 1.4),
            [=](const Cell& c, const Pose&) {
-             Eigen::Vector3d p = cup_pos(c);
+             Eigen::Vector3d p = cup_pos(c) + ahead * fwd;
              p.z() += grasp_z;
              return side_pose(p);
            },
@@ -223,7 +229,7 @@ std::unique_ptr<ScriptedOperator> make_pour_operator(const Task& task, const Cel
   op->add({"return", 0,
            [=](const Cell&, const Pose& s) {
              Pose g = s;
-             g.p = *start;
+             g.p = *start + ahead * fwd;
              g.p.z() += grasp_z + 0.03;
              return g;
            },
