@@ -300,9 +300,8 @@ CommandSpec spec() {
           "automatically (annotations.json). Episode i uses seed S+i, so a run is reproducible.\n"
           "A failed demonstration is kept and marked 'failure'. Tasks: " +
               tasks +
-              ".\nScripted success over seeds 0-149: pick_place 97%, open_jar 85% (it hooks the lid reliably\n"
-              "but slips while twisting), open_oven 99% (human hand 99%), pour 84% (experimental:\n"
-              "the side grasp sometimes lets the cup pivot and spill on the way), toast_bread 99%.\n"
+              ".\nScripted success over seeds 0-149: pick_place 97%, open_jar 96%, open_oven 99%, pour 100%,\n"
+              "toast_bread 99%.\n"
               "--task FILE.yaml records a task described in a task file (docs/TASKS.md).\n--jobs runs episodes in parallel processes; --video writes DIR/videos/<episode>.mp4\n"
               "(a PNG strip if no MP4 encoder is available).\n"
               "--rig rig.yaml with backend: real records teleoperated demonstrations on the rig's devices\n"

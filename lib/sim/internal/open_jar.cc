@@ -114,6 +114,11 @@ std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const
   HandShape grip = shapes::blend(shapes::power(), shapes::pinch(), hook_w);
   for (int i = 0; i < kHandDof - 1; ++i) grip[i] = std::clamp(grip[i] * closure + r.normal(0, 0.03), 0.0, 1.0);
   HandShape release = shapes::open(pre[5] - r.uniform(0.25, 0.45));
+  // Coming down onto the lid the thumb is turned only half way across the palm: turned fully it
+  // meets the lid's rim first and spins the lid backwards (about 0.5 rad each time, undoing a
+  // twist); the hook turns it across.
+  HandShape down = pre;
+  down[5] *= 0.5;
   op->set_speed(speed);
   op->style_json() = {{"pitch_deg", pitch * 180 / std::numbers::pi}, {"start_yaw", yaw0}, {"strokes", {stroke1, stroke2}},
                       {"press", press}, {"closure", closure}, {"grip_glove", grip}};
@@ -133,7 +138,7 @@ std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const
              p.z() += lid_top_off + grasp_dz;
              return grasp_pose(p, yaw0, pitch);
            },
-           pre});
+           down});
   op->add({"hook", r.uniform(0.7, 1.1), nullptr, grip});
   op->add({"press", r.uniform(0.3, 0.5),
            move_up(-press),
@@ -179,7 +184,7 @@ std::unique_ptr<ScriptedOperator> make_open_jar_operator(const Task& task, const
              g.p.z() = lid_pos(c).z() + lid_top_off + grasp_dz;
              return g;
            },
-           pre});
+           down});
   op->add({"hook", r.uniform(0.6, 0.9), nullptr, grip});
   op->add({"press", r.uniform(0.3, 0.5),
            move_up(-press),
