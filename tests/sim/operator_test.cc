@@ -1,9 +1,12 @@
 // The teleop mapping (clutch semantics) and the scripted operator: it succeeds on a few
-// seeds, records failures as failures, and varies its hand closure between demos.
+// seeds, records failures as failures, and varies its hand closure between demos; deliberately
+// wrong operators fail the phase they get wrong.
 #include "sim/operator.h"
 
 #include <gtest/gtest.h>
 
+#include <functional>
+#include <optional>
 #include <set>
 
 #include "core/error.h"
@@ -122,6 +125,64 @@ TEST(ScriptedOperator, PourGraspsThenTurnsTheCupOverTheBowl) {
     ASSERT_EQ(r.phases.size(), 2u);
     EXPECT_TRUE(r.success) << "seed " << seed << ": " << r.reason;
     EXPECT_LT(r.phases[0].frame, r.phases[1].frame) << "grasp comes before pour";
+  }
+}
+
+// A deliberately wrong operator: the task's scripted operator run as EpisodeRunner runs it
+// (same layout and operator streams, same teleop mapping), except that once phase `after` is
+// reached `wrong` rewrites its teleop input (given the input at that moment). Returns the number
+// of phases reached, in order, when the operator is done or the time limit hit.
+int phases_reached_by_wrong_operator(const std::string& task, uint64_t seed, int after,
+                                     const std::function<void(TeleopInput&, const TeleopInput& at)>& wrong) {
+  CellOptions o;
+  o.cameras.clear();
+  TaskCell tc = make_task_cell(task, seed, o);
+  auto op = make_scripted_operator(*tc.task, *tc.cell, Rng(seed, 2));
+  TeleopMapper mapper;
+  PhaseTracker tracker(*tc.task);
+  std::optional<TeleopInput> at;
+  Cell& c = *tc.cell;
+  double done_since = -1;
+  for (int64_t k = 0; c.time() < tc.task->time_limit(); ++k) {
+    TeleopInput in = op->act(c, mapper);
+    if (tracker.reached() > after) {
+      if (!at) at = in;
+      wrong(in, *at);
+    }
+    c.command_tcp(mapper.arm_target(in, c.tcp_command()));
+    c.command_hand(mapper.hand_target(in));
+    c.step();
+    tracker.update(c, k);
+    if (op->finished()) {
+      if (done_since < 0) done_since = c.time();
+      if (c.time() - done_since >= 1.5) break;
+    }
+  }
+  return tracker.reached();
+}
+
+// pour: an operator who carries the cup over the bowl but never turns it (the controller's
+// orientation held from the grasp on) grasps, and pours nothing; the right one pours.
+TEST(WrongOperator, PourWithoutTurningTheCupGraspsButDoesNotPour) {
+  auto keep_orientation = [](TeleopInput& in, const TeleopInput& at) { in.controller.q = at.controller.q; };
+  for (uint64_t seed : {0, 1}) {
+    EXPECT_EQ(phases_reached_by_wrong_operator("pour", seed, 0, keep_orientation), 1) << "seed " << seed;
+    EXPECT_EQ(phases_reached_by_wrong_operator("pour", seed, 99, keep_orientation), 2) << "seed " << seed;
+  }
+}
+
+// open_jar: an operator who twists the wrong way (clockwise: the controller's turn since the hook
+// reversed, and its horizontal motion mirrored with it) hooks the lid but never opens it.
+TEST(WrongOperator, OpenJarTwistedClockwiseHooksButDoesNotOpen) {
+  auto mirror_twist = [](TeleopInput& in, const TeleopInput& at) {
+    const Eigen::Quaterniond d = in.controller.q * at.controller.q.conjugate();  // turn since the hook
+    const Eigen::Quaterniond mirrored(d.w(), -d.x(), -d.y(), -d.z());
+    in.controller.q = (mirrored * at.controller.q).normalized();
+    in.controller.p.head<2>() = 2 * at.controller.p.head<2>() - in.controller.p.head<2>();
+  };
+  for (uint64_t seed : {0, 1}) {
+    EXPECT_EQ(phases_reached_by_wrong_operator("open_jar", seed, 0, mirror_twist), 1) << "seed " << seed;
+    EXPECT_EQ(phases_reached_by_wrong_operator("open_jar", seed, 99, mirror_twist), 2) << "seed " << seed;
   }
 }
 
