@@ -161,6 +161,14 @@ int phases_reached_by_wrong_operator(const std::string& task, uint64_t seed, int
   return tracker.reached();
 }
 
+// pick_place: an operator who opens the hand as soon as the toy is lifted (glove back to an
+// open hand) grasps it, and drops it far from the bin.
+TEST(WrongOperator, PickPlaceLettingGoAfterTheLiftDoesNotPlace) {
+  auto let_go = [](TeleopInput& in, const TeleopInput&) { in.glove = shapes::open(0.6); };
+  for (uint64_t seed : {0, 1})
+    EXPECT_EQ(phases_reached_by_wrong_operator("pick_place", seed, 0, let_go), 1) << "seed " << seed;
+}
+
 // pour: an operator who carries the cup over the bowl but never turns it (the controller's
 // orientation held from the grasp on) grasps, and pours nothing; the right one pours.
 TEST(WrongOperator, PourWithoutTurningTheCupGraspsButDoesNotPour) {
