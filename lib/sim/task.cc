@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
+
 #include "core/config.h"
 #include "core/error.h"
 #include "sim/internal/assets.h"
@@ -71,6 +73,19 @@ int contacts_between(const Cell& c, int a, int b, bool a_subtree) {
     if ((is_a(b1) && b2 == b) || (is_a(b2) && b1 == b)) ++n;
   }
   return n;
+}
+bool touching(const Cell& c, int geom, int body) {
+  const mjModel* m = c.model();
+  const mjData* d = c.data();
+  for (int k = 0; k < d->ncon; ++k) {
+    const int g1 = d->contact[k].geom1, g2 = d->contact[k].geom2;
+    if ((g1 == geom && m->geom_bodyid[g2] == body) || (g2 == geom && m->geom_bodyid[g1] == body)) return true;
+  }
+  return false;
+}
+double yaw(const Cell& c, int body) {
+  const Eigen::Matrix3d R = quat(c, body).toRotationMatrix();
+  return std::atan2(R(1, 0), R(0, 0));
 }
 }  // namespace body_state
 

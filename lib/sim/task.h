@@ -72,6 +72,10 @@ Eigen::Vector3d pos(const Cell& c, int body);
 Eigen::Quaterniond quat(const Cell& c, int body);
 // Number of contacts between any geom of body subtree `a` (incl. descendants) and geoms of `b`.
 int contacts_between(const Cell& c, int body_a_root, int body_b, bool a_subtree = true);
+// Some contact between geom `geom` and a geom of body `body` (not its descendants).
+bool touching(const Cell& c, int geom, int body);
+// The heading of a body's x axis in the base frame (rad, about +z).
+double yaw(const Cell& c, int body);
 }  // namespace body_state
 
 }  // namespace dq::sim

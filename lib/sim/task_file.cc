@@ -722,11 +722,7 @@ class FileTask : public Task {
     const Eigen::Vector3d p = body_state::pos(cell, body);
     if (c.kind == "lifted") {
       // Off the table, its origin `height` above where it rests on the table.
-      const mjModel* m = cell.model();
-      for (int k = 0; k < d->ncon; ++k) {
-        const int g1 = d->contact[k].geom1, g2 = d->contact[k].geom2;
-        if ((g1 == table_geom_ && m->geom_bodyid[g2] == body) || (g2 == table_geom_ && m->geom_bodyid[g1] == body)) return false;
-      }
+      if (body_state::touching(cell, table_geom_, body)) return false;
       return p.z() > drawn_.at(c.object).rest + c.value;
     }
     // inside

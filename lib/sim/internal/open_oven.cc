@@ -167,10 +167,7 @@ std::unique_ptr<ScriptedOperator> make_open_oven_operator(const Task& task, cons
                       {"strokes", {stroke1, stroke2}}, {"closure", closure}, {"grip_glove", grip}};
   // The hinge line's middle and the oven's facing, as the operator sees them.
   auto hinge = [=](const Cell& c) { return body_state::pos(c, door); };
-  auto facing = [=](const Cell& c) {
-    const Eigen::Vector3d ax = body_state::quat(c, door) * Eigen::Vector3d::UnitX();  // into the oven, door closed
-    return std::atan2(ax.y(), ax.x());
-  };
+  auto facing = [=](const Cell& c) { return body_state::yaw(c, door); };  // its x axis: into the oven, door closed
   // The hook pose for the handle where it is now: fingertips in the middle of the handle-door gap.
   auto hook_pose = [=](const Cell& c, double up) {
     const Eigen::Quaterniond qd = body_state::quat(c, door);

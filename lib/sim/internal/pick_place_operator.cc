@@ -62,8 +62,7 @@ std::unique_ptr<ScriptedOperator> make_pick_place_operator(const Task& task, con
 
   auto toy_yaw = [=](const Cell& c) {
     if (!is_box) return 0.0;
-    Eigen::Matrix3d R = body_state::quat(c, toy).toRotationMatrix();
-    double yaw = std::atan2(R(1, 0), R(0, 0));
+    double yaw = body_state::yaw(c, toy);
     // The box's faces repeat every 90 degrees: pick the one closest to straight ahead.
     while (yaw > std::numbers::pi / 4) yaw -= std::numbers::pi / 2;
     while (yaw < -std::numbers::pi / 4) yaw += std::numbers::pi / 2;

@@ -103,14 +103,7 @@ class Pour : public Task {
 
   bool phase_condition(int i, const Cell& cell) const override {
     if (i == 0) {
-      bool on_stand = false;
-      const mjData* d = cell.data();
-      for (int k = 0; k < d->ncon; ++k) {
-        const int g1 = d->contact[k].geom1, g2 = d->contact[k].geom2;
-        const int b1 = cell.model()->geom_bodyid[g1], b2 = cell.model()->geom_bodyid[g2];
-        if ((g1 == stand_geom_ && b2 == cup_) || (g2 == stand_geom_ && b1 == cup_)) on_stand = true;
-      }
-      return body_state::contacts_between(cell, hand_, cup_) >= 2 && !on_stand &&
+      return body_state::contacts_between(cell, hand_, cup_) >= 2 && !body_state::touching(cell, stand_geom_, cup_) &&
              body_state::pos(cell, cup_).z() > kStandH + 0.03;
     }
     return grains_in_bowl(cell) >= std::ceil(kPourFraction * kGrains);

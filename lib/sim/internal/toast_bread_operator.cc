@@ -48,17 +48,13 @@ std::unique_ptr<ScriptedOperator> make_toast_bread_operator(const Task& task, co
   op->style_json() = {{"pitch_deg", pitch * 180 / std::numbers::pi}, {"closure", closure}, {"pinch_weight", pinch_w},
                       {"speed", speed}, {"grip_glove", grip}, {"press_glove", press}};
 
-  auto yaw_of = [](const Cell& c, int body) {
-    const Eigen::Matrix3d R = body_state::quat(c, body).toRotationMatrix();
-    return std::atan2(R(1, 0), R(0, 0));
-  };
   const double yaw_noise = r.normal(0, 0.04);
   auto over_slice = [=](const Cell& c, double dz) {
     Eigen::Vector3d p = body_state::pos(c, slice);
     p.x() += grasp_off.x();
     p.y() += grasp_off.y();
     p.z() += dz;
-    return grasp_pose(p, yaw_of(c, slice) + yaw_noise, pitch);
+    return grasp_pose(p, body_state::yaw(c, slice) + yaw_noise, pitch);
   };
   // The TCP pose at height z that holds the slice upright, its faces along the slot, with its
   // bottom edge over the slot's middle (the toaster's origin is its floor plate's centre). The slice
@@ -69,7 +65,7 @@ std::unique_ptr<ScriptedOperator> make_toast_bread_operator(const Task& task, co
     const Eigen::Quaterniond qs = body_state::quat(c, slice);
     const Eigen::Quaterniond up = Eigen::Quaterniond::FromTwoVectors(qs * Eigen::Vector3d::UnitZ(), Eigen::Vector3d::UnitZ());
     const Eigen::Vector3d wx = (up * qs) * Eigen::Vector3d::UnitX();  // across the slice, once upright
-    double dyaw = yaw_of(c, toaster) - std::atan2(wx.y(), wx.x());
+    double dyaw = body_state::yaw(c, toaster) - std::atan2(wx.y(), wx.x());
     dyaw = std::remainder(dyaw, std::numbers::pi);  // a slice looks the same turned half around
     const Eigen::Quaterniond turn = Eigen::AngleAxisd(dyaw, Eigen::Vector3d::UnitZ()) * up;
     const Eigen::Vector3d bottom = body_state::pos(c, slice) - qs * Eigen::Vector3d(0, 0, slice_h);
@@ -91,7 +87,7 @@ std::unique_ptr<ScriptedOperator> make_toast_bread_operator(const Task& task, co
   // The TCP pose that puts those fingertips `dz` above the lever's top.
   auto press_pose = [=](const Cell& c, double dz) {
     const Eigen::Vector3d l = body_state::pos(c, lever);
-    Pose g = grasp_pose(Eigen::Vector3d::Zero(), yaw_of(c, toaster), 0.0);
+    Pose g = grasp_pose(Eigen::Vector3d::Zero(), body_state::yaw(c, toaster), 0.0);
     // Aimed a little short of the lever's middle (towards the robot): its far edge is 1 mm from the
     // toaster's wall, whose top is higher than the lever's, and the fingertips land about 1 cm
     // further along the fingers than the kinematics of the commanded shape says (measured).
