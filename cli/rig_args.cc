@@ -10,8 +10,8 @@ namespace dq::cli {
 hw::Rig load_drivable_rig(const std::string& path, const std::string& command, bool real_ok) {
   hw::Rig rig = hw::load_rig(path);
   if (rig.backend == "real" && !real_ok)
-    throw Error(path, fmt::format("backend 'real': {} cannot drive the real rig in this build (dq deploy can; "
-                                  "teleoperated recording and operator-scored evaluation on the rig are not built yet)",
+    throw Error(path, fmt::format("backend 'real': {} works in simulation only in this build (dq collect, dq deploy "
+                                  "and dq eval drive the real rig)",
                                   command));
   return rig;
 }

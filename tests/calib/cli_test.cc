@@ -123,7 +123,7 @@ TEST(CalibrateCli, RealRigIsRefusedClearly) {
   auto r = run_dq({"calibrate", "capture", "--rig", rig.string(), "--out", (tmp / "cap").string()});
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("backend 'real'"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("cannot drive the real rig"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("works in simulation only"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   r = run_dq({"calibrate", "capture", "--backend", "flexiv", "--out", (tmp / "cap").string()});
   EXPECT_EQ(r.code, 2) << r.err;
