@@ -410,18 +410,29 @@ int run_deploy(const Opts& o_in) {
                          {"inference_steps", runner.inference_steps()}};
     rec = std::make_unique<episode::Writer>(ep_dir, m);
   }
-  // On a real rig with a terminal: the arm is enabled by Enter, and any key while it runs stops it.
+  // On a real rig with a terminal: the arm is enabled by Enter; while it runs Space pauses it (the
+  // arm holds, the policy waits) and resumes it, and any other key stops it.
+  deploy::reset_stop_request();  // a stop asked of an earlier loop in this process does not carry over
   std::unique_ptr<TerminalKeys> keys;
-  std::atomic<bool> loop_done{false};
+  std::atomic<bool> loop_done{false}, paused{false};
   std::thread key_watch;
   if (real) {
     keys = std::make_unique<TerminalKeys>();
     if (keys->active()) {
-      std::fprintf(stderr, "dq deploy: press Enter to enable the arm; any key while it runs stops it (Ctrl-C too)\n");
+      std::fprintf(stderr, "dq deploy: press Enter to enable the arm; while it runs Space pauses / resumes it, any other "
+                           "key stops it (Ctrl-C too)\n");
       while (keys->poll() != '\n') std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      lc.enabled = [&paused] { return !paused.load(); };
       key_watch = std::thread([&] {
         while (!loop_done.load()) {
-          if (keys->poll() != 0) {
+          const int k = keys->poll();
+          if (k == ' ') {
+            paused = !paused.load();
+            if (paused)
+              log::info("paused: the arm holds (Space resumes)");
+            else
+              log::info("resumed: the policy replans from here");
+          } else if (k != 0) {
             log::warn("stop key pressed: stopping the arm");
             deploy::request_stop();
             return;

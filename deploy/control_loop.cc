@@ -363,6 +363,7 @@ nlohmann::json LoopReport::to_json() const {
           {"inference_mode", to_string(inference_mode)}, {"observations", observations}, {"stale_chunks", stale_chunks},
           {"superseded_chunks", superseded_chunks}, {"inference_in_flight_at_end", inference_in_flight_at_end},
           {"chunks_unused_at_end", unused_at_end}, {"recorder_waits", recorder_waits},
+          {"paused_ticks", paused_ticks}, {"pauses", pauses},
           {"delay_ticks", {{"median", delay_ticks.median_ms}, {"p99", delay_ticks.p99_ms}, {"max", delay_ticks.max_ms}}}};
 }
 
@@ -387,6 +388,7 @@ std::string LoopReport::summary() const {
                      "median {:.0f} / max {:.0f}; {} stale (>= horizon, dropped), {} superseded; at the end {} in flight, {} not used",
                      observations, replans, delay_ticks.median_ms, delay_ticks.max_ms, stale_chunks, superseded_chunks,
                      inference_in_flight_at_end, unused_at_end);
+  if (pauses > 0) s += fmt::format("\npaused {} times, {} ticks in all (the arm held)", pauses, paused_ticks);
   for (const auto& p : phases) s += fmt::format("\nphase {}: {}", p.name, p.success ? "success" : "not reached");
   return s;
 }
@@ -452,10 +454,22 @@ class Loop {
         backend_.capture(frames_, &stamp);
         backend_.read_state(st_);
         const auto b = Clock::now();
-        if (t % cfg_.replan_every == 0) plan(t);
-        if (async_) take_async(t);
+        const bool hold = cfg_.enabled && !cfg_.enabled();
+        if (hold) {
+          pause(t);
+        } else {
+          if (holding_) resume(t);
+          if ((t - resume_t_) % cfg_.replan_every == 0) plan(t);
+          if (async_) take_async(t);
+        }
         const auto c = Clock::now();
-        command(t);
+        if (hold) {
+          path_.clear();  // an empty path holds the arm
+          backend_.command(path_, hand_cmd_);
+          rep_.codes.push_back(-1);
+        } else {
+          command(t);
+        }
         const auto d = Clock::now();
         if (recorder_) record(t, stamp);
         const auto e = Clock::now();
@@ -499,6 +513,26 @@ class Loop {
     return false;
   }
 
+  // A paused tick: the ensemble forgets what was planned before the pause, and async chunks that
+  // arrive meanwhile are dropped.
+  void pause(int t) {
+    if (!holding_) {
+      holding_ = true;
+      rep_.pauses++;
+      ens_.reset();
+    }
+    rep_.paused_ticks++;
+    if (async_) take_async(t);
+  }
+  // The first tick after a pause: the safety filter restarts from where the arm is; the policy
+  // replans now (resume_t_ shifts the replan schedule).
+  void resume(int t) {
+    holding_ = false;
+    resume_t_ = t;
+    ens_.reset();
+    safety_.reset(tcp_from_array(st_.tcp));
+  }
+
   // A replan tick: the observation's cloud; sync runs the policy here, async posts the cloud.
   void plan(int t) {
     StageTimes times;
@@ -527,6 +561,7 @@ class Loop {
     int64_t t_obs = 0;
     StageTimes times;
     if (!worker_->take(&chunk_, &t_obs, &times)) return;
+    if (holding_ || t_obs < resume_t_) return;  // observed before or during a pause: dropped
     const int64_t d = t - t_obs;  // ticks since the chunk's observation
     t_inf_.push_back(times.inference_ms);
     delays_.push_back(static_cast<double>(d));
@@ -562,7 +597,7 @@ class Loop {
     f.hand = st_.hand;
     f.action_tcp = path_.empty() ? st_.tcp : path_.back();
     f.action_hand = hand_cmd_;
-    f.clutch = 1;
+    f.clutch = holding_ ? 0 : 1;
     if (!rec_thread_->push(f, frames_)) {
       backend_.safe_stop();
       rec_thread_->finish();
@@ -626,6 +661,8 @@ class Loop {
   episode::Frame rec_frame_;  // the tick's record, copied into the recorder's ring
   std::array<double, 6> hand_cmd_{};
   std::string failure_;
+  bool holding_ = false;  // paused (LoopConfig::enabled false)
+  int resume_t_ = 0;      // the tick the loop last resumed at: replans count from it
   Watchdog dog_;
   std::unique_ptr<InferenceWorker> worker_;     // after dog_: it uses the watchdog
   std::unique_ptr<RecorderThread> rec_thread_;

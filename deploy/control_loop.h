@@ -67,6 +67,12 @@ struct LoopConfig {
   // Fault injection: called right before every policy call, on the thread that makes it (the
   // control thread in sync mode, the inference thread in async mode). Tests stall inference here.
   std::function<void()> before_inference;
+  // Enable input (e.g. a pause key): polled on the control thread at every tick; empty = always
+  // enabled. While it returns false the arm holds (an empty path; the hand keeps its command), the
+  // policy is not called, chunks computed before the pause are dropped, and recorded frames have
+  // clutch 0. When it returns true again the safety filter restarts from the measured TCP and the
+  // policy replans at once, from the observation of that tick. Paused ticks count toward max_steps.
+  std::function<bool()> enabled;
 };
 
 struct StageStats {
@@ -91,6 +97,7 @@ struct LoopReport {
   int inference_in_flight_at_end = 0;  // async: a chunk still being computed when the loop ended
   int unused_at_end = 0;     // async: computed chunks the loop ended before taking
   int recorder_waits = 0;    // ticks that waited for a free recorder slot (writer behind)
+  int paused_ticks = 0, pauses = 0;  // ticks with LoopConfig::enabled false, and how many pauses
   StageStats delay_ticks;    // async: ticks between a chunk's observation and its use (sync: 0); in ticks, not ms
   int missed_deadlines = 0;
   int clipped = 0, rate_limited = 0;

@@ -115,5 +115,46 @@ TEST(RigDeploy, EnterEnablesTheArmAndAKeyStopsIt) {
   EXPECT_LT(wall, 10.0);
 }
 
+// Space pauses the running arm (it holds, the policy waits) and resumes it; the report counts the
+// pause and its ticks.
+TEST(RigDeploy, SpacePausesAndResumesTheArm) {
+  testing::TempDir tmp("rigdeploy");
+  RoHandEmulator hand;
+  const auto rig = (tmp / "rig.yaml").string();
+  std::ofstream(rig) << rig_text(hand.port());
+  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  const int master = posix_openpt(O_RDWR | O_NOCTTY);
+  ASSERT_GE(master, 0);
+  ASSERT_EQ(grantpt(master), 0);
+  ASSERT_EQ(unlockpt(master), 0);
+  const int slave = open(ptsname(master), O_RDWR | O_NOCTTY);
+  ASSERT_GE(slave, 0);
+  std::optional<testing::StdinFrom> terminal(std::in_place, slave);
+  std::thread op([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    EXPECT_EQ(write(master, "\n", 1), 1);
+    std::this_thread::sleep_for(std::chrono::milliseconds(800));
+    EXPECT_EQ(write(master, " ", 1), 1);  // pause
+    std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+    EXPECT_EQ(write(master, " ", 1), 1);  // resume
+    std::this_thread::sleep_for(std::chrono::milliseconds(800));
+    EXPECT_EQ(write(master, "x", 1), 1);  // stop
+  });
+  auto r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "200", "--out", (tmp / "out").string()});
+  op.join();
+  terminal.reset();
+  close(slave);
+  close(master);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("paused: the arm holds"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("resumed"), std::string::npos) << r.err;
+  const auto rep = nlohmann::json::parse(fs::read_file((tmp / "out" / "deploy_report.json").string()));
+  EXPECT_EQ(rep.value("pauses", 0), 1) << rep.dump();
+  EXPECT_GE(rep.value("paused_ticks", 0), 5) << rep.dump();   // ~10 at 10 Hz for 1 s
+  EXPECT_LE(rep.value("paused_ticks", 0), 20) << rep.dump();
+  EXPECT_GT(rep.value("steps", 0), rep.value("paused_ticks", 0)) << rep.dump();
+  EXPECT_NE(rep.value("stop_reason", "").find("stop requested"), std::string::npos) << rep.dump();
+}
+
 }  // namespace
 }  // namespace dq::hw

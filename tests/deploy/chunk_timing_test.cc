@@ -128,5 +128,42 @@ TEST(ChunkTiming, AsyncModeSkipsTheStepsOfLateChunks) {
   expect_steps_match_ticks(b, 8);
 }
 
+// A pause (LoopConfig::enabled false for ticks 6-10): the arm is sent nothing (holds), the
+// policy is not called, and on resume the loop replans at once from that tick's observation —
+// no step of a chunk observed before the pause is executed after it.
+TEST(ChunkTiming, APauseHoldsTheArmAndTheLoopReplansOnResume) {
+  for (bool async : {false, true}) {
+    SCOPED_TRACE(async ? "async" : "sync");
+    EncodingSource src(8, async ? 15 : 0);
+    RecordingBackend b(async ? 10 : 0);
+    LoopConfig lc;
+    lc.inference = async ? InferenceMode::kAsync : InferenceMode::kSync;
+    lc.replan_every = 4;
+    lc.max_steps = 30;
+    int tick = 0;
+    lc.on_tick = [&](int t) { tick = t; };
+    lc.enabled = [&] { return tick < 6 || tick > 10; };
+    auto rep = run_loop(b, src, lc);
+    ASSERT_EQ(b.sent.size(), 30u);
+    EXPECT_EQ(rep.pauses, 1);
+    EXPECT_EQ(rep.paused_ticks, 5);
+    for (int t = 6; t <= 10; ++t) EXPECT_LT(b.sent[t][0], 0) << "tick " << t << " moved the arm during the pause";
+    int after = 0;
+    for (int t = 11; t < 30; ++t) {
+      if (b.sent[t][0] < 0) continue;  // async: the first chunk after the resume is still being computed
+      const long t0 = std::lround((b.sent[t][0] - 0.40) / 1e-4);
+      const long h = std::lround((b.sent[t][1] + 0.10) / 1e-4);
+      EXPECT_GE(t0, 11) << "tick " << t << " executed a chunk observed before the resume";
+      EXPECT_EQ(t0 + h, t) << "tick " << t;
+      ++after;
+    }
+    EXPECT_GT(after, 12);
+    if (!async) {
+      EXPECT_EQ(std::lround((b.sent[11][0] - 0.40) / 1e-4), 11) << "the loop replans at the resume tick";
+      EXPECT_EQ(rep.replans, 2 + 5) << "ticks 0, 4, then 11, 15, 19, 23, 27";
+    }
+  }
+}
+
 }  // namespace
 }  // namespace dq::deploy
