@@ -2,7 +2,7 @@
 // sees a recorded episode's cameras (playback), drives the emulated arm and an emulated ROHand on
 // a pseudo-terminal, and the rollout is recorded; a hand that stops answering ends the run with the
 // arm stopped and one line naming the port; collect on a rig without a VR controller is refused in
-// one line.
+// one line; on a terminal Enter enables the arm, Space pauses and resumes it, another key stops it.
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
@@ -12,6 +12,8 @@
 #include <fstream>
 #include <optional>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "core/fs.h"
 
@@ -79,8 +81,14 @@ TEST(RigDeploy, AHandFaultStopsTheRunAndCollectWithoutAControllerIsRefused) {
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
 }
 
-// With a terminal on stdin (a pseudo-terminal here), the arm waits for Enter and any key stops it.
-TEST(RigDeploy, EnterEnablesTheArmAndAKeyStopsIt) {
+// dq deploy --rig on the emulated rig with a pseudo-terminal on stdin and an operator typing `keys`
+// (each after its delay, in ms): the run, its deploy_report.json and the wall time.
+struct KeyedRun {
+  testing::CliResult r{};
+  nlohmann::json report;
+  double wall_s = 0;
+};
+void deploy_typing(const std::vector<std::pair<int, char>>& keys, KeyedRun* run) {
   testing::TempDir tmp("rigdeploy");
   RoHandEmulator hand;
   const auto rig = (tmp / "rig.yaml").string();
@@ -95,62 +103,45 @@ TEST(RigDeploy, EnterEnablesTheArmAndAKeyStopsIt) {
   std::optional<testing::StdinFrom> terminal(std::in_place, slave);
   const auto t0 = std::chrono::steady_clock::now();
   std::thread op([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(700));  // the arm waits meanwhile
-    EXPECT_EQ(write(master, "\n", 1), 1);
-    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
-    EXPECT_EQ(write(master, "x", 1), 1);
+    for (const auto& [delay_ms, key] : keys) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+      EXPECT_EQ(write(master, &key, 1), 1);
+    }
   });
-  auto r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "200", "--out", (tmp / "out").string()});
+  run->r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "200", "--out", (tmp / "out").string()});
   op.join();
-  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  run->wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   terminal.reset();
   close(slave);
   close(master);
-  ASSERT_EQ(r.code, 0) << r.err;
-  EXPECT_NE(r.err.find("press Enter to enable"), std::string::npos) << r.err;
-  const auto rep = nlohmann::json::parse(fs::read_file((tmp / "out" / "deploy_report.json").string()));
+  ASSERT_EQ(run->r.code, 0) << run->r.err;
+  run->report = nlohmann::json::parse(fs::read_file((tmp / "out" / "deploy_report.json").string()));
+}
+
+// With a terminal on stdin (a pseudo-terminal here), the arm waits for Enter and any key stops it.
+TEST(RigDeploy, EnterEnablesTheArmAndAKeyStopsIt) {
+  KeyedRun k;
+  deploy_typing({{700, '\n'}, {1500, 'x'}}, &k);  // the arm waits meanwhile; stopped ~1.5 s after the start
+  if (HasFatalFailure()) return;
+  const auto& rep = k.report;
+  EXPECT_NE(k.r.err.find("press Enter to enable"), std::string::npos) << k.r.err;
   EXPECT_NE(rep.value("stop_reason", "").find("stop requested"), std::string::npos) << rep.dump();
-  EXPECT_LT(rep.value("steps", 0), 40) << rep.dump();  // stopped about 1.5 s after the start, not at 200 ticks
+  EXPECT_LT(rep.value("steps", 0), 40) << rep.dump();  // not at 200 ticks
   EXPECT_GT(rep.value("steps", 0), 5) << rep.dump();
-  EXPECT_LT(wall, 10.0);
+  EXPECT_LT(k.wall_s, 10.0);
 }
 
 // Space pauses the running arm (it holds, the policy waits) and resumes it; the report counts the
 // pause and its ticks.
 TEST(RigDeploy, SpacePausesAndResumesTheArm) {
-  testing::TempDir tmp("rigdeploy");
-  RoHandEmulator hand;
-  const auto rig = (tmp / "rig.yaml").string();
-  std::ofstream(rig) << rig_text(hand.port());
-  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
-  const int master = posix_openpt(O_RDWR | O_NOCTTY);
-  ASSERT_GE(master, 0);
-  ASSERT_EQ(grantpt(master), 0);
-  ASSERT_EQ(unlockpt(master), 0);
-  const int slave = open(ptsname(master), O_RDWR | O_NOCTTY);
-  ASSERT_GE(slave, 0);
-  std::optional<testing::StdinFrom> terminal(std::in_place, slave);
-  std::thread op([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(500));
-    EXPECT_EQ(write(master, "\n", 1), 1);
-    std::this_thread::sleep_for(std::chrono::milliseconds(800));
-    EXPECT_EQ(write(master, " ", 1), 1);  // pause
-    std::this_thread::sleep_for(std::chrono::milliseconds(1000));
-    EXPECT_EQ(write(master, " ", 1), 1);  // resume
-    std::this_thread::sleep_for(std::chrono::milliseconds(800));
-    EXPECT_EQ(write(master, "x", 1), 1);  // stop
-  });
-  auto r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "200", "--out", (tmp / "out").string()});
-  op.join();
-  terminal.reset();
-  close(slave);
-  close(master);
-  ASSERT_EQ(r.code, 0) << r.err;
-  EXPECT_NE(r.err.find("paused: the arm holds"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("resumed"), std::string::npos) << r.err;
-  const auto rep = nlohmann::json::parse(fs::read_file((tmp / "out" / "deploy_report.json").string()));
+  KeyedRun k;
+  deploy_typing({{500, '\n'}, {800, ' '}, {1000, ' '}, {800, 'x'}}, &k);  // enable, pause 1 s, resume, stop
+  if (HasFatalFailure()) return;
+  const auto& rep = k.report;
+  EXPECT_NE(k.r.err.find("paused: the arm holds"), std::string::npos) << k.r.err;
+  EXPECT_NE(k.r.err.find("resumed"), std::string::npos) << k.r.err;
   EXPECT_EQ(rep.value("pauses", 0), 1) << rep.dump();
-  EXPECT_GE(rep.value("paused_ticks", 0), 5) << rep.dump();   // ~10 at 10 Hz for 1 s
+  EXPECT_GE(rep.value("paused_ticks", 0), 5) << rep.dump();  // ~10 at 10 Hz for 1 s
   EXPECT_LE(rep.value("paused_ticks", 0), 20) << rep.dump();
   EXPECT_GT(rep.value("steps", 0), rep.value("paused_ticks", 0)) << rep.dump();
   EXPECT_NE(rep.value("stop_reason", "").find("stop requested"), std::string::npos) << rep.dump();
