@@ -524,12 +524,11 @@ class Loop {
     rep_.paused_ticks++;
     if (async_) take_async(t);
   }
-  // The first tick after a pause: the safety filter restarts from where the arm is; the policy
-  // replans now (resume_t_ shifts the replan schedule).
+  // The first tick after a pause (the ensemble is still empty): the safety filter restarts from
+  // where the arm is; the policy replans now (resume_t_ shifts the replan schedule).
   void resume(int t) {
     holding_ = false;
     resume_t_ = t;
-    ens_.reset();
     safety_.reset(tcp_from_array(st_.tcp));
   }
 

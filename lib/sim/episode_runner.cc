@@ -74,6 +74,7 @@ EpisodeResult EpisodeRunner::run(const FrameSink& sink) {
   for (;; ++k) {
     Cell& c = *cell_;
     TeleopInput in = op_->act(c, mapper_);
+    if (cfg_.rewrite_input) cfg_.rewrite_input(in, tracker.reached());
     Pose target = mapper_.arm_target(in, c.tcp_command());
     auto hand_target = mapper_.hand_target(in);
     // Record the measured state at this tick with the commands issued at it.

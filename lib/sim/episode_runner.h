@@ -38,6 +38,9 @@ struct EpisodeConfig {
   double time_limit = 0;   // 0: the task's own
   std::vector<CameraSpec> cameras;  // empty: the two global D415s (+ wrist if asked)
   HandStyle hand = HandStyle::kScripted;  // the operator's hand (sim/operator.h)
+  // Tests: rewrites the operator's teleop input every tick (given the number of phases reached so
+  // far) before it is mapped — a deliberately wrong operator. Empty: the operator's own input.
+  std::function<void(TeleopInput& in, int phases_reached)> rewrite_input;
 };
 
 struct EpisodeResult {

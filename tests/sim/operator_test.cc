@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <functional>
 #include <optional>
 #include <set>
@@ -128,37 +129,24 @@ TEST(ScriptedOperator, PourGraspsThenTurnsTheCupOverTheBowl) {
   }
 }
 
-// A deliberately wrong operator: the task's scripted operator run as EpisodeRunner runs it
-// (same layout and operator streams, same teleop mapping), except that once phase `after` is
-// reached `wrong` rewrites its teleop input (given the input at that moment). Returns the number
-// of phases reached, in order, when the operator is done or the time limit hit.
+// A deliberately wrong operator: the task's scripted operator in EpisodeRunner, except that once
+// phase `after` is reached `wrong` rewrites its teleop input (given the input at that moment).
+// Returns the number of phases reached (they are reached in order).
 int phases_reached_by_wrong_operator(const std::string& task, uint64_t seed, int after,
                                      const std::function<void(TeleopInput&, const TeleopInput& at)>& wrong) {
-  CellOptions o;
-  o.cameras.clear();
-  TaskCell tc = make_task_cell(task, seed, o);
-  auto op = make_scripted_operator(*tc.task, *tc.cell, Rng(seed, 2));
-  TeleopMapper mapper;
-  PhaseTracker tracker(*tc.task);
+  EpisodeConfig cfg;
+  cfg.task = task;
+  cfg.seed = seed;
+  cfg.render = false;
   std::optional<TeleopInput> at;
-  Cell& c = *tc.cell;
-  double done_since = -1;
-  for (int64_t k = 0; c.time() < tc.task->time_limit(); ++k) {
-    TeleopInput in = op->act(c, mapper);
-    if (tracker.reached() > after) {
-      if (!at) at = in;
-      wrong(in, *at);
-    }
-    c.command_tcp(mapper.arm_target(in, c.tcp_command()));
-    c.command_hand(mapper.hand_target(in));
-    c.step();
-    tracker.update(c, k);
-    if (op->finished()) {
-      if (done_since < 0) done_since = c.time();
-      if (c.time() - done_since >= 1.5) break;
-    }
-  }
-  return tracker.reached();
+  cfg.rewrite_input = [&](TeleopInput& in, int reached) {
+    if (reached <= after) return;
+    if (!at) at = in;
+    wrong(in, *at);
+  };
+  EpisodeRunner r(cfg);
+  const EpisodeResult res = r.run(nullptr);
+  return static_cast<int>(std::count_if(res.phases.begin(), res.phases.end(), [](const episode::Phase& p) { return p.success; }));
 }
 
 // pick_place: an operator who opens the hand as soon as the toy is lifted (glove back to an

@@ -181,8 +181,8 @@ std::unique_ptr<ScriptedOperator> make_pour_operator(const Task& task, const Cel
   };
   // The TCP 1 cm behind the cup's axis (toward the wrist): the thumb, turned across the palm,
   // then passes the cup's near side with room to spare. Centred on the axis it cleared the cup by
-  // about 2 mm, and in 18 of 150 demonstrations knocked it over on the way in or tipped it as the
-  // fingers closed.
+  // about 2 mm, and in 14 of seeds 0-149 knocked it over on the way in or tipped it as the fingers
+  // closed.
   const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0);
   const double ahead = -0.010;
   auto start = std::make_shared<Eigen::Vector3d>();  // where the cup stood (set when the reach starts)
