@@ -176,9 +176,7 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
     }
     return false;
   };
-  int port = 0;
-  if (!rig.vr->port.empty() && std::sscanf(rig.vr->port.c_str(), "%d", &port) != 1)
-    throw Error(rig.path, fmt::format("vr: port '{}' is not a number", rig.vr->port));
+  const int port = vr_port(rig);
   auto backend = hw::make_real_backend(ro);
   hw::XrServerOptions xo;
   xo.port = port;

@@ -357,6 +357,7 @@ int run_deploy(const Opts& o_in) {
   const deploy::InferenceMode mode = deploy::parse_inference_mode(o.inference);
   if (o.realtime && o.no_realtime) throw UsageError("--realtime and --no-realtime exclude each other");
   std::unique_ptr<hw::Backend> backend;
+  std::unique_ptr<DeadManEnable> dead_man;  // a real rig with a VR controller: hold-to-run
   bool realtime = true;
   if (real) {
     // The rig's devices, at the rig's rate and the cameras' own resolution; a robot keeps its own pace.
@@ -367,6 +368,7 @@ int run_deploy(const Opts& o_in) {
     ro.base_T_cam = cal.base_T_cam;
     ro.calibration = cal.citation;
     backend = hw::make_real_backend(ro);
+    dead_man = dead_man_of(ro.rig);
   } else {
     if (res.trained) log::verbose("cameras at {}x{}, the policy's training resolution", res.width, res.height);
     hw::SimBackendOptions so;
@@ -410,19 +412,27 @@ int run_deploy(const Opts& o_in) {
                          {"inference_steps", runner.inference_steps()}};
     rec = std::make_unique<episode::Writer>(ep_dir, m);
   }
-  // On a real rig with a terminal: the arm is enabled by Enter; while it runs Space pauses it (the
+  // On a real rig with a VR controller the arm runs only while its trigger is held (dead_man). With
+  // a terminal: without a controller the arm is enabled by Enter; while it runs Space pauses it (the
   // arm holds, the policy waits) and resumes it, and any other key stops it.
   deploy::reset_stop_request();  // a stop asked of an earlier loop in this process does not carry over
   std::unique_ptr<TerminalKeys> keys;
   std::atomic<bool> loop_done{false}, paused{false};
   std::thread key_watch;
+  if (dead_man) lc.enabled = [&dead_man] { return dead_man->enabled(); };
   if (real) {
     keys = std::make_unique<TerminalKeys>();
     if (keys->active()) {
-      std::fprintf(stderr, "dq deploy: press Enter to enable the arm; while it runs Space pauses / resumes it, any other "
-                           "key stops it (Ctrl-C too)\n");
-      while (keys->poll() != '\n') std::this_thread::sleep_for(std::chrono::milliseconds(20));
-      lc.enabled = [&paused] { return !paused.load(); };
+      if (dead_man) {
+        std::fprintf(stderr, "dq deploy: hold the controller's trigger to run the arm; Space pauses / resumes it, any "
+                             "other key stops it (Ctrl-C too)\n");
+        lc.enabled = [&dead_man, &paused] { return dead_man->enabled() && !paused.load(); };
+      } else {
+        std::fprintf(stderr, "dq deploy: press Enter to enable the arm; while it runs Space pauses / resumes it, any "
+                             "other key stops it (Ctrl-C too)\n");
+        while (keys->poll() != '\n') std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        lc.enabled = [&paused] { return !paused.load(); };
+      }
       key_watch = std::thread([&] {
         while (!loop_done.load()) {
           const int k = keys->poll();
@@ -440,7 +450,7 @@ int run_deploy(const Opts& o_in) {
           std::this_thread::sleep_for(std::chrono::milliseconds(10));
         }
       });
-    } else {
+    } else if (!dead_man) {
       log::warn("stdin is not a terminal: the arm runs without an enable key (stop it with Ctrl-C or SIGTERM)");
     }
   }
@@ -497,7 +507,10 @@ CommandSpec spec() {
           "the simulated clock pauses while it runs), as dq eval does by default.\n"
           "--rig rig.yaml with backend: real drives the rig's arm, ROHand and cameras (lib/hw/rig.h; this\n"
           "build has the emulated arm and playback cameras, not the Flexiv and RealSense drivers) at the\n"
-          "rig's control rate, always in real time; a device fault stops the arm and ends the run.",
+          "rig's control rate, always in real time; a device fault stops the arm and ends the run. A rig\n"
+          "with a VR controller (vr: webxr) runs hold-to-run: the controller page is served and the arm\n"
+          "moves only while its trigger is held (letting go holds it; a lost stream stops the run). On a\n"
+          "terminal, Space pauses / resumes and any other key stops; without a controller Enter enables.",
           {"dq deploy --backend sim --task pick_place --ckpt out/run --seed 1000 --record out/rollouts",
            "dq deploy --replay sample_data/pick_place/ep_000000 --ckpt out/run",
            "dq deploy --oracle sample_data/pick_place/ep_000000 --ensemble act --replan 2",

@@ -2,6 +2,7 @@
 
 #include <cctype>
 #include <cstdio>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -39,6 +40,7 @@ struct Opts {
   int width = 0, height = 0;  // 0: each policy's training resolution (320x240 for runs without it)
   int inference_steps = -1;   // -1: each policy's protocol option, else the trained value
   bool no_egl = false, video = false;
+  std::function<bool()> arm_enabled;  // a real rig with a VR controller: its hold-to-run trigger
 };
 
 // What the parent settles per policy before any trial runs (checked once, not per trial).
@@ -154,6 +156,7 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   const auto cam_diff = deploy::camera_differences(runner.trained_cameras(), live.cameras);
   if (warn_cameras && !cam_diff.empty()) log::warn("policy '{}': {}", pol.name, deploy::camera_warning(cam_diff, pol.ckpt));
   lc.max_steps = p.max_steps;
+  lc.enabled = o.arm_enabled;
   apply_safety(o.safety, &lc.safety);
   lc.seed = p.seeds[trial];
   // Unset options take the run's recommended settings (its training config's deploy: section).
@@ -374,6 +377,10 @@ int run_eval(const Opts& o) {
       ro.rig = *o.real_rig;
       hw::make_real_backend(ro);
     }
+    // With a VR controller the arm runs only while its trigger is held, in every trial.
+    Opts rig_o = o;
+    const std::unique_ptr<DeadManEnable> dead_man = dead_man_of(*o.real_rig);
+    if (dead_man) rig_o.arm_enabled = [&dead_man] { return dead_man->enabled(); };
     deploy::install_signal_handlers();
     for (size_t i = 0; i < todo.size(); ++i) {
       auto [k, t] = todo[i];
@@ -387,7 +394,7 @@ int run_eval(const Opts& o) {
         break;
       }
       deploy::reset_stop_request();  // Ctrl-C ends a trial (the arm stops); the next one starts afresh
-      deploy::write_trial(o.out, run_trial(p, p.policies[k], plans[k], t, o, first[i]));
+      deploy::write_trial(o.out, run_trial(p, p.policies[k], plans[k], t, rig_o, first[i]));
       prog.advance();
     }
   } else if (o.jobs == 1 || todo.size() <= 1) {
@@ -447,7 +454,9 @@ CommandSpec spec() {
           "--rig rig.yaml with backend: real (or a protocol with backend: real) runs the trials on the rig:\n"
           "before each trial the operator sets the scene and presses Enter (q stops; the same command\n"
           "resumes), the policy runs for max_steps ticks (Ctrl-C ends the trial early, the arm stopped),\n"
-          "and the operator answers y/n per phase on stdin; the trial JSONs and the table are the same.",
+          "and the operator answers y/n per phase on stdin; the trial JSONs and the table are the same.\n"
+          "A rig with a VR controller (vr: webxr) runs every trial hold-to-run: the arm moves only while\n"
+          "the controller's trigger is held (paused ticks count toward max_steps).",
           {"dq eval protocols/pick_place.yaml --out out/eval --jobs 2",
            "dq eval protocols/pick_place.yaml --out out/eval --record out/eval_rollouts --video --inference-steps 8"},
           [](CLI::App& app) {

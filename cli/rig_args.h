@@ -5,12 +5,14 @@
 #pragma once
 #include <array>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
 #include "deploy/safety.h"
+#include "hw/dead_man.h"
 #include "hw/rig.h"
 
 namespace dq::cli {
@@ -27,6 +29,29 @@ struct CalibrationInUse {
   nlohmann::json citation;
 };
 CalibrationInUse calibration_in_use(const std::string& dir);
+
+// The rig's VR controller port (vr: {port: N}); 0 (any free port) without one. Throws dq::Error
+// naming the rig file for a port that is not a number.
+int vr_port(const hw::Rig& rig);
+
+// A policy driving a real rig that has a VR controller (vr: {driver: webxr}) runs hold-to-run
+// (hw/dead_man.h): the teleop page is served (its URL logged) and enabled() is true only while the
+// controller's trigger is held and its stream is fresh — deploy::LoopConfig::enabled holds the arm
+// otherwise; a lost stream throws dq::Error("vr", ...), on which the loop stops the arm. Each change
+// of state is logged once. enabled() is for the control thread.
+class DeadManEnable {
+ public:
+  explicit DeadManEnable(const hw::Rig& rig);
+  bool enabled();
+  const hw::XrServer& server() const { return *xr_; }
+
+ private:
+  std::unique_ptr<hw::XrServer> xr_;
+  std::unique_ptr<hw::XrDeadMan> dm_;
+  hw::DeadMan last_ = hw::DeadMan::kWaiting;
+};
+// The dead-man of `rig` when it has a VR controller, else nullptr.
+std::unique_ptr<DeadManEnable> dead_man_of(const hw::Rig& rig);
 
 // The rig's safety box (rig.yaml safety:) into a safety filter's config; nothing without one.
 void apply_safety(const std::optional<hw::SafetySpec>& s, deploy::SafetyConfig* cfg);

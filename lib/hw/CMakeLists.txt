@@ -5,7 +5,7 @@
 # (hand_retarget.h, NLopt), the arm (arm.h: an emulated arm) and cameras (camera.h: episode
 # playback), and the real backend composing them (backend.h) are here; the Flexiv RDK and
 # librealsense2 drivers are not.
-add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc xr_teleop.cc xr_server.cc hand_retarget.cc
+add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc xr_teleop.cc xr_server.cc hand_retarget.cc dead_man.cc
   arm.cc camera.cc real_backend.cc teleop_session.cc)
 target_include_directories(dq_hw PUBLIC ${PROJECT_SOURCE_DIR}/lib ${PROJECT_SOURCE_DIR})
 target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim PRIVATE dq::modbus Threads::Threads Boost::headers NLopt::nlopt)

@@ -6,6 +6,7 @@ dq_add_test(cli rig_check LIBS dq_cli dq_hw)
 target_sources(test_cli_rig_check PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
 # dq deploy --rig on a real-backend rig against emulated peers (the shipped policy, playback cameras).
 dq_add_test(cli rig_deploy LIBS dq_cli dq_hw)
+target_link_libraries(test_cli_rig_deploy PRIVATE Boost::headers)
 target_sources(test_cli_rig_deploy PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
 # dq collect --rig on a real-backend rig: a scripted controller, emulated glove, ROHand and arm.
 dq_add_test(cli rig_collect LIBS dq_cli dq_hw)

@@ -12,8 +12,6 @@
 #include <fstream>
 #include <thread>
 
-#include <boost/asio/ip/tcp.hpp>
-
 #include "data_formats/episode.h"
 #include "hw/glove.h"
 #include "hw/glove_emulator.h"
@@ -24,12 +22,6 @@
 
 namespace dq::hw {
 namespace {
-
-int free_port() {
-  boost::asio::io_context io;
-  boost::asio::ip::tcp::acceptor a(io, boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), 0));
-  return a.local_endpoint().port();
-}
 
 // A controller frame: the grip at XR x (metres; XR +X is the robot's -y), buttons 1 (squeeze) and 4 (A).
 std::string frame(double x, bool squeeze, bool a) {
@@ -44,7 +36,7 @@ struct Rig {
   testing::TempDir tmp{"rigcollect"};
   RoHandEmulator hand;
   GloveEmulator glove{std::vector<std::array<uint16_t, kGloveChannels>>{{2000, 2000, 2000, 2000, 2000, 2000}}};
-  int port = free_port();
+  int port = testing::free_port();
   std::string path = (tmp / "rig.yaml").string(), out = (tmp / "data").string();
   Rig() {
     GloveCalibration cal;
@@ -59,24 +51,7 @@ struct Rig {
                         << "}\ncameras:\n  - {name: global_left, driver: playback, source: " << ep << "}\n";
   }
   // Connects as the page would: its token, its origin.
-  std::unique_ptr<testing::XrClient> connect() {
-    std::string page;
-    EXPECT_TRUE(testing::wait_for(
-        [&] {
-          try {
-            page = testing::xr_get_page(port);
-            return true;
-          } catch (const std::exception&) {
-            return false;
-          }
-        },
-        20.0));
-    const std::string key = "const token = \"";
-    const size_t at = page.find(key);
-    EXPECT_NE(at, std::string::npos);
-    const std::string token = at == std::string::npos ? "" : page.substr(at + key.size(), 32);
-    return std::make_unique<testing::XrClient>(port, fmt::format("http://localhost:{}", port), "/ws?token=" + token);
-  }
+  std::unique_ptr<testing::XrClient> connect() { return testing::connect_as_page(port); }
 };
 
 // Sends `frame(x(t), ...)` at 50 Hz for `seconds`; stops quietly once the session has closed the

@@ -3,11 +3,14 @@
 // a pseudo-terminal, and the rollout is recorded; a hand that stops answering ends the run with the
 // arm stopped and one line naming the port; collect on a rig without a VR controller is refused in
 // one line; on a terminal Enter enables the arm, Space pauses and resumes it, another key stops it.
+// With the rig's VR controller the arm runs only while the controller's trigger is held (a scripted
+// controller: the page's token and origin), and a controller stream that stops ends the run.
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <fstream>
 #include <optional>
@@ -20,17 +23,19 @@
 #include "data_formats/episode.h"
 #include "hw/rohand_emulator.h"
 #include "tests/testing/testing.h"
+#include "tests/testing/xr_client.h"
 
 namespace dq::hw {
 namespace {
 
 // The emulated arm starts at (0.5, 0, 0.3); the rig's safety box keeps it within 6 cm of there.
-std::string rig_text(const std::string& hand_port) {
+std::string rig_text(const std::string& hand_port, int vr_port = 0) {
   const std::string ep = testing::source_path("sample_data/pick_place/ep_000000").string();
   return "backend: real\ncontrol_hz: 10\nsafety: {box_min: [0.44, -0.06, 0.24], box_max: [0.56, 0.06, 0.36]}\n"
          "arm: {driver: emulated}\nhand: {driver: rohand, port: " + hand_port +
          "}\ncameras:\n  - {name: global_left, driver: playback, source: " + ep +
-         "}\n  - {name: global_right, driver: playback, source: " + ep + "}\n";
+         "}\n  - {name: global_right, driver: playback, source: " + ep + "}\n" +
+         (vr_port > 0 ? fmt::format("vr: {{driver: webxr, port: {}}}\n", vr_port) : "");
 }
 
 TEST(RigDeploy, TheShippedPolicyDrivesTheEmulatedRig) {
@@ -145,6 +150,100 @@ TEST(RigDeploy, SpacePausesAndResumesTheArm) {
   EXPECT_LE(rep.value("paused_ticks", 0), 20) << rep.dump();
   EXPECT_GT(rep.value("steps", 0), rep.value("paused_ticks", 0)) << rep.dump();
   EXPECT_NE(rep.value("stop_reason", "").find("stop requested"), std::string::npos) << rep.dump();
+}
+
+// A controller frame with the trigger (xr-standard button 0) held or not.
+std::string trigger_frame(bool held) {
+  return fmt::format(R"({{"v": 1, "t": 0, "pose": [0, 1.2, -0.3, 0, 0, 0, 1], "buttons": [{{"pressed": {}, "value": {}}}, )"
+                     R"({{"pressed": false, "value": 0}}]}})",
+                     held ? "true" : "false", held ? 1 : 0);
+}
+
+// The operator holds the trigger, lets go for about a second, and holds it again: the arm runs only
+// while it is held — the recorded rollout has the held ticks at clutch 1 and a run of ~10 released
+// ticks at clutch 0 between them, at which the arm is sent nowhere; the report counts the pauses.
+TEST(RigDeploy, TheArmRunsOnlyWhileTheControllersTriggerIsHeld) {
+  testing::TempDir tmp("rigdeploy");
+  testing::StdinFrom no_terminal;
+  RoHandEmulator hand;
+  const int port = testing::free_port();
+  const auto rig = (tmp / "rig.yaml").string();
+  std::ofstream(rig) << rig_text(hand.port(), port);
+  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  std::atomic<bool> done{false};
+  std::thread op([&] {
+    auto c = testing::connect_as_page(port);
+    // Held 1.5 s, released 1 s, then held until the run ends (50 Hz frames).
+    for (int i = 0; !done.load(); ++i) {
+      try {
+        c->send(trigger_frame(!(i >= 75 && i < 125)));
+      } catch (const std::exception&) {
+        return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+  auto r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "45", "--inference", "sync", "--task",
+                            "pick_place", "--record", (tmp / "rollouts").string(), "--out", (tmp / "out").string()});
+  done = true;
+  op.join();
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("hold-to-run"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("trigger released: the arm holds"), std::string::npos) << r.err;
+  const auto rep = nlohmann::json::parse(fs::read_file((tmp / "out" / "deploy_report.json").string()));
+  const auto ep = episode::Dataset::open(tmp / "rollouts").episode(0);
+  ASSERT_EQ(ep.num_frames(), 45);
+  // The clutch per tick as runs: [held ..., released ~10 ticks, held ...], possibly after a first
+  // released run while the controller connects.
+  std::vector<std::pair<int, int>> runs;  // (clutch, ticks)
+  for (int64_t i = 0; i < ep.num_frames(); ++i) {
+    const int c = ep.frame(i).clutch;
+    if (runs.empty() || runs.back().first != c) runs.push_back({c, 0});
+    ++runs.back().second;
+  }
+  if (!runs.empty() && runs.front().first == 0) runs.erase(runs.begin());  // waiting for the controller
+  ASSERT_EQ(runs.size(), 3u) << rep.dump();
+  EXPECT_EQ(runs[0].first, 1);
+  EXPECT_EQ(runs[1].first, 0);
+  EXPECT_GE(runs[1].second, 6);  // 1 s at 10 Hz
+  EXPECT_LE(runs[1].second, 14);
+  EXPECT_EQ(runs[2].first, 1);
+  EXPECT_GE(rep.value("pauses", 0), 1) << rep.dump();
+  EXPECT_GE(rep.value("paused_ticks", 0), runs[1].second) << rep.dump();
+  for (int64_t i = 0; i < ep.num_frames(); ++i) {  // released: no target but the measured pose
+    if (ep.frame(i).clutch == 0) {
+      EXPECT_EQ(ep.frame(i).action_tcp, ep.frame(i).tcp) << "frame " << i;
+    }
+  }
+  double moved = 0;  // held: the policy drove the arm
+  for (int k = 0; k < 3; ++k) moved = std::max(moved, std::abs(ep.frame(ep.num_frames() - 1).tcp[k] - ep.frame(0).tcp[k]));
+  EXPECT_GT(moved, 0.003);
+}
+
+// The controller stops sending (the page closed, the headset off): the run ends within a second
+// or so, non-zero, with one line saying the stream was lost and the arm was stopped.
+TEST(RigDeploy, ALostControllerStreamStopsTheRun) {
+  testing::TempDir tmp("rigdeploy");
+  testing::StdinFrom no_terminal;
+  RoHandEmulator hand;
+  const int port = testing::free_port();
+  const auto rig = (tmp / "rig.yaml").string();
+  std::ofstream(rig) << rig_text(hand.port(), port);
+  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  std::thread op([&] {
+    auto c = testing::connect_as_page(port);
+    for (int i = 0; i < 50; ++i) {  // held for 1 s, then the connection closes
+      c->send(trigger_frame(true));
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+  const auto t0 = std::chrono::steady_clock::now();
+  auto r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "300", "--inference", "sync"});
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  op.join();
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.err.find("the controller stream was lost"), std::string::npos) << r.err;
+  EXPECT_LT(wall, 15.0);  // not the 30 s of 300 ticks
 }
 
 }  // namespace

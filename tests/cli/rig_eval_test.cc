@@ -1,7 +1,8 @@
 // dq eval --rig on a real-backend rig against emulated peers: the operator (stdin, scripted here)
 // starts each trial and scores each phase; the trial JSONs and the table are the sim ones; "q"
 // stops and the same command resumes with the trials left; a protocol saying backend real without
-// a rig is refused.
+// a rig is refused. With a VR controller in the rig the trials run hold-to-run: nobody holding the
+// trigger, the arm holds for every tick.
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
@@ -68,6 +69,29 @@ TEST(RigEval, TheOperatorScoresEachPhaseAndTheProtocolResumes) {
   r = testing::run_dq({"eval", proto, "--out", out});
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("--rig"), std::string::npos) << r.err;
+}
+
+// A rig with a VR controller that nobody holds: the trial runs its ticks with the arm held (every
+// tick paused), and is scored as usual.
+TEST(RigEval, WithAControllerTheTrialsAreHoldToRun) {
+  testing::TempDir tmp("rigeval");
+  RoHandEmulator hand;
+  const std::string ep = testing::source_path("sample_data/pick_place/ep_000000").string();
+  const auto rig = (tmp / "rig.yaml").string();
+  std::ofstream(rig) << "backend: real\ncontrol_hz: 20\narm: {driver: emulated}\nhand: {driver: rohand, port: " << hand.port()
+                     << "}\nvr: {driver: webxr, port: 0}\ncameras:\n  - {name: global_left, driver: playback, source: " << ep
+                     << "}\n  - {name: global_right, driver: playback, source: " << ep << "}\n";
+  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  const auto proto = (tmp / "protocol.yaml").string();
+  std::ofstream(proto) << "task: pick_place\ntrials: 1\nseed_start: 0\nphases: [grasp]\nmax_steps: 6\npolicies:\n"
+                          "  - {name: DQ-RISE, ckpt: " << ckpt << "}\n";
+  const auto out = (tmp / "eval").string();
+  auto r = run_with_input({"eval", proto, "--rig", rig, "--out", out}, "\nn\n");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("hold-to-run"), std::string::npos) << r.err;
+  const auto t0 = nlohmann::json::parse(fs::read_file((std::filesystem::path(out) / "trials/DQ-RISE/trial_000.json").string()));
+  EXPECT_EQ(t0["extra"]["paused_ticks"], 6) << t0.dump();
+  EXPECT_EQ(t0["extra"]["replans"], 0) << t0.dump();
 }
 
 }  // namespace

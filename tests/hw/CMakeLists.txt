@@ -8,6 +8,9 @@ dq_add_test(hw xr_teleop LIBS dq_hw)
 # The WebXR teleop server against a scripted WebSocket client: origin, token, one client, limits.
 dq_add_test(hw xr_server LIBS dq_hw)
 target_link_libraries(test_hw_xr_server PRIVATE Boost::headers)
+# The controller's hold-to-run trigger for deployment: the rule, and through the server.
+dq_add_test(hw dead_man LIBS dq_hw)
+target_link_libraries(test_hw_dead_man PRIVATE Boost::headers)
 # Hand tracking -> ROHand joints (NLopt): the robot's own poses recovered, a human hand's curl, smoothing.
 dq_add_test(hw hand_retarget LIBS dq_hw)
 # The real backend's parts against emulated peers: emulated arm, playback cameras, an emulated ROHand.

@@ -1,8 +1,11 @@
 // Test helper: a scripted WebXR controller — a WebSocket client of hw::XrServer (Boost.Beast) on
-// 127.0.0.1, as the served page is in the headset — and a plain HTTP GET of the page.
+// 127.0.0.1, as the served page is in the headset — a plain HTTP GET of the page, and a connection
+// made as the page makes it (its token, its origin) to a server a dq command starts.
 // Header-only: included by the tests that talk to the server (Boost.Beast is heavy).
 #pragma once
 #include <chrono>
+#include <memory>
+#include <stdexcept>
 #include <string>
 #include <thread>
 
@@ -57,6 +60,33 @@ bool wait_for(F f, double seconds = 2.0) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   return f();
+}
+
+// A TCP port free on 127.0.0.1 now (for a rig file's vr: {port: ...}).
+inline int free_port() {
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::acceptor a(io, boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), 0));
+  return a.local_endpoint().port();
+}
+
+// Waits (up to `seconds`) for a server on `port` to serve its page, then connects as that page
+// does: the token it carries, its origin. Throws std::runtime_error if no page came.
+inline std::unique_ptr<XrClient> connect_as_page(int port, double seconds = 20.0) {
+  std::string page;
+  const bool served = wait_for(
+      [&] {
+        try {
+          page = xr_get_page(port);
+          return true;
+        } catch (const std::exception&) {
+          return false;
+        }
+      },
+      seconds);
+  const std::string key = "const token = \"";
+  const size_t at = page.find(key);
+  if (!served || at == std::string::npos) throw std::runtime_error(fmt::format("no teleop page on port {}", port));
+  return std::make_unique<XrClient>(port, fmt::format("http://localhost:{}", port), "/ws?token=" + page.substr(at + key.size(), 32));
 }
 
 }  // namespace dq::testing
