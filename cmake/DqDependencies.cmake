@@ -90,6 +90,19 @@ if(MODBUS_LIBRARY AND MODBUS_INCLUDE_DIR)
 endif()
 dq_require(Modbus_FOUND libmodbus-dev)
 
+# The SpaceMouse daemon's client library (Debian's is built with X11, so its header needs Xlib's).
+find_library(SPNAV_LIBRARY spnav)
+find_path(SPNAV_INCLUDE_DIR spnav.h)
+find_path(X11_XLIB_INCLUDE_DIR X11/Xlib.h)
+if(SPNAV_LIBRARY AND SPNAV_INCLUDE_DIR AND X11_XLIB_INCLUDE_DIR)
+  set(Spnav_FOUND TRUE)
+  add_library(dq::spnav UNKNOWN IMPORTED)
+  set_target_properties(dq::spnav PROPERTIES
+    IMPORTED_LOCATION ${SPNAV_LIBRARY}
+    INTERFACE_INCLUDE_DIRECTORIES "${SPNAV_INCLUDE_DIR};${X11_XLIB_INCLUDE_DIR}")
+endif()
+dq_require(Spnav_FOUND "libspnav-dev libx11-dev")
+
 if(DQ_BUILD_TESTS)
   find_package(GTest QUIET)
   dq_require(GTest_FOUND "libgtest-dev libgmock-dev")

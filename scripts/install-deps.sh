@@ -16,6 +16,8 @@ PACKAGES=(
   libopenmpi-dev openmpi-bin
   # formatting, CLI, JSON, YAML, hardware protocol
   libfmt-dev libcli11-dev nlohmann-json3-dev libyaml-cpp-dev libmodbus-dev
+  # the SpaceMouse's client library (spacenavd's protocol; its header includes Xlib's)
+  libspnav-dev libx11-dev
   # the teleop page's HTTP + WebSocket server (Boost.Beast, header-only)
   libboost-dev
   # images and compression

@@ -6,6 +6,7 @@
 # playback), and the real backend composing them (backend.h) are here; the Flexiv RDK and
 # librealsense2 drivers are not.
 add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc xr_teleop.cc xr_server.cc hand_retarget.cc dead_man.cc
+  spacemouse.cc spacemouse_emulator.cc
   arm.cc camera.cc real_backend.cc teleop_session.cc)
 target_include_directories(dq_hw PUBLIC ${PROJECT_SOURCE_DIR}/lib ${PROJECT_SOURCE_DIR})
-target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim PRIVATE dq::modbus Threads::Threads Boost::headers NLopt::nlopt)
+target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim PRIVATE dq::modbus dq::spnav Threads::Threads Boost::headers NLopt::nlopt)

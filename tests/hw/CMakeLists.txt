@@ -11,6 +11,8 @@ target_link_libraries(test_hw_xr_server PRIVATE Boost::headers)
 # The controller's hold-to-run trigger for deployment: the rule, and through the server.
 dq_add_test(hw dead_man LIBS dq_hw)
 target_link_libraries(test_hw_dead_man PRIVATE Boost::headers)
+# The SpaceMouse through libspnav against the emulated spacenavd; velocity-mode teleop with its clutch.
+dq_add_test(hw spacemouse LIBS dq_hw)
 # Hand tracking -> ROHand joints (NLopt): the robot's own poses recovered, a human hand's curl, smoothing.
 dq_add_test(hw hand_retarget LIBS dq_hw)
 # The real backend's parts against emulated peers: emulated arm, playback cameras, an emulated ROHand.

@@ -1,7 +1,9 @@
 // Shared test helpers: temporary directories, running dq in-process, source paths.
 #pragma once
+#include <chrono>
 #include <filesystem>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace dq::testing {
@@ -43,5 +45,16 @@ struct CliResult {
 // Runs `dq args...` in-process (dq::cli::run), capturing stdout and stderr.
 // Only for test binaries that link the dq_cli object library.
 CliResult run_dq(const std::vector<std::string>& args);
+
+// Polls f every 5 ms until it holds or `seconds` pass; returns its last value.
+template <class F>
+bool wait_for(F f, double seconds = 2.0) {
+  const auto t0 = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::duration<double>(seconds)) {
+    if (f()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return f();
+}
 
 }  // namespace dq::testing

@@ -16,6 +16,8 @@
 #include <boost/beast/websocket.hpp>
 #include <fmt/format.h>
 
+#include "tests/testing/testing.h"
+
 namespace dq::testing {
 
 struct XrClient {
@@ -51,16 +53,6 @@ inline std::string xr_get_page(int port, int* status = nullptr) {
   return res.body();
 }
 
-// Polls f every 5 ms until it holds or `seconds` pass; returns its last value.
-template <class F>
-bool wait_for(F f, double seconds = 2.0) {
-  const auto t0 = std::chrono::steady_clock::now();
-  while (std::chrono::steady_clock::now() - t0 < std::chrono::duration<double>(seconds)) {
-    if (f()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  return f();
-}
 
 // A TCP port free on 127.0.0.1 now (for a rig file's vr: {port: ...}).
 inline int free_port() {
