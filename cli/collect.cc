@@ -145,8 +145,14 @@ hw::TeleopKey episode_key(char c) {
 }
 
 int run_collect_real(const Opts& o, const hw::Rig& rig) {
-  if (!rig.vr || rig.vr->driver != "webxr")
-    throw Error(rig.path, "vr: a teleoperated recording needs the VR controller (vr: {driver: webxr, port: 8443})");
+  if (rig.vr && rig.spacemouse)
+    throw Error(rig.path, "vr and spacemouse: a recording takes the arm from one input; keep one of them in this rig file");
+  if (!rig.spacemouse && (!rig.vr || rig.vr->driver != "webxr"))
+    throw Error(rig.path, "a teleoperated recording needs an arm input: the VR controller (vr: {driver: webxr, port: 8443}) "
+                          "or a SpaceMouse (spacemouse: {driver: spnav})");
+  if (rig.spacemouse && !rig.glove)
+    throw Error(rig.path, "spacemouse: the hand then needs the glove (glove: {driver: gforce, ...}); hand tracking comes "
+                          "with the VR headset");
   hw::RealBackendOptions ro;
   ro.rig = rig;
   const CalibrationInUse cal = calibration_in_use(o.calib);
@@ -176,18 +182,40 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
     }
     return false;
   };
-  const int port = vr_port(rig);
   auto backend = hw::make_real_backend(ro);
-  hw::XrServerOptions xo;
-  xo.port = port;
-  hw::XrServer xr(xo);
+  // The arm's input: the SpaceMouse (velocity mode) or the VR controller (its page served here).
+  std::unique_ptr<hw::XrServer> xr;
+  std::unique_ptr<hw::SpaceMouse> mouse;
+  std::unique_ptr<hw::ArmInput> arm;
+  if (rig.spacemouse) {
+    mouse = std::make_unique<hw::SpaceMouse>(rig.spacemouse->port);
+    hw::SpaceMouseTeleopConfig mc;
+    if (rig.safety) {
+      mc.box_min = Eigen::Vector3d(rig.safety->box_min[0], rig.safety->box_min[1], rig.safety->box_min[2]);
+      mc.box_max = Eigen::Vector3d(rig.safety->box_max[0], rig.safety->box_max[1], rig.safety->box_max[2]);
+      mc.max_speed = std::min(mc.max_speed, rig.safety->max_speed);
+    }
+    arm = hw::make_spacemouse_arm_input(*mouse, mc);
+    log::info("SpaceMouse {}(protocol v{}): the puck moves the arm (full deflection {} m/s), the left button pauses it, "
+              "the right button starts an episode and ends it as a success",
+              mouse->device_name().empty() ? "" : "'" + mouse->device_name() + "' ", mouse->protocol(), mc.max_speed);
+  } else {
+    hw::XrServerOptions xo;
+    xo.port = vr_port(rig);
+    xr = std::make_unique<hw::XrServer>(xo);
+    hw::XrTeleopConfig tc;
+    if (rig.safety) {
+      tc.box_min = Eigen::Vector3d(rig.safety->box_min[0], rig.safety->box_min[1], rig.safety->box_min[2]);
+      tc.box_max = Eigen::Vector3d(rig.safety->box_max[0], rig.safety->box_max[1], rig.safety->box_max[2]);
+      tc.max_speed = rig.safety->max_speed;
+    }
+    arm = hw::make_xr_arm_input(*xr, tc);
+    log::info("teleop page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open that URL", xr->url(),
+              xr->port(), xr->port());
+    log::info("controller: A starts an episode and ends it as a success, B as a failure, squeeze pauses");
+  }
   TerminalKeys keys;
   hw::TeleopOptions to;
-  if (rig.safety) {
-    to.teleop.box_min = Eigen::Vector3d(rig.safety->box_min[0], rig.safety->box_min[1], rig.safety->box_min[2]);
-    to.teleop.box_max = Eigen::Vector3d(rig.safety->box_max[0], rig.safety->box_max[1], rig.safety->box_max[2]);
-    to.teleop.max_speed = rig.safety->max_speed;
-  }
   to.task = o.task;
   to.operator_name = o.who;
   to.out = o.out;
@@ -200,11 +228,8 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
     if (tty) std::fprintf(stderr, "\r%s\x1b[K", line.c_str());
   };
   to.extra = {{"rig", rig.path}};
-  log::info("teleop page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open that URL", xr.url(),
-            xr.port(), xr.port());
-  log::info("controller: A starts an episode and ends it as a success, B as a failure, squeeze pauses{}",
-            keys.active() ? "; keys: s start, y/Enter success, n failure, d discard, q quit" : "");
-  const hw::TeleopReport rep = hw::run_teleop_session(*backend, xr, hand, to);
+  if (keys.active()) log::info("keys: s start, y/Enter success, n failure, d discard, q quit");
+  const hw::TeleopReport rep = hw::run_teleop_session(*backend, *arm, hand, to);
   if (tty) std::fprintf(stderr, "\n");
   nlohmann::json summary = {{"task", o.task},         {"episodes", rep.episodes}, {"success", rep.succeeded},
                             {"failure", rep.failed},  {"aborted", rep.aborted},   {"backend", "real"},
@@ -307,8 +332,10 @@ CommandSpec spec() {
               "pauses the arm, as the paper's clutch) moves the arm, the glove (its operator calibration from\n"
               "dq rig calibrate-glove) or hand tracking moves the hand; A starts an episode and ends it as a\n"
               "success, B as a failure; keys s / y / n / d (discard: outcome aborted, never deleted) / q.\n"
-              "A lost controller stream, an unplugged glove or a device fault stops the arm, keeps the frames\n"
-              "and ends the session in one line.",
+              "With spacemouse: {driver: spnav} in the rig instead of vr, a SpaceMouse (spacenavd) moves the arm\n"
+              "in velocity mode (its left button pauses, the right one starts / ends as a success) and the glove\n"
+              "the hand. A lost controller stream, a SpaceMouse unplugged or its daemon gone, an unplugged glove\n"
+              "or a device fault stops the arm, keeps the frames and ends the session in one line.",
           {"dq collect --backend sim --task pick_place --operator scripted --episodes 50 --seed 0 --out data/pick",
            "dq collect --task pick_place --episodes 10 --resolution 320x240 --video --jobs 2 --out sample_data/pick_place",
            "dq collect --rig rig.yaml --task pick_place --who alice --out data/pick_real"},

@@ -1,10 +1,14 @@
-// dq rig emulate: a rig device emulated on a pseudo-terminal (the ROHand or the gForce glove).
+// dq rig emulate: a rig device emulated on a pseudo-terminal (the ROHand or the gForce glove) or
+// a socket (the SpaceMouse's spacenavd).
 #include <atomic>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <fstream>
 #include <memory>
+#include <sstream>
 #include <thread>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -14,6 +18,7 @@
 #include "hw/rohand.h"
 #include "hw/glove_emulator.h"
 #include "hw/rohand_emulator.h"
+#include "hw/spacemouse_emulator.h"
 
 namespace dq::cli {
 namespace {
@@ -34,7 +39,70 @@ void wait_until_stopped(double seconds) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
 }
 
+// The puck's script: rows of x y z rx ry rz [buttons mask] (device counts), one per 1/rate s.
+struct PuckRow {
+  std::array<int, 6> axes{};
+  uint32_t buttons = 0;
+};
+std::vector<PuckRow> load_puck_rows(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw Error(path, "cannot read the SpaceMouse script");
+  std::vector<PuckRow> rows;
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ss(line);
+    PuckRow r;
+    for (int& a : r.axes)
+      if (!(ss >> a)) throw Error(path, fmt::format("line {}: want x y z rx ry rz [buttons] (integers)", n));
+    ss >> r.buttons;
+    rows.push_back(r);
+  }
+  if (rows.empty()) throw Error(path, "no rows (x y z rx ry rz [buttons] per line)");
+  return rows;
+}
+
+// Without a script: a square in the horizontal plane — the puck pushed at a third of its range
+// away, right, toward the operator, left, 1.5 s each with 0.5 s at rest between.
+std::vector<PuckRow> square_rows(double rate) {
+  std::vector<PuckRow> rows;
+  const std::array<std::array<int, 6>, 4> sides = {{{0, 0, 120, 0, 0, 0}, {120, 0, 0, 0, 0, 0}, {0, 0, -120, 0, 0, 0}, {-120, 0, 0, 0, 0, 0}}};
+  for (const auto& side : sides) {
+    for (int i = 0; i < static_cast<int>(1.5 * rate); ++i) rows.push_back({side, 0});
+    for (int i = 0; i < static_cast<int>(0.5 * rate); ++i) rows.push_back({{}, 0});
+  }
+  return rows;
+}
+
+int run_spacemouse(const EmuOpts& o) {
+  const auto rows = o.channels.empty() ? square_rows(o.rate) : load_puck_rows(o.channels);
+  hw::SpacenavdEmulator emu;
+  std::printf("emulated spacenavd on %s (%s at %.0f Hz) — in rig.yaml: spacemouse: {driver: spnav, port: %s}\n",
+              emu.socket().c_str(), o.channels.empty() ? "a 4-sided square, 8 s, looped" : o.channels.c_str(), o.rate,
+              emu.socket().c_str());
+  std::fflush(stdout);
+  std::signal(SIGINT, [](int) { g_stop = true; });
+  std::signal(SIGTERM, [](int) { g_stop = true; });
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto period = std::chrono::duration<double>(1.0 / o.rate);
+  uint32_t buttons = 0;
+  int64_t sent = 0;
+  for (size_t k = 0; !g_stop; ++k) {
+    if (o.seconds > 0 && std::chrono::steady_clock::now() - t0 > std::chrono::duration<double>(o.seconds)) break;
+    std::this_thread::sleep_until(t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(period * static_cast<double>(k)));
+    if (!emu.connected()) continue;  // the script plays while a client listens
+    const PuckRow& r = rows[k % rows.size()];
+    for (int b = 0; b < 32; ++b)
+      if ((r.buttons ^ buttons) >> b & 1u) emu.button(b, r.buttons >> b & 1u);
+    buttons = r.buttons;
+    sent += emu.motion(r.axes, static_cast<int>(1000.0 / o.rate));
+  }
+  log::info("emulator sent {} motion events", sent);
+  return 0;
+}
+
 int run_emulate(const EmuOpts& o) {
+  if (o.device == "spacemouse") return run_spacemouse(o);
   if (o.device == "glove") {
     hw::GloveEmulatorOptions go;
     go.rate_hz = o.rate;
@@ -63,19 +131,23 @@ int run_emulate(const EmuOpts& o) {
 
 CommandSpec emulate_spec() {
   return {"rig emulate",
-          "Emulate a rig device on a pseudo-terminal (rohand, glove)",
+          "Emulate a rig device on a pseudo-terminal (rohand, glove) or a socket (spacemouse)",
           "Creates a pseudo-terminal, prints its path and serves a device on it until Ctrl-C (or\n"
           "--seconds). rohand: the ROHand's Modbus-RTU register map; fingers move toward their targets at\n"
           "ROH_FINGER_SPEED, STATUS and ANGLE follow. glove: gForce glove frames at --rate Hz, from\n"
-          "--channels FILE (one frame per line, 6 raw readings) looped, or an open/close cycle.",
-          {"dq rig emulate rohand", "dq rig emulate glove --channels session.csv --rate 100"},
+          "--channels FILE (one frame per line, 6 raw readings) looped, or an open/close cycle.\n"
+          "spacemouse: a spacenavd on a socket of its own (libspnav's protocol v1), its puck moved at --rate\n"
+          "Hz by --channels FILE (x y z rx ry rz [button mask] per line, device counts, looped) or in a\n"
+          "square (a third of the range away, right, back, left: 1.5 s each).",
+          {"dq rig emulate rohand", "dq rig emulate glove --channels session.csv --rate 100", "dq rig emulate spacemouse"},
           [](CLI::App& app) {
             auto o = std::make_shared<EmuOpts>();
-            app.add_option("device", o->device, "Device to emulate: rohand or glove")
+            app.add_option("device", o->device, "Device to emulate: rohand, glove or spacemouse")
                 ->required()
-                ->check(CLI::IsMember({"rohand", "glove"}));
-            app.add_option("--channels", o->channels, "glove: raw channel readings to stream (looped)");
-            app.add_option("--rate", o->rate, "glove: frames per second")->capture_default_str()->check(CLI::Range(1.0, 2000.0));
+                ->check(CLI::IsMember({"rohand", "glove", "spacemouse"}));
+            app.add_option("--channels", o->channels,
+                           "glove: raw channel readings to stream; spacemouse: the puck's script (both looped)");
+            app.add_option("--rate", o->rate, "glove: frames per second; spacemouse: script rows per second")->capture_default_str()->check(CLI::Range(1.0, 2000.0));
             app.add_option("--node", o->node, "Modbus node id")->capture_default_str()->check(CLI::Range(1, 247));
             app.add_option("--seconds", o->seconds, "Stop after this long (0: until Ctrl-C)")->capture_default_str()
                 ->check(non_negative);

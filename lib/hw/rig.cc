@@ -17,6 +17,7 @@
 #include "hw/backend.h"
 #include "hw/camera.h"
 #include "hw/glove.h"
+#include "hw/spacemouse.h"
 #include "hw/rohand.h"
 
 namespace dq::hw {
@@ -118,6 +119,29 @@ DeviceStatus check_glove(const DeviceSpec& d, const CheckOptions& opt) {
   return s;
 }
 
+DeviceStatus check_spacemouse(const DeviceSpec& d, const CheckOptions& opt) {
+  DeviceStatus s{"spacemouse", d.driver, d.port.empty() ? "(libspnav's default)" : d.port, false, 0, ""};
+  try {
+    SpaceMouse m(d.port);
+    SpaceMouseEvent e;
+    int n = 0;
+    const auto t0 = clock_type::now();
+    while (seconds_since(t0) < opt.seconds) {
+      if (m.poll(&e))
+        ++n;
+      else
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    s.rate_hz = n / seconds_since(t0);
+    s.ok = true;
+    s.detail = fmt::format("{}protocol v{}, {} events{}", m.device_name().empty() ? "" : m.device_name() + ", ",
+                           m.protocol(), n, n == 0 ? " (move the puck to see its rate)" : "");
+  } catch (const std::exception& e) {
+    s.detail = describe(e);
+  }
+  return s;
+}
+
 DeviceStatus check_arm(const Rig& rig, const CheckOptions& opt) {
   DeviceStatus s{"arm", rig.arm->driver, rig.arm->serial.empty() ? "-" : rig.arm->serial, false, 0, ""};
   try {
@@ -182,7 +206,8 @@ Rig parse_rig(const std::string& text, const std::string& where) {
   if (r.arm) check_device(where, "arm", *r.arm, {"flexiv", "emulated"});
   if (r.hand) check_device(where, "hand", *r.hand, {"rohand"});
   if (r.glove) check_device(where, "glove", *r.glove, {"gforce"});
-  if (r.vr) check_device(where, "vr", *r.vr, {"webxr", "spacemouse"});
+  if (r.vr) check_device(where, "vr", *r.vr, {"webxr"});
+  if (r.spacemouse) check_device(where, "spacemouse", *r.spacemouse, {"spnav"});
   for (const auto* d : {&r.hand, &r.glove})
     if (*d && (*d)->port.empty()) throw Error(where, fmt::format("{}: 'port' missing", d == &r.hand ? "hand" : "glove"));
   std::vector<std::string> names;
@@ -226,6 +251,7 @@ std::vector<DeviceStatus> check_rig(const Rig& rig, const CheckOptions& opt) {
     out.push_back({"vr", rig.vr->driver, rig.vr->port.empty() ? "-" : rig.vr->port, false, 0,
                    rig.vr->driver == "webxr" ? "not checked here: run dq rig xr and open its page in the headset"
                                              : fmt::format("no '{}' driver in this build", rig.vr->driver)});
+  if (rig.spacemouse) out.push_back(check_spacemouse(*rig.spacemouse, opt));
   for (const auto& c : rig.cameras) out.push_back(check_camera(rig, c, opt));
   return out;
 }

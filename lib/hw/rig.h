@@ -10,6 +10,8 @@
 //   hand: {driver: rohand, port: /dev/ttyUSB0, node: 2}
 //   glove: {driver: gforce, port: /dev/ttyACM0}
 //   vr: {driver: webxr, port: 8443}
+//   spacemouse: {driver: spnav}      # instead of vr for the arm (spacemouse.h); port: spacenavd's
+//                                    # socket if not libspnav's default
 //   safety: {box_min: [0.2, -0.4, 0.0], box_max: [0.8, 0.4, 0.4], max_speed: 0.25}   # optional
 //   cameras:
 //     - {name: global_left, driver: realsense, serial: "750612070851"}
@@ -24,7 +26,8 @@
 // check_rig() connects to every device the file names, reads its state for a moment and reports,
 // per device, the driver, the port, the measured rate and whether it answered. Drivers this build
 // has: the sim cell (backend sim: arm, cameras and hand in one), the ROHand (Modbus-RTU), the
-// gForce glove (serial), the emulated arm and playback cameras. The Flexiv arm (its RDK) and
+// gForce glove (serial), the SpaceMouse (spacenavd, through libspnav: its events are counted while
+// the check runs), the emulated arm and playback cameras. The Flexiv arm (its RDK) and
 // RealSense cameras (librealsense2) are not in this build, and the WebXR controller is checked by
 // dq rig xr, not here: such a device is reported as failed, naming what is missing.
 #pragma once
@@ -36,8 +39,8 @@ namespace dq::hw {
 
 // One device on a port or with a serial number; which fields matter depends on the driver.
 struct DeviceSpec {
-  std::string driver;       // flexiv | rohand | gforce | webxr | ...
-  std::string port;         // serial device (rohand, gforce) or TCP port (webxr)
+  std::string driver;       // flexiv | rohand | gforce | webxr | spnav | ...
+  std::string port;         // serial device (rohand, gforce), TCP port (webxr) or socket (spnav)
   std::string serial;       // the device's serial number (flexiv)
   int node = 2;             // Modbus node id (rohand)
   int baud = 115200;        // serial speed (rohand)
@@ -97,7 +100,7 @@ struct Rig {
   std::string calibration;           // may be empty
   double control_hz = 10;
   SimSpec sim;
-  std::optional<DeviceSpec> arm, hand, glove, vr;
+  std::optional<DeviceSpec> arm, hand, glove, vr, spacemouse;
   std::vector<CameraSpec> cameras;
   std::optional<SafetySpec> safety;  // absent: the commands' defaults
 };
@@ -111,6 +114,7 @@ void fields(Rig& r, F&& f) {
   f("hand", r.hand);
   f("glove", r.glove);
   f("vr", r.vr);
+  f("spacemouse", r.spacemouse);
   f("cameras", r.cameras);
   f("safety", r.safety);
 }
@@ -120,7 +124,7 @@ Rig load_rig(const std::string& path);
 Rig parse_rig(const std::string& yaml_text, const std::string& where);
 
 struct DeviceStatus {
-  std::string device;  // arm, hand, glove, vr, camera <name>, sim cell
+  std::string device;  // arm, hand, glove, vr, spacemouse, camera <name>, sim cell
   std::string driver, port;
   bool ok = false;
   double rate_hz = 0;  // reads per second measured during the check (0 when it failed)

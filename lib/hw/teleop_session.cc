@@ -26,49 +26,38 @@ Eigen::Matrix3d rotation_of(const std::array<double, 7>& tcp) {
 
 class Session {
  public:
-  Session(Backend& b, XrServer& xr, const HandInput& hand, const TeleopOptions& o)
-      : b_(b), xr_(xr), hand_(hand), o_(o), meta_(b.describe()) {
+  Session(Backend& b, ArmInput& arm, const HandInput& hand, const TeleopOptions& o)
+      : b_(b), arm_(arm), hand_(hand), o_(o), meta_(b.describe()) {
     if (o.task.empty()) throw Error("dq collect", "a teleoperated recording needs a task name");
     meta_.task = o.task;
     meta_.operator_name = o.operator_name;
     for (auto it = o.extra.begin(); o.extra.is_object() && it != o.extra.end(); ++it) meta_.extra[it.key()] = it.value();
-    meta_.extra["teleop"] = {{"input", "webxr"},
-                             {"scale", o.teleop.scale},
-                             {"pause_button", o.teleop.pause_button},
-                             {"max_speed", o.teleop.max_speed},
-                             {"max_angular_speed", o.teleop.max_angular_speed}};
+    meta_.extra["teleop"] = arm.describe();
     fs::make_dirs(o.out);
   }
 
   TeleopReport run() {
     const double dt = 1.0 / meta_.control_rate_hz;
     const double start = xr_clock_s();
-    double last_status = start, last_seen = -1;
+    double last_status = start;
     b_.read_state(state_);
-    XrTeleop tele(o_.teleop, Eigen::Vector3d(state_.tcp[0], state_.tcp[1], state_.tcp[2]), rotation_of(state_.tcp));
+    arm_.start(Eigen::Vector3d(state_.tcp[0], state_.tcp[1], state_.tcp[2]), rotation_of(state_.tcp));
     hand_q_ = state_.hand;
-    bool have_xr = false;
-    XrFrame xf;
     try {
       for (;;) {
         const auto tick0 = std::chrono::steady_clock::now();
         const double now = xr_clock_s();
-        // Inputs: the controller, its buttons' edges, the keys, the hand.
-        double at = 0;
-        if (xr_.latest(&xf, &at) && at != last_seen) {
-          tele.on_frame(xf, at);
-          last_seen = at;
-          have_xr = true;
-        }
-        tele.update(now, dt);
-        if (tele.state() == XrTeleop::State::kLost) throw Error("vr", "the controller stream was lost");
+        // Inputs: the arm's, its buttons' edges, the keys, the hand.
+        arm_.tick(now, dt);
         TeleopKey key = o_.keys ? o_.keys() : TeleopKey::kNone;
-        const bool a = have_xr && xf.button(o_.start_button), bb = have_xr && xf.button(o_.failure_button);
+        const uint32_t held = arm_.buttons();
+        auto is_held = [held](int b) { return b >= 0 && b < 32 && (held >> b & 1u); };
+        const bool a = is_held(arm_.start_button()), bb = is_held(arm_.failure_button());
         if (key == TeleopKey::kNone && a && !a_was_) key = writer_ ? TeleopKey::kSuccess : TeleopKey::kStart;
         if (key == TeleopKey::kNone && bb && !b_was_ && writer_) key = TeleopKey::kFailure;
         a_was_ = a, b_was_ = bb;
         std::array<double, episode::kHandDof> q{};
-        if (hand_ && hand_(have_xr ? &xf : nullptr, &q)) hand_q_ = q;
+        if (hand_ && hand_(arm_.xr_frame(), &q)) hand_q_ = q;
         // Episode control.
         if (key == TeleopKey::kQuit) {
           if (writer_) end("aborted", "the session was quit while recording");
@@ -94,8 +83,8 @@ class Session {
         double stamp = 0;
         b_.capture(images_, &stamp);
         b_.read_state(state_);
-        const Eigen::Vector3d& p = tele.target_position();
-        const Eigen::Quaterniond qt(tele.target_rotation());
+        const Eigen::Vector3d& p = arm_.target_position();
+        const Eigen::Quaterniond qt(arm_.target_rotation());
         const std::array<double, 7> target{p.x(), p.y(), p.z(), qt.w(), qt.x(), qt.y(), qt.z()};
         b_.command({target}, hand_q_);
         if (writer_) {
@@ -106,11 +95,8 @@ class Session {
           f.hand = state_.hand;
           f.action_tcp = target;
           f.action_hand = hand_q_;
-          f.clutch = tele.state() == XrTeleop::State::kFollowing ? 1 : 0;
-          f.buttons = 0;
-          if (have_xr)
-            for (size_t i = 0; i < xf.pressed.size() && i < 32; ++i)
-              if (xf.pressed[i]) f.buttons |= 1u << i;
+          f.clutch = arm_.following() ? 1 : 0;
+          f.buttons = held;
           writer_->append(f, images_);
           ++frames_;
           skews_ms_.push_back(1000.0 * (state_.stamp - stamp));  // the state read after the frames
@@ -119,13 +105,10 @@ class Session {
         if (std::chrono::duration<double>(std::chrono::steady_clock::now() - tick0).count() > dt) ++rep_.missed_deadlines;
         if (o_.status && now - last_status >= 1.0) {
           last_status = now;
-          const auto st = xr_.stats();
-          o_.status(fmt::format("{} | {} | {} | {} recorded ({} ok) | vr {} frames{} | {} missed deadlines",
-                                writer_ ? fmt::format("recording {} frame {}", name_, frames_) : "idle (A / s: start)",
-                                xr_state_name(tele.state()), xr_.connected() ? "controller connected" : "no controller",
-                                rep_.recorded, rep_.succeeded, st.frames,
-                                st.dropped_malformed + st.dropped_flood ? fmt::format(", {} dropped", st.dropped_malformed + st.dropped_flood) : "",
-                                rep_.missed_deadlines));
+          o_.status(fmt::format("{} | {} | {} recorded ({} ok) | {} | {} missed deadlines",
+                                writer_ ? fmt::format("recording {} frame {}", name_, frames_)
+                                        : fmt::format("idle ({} / s: start)", arm_.start_hint()),
+                                arm_.state(), rep_.recorded, rep_.succeeded, arm_.status(), rep_.missed_deadlines));
         }
         b_.advance();
       }
@@ -178,7 +161,7 @@ class Session {
   }
 
   Backend& b_;
-  XrServer& xr_;
+  ArmInput& arm_;
   const HandInput& hand_;
   const TeleopOptions& o_;
   episode::Meta meta_;
@@ -196,8 +179,8 @@ class Session {
 
 }  // namespace
 
-TeleopReport run_teleop_session(Backend& backend, XrServer& xr, const HandInput& hand, const TeleopOptions& opt) {
-  return Session(backend, xr, hand, opt).run();
+TeleopReport run_teleop_session(Backend& backend, ArmInput& arm, const HandInput& hand, const TeleopOptions& opt) {
+  return Session(backend, arm, hand, opt).run();
 }
 
 }  // namespace dq::hw

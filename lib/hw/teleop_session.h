@@ -1,19 +1,22 @@
 // dq/hw: recording demonstrations on a rig by teleoperation (the paper's §III-A): each control
-// tick the VR controller's pose (XrServer -> XrTeleop, with its pause clutch) becomes the arm's
-// TCP target and the hand input (the glove through its operator calibration, or hand tracking
-// retargeted) the hand's joint targets; the backend's cameras and state are recorded with those
-// commands, frame by frame, into a dataset in the episode format.
+// tick the arm input (arm_input.h: the VR controller's pose through XrTeleop, or a SpaceMouse in
+// velocity mode, each with its pause clutch) gives the arm's TCP target and the hand input (the
+// glove through its operator calibration, or hand tracking retargeted) the hand's joint targets;
+// the backend's cameras and state are recorded with those commands, frame by frame, into a
+// dataset in the episode format.
 //
-// Episodes are started and ended by the operator: with the controller's buttons (A starts an
-// episode, and ends it as a success; B ends it as a failure) or with keys polled from the caller
-// (the terminal in dq collect). "Discard" ends an episode as outcome "aborted" with a note — a
-// recording is never deleted. Per frame: the clutch (1 while the arm follows the controller, 0
-// while paused, waiting or stale) and the controller's buttons as a bit mask. Each frame takes every
+// Episodes are started and ended by the operator: with the input's buttons (VR: A starts an
+// episode, and ends it as a success; B ends it as a failure; SpaceMouse: the right button starts
+// and ends as a success) or with keys polled from the caller (the terminal in dq collect).
+// "Discard" ends an episode as outcome "aborted" with a note — a recording is never deleted. Per
+// frame: the clutch (1 while the arm follows the input, 0 while paused, waiting or stale) and the
+// input's held buttons as a bit mask. Each frame takes every
 // camera's newest frame (camera.h) and then reads the robot's state; how old the images were at
 // that read (state stamp - newest image stamp, both on the steady clock) is summarised per
 // episode in annotations.json extra.camera_to_state_ms {median, min, max}.
 //
-// Faults: a VR stream lost for XrTeleopConfig::lost_s, a glove that vanishes, or a device error
+// Faults: a VR stream lost for XrTeleopConfig::lost_s, a SpaceMouse unplugged or its daemon gone,
+// a glove that vanishes, or a device error
 // from the backend stop the arm (Backend::safe_stop), close the episode being recorded as
 // "aborted" with the reason in its notes (every frame written so far is kept — the writer commits
 // each frame), and end the session with that reason (TeleopReport::error).
@@ -24,9 +27,8 @@
 #include <string>
 #include <vector>
 
+#include "hw/arm_input.h"
 #include "hw/backend.h"
-#include "hw/xr_server.h"
-#include "hw/xr_teleop.h"
 
 namespace dq::hw {
 
@@ -43,9 +45,6 @@ struct TeleopOptions {
   int episodes = 0;        // stop after this many recorded episodes (0: until quit)
   double max_episode_s = 300;  // an episode running this long ends as a failure
   double max_session_s = 0;    // 0: no limit (tests)
-  XrTeleopConfig teleop;
-  int start_button = 4;    // xr-standard A: start, and end as a success
-  int failure_button = 5;  // xr-standard B: end as a failure
   std::function<TeleopKey()> keys;                  // polled each tick (may be empty)
   std::function<void(const std::string&)> status;   // a status line about once a second (may be empty)
   nlohmann::json extra;    // added to each episode's meta.json extra (rig, calibration, ...)
@@ -59,6 +58,6 @@ struct TeleopReport {
   std::string error;  // non-empty when a fault ended it
 };
 
-TeleopReport run_teleop_session(Backend& backend, XrServer& xr, const HandInput& hand, const TeleopOptions& opt);
+TeleopReport run_teleop_session(Backend& backend, ArmInput& arm, const HandInput& hand, const TeleopOptions& opt);
 
 }  // namespace dq::hw

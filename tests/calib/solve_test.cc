@@ -200,7 +200,9 @@ TEST(CalibSolve, RefiningIntrinsicsRecoversAWrongWristCalibration) {
   for (const auto& c : r.cameras) {
     EXPECT_LT(*c.err_mm, 2.0) << c.name;
     EXPECT_LT(*c.err_deg, 0.2) << c.name;
-    if (!c.on_tcp) EXPECT_FALSE(c.intrinsics_refined) << c.name;
+    if (!c.on_tcp) {
+      EXPECT_FALSE(c.intrinsics_refined) << c.name;
+    }
   }
   EXPECT_GT(*held.cameras[2].err_mm, *wrist.err_mm);
   // The calibration folder carries the refined K.

@@ -5,7 +5,9 @@
 // clutch at 0 while the squeeze is held (the arm holds, and does not jump on release), and carries
 // the glove's mapped hand targets. An unplugged glove stops the arm, keeps the frames (outcome
 // aborted) and ends the session with one line naming the glove's port. And the same recording
-// through the served page itself, in headless Chromium with a scripted navigator.xr.
+// through the served page itself, in headless Chromium with a scripted navigator.xr. And with a
+// SpaceMouse for the arm (an emulated spacenavd, through the real libspnav): velocity mode, the
+// pause button, the daemon going away.
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -16,6 +18,7 @@
 #include "hw/glove.h"
 #include "hw/glove_emulator.h"
 #include "hw/rohand_emulator.h"
+#include "hw/spacemouse_emulator.h"
 #include "tests/testing/browser.h"
 #include "tests/testing/testing.h"
 #include "tests/testing/xr_client.h"
@@ -154,6 +157,111 @@ TEST(RigCollect, AnUnpluggedGloveStopsTheArmAndKeepsTheFrames) {
   const auto ep = ds.episode(0);
   EXPECT_EQ(ep.annotations().outcome, "aborted");
   EXPECT_NE(ep.annotations().notes.find("fault"), std::string::npos);
+  EXPECT_GE(ep.num_frames(), 5);
+}
+
+// A rig whose arm input is a SpaceMouse (the emulated spacenavd) and whose hand is the glove.
+struct SpaceMouseRig {
+  testing::TempDir tmp{"rigcollect"};
+  RoHandEmulator hand;
+  GloveEmulator glove{std::vector<std::array<uint16_t, kGloveChannels>>{{2000, 2000, 2000, 2000, 2000, 2000}}};
+  SpacenavdEmulator daemon;
+  std::string path = (tmp / "rig.yaml").string(), out = (tmp / "data").string();
+  SpaceMouseRig() {
+    GloveCalibration cal;
+    cal.operator_name = "tester";
+    cal.open.fill(800);
+    cal.fist.fill(3200);
+    cal.save((tmp / "glove.json").string());
+    const std::string ep = testing::source_path("sample_data/pick_place/ep_000000").string();
+    std::ofstream(path) << "backend: real\ncontrol_hz: 10\narm: {driver: emulated}\nhand: {driver: rohand, port: "
+                        << hand.port() << "}\nglove: {driver: gforce, port: " << glove.port()
+                        << ", calibration: " << (tmp / "glove.json").string() << "}\nspacemouse: {driver: spnav, port: "
+                        << daemon.socket() << "}\ncameras:\n  - {name: global_left, driver: playback, source: " << ep << "}\n";
+  }
+  // The puck deflected by `axes` for `seconds` (events at 50 Hz, as a touched puck jitters).
+  void hold(std::array<int, 6> axes, double seconds) {
+    for (int i = 0; i < static_cast<int>(seconds * 50); ++i) {
+      daemon.motion(axes, 20);
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  }
+  void click(int b) {
+    daemon.button(b, true);
+    std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    daemon.button(b, false);
+    std::this_thread::sleep_for(std::chrono::milliseconds(250));
+  }
+};
+
+// Right button: start; the puck pushed away from the operator (full deflection) for 1 s: the arm's
+// target goes +x at 0.15 m/s; the left button held while the puck stays pushed: clutch 0, the
+// target holds; released, pushed 0.5 s more, then let go; right button: success. The episode
+// validates and has the target 0.15 * 1.5 m further along +x, none of the paused motion.
+TEST(RigCollect, ASpaceMouseMovesTheArmInVelocityModeWithItsPauseButton) {
+  SpaceMouseRig rig;
+  testing::StdinFrom no_terminal;
+  testing::CliResult r{};
+  std::thread dq([&] {
+    r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--who", "tester", "--episodes", "1",
+                         "--session-seconds", "60", "--out", rig.out});
+  });
+  EXPECT_TRUE(testing::wait_for([&] { return rig.daemon.connected() && rig.daemon.protocol() == 1; }, 30.0));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the session's first ticks
+  rig.click(1);                          // start
+  rig.hold({0, 0, 350, 0, 0, 0}, 1.0);   // +x
+  rig.daemon.button(0, true);            // pause, the puck still pushed
+  rig.hold({0, 0, 350, 0, 0, 0}, 1.0);
+  rig.daemon.button(0, false);
+  rig.hold({0, 0, 350, 0, 0, 0}, 0.5);
+  rig.hold({0, 0, 0, 0, 0, 0}, 0.3);     // let go
+  rig.click(1);                          // success
+  dq.join();
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto ep = episode::Dataset::open(rig.out).episode(0);
+  EXPECT_EQ(ep.annotations().outcome, "success");
+  EXPECT_EQ(ep.meta().extra["teleop"]["input"], "spacemouse") << ep.meta().extra.dump();
+  ASSERT_GE(ep.num_frames(), 25);
+  int paused = 0;
+  double max_step = 0, paused_motion = 0;
+  for (int64_t i = 1; i < ep.num_frames(); ++i) {
+    const double step = std::abs(ep.frame(i).action_tcp[0] - ep.frame(i - 1).action_tcp[0]);
+    max_step = std::max(max_step, step);
+    if (ep.frame(i).clutch == 0) {
+      ++paused;
+      paused_motion += step;
+      EXPECT_TRUE(ep.frame(i).buttons & 1u) << "frame " << i;  // the left button, recorded
+    }
+  }
+  EXPECT_GE(paused, 6);  // ~1 s at 10 Hz
+  EXPECT_LT(paused_motion, 0.016);  // at most the tick the button arrived in
+  const double moved = ep.frame(ep.num_frames() - 1).action_tcp[0] - ep.frame(0).action_tcp[0];
+  EXPECT_NEAR(moved, 0.15 * 1.5, 0.05);
+  EXPECT_LE(max_step, 0.15 * 0.1 + 1e-9);  // full deflection: 0.15 m/s, one 10 Hz tick
+  EXPECT_NEAR(ep.frame(ep.num_frames() - 1).action_tcp[1], ep.frame(0).action_tcp[1], 1e-9);  // only x
+  auto v = testing::run_dq({"data", "validate", rig.out});
+  EXPECT_EQ(v.code, 0) << v.out << v.err;
+}
+
+// spacenavd goes away mid-episode: the arm stops, the episode is kept as aborted, one line says so.
+TEST(RigCollect, ASpaceMouseDaemonThatStopsEndsTheSessionAndKeepsTheFrames) {
+  SpaceMouseRig rig;
+  testing::StdinFrom no_terminal;
+  testing::CliResult r{};
+  std::thread dq([&] {
+    r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--session-seconds", "30", "--out", rig.out});
+  });
+  EXPECT_TRUE(testing::wait_for([&] { return rig.daemon.connected() && rig.daemon.protocol() == 1; }, 30.0));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  rig.click(1);
+  rig.hold({0, 0, 200, 0, 0, 0}, 0.8);
+  rig.daemon.stop();
+  dq.join();
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find("spacenavd closed the connection"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("stopped the arm"), std::string::npos) << r.err;
+  const auto ep = episode::Dataset::open(rig.out).episode(0);
+  EXPECT_EQ(ep.annotations().outcome, "aborted");
   EXPECT_GE(ep.num_frames(), 5);
 }
 

@@ -1,15 +1,18 @@
 // The rig file (hw/rig.h): parsing with errors naming the key; the device check against emulated
-// peers (a ROHand and a gForce glove on pseudo-terminals), devices without a driver reported as
-// failed (`dq rig check` itself: tests/cli/rig_check_test.cc).
+// peers (a ROHand and a gForce glove on pseudo-terminals, a SpaceMouse's spacenavd on a socket),
+// devices without a driver reported as failed (`dq rig check` itself: tests/cli/rig_check_test.cc).
 #include "hw/rig.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <thread>
 
 #include "core/error.h"
 #include "hw/glove_emulator.h"
 #include "hw/rohand_emulator.h"
+#include "hw/spacemouse_emulator.h"
+#include "tests/testing/testing.h"
 
 namespace dq::hw {
 namespace {
@@ -103,6 +106,37 @@ TEST(Rig, CheckReadsTheEmulatedHandAndGloveAndReportsMissingDrivers) {
   EXPECT_FALSE(st2[1].detail.empty());
   EXPECT_FALSE(st2[2].ok);
   EXPECT_NE(st2[2].detail.find("/dev/does-not-exist"), std::string::npos) << st2[2].detail;
+}
+
+// The SpaceMouse: its daemon answers (the emulated spacenavd) with its device name and the events
+// sent while the check runs; a socket with no daemon fails naming it; the vr key no longer takes it.
+TEST(Rig, CheckReadsTheSpaceMouseThroughItsDaemon) {
+  SpacenavdEmulator daemon("SpaceMouse Compact (test)");
+  Rig r = parse_rig("backend: real\narm: {driver: emulated}\nspacemouse: {driver: spnav, port: " + daemon.socket() + "}\n",
+                    "rig.yaml");
+  CheckOptions co;
+  co.seconds = 0.4;
+  std::thread puck([&] {
+    testing::wait_for([&] { return daemon.protocol() == 1; });
+    for (int i = 0; i < 10; ++i) {
+      daemon.motion({0, 0, 100, 0, 0, 0});
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+  const auto st = check_rig(r, co);
+  puck.join();
+  ASSERT_EQ(st.size(), 2u);
+  EXPECT_EQ(st[1].device, "spacemouse");
+  EXPECT_TRUE(st[1].ok) << st[1].detail;
+  EXPECT_NE(st[1].detail.find("SpaceMouse Compact (test)"), std::string::npos) << st[1].detail;
+  EXPECT_NE(st[1].detail.find("protocol v1"), std::string::npos) << st[1].detail;
+  EXPECT_GT(st[1].rate_hz, 5) << st[1].detail;
+  r.spacemouse->port = "/tmp/no-such-spnav.sock";
+  const auto st2 = check_rig(r, co);
+  EXPECT_FALSE(st2[1].ok);
+  EXPECT_NE(st2[1].detail.find("/tmp/no-such-spnav.sock"), std::string::npos) << st2[1].detail;
+  EXPECT_THROW(parse_rig("backend: real\narm: {driver: emulated}\nvr: {driver: spacemouse}\n", "rig.yaml"), Error);
+  EXPECT_THROW(parse_rig("backend: real\narm: {driver: emulated}\nspacemouse: {driver: usb}\n", "rig.yaml"), Error);
 }
 
 }  // namespace

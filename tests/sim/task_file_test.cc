@@ -100,7 +100,9 @@ TEST(TaskFile, ALabsMeshTaskIsDemonstratedWithoutCxx) {
     EXPECT_NEAR(p.z(), 0.022, 0.003);
     auto res = r.run([](const episode::Frame&, const std::vector<episode::CameraFrame>&) {});
     ok += res.success;
-    if (res.success) EXPECT_LT(res.phases[0].frame, res.phases[1].frame);
+    if (res.success) {
+      EXPECT_LT(res.phases[0].frame, res.phases[1].frame);
+    }
   }
   EXPECT_EQ(ok, 3) << "the scripted operator should move the lab's mug into the tray";
 }
