@@ -66,6 +66,7 @@ class TapBackend : public hw::Backend {
     in_.capture(frames, stamp);
     if (video_) video_->add(frames);
   }
+  bool image_stamps(std::array<double, episode::kMaxCameras>* s) const override { return in_.image_stamps(s); }
   hw::RobotState state() override { return in_.state(); }
   void read_state(hw::RobotState& s) override {
     in_.read_state(s);

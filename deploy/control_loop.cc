@@ -262,6 +262,7 @@ class RecorderThread {
     s.frame.action_hand = f.action_hand;
     s.frame.clutch = f.clutch;
     s.frame.buttons = f.buttons;
+    s.frame.image_age_ms = f.image_age_ms;
     for (size_t c = 0; c < s.images.size() && c < images.size(); ++c) {
       images[c].color.copyTo(s.images[c].color);
       images[c].depth.copyTo(s.images[c].depth);
@@ -597,6 +598,10 @@ class Loop {
     f.action_tcp = path_.empty() ? st_.tcp : path_.back();
     f.action_hand = hand_cmd_;
     f.clutch = holding_ ? 0 : 1;
+    // How old each camera's image was at the state read, when the backend measures it (a rig).
+    if (backend_.image_stamps(&image_stamps_))
+      for (size_t c = 0; c < frames_.size() && c < image_stamps_.size(); ++c)
+        f.image_age_ms[c] = static_cast<float>(1000.0 * (st_.stamp - image_stamps_[c]));
     if (!rec_thread_->push(f, frames_)) {
       backend_.safe_stop();
       rec_thread_->finish();
@@ -661,6 +666,7 @@ class Loop {
   std::array<double, 6> hand_cmd_{};
   std::string failure_;
   bool holding_ = false;  // paused (LoopConfig::enabled false)
+  std::array<double, episode::kMaxCameras> image_stamps_{};
   int resume_t_ = 0;      // the tick the loop last resumed at: replans count from it
   Watchdog dog_;
   std::unique_ptr<InferenceWorker> worker_;     // after dog_: it uses the watchdog

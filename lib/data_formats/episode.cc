@@ -97,7 +97,7 @@ Writer::Writer(const stdfs::path& dir, Meta meta, WriterOptions opt) : impl_(std
   meta.dq_version = version();
   meta.created_utc = utc_now_iso8601();
   I.meta = meta;
-  I.layout = RecordLayout::for_arm_dof(meta.arm_dof);
+  I.layout = RecordLayout::for_episode(meta.arm_dof, static_cast<int>(meta.cameras.size()));
   I.rec.resize(I.layout.size);
 
   fs::make_dirs(dir);
@@ -228,7 +228,8 @@ Episode Episode::open(const stdfs::path& dir) {
     throw Error(mp.string(), fmt::format("invalid JSON at byte {}", e.byte));
   }
   ep.meta_ = meta_from_json(mj, mp.string());
-  RecordLayout L = RecordLayout::from_json(mj.value("lowdim", json()), ep.meta_.arm_dof, mp.string());
+  RecordLayout L = RecordLayout::from_json(mj.value("lowdim", json()), ep.meta_.arm_dof,
+                                           static_cast<int>(ep.meta_.cameras.size()), ep.meta_.schema_version, mp.string());
 
   std::set<int64_t> excluded;
   stdfs::path rp = dir / "recovery.json";

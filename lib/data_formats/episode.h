@@ -17,6 +17,7 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -30,8 +31,10 @@ namespace dq::episode {
 
 namespace stdfs = std::filesystem;
 
-inline constexpr int kSchemaVersion = 1;
+// 2: lowdim records carry image_age_ms per camera (EPISODE.md); version-1 episodes read as before.
+inline constexpr int kSchemaVersion = 2;
 inline constexpr int kHandDof = 6;
+inline constexpr int kMaxCameras = 32;  // cam_mask has a bit per camera
 
 // ROHand joint order (the hand's own register order), used for every hand array.
 inline constexpr std::array<const char*, kHandDof> kHandJointNames = {
@@ -86,6 +89,15 @@ struct Frame {
   uint32_t buttons = 0;
   // Bit i set: camera i has images for this frame (set by the writer).
   uint32_t cam_mask = 0;
+  // Per camera (Meta::cameras order): how old its image was when this frame's state was read —
+  // state stamp minus the image's capture stamp, milliseconds, on one clock. NaN: not measured
+  // (simulation renders the images from the frame's own state; imports; version-1 episodes).
+  std::array<float, kMaxCameras> image_age_ms = nan_ages();
+  static constexpr std::array<float, kMaxCameras> nan_ages() {
+    std::array<float, kMaxCameras> a{};
+    for (auto& v : a) v = std::numeric_limits<float>::quiet_NaN();
+    return a;
+  }
 };
 
 // The images of one camera at one frame. color: CV_8UC3 in BGR order (OpenCV's

@@ -107,7 +107,8 @@ Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
   try {
     mj = json::parse(fs::read_file(mp));
     s.meta = meta_from_json(mj, mp.string());
-    s.layout = RecordLayout::from_json(mj.value("lowdim", json()), s.meta.arm_dof, mp.string());
+    s.layout = RecordLayout::from_json(mj.value("lowdim", json()), s.meta.arm_dof, static_cast<int>(s.meta.cameras.size()),
+                                       s.meta.schema_version, mp.string());
     s.meta_ok = true;
   } catch (const json::parse_error& e) {
     add(s, fmt::format("{}:{}", mp.string(), e.byte), "invalid JSON", Severity::kFatal);

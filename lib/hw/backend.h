@@ -38,6 +38,13 @@ class Backend {
 
   // Fills one frame per camera (buffers are reused between calls) and the capture time.
   virtual void capture(std::vector<episode::CameraFrame>& frames, double* stamp) = 0;
+  // Each camera's own capture stamp for the images of the last capture() (the clock of
+  // RobotState::stamp, seconds), one per camera, into a caller-owned array; false when the
+  // backend does not measure them (sim renders the images from the state itself).
+  virtual bool image_stamps(std::array<double, episode::kMaxCameras>* stamps) const {
+    (void)stamps;
+    return false;
+  }
   virtual RobotState state() = 0;
   // state() into a caller-owned struct, reusing its joints vector: no allocation once sized
   // (the control loop's path; backends override it, the default copies state()).

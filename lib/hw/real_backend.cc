@@ -72,16 +72,21 @@ class RealBackend : public Backend {
   // The latest frame of every camera; the stamp is the newest frame's.
   void capture(std::vector<episode::CameraFrame>& frames, double* stamp) override {
     frames.resize(cameras_.size());
-    for (size_t i = 0; i < cameras_.size(); ++i) cameras_[i]->grab(frames[i], nullptr);
+    for (size_t i = 0; i < cameras_.size(); ++i) cameras_[i]->grab(frames[i], &image_stamps_[i]);
     // The capture time is the host's (the steady clock, as the arm's state stamps), not the
     // newest camera frame's: a camera that has no new frame by this tick (one at the control
     // rate, under load) hands the same frame again, and its stamp would repeat. The cameras' own
-    // stamps (the skew) are not recorded yet.
+    // stamps are image_stamps() (recorded per frame as the images' age at the state read).
     if (stamp) *stamp = std::chrono::duration<double>(clock::now().time_since_epoch()).count();
     if (!paced_) {  // the first period starts at the first capture
       next_ = clock::now() + period_;
       paced_ = true;
     }
+  }
+
+  bool image_stamps(std::array<double, episode::kMaxCameras>* stamps) const override {
+    *stamps = image_stamps_;
+    return true;
   }
 
   RobotState state() override {
@@ -141,6 +146,7 @@ class RealBackend : public Backend {
   std::unique_ptr<Arm> arm_;
   std::unique_ptr<RoHand> hand_;
   std::vector<std::unique_ptr<Camera>> cameras_;
+  std::array<double, episode::kMaxCameras> image_stamps_{};
   std::vector<episode::CameraInfo> infos_;
   ArmState arm_state_;
   std::vector<std::array<double, 7>> pending_;

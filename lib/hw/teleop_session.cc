@@ -80,8 +80,7 @@ class Session {
           break;
         }
         // The robot: observe, command, record, wait for the period.
-        double stamp = 0;
-        b_.capture(images_, &stamp);
+        b_.capture(images_, nullptr);
         b_.read_state(state_);
         const Eigen::Vector3d& p = arm_.target_position();
         const Eigen::Quaterniond qt(arm_.target_rotation());
@@ -97,9 +96,14 @@ class Session {
           f.action_hand = hand_q_;
           f.clutch = arm_.following() ? 1 : 0;
           f.buttons = held;
+          // How old each camera's image was at the state read (the backend's own image stamps).
+          if (b_.image_stamps(&image_stamps_))
+            for (size_t i = 0; i < images_.size() && i < image_stamps_.size(); ++i) {
+              f.image_age_ms[i] = static_cast<float>(1000.0 * (state_.stamp - image_stamps_[i]));
+              ages_ms_.push_back(f.image_age_ms[i]);
+            }
           writer_->append(f, images_);
           ++frames_;
-          skews_ms_.push_back(1000.0 * (state_.stamp - stamp));  // the state read after the frames
         }
         ++rep_.ticks;
         if (std::chrono::duration<double>(std::chrono::steady_clock::now() - tick0).count() > dt) ++rep_.missed_deadlines;
@@ -145,12 +149,12 @@ class Session {
     a.outcome = outcome;
     a.notes = notes;
     a.extra["frames"] = frames_;
-    if (!skews_ms_.empty()) {  // how old the cameras' newest frame was when the state was read
-      std::sort(skews_ms_.begin(), skews_ms_.end());
-      a.extra["camera_to_state_ms"] = {{"median", skews_ms_[skews_ms_.size() / 2]}, {"max", skews_ms_.back()},
-                                       {"min", skews_ms_.front()}};
+    if (!ages_ms_.empty()) {  // how old the cameras' images were when the state was read (every camera)
+      std::sort(ages_ms_.begin(), ages_ms_.end());
+      a.extra["camera_to_state_ms"] = {{"median", ages_ms_[ages_ms_.size() / 2]}, {"max", ages_ms_.back()},
+                                       {"min", ages_ms_.front()}};
     }
-    skews_ms_.clear();
+    ages_ms_.clear();
     auto w = std::move(writer_);
     w->close(a);
     rep_.episodes.push_back(name_);
@@ -172,7 +176,8 @@ class Session {
   std::string name_;
   double ep_start_ = 0;
   int64_t frames_ = 0;
-  std::vector<double> skews_ms_;
+  std::array<double, episode::kMaxCameras> image_stamps_{};
+  std::vector<double> ages_ms_;
   bool a_was_ = false, b_was_ = false;
   TeleopReport rep_;
 };

@@ -11,9 +11,10 @@
 // "Discard" ends an episode as outcome "aborted" with a note — a recording is never deleted. Per
 // frame: the clutch (1 while the arm follows the input, 0 while paused, waiting or stale) and the
 // input's held buttons as a bit mask. Each frame takes every
-// camera's newest frame (camera.h) and then reads the robot's state; how old the images were at
-// that read (state stamp - newest image stamp, both on the steady clock) is summarised per
-// episode in annotations.json extra.camera_to_state_ms {median, min, max}.
+// camera's newest frame (camera.h) and then reads the robot's state; how old each image was at
+// that read (state stamp - the image's capture stamp, both on the steady clock) is recorded per
+// frame and camera (lowdim image_age_ms) and summarised per episode in annotations.json
+// extra.camera_to_state_ms {median, min, max} over all cameras.
 //
 // Faults: a VR stream lost for XrTeleopConfig::lost_s, a SpaceMouse unplugged or its daemon gone,
 // a glove that vanishes, or a device error

@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
 #include <fstream>
 #include <thread>
 
@@ -127,6 +128,18 @@ TEST(RigCollect, ATeleoperatedEpisodeWithPauseAndGlove) {
   ASSERT_TRUE(skew.is_object()) << ep.annotations().extra.dump();
   EXPECT_GE(skew["min"].get<double>(), 0);
   EXPECT_LT(skew["median"].get<double>(), 150);
+  // And per frame: the camera's image age at each state read, measured (not NaN), below a camera
+  // period plus scheduling; over the episode it varies (the camera and the loop are not in step).
+  float lo = 1e9f, hi = -1e9f;
+  for (int64_t i = 0; i < ep.num_frames(); ++i) {
+    const float age = ep.frame(i).image_age_ms[0];
+    ASSERT_FALSE(std::isnan(age)) << "frame " << i;
+    EXPECT_GE(age, 0.0f) << "frame " << i;
+    EXPECT_LT(age, 250.0f) << "frame " << i;
+    lo = std::min(lo, age), hi = std::max(hi, age);
+  }
+  EXPECT_GT(hi - lo, 1.0f) << lo << " .. " << hi;
+  EXPECT_NEAR(skew["min"].get<double>(), lo, 1e-3);
   auto v = testing::run_dq({"data", "validate", rig.out});
   EXPECT_EQ(v.code, 0) << v.out << v.err;
 }

@@ -67,6 +67,11 @@ TEST(RigDeploy, TheShippedPolicyDrivesTheEmulatedRig) {
   }
   EXPECT_GE(hand.target_writes(), 1);  // the hand got targets
   EXPECT_TRUE(std::filesystem::exists(tmp / "out" / "deploy_report.json"));
+  for (int64_t i = 0; i < ep.num_frames(); ++i)  // both cameras' image ages measured at every state read
+    for (int c = 0; c < 2; ++c) {
+      const float age = ep.frame(i).image_age_ms[c];
+      EXPECT_TRUE(age >= 0.0f && age < 250.0f) << "frame " << i << " camera " << c << ": " << age;
+    }
 }
 
 TEST(RigDeploy, AHandFaultStopsTheRunAndCollectWithoutAControllerIsRefused) {

@@ -25,7 +25,7 @@ namespace stdfs = std::filesystem;
 using dq::testing::TempDir;
 constexpr int64_t kFrames = 8;
 
-size_t record_size() { return internal::RecordLayout::for_arm_dof(7).size; }
+size_t record_size() { return internal::RecordLayout::for_episode(7, 2).size; }
 
 struct Case {
   std::string name;
@@ -43,7 +43,7 @@ void flip_bit(const stdfs::path& p, size_t offset) {
 }
 
 void write_record(const stdfs::path& ep, int64_t k, const Frame& f) {
-  auto L = internal::RecordLayout::for_arm_dof(7);
+  auto L = internal::RecordLayout::for_episode(7, 2);
   std::vector<uint8_t> rec(L.size);
   internal::encode(L, f, rec.data());
   std::string b = fs::read_file(ep / "lowdim.bin");

@@ -22,7 +22,7 @@ int main(int argc, char** argv) {
   auto a = dq::testing::write_synthetic_episode(out / "ep_000000", 6, 2, 11, "success");
   auto b = dq::testing::write_synthetic_episode(out / "ep_000001", 5, 2, 12, "failure");
   // Corrupt record 2 of the second episode: a reader must skip it by its CRC.
-  size_t R = dq::episode::internal::RecordLayout::for_arm_dof(7).size;
+  size_t R = dq::episode::internal::RecordLayout::for_episode(7, 2).size;
   std::string bytes = dq::fs::read_file(out / "ep_000001" / "lowdim.bin");
   bytes[2 * R + 30] ^= 0x01;
   dq::fs::atomic_write(out / "ep_000001" / "lowdim.bin", bytes, false);
@@ -40,6 +40,7 @@ int main(int argc, char** argv) {
       ep["action_hand"].push_back(f.action_hand);
       ep["clutch"].push_back(f.clutch);
       ep["buttons"].push_back(f.buttons);
+      ep["image_age_ms_cam0"].push_back(f.image_age_ms[0]);  // camera 1's is NaN (not measured)
     }
     expected["episodes"][name] = ep;
   }

@@ -30,6 +30,13 @@ void expect_frame_eq(const Frame& a, const Frame& b) {
   EXPECT_EQ(a.clutch, b.clutch);
   EXPECT_EQ(a.buttons, b.buttons);
   EXPECT_EQ(a.cam_mask, b.cam_mask);
+  for (int c = 0; c < 2; ++c) {  // the synthetic episodes' cameras: a measured age, and NaN (not measured)
+    if (std::isnan(b.image_age_ms[c])) {
+      EXPECT_TRUE(std::isnan(a.image_age_ms[c])) << "camera " << c;
+    } else {
+      EXPECT_EQ(a.image_age_ms[c], b.image_age_ms[c]) << "camera " << c;
+    }
+  }
 }
 
 TEST(Episode, RoundTripLowdimAndImages) {
@@ -103,6 +110,33 @@ TEST(Writer, RefusesBadInput) {
   EXPECT_EQ(Episode::open(tmp / "ep").num_frames(), 1);
   // An existing episode is never overwritten.
   EXPECT_THROW(Writer(tmp / "ep", meta), Error);
+}
+
+// Schema 2 records the images' ages; an episode of schema 1 (the shipped sample data were written
+// before) reads as before, with every age NaN; a schema-2 meta with the schema-1 record is refused.
+TEST(Episode, Schema1EpisodesStillReadAndTheirImageAgesAreUnknown) {
+  TempDir tmp;
+  auto written = dq::testing::write_synthetic_episode(tmp / "ep", 3, 2, 5);
+  auto j = nlohmann::json::parse(fs::read_file(tmp / "ep" / "meta.json"));
+  EXPECT_EQ(j["schema_version"], 2);
+  EXPECT_EQ(j["lowdim"]["record_size"], 304);  // arm_dof 7, two cameras
+  EXPECT_FLOAT_EQ(Episode::open(tmp / "ep").frame(2).image_age_ms[0], 14.5f);
+  const Episode old = Episode::open(dq::testing::source_path("sample_data/pick_place/ep_000000"));
+  EXPECT_EQ(old.meta().schema_version, 1);
+  ASSERT_GT(old.num_frames(), 10);
+  EXPECT_TRUE(old.problems().empty());
+  EXPECT_TRUE(std::isnan(old.frame(5).image_age_ms[0]));
+  EXPECT_NE(old.frame(5).tcp[0], 0.0);
+  // A schema-2 meta.json over schema-1 records (a hand-edited file): refused, naming the layout.
+  auto oj = nlohmann::json::parse(fs::read_file(dq::testing::source_path("sample_data/pick_place/ep_000000/meta.json")));
+  j["lowdim"] = oj["lowdim"];
+  fs::atomic_write(tmp / "ep" / "meta.json", j.dump());
+  try {
+    Episode::open(tmp / "ep");
+    FAIL() << "mismatched layout accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("record layout differs from schema 2"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Episode, NewerSchemaRefusedWithClearMessage) {

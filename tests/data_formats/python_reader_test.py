@@ -41,7 +41,11 @@ for name, want in expected["episodes"].items():
         check(np.array_equal(fr[key], np.array(want[key])), f"{name}: {key}")
     check(list(fr["clutch"]) == want["clutch"], f"{name}: clutch")
     check(list(fr["buttons"]) == want["buttons"], f"{name}: buttons")
-    check(ep["meta"]["schema_version"] == 1, f"{name}: schema version")
+    check(ep["meta"]["schema_version"] == 2, f"{name}: schema version")
+    ages = fr["image_age_ms"]
+    check(ages.shape == (len(fr), 2) and ages.dtype == np.float32, f"{name}: image_age_ms shape {ages.shape}")
+    check(np.array_equal(ages[:, 0], np.array(want["image_age_ms_cam0"], dtype=np.float32)), f"{name}: image_age_ms")
+    check(bool(np.all(np.isnan(ages[:, 1]))), f"{name}: an unmeasured age is NaN")
 
 px = expected["pixel"]
 ep = read_episode(f"{data_dir}/{px['episode']}")

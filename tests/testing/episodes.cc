@@ -46,6 +46,7 @@ episode::Frame synthetic_frame(int64_t i, uint64_t seed, int arm_dof) {
   for (int k = 0; k < 6; ++k) f.action_hand[k] = f.hand[k] + 0.05;
   f.clutch = static_cast<uint8_t>(i % 7 != 3);
   f.buttons = static_cast<uint32_t>(i % 4);
+  f.image_age_ms[0] = static_cast<float>(12.5 + i);  // camera 1 left unmeasured (NaN)
   return f;
 }
 

@@ -11,9 +11,12 @@
 
 namespace dq::episode::internal {
 
-RecordLayout RecordLayout::for_arm_dof(int arm_dof) {
+RecordLayout RecordLayout::for_episode(int arm_dof, int cameras, int schema) {
+  DQ_CHECK(schema == 1 || schema == 2);
+  DQ_CHECK(cameras >= 0 && cameras <= kMaxCameras);
   RecordLayout L;
   L.arm_dof = arm_dof;
+  L.cameras = schema >= 2 ? cameras : 0;
   size_t off = 0;
   auto add = [&](const char* name, const char* dtype, int count, bool scalar, size_t elem) {
     L.fields.push_back({name, dtype, count, scalar, off, elem * count});
@@ -31,6 +34,7 @@ RecordLayout RecordLayout::for_arm_dof(int arm_dof) {
   add("pad", "|u1", 3, false, 1);
   add("buttons", "<u4", 1, true, 4);
   add("cam_mask", "<u4", 1, true, 4);
+  if (L.cameras > 0) add("image_age_ms", "<f4", L.cameras, false, 4);
   add("crc32", "<u4", 1, true, 4);
   L.size = off;
   return L;
@@ -46,14 +50,23 @@ nlohmann::json RecordLayout::to_json() const {
           {"crc32", "zlib CRC-32 of bytes [0, record_size - 4)"}};
 }
 
-RecordLayout RecordLayout::from_json(const nlohmann::json& j, int arm_dof, const std::string& where) {
-  RecordLayout want = for_arm_dof(arm_dof);
+RecordLayout RecordLayout::from_json(const nlohmann::json& j, int arm_dof, int cameras, int schema, const std::string& where) {
+  if (schema < 1 || schema > kSchemaVersion) throw Error(where, fmt::format("meta.json: schema version {} unknown", schema));
+  if (cameras < 0 || cameras > kMaxCameras) throw Error(where, fmt::format("meta.json: {} cameras (at most {})", cameras, kMaxCameras));
+  RecordLayout want = for_episode(arm_dof, cameras, schema);
   if (!j.is_object() || !j.contains("record_size") || !j.contains("fields"))
     throw Error(where, "meta.json: missing lowdim record layout");
-  if (j["record_size"].get<size_t>() != want.size || j["fields"] != want.to_json()["fields"])
-    throw Error(where, fmt::format("meta.json: lowdim record layout differs from schema {} (record_size {} vs {})",
-                                   kSchemaVersion, j["record_size"].dump(), want.size));
+  if (!j["record_size"].is_number_unsigned() || j["record_size"].get<size_t>() != want.size ||
+      j["fields"] != want.to_json()["fields"])
+    throw Error(where, fmt::format("meta.json: lowdim record layout differs from schema {} (record_size {} vs {})", schema,
+                                   j["record_size"].dump(), want.size));
   return want;
+}
+
+bool RecordLayout::has(const std::string& name) const {
+  for (const auto& f : fields)
+    if (f.name == name) return true;
+  return false;
 }
 
 const Field& RecordLayout::field(const std::string& name) const {
@@ -92,7 +105,8 @@ void encode(const RecordLayout& L, const Frame& f, uint8_t* out) {
   out[o] = f.clutch; o += 4;
   put<uint32_t>(out + o, f.buttons); o += 4;
   put<uint32_t>(out + o, f.cam_mask); o += 4;
-  put<uint32_t>(out + o, crc32(out, L.size - 4));
+  if (L.cameras > 0) std::memcpy(out + o, f.image_age_ms.data(), 4 * static_cast<size_t>(L.cameras));
+  put<uint32_t>(out + L.size - 4, crc32(out, L.size - 4));
 }
 
 RecordStatus check(const RecordLayout& L, const uint8_t* in) {
@@ -113,7 +127,9 @@ void decode(const RecordLayout& L, const uint8_t* in, Frame* f) {
   get_doubles(in + o, f->action_hand.data(), kHandDof); o += 8 * kHandDof;
   f->clutch = in[o]; o += 4;
   f->buttons = get<uint32_t>(in + o); o += 4;
-  f->cam_mask = get<uint32_t>(in + o);
+  f->cam_mask = get<uint32_t>(in + o); o += 4;
+  f->image_age_ms = Frame::nan_ages();
+  if (L.cameras > 0) std::memcpy(f->image_age_ms.data(), in + o, 4 * static_cast<size_t>(L.cameras));
 }
 
 std::string first_non_finite(const Frame& f) {
@@ -123,6 +139,7 @@ std::string first_non_finite(const Frame& f) {
   for (double v : f.hand) if (!std::isfinite(v)) return "hand";
   for (double v : f.action_tcp) if (!std::isfinite(v)) return "action_tcp";
   for (double v : f.action_hand) if (!std::isfinite(v)) return "action_hand";
+  for (float v : f.image_age_ms) if (std::isinf(v)) return "image_age_ms";  // NaN: not measured
   return "";
 }
 

@@ -21,14 +21,18 @@ struct Field {
 
 struct RecordLayout {
   int arm_dof = 0;
+  int cameras = 0;  // image_age_ms values per record (0: no such field, schema 1)
   size_t size = 0;
   std::vector<Field> fields;
 
-  static RecordLayout for_arm_dof(int arm_dof);
+  // The record of schema `schema` (1 or 2; 2 adds image_age_ms, one <f4 per camera, before the CRC).
+  static RecordLayout for_episode(int arm_dof, int cameras, int schema = kSchemaVersion);
+  static RecordLayout for_arm_dof(int arm_dof) { return for_episode(arm_dof, 0, 1); }  // schema 1
   // The layout as stored in meta.json "lowdim": {"record_size":..,"fields":[[name,dtype,shape,offset],...]}.
   nlohmann::json to_json() const;
-  // Checks that a stored layout equals the one this dq writes for its arm_dof.
-  static RecordLayout from_json(const nlohmann::json& j, int arm_dof, const std::string& where);
+  // Checks that a stored layout equals the one its schema version has for arm_dof and the cameras.
+  static RecordLayout from_json(const nlohmann::json& j, int arm_dof, int cameras, int schema, const std::string& where);
+  bool has(const std::string& name) const;
   const Field& field(const std::string& name) const;
 };
 
