@@ -103,6 +103,15 @@ if(SPNAV_LIBRARY AND SPNAV_INCLUDE_DIR AND X11_XLIB_INCLUDE_DIR)
 endif()
 dq_require(Spnav_FOUND "libspnav-dev libx11-dev")
 
+# Optional, not Debian packages: Intel's librealsense2 (RealSense cameras, hw/realsense_camera.cc).
+# Without it, a rig camera with driver: realsense is refused in one line.
+find_package(realsense2 CONFIG QUIET)
+if(realsense2_FOUND)
+  message(STATUS "librealsense2 ${realsense2_VERSION}: RealSense cameras are built")
+else()
+  message(STATUS "librealsense2 not found: RealSense cameras are not built (rig cameras with driver: realsense are refused)")
+endif()
+
 if(DQ_BUILD_TESTS)
   find_package(GTest QUIET)
   dq_require(GTest_FOUND "libgtest-dev libgmock-dev")

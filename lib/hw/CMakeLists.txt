@@ -4,10 +4,15 @@
 # with its device check (rig.h), VR teleop (xr_teleop.h, xr_server.h, dead_man.h), the SpaceMouse
 # (spacemouse.h, libspnav; arm_input.h puts both behind one input) and hand-tracking retargeting
 # (hand_retarget.h, NLopt), the arm (arm.h: an emulated arm) and cameras (camera.h: episode
-# playback), and the real backend composing them (backend.h) are here; the Flexiv RDK and
-# librealsense2 drivers are not.
+# playback; RealSense through librealsense2 when CMake finds it — realsense_camera.cc, compiled
+# only then), and the real backend composing them (backend.h) are here; the Flexiv RDK driver is not.
 add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc xr_teleop.cc xr_server.cc hand_retarget.cc dead_man.cc arm_input.cc
   spacemouse.cc spacemouse_emulator.cc
   arm.cc camera.cc real_backend.cc teleop_session.cc)
 target_include_directories(dq_hw PUBLIC ${PROJECT_SOURCE_DIR}/lib ${PROJECT_SOURCE_DIR})
 target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim PRIVATE dq::modbus dq::spnav Threads::Threads Boost::headers NLopt::nlopt)
+if(realsense2_FOUND)
+  target_sources(dq_hw PRIVATE realsense_camera.cc)
+  target_link_libraries(dq_hw PRIVATE realsense2::realsense2)
+  target_compile_definitions(dq_hw PRIVATE DQ_HAVE_REALSENSE=1)
+endif()

@@ -12,6 +12,9 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
+#if DQ_HAVE_REALSENSE
+#include "hw/internal/realsense_camera.h"
+#endif
 
 namespace dq::hw {
 
@@ -128,10 +131,16 @@ std::unique_ptr<Camera> make_camera(const CameraSpec& spec, const std::string& r
       throw Error(rig_path, fmt::format("camera {}: driver playback needs 'source' (an episode folder)", spec.name));
     return make_playback_camera(spec.source, spec.name);
   }
-  if (spec.driver == "realsense")
+  if (spec.driver == "realsense") {
+#if DQ_HAVE_REALSENSE
+    return internal::make_realsense_camera(spec, rig_path);
+#else
     throw Error(rig_path, fmt::format("camera {}: driver 'realsense' needs librealsense2, which this build does not "
-                                      "include (driver: playback plays a recorded episode's camera instead)",
+                                      "include (install Intel's librealsense2-dev and rebuild; driver: playback plays a "
+                                      "recorded episode's camera instead)",
                                       spec.name));
+#endif
+  }
   throw Error(rig_path, fmt::format("camera {}: driver '{}' unknown (playback, realsense)", spec.name, spec.driver));
 }
 

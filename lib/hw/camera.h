@@ -4,9 +4,12 @@
 // Drivers in this build: `playback` — plays one camera of a recorded episode (rig.yaml
 // `cameras: [{name: global_left, driver: playback, source: data/ep_000003}]`, the camera of that
 // name in the episode) at the episode's own frame times, looping at the end; for trying the rig
-// and deploying a policy against recorded views without cameras, and for tests. The RealSense
-// driver (librealsense2) is not a Debian package: `driver: realsense` is refused in one line by
-// this build (make_camera).
+// and deploying a policy against recorded views without cameras, and for tests. `realsense` — an
+// Intel RealSense through librealsense2 (colour BGR8 + depth Z16 at the rig's width/height/fps,
+// depth aligned to colour, the colour intrinsics, the depth sensor's scale, hardware timestamps in
+// the global time domain mapped to the steady clock); librealsense2 is not a Debian package, so it
+// is built only when CMake finds it, and otherwise `driver: realsense` is refused in one line
+// (make_camera).
 //
 // Timestamps are on the steady clock (seconds, as xr_clock_s()): the time a frame became the
 // camera's latest, as a driver's hardware timestamp mapped to the host clock would be.

@@ -219,6 +219,9 @@ Rig parse_rig(const std::string& text, const std::string& where) {
     names.push_back(c.name);
     if (c.driver != "realsense" && c.driver != "playback")
       throw Error(where, fmt::format("cameras[{}]: driver '{}' unknown (realsense, playback)", i, c.driver));
+    if (c.width < 64 || c.height < 48 || c.width > 4096 || c.height > 4096 || c.fps < 1 || c.fps > 300)
+      throw Error(where, fmt::format("cameras[{}]: {}x{} at {} fps out of range (64x48 .. 4096x4096, 1 .. 300 fps)", i,
+                                     c.width, c.height, c.fps));
     if (c.driver == "playback" && c.source.empty())
       throw Error(where, fmt::format("cameras[{}]: driver playback needs 'source' (an episode folder)", i));
   }

@@ -14,7 +14,7 @@
 //                                    # socket if not libspnav's default
 //   safety: {box_min: [0.2, -0.4, 0.0], box_max: [0.8, 0.4, 0.4], max_speed: 0.25}   # optional
 //   cameras:
-//     - {name: global_left, driver: realsense, serial: "750612070851"}
+//     - {name: global_left, driver: realsense, serial: "750612070851"}   # width, height, fps: 640, 480, 30
 //     - {name: global_right, driver: playback, source: data/ep_000003}   # a recording's camera (camera.h)
 //
 // The file is read through one field table per part (core/config_table.h): unknown keys and values
@@ -27,9 +27,9 @@
 // per device, the driver, the port, the measured rate and whether it answered. Drivers this build
 // has: the sim cell (backend sim: arm, cameras and hand in one), the ROHand (Modbus-RTU), the
 // gForce glove (serial), the SpaceMouse (spacenavd, through libspnav: its events are counted while
-// the check runs), the emulated arm and playback cameras. The Flexiv arm (its RDK) and
-// RealSense cameras (librealsense2) are not in this build, and the WebXR controller is checked by
-// dq rig xr, not here: such a device is reported as failed, naming what is missing.
+// the check runs), the emulated arm, playback cameras and, when CMake found librealsense2,
+// RealSense cameras. The Flexiv arm (its RDK) is not in this build, and the WebXR controller is
+// checked by dq rig xr, not here: such a device is reported as failed, naming what is missing.
 #pragma once
 #include <optional>
 #include <string>
@@ -59,8 +59,9 @@ void fields(DeviceSpec& d, F&& f) {
 struct CameraSpec {
   std::string name;
   std::string driver = "realsense";  // realsense | playback
-  std::string serial;
+  std::string serial;  // realsense: the device (may be empty when exactly one is attached)
   std::string source;  // playback: the episode folder whose camera of this name is played
+  int width = 640, height = 480, fps = 30;  // realsense: the colour and depth streams
 };
 template <class F>
 void fields(CameraSpec& c, F&& f) {
@@ -68,6 +69,9 @@ void fields(CameraSpec& c, F&& f) {
   f("driver", c.driver);
   f("serial", c.serial);
   f("source", c.source);
+  f("width", c.width);
+  f("height", c.height);
+  f("fps", c.fps);
 }
 
 struct SimSpec {

@@ -1,0 +1,165 @@
+// An Intel RealSense RGB-D camera through librealsense2 (camera.h), compiled only when CMake finds
+// realsense2 (it is not a Debian package). Colour BGR8 and depth Z16 at the rig's width, height and
+// rate; depth aligned to colour (rs2::align), so the episode's intrinsics are the colour stream's;
+// the depth scale from the depth sensor; each frame stamped on the steady clock — from the
+// camera's hardware clock when it runs in the global time domain (system-clock correlated),
+// otherwise at arrival.
+#include <librealsense2/rs.hpp>
+
+#include <chrono>
+#include <condition_variable>
+#include <exception>
+#include <mutex>
+
+#include <fmt/format.h>
+#include <opencv2/core.hpp>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "hw/internal/realsense_camera.h"
+
+namespace dq::hw::internal {
+
+namespace {
+
+double steady_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+double system_ms() {
+  return std::chrono::duration<double, std::milli>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+class RealSenseCamera : public Camera {
+ public:
+  RealSenseCamera(const CameraSpec& spec, const std::string& rig_path)
+      : where_(fmt::format("camera {} (realsense {})", spec.name, spec.serial.empty() ? "any" : spec.serial)),
+        align_(RS2_STREAM_COLOR) {
+    try {
+      rs2::context ctx;
+      const rs2::device_list devs = ctx.query_devices();
+      std::string serial = spec.serial, attached;
+      bool found = false;
+      for (uint32_t i = 0; i < devs.size(); ++i) {
+        const std::string s = devs[i].get_info(RS2_CAMERA_INFO_SERIAL_NUMBER);
+        attached += (attached.empty() ? "" : ", ") + s;
+        found = found || s == serial;
+      }
+      if (serial.empty()) {
+        if (devs.size() != 1)
+          throw Error(rig_path, fmt::format("camera {}: no serial given and {} RealSense devices attached ({})", spec.name,
+                                            devs.size(), attached.empty() ? "none" : attached));
+        serial = devs[0].get_info(RS2_CAMERA_INFO_SERIAL_NUMBER);
+      } else if (!found) {
+        throw Error(rig_path, fmt::format("camera {}: no RealSense with serial {} (attached: {})", spec.name, serial,
+                                          attached.empty() ? "none" : attached));
+      }
+      rs2::config cfg;
+      cfg.enable_device(serial);
+      cfg.enable_stream(RS2_STREAM_COLOR, spec.width, spec.height, RS2_FORMAT_BGR8, spec.fps);
+      cfg.enable_stream(RS2_STREAM_DEPTH, spec.width, spec.height, RS2_FORMAT_Z16, spec.fps);
+      profile_ = pipe_.start(cfg, [this](const rs2::frame& f) { on_frames(f); });
+      started_ = true;
+      describe(spec, serial);
+    } catch (const rs2::error& e) {
+      throw Error(where_, fmt::format("librealsense2: {} ({})", e.what(), e.get_failed_function()));
+    }
+  }
+  ~RealSenseCamera() override {
+    if (!started_) return;
+    try {
+      pipe_.stop();  // no callback runs after this returns
+    } catch (const std::exception&) {
+    }
+  }
+
+  std::string driver() const override { return "realsense"; }
+  const episode::CameraInfo& info() const override { return info_; }
+
+  int64_t grab(episode::CameraFrame& f, double* stamp, double timeout_s) override {
+    std::unique_lock<std::mutex> l(mu_);
+    if (!cv_.wait_for(l, std::chrono::duration<double>(timeout_s), [this] { return number_ >= 0 || error_; }))
+      throw Error(where_, fmt::format("no frame within {:.1f} s", timeout_s));
+    if (error_) std::rethrow_exception(error_);
+    latest_.color.copyTo(f.color);
+    latest_.depth.copyTo(f.depth);
+    if (stamp) *stamp = stamp_;
+    return number_;
+  }
+
+ private:
+  void describe(const CameraSpec& spec, const std::string& serial) {
+    const auto vsp = profile_.get_stream(RS2_STREAM_COLOR).as<rs2::video_stream_profile>();
+    const rs2_intrinsics in = vsp.get_intrinsics();
+    info_.name = spec.name;
+    info_.serial = serial;
+    std::string model = profile_.get_device().get_info(RS2_CAMERA_INFO_NAME);
+    const std::string prefix = "Intel RealSense ";
+    if (model.rfind(prefix, 0) == 0) model = model.substr(prefix.size());
+    info_.model = model;
+    info_.width = in.width;
+    info_.height = in.height;
+    info_.K = {in.fx, 0, in.ppx, 0, in.fy, in.ppy, 0, 0, 1};
+    bool any = false;
+    for (float c : in.coeffs) any = any || c != 0.0f;
+    if (any && in.model == RS2_DISTORTION_BROWN_CONRADY) {
+      info_.distortion.assign(in.coeffs, in.coeffs + 5);  // k1 k2 p1 p2 k3, OpenCV's order
+    } else if (any) {
+      log::warn("{}: colour distortion model {} is not plumb-bob; recorded without distortion", where_,
+                rs2_distortion_to_string(in.model));
+    }
+    info_.depth_scale = profile_.get_device().first<rs2::depth_sensor>().get_depth_scale();
+    info_.has_color = info_.has_depth = true;
+  }
+
+  // On librealsense's thread: align depth to colour, copy both, stamp.
+  void on_frames(const rs2::frame& f) {
+    try {
+      const auto fs = f.as<rs2::frameset>();
+      if (!fs) return;
+      rs2::frameset aligned = align_.process(fs);
+      const rs2::video_frame c = aligned.get_color_frame();
+      const rs2::depth_frame d = aligned.get_depth_frame();
+      if (!c || !d) return;
+      double at = steady_s();
+      if (c.get_frame_timestamp_domain() == RS2_TIMESTAMP_DOMAIN_GLOBAL_TIME)
+        at -= (system_ms() - c.get_timestamp()) / 1000.0;  // how long ago the camera took it
+      const cv::Mat color(c.get_height(), c.get_width(), CV_8UC3, const_cast<void*>(c.get_data()),
+                          static_cast<size_t>(c.get_stride_in_bytes()));
+      const cv::Mat depth(d.get_height(), d.get_width(), CV_16UC1, const_cast<void*>(d.get_data()),
+                          static_cast<size_t>(d.get_stride_in_bytes()));
+      {
+        std::lock_guard<std::mutex> l(mu_);
+        color.copyTo(latest_.color);
+        depth.copyTo(latest_.depth);
+        stamp_ = at;
+        ++number_;
+      }
+      cv_.notify_all();
+    } catch (...) {
+      {
+        std::lock_guard<std::mutex> l(mu_);
+        error_ = std::current_exception();
+      }
+      cv_.notify_all();
+    }
+  }
+
+  std::string where_;
+  episode::CameraInfo info_;
+  rs2::align align_;
+  rs2::pipeline pipe_;
+  rs2::pipeline_profile profile_;
+  bool started_ = false;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  episode::CameraFrame latest_;
+  double stamp_ = 0;
+  int64_t number_ = -1;
+  std::exception_ptr error_;
+};
+
+}  // namespace
+
+std::unique_ptr<Camera> make_realsense_camera(const CameraSpec& spec, const std::string& rig_path) {
+  return std::make_unique<RealSenseCamera>(spec, rig_path);
+}
+
+}  // namespace dq::hw::internal
