@@ -103,8 +103,18 @@ if(SPNAV_LIBRARY AND SPNAV_INCLUDE_DIR AND X11_XLIB_INCLUDE_DIR)
 endif()
 dq_require(Spnav_FOUND "libspnav-dev libx11-dev")
 
-# Optional, not Debian packages: Intel's librealsense2 (RealSense cameras, hw/realsense_camera.cc).
+# Optional, not Debian packages: the Flexiv RDK 1.x (the Rizon arm, hw/flexiv_arm.cc; 2.x changed the
+# API and is not supported) and Intel's librealsense2 (RealSense cameras, hw/realsense_camera.cc).
 # Without it, a rig camera with driver: realsense is refused in one line.
+find_package(flexiv_rdk CONFIG QUIET)
+if(flexiv_rdk_FOUND AND flexiv_rdk_VERSION VERSION_GREATER_EQUAL 1.5 AND flexiv_rdk_VERSION VERSION_LESS 2.0)
+  set(DQ_FLEXIV_RDK TRUE)
+  message(STATUS "Flexiv RDK ${flexiv_rdk_VERSION}: the Flexiv arm driver is built")
+elseif(flexiv_rdk_FOUND)
+  message(STATUS "Flexiv RDK ${flexiv_rdk_VERSION} found, but dq's driver is for 1.5 .. 1.x: not built")
+else()
+  message(STATUS "Flexiv RDK not found: the Flexiv arm driver is not built (rig arms with driver: flexiv are refused)")
+endif()
 find_package(realsense2 CONFIG QUIET)
 if(realsense2_FOUND)
   message(STATUS "librealsense2 ${realsense2_VERSION}: RealSense cameras are built")

@@ -5,7 +5,8 @@
 # (spacemouse.h, libspnav; arm_input.h puts both behind one input) and hand-tracking retargeting
 # (hand_retarget.h, NLopt), the arm (arm.h: an emulated arm) and cameras (camera.h: episode
 # playback; RealSense through librealsense2 when CMake finds it — realsense_camera.cc, compiled
-# only then), and the real backend composing them (backend.h) are here; the Flexiv RDK driver is not.
+# only then), the Flexiv arm through the Flexiv RDK 1.x when CMake finds it (flexiv_arm.cc), and
+# the real backend composing them (backend.h) are here.
 add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc xr_teleop.cc xr_server.cc hand_retarget.cc dead_man.cc arm_input.cc
   spacemouse.cc spacemouse_emulator.cc
   arm.cc camera.cc real_backend.cc teleop_session.cc)
@@ -15,4 +16,9 @@ if(realsense2_FOUND)
   target_sources(dq_hw PRIVATE realsense_camera.cc)
   target_link_libraries(dq_hw PRIVATE realsense2::realsense2)
   target_compile_definitions(dq_hw PRIVATE DQ_HAVE_REALSENSE=1)
+endif()
+if(DQ_FLEXIV_RDK)
+  target_sources(dq_hw PRIVATE flexiv_arm.cc)
+  target_link_libraries(dq_hw PRIVATE flexiv::flexiv_rdk)
+  target_compile_definitions(dq_hw PRIVATE DQ_HAVE_FLEXIV_RDK=1)
 endif()

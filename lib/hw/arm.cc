@@ -7,6 +7,9 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
+#if DQ_HAVE_FLEXIV_RDK
+#include "hw/internal/flexiv_arm.h"
+#endif
 
 namespace dq::hw {
 
@@ -113,9 +116,14 @@ std::array<double, 7> EmulatedArm::target() const {
 
 std::unique_ptr<Arm> make_arm(const DeviceSpec& spec, const std::string& rig_path) {
   if (spec.driver == "emulated") return std::make_unique<EmulatedArm>();
-  if (spec.driver == "flexiv")
+  if (spec.driver == "flexiv") {
+#if DQ_HAVE_FLEXIV_RDK
+    return internal::make_flexiv_arm(spec, rig_path);
+#else
     throw Error(rig_path, "arm: driver 'flexiv' needs the Flexiv RDK, which this build does not include "
-                          "(use driver: emulated to try the rig without the arm)");
+                          "(install flexiv_rdk 1.x and rebuild; use driver: emulated to try the rig without the arm)");
+#endif
+  }
   throw Error(rig_path, fmt::format("arm: driver '{}' unknown (emulated, flexiv)", spec.driver));
 }
 

@@ -2,10 +2,11 @@
 // target per control period (the non-real-time Cartesian mode RISE uses on the Flexiv Rizon 4:
 // the controller tracks the last pose sent), and a stop.
 //
-// Drivers in this build: `emulated` — a first-order follower standing in for the arm in tests
-// and for trying the rig without hardware. The Flexiv RDK driver (rig.yaml `arm: {driver:
-// flexiv}`) needs the vendor's SDK, which is not a Debian package: this build refuses it in one
-// line (make_arm).
+// Drivers: `emulated` — a first-order follower standing in for the arm in tests and for trying
+// the rig without hardware; `flexiv` (rig.yaml `arm: {driver: flexiv, serial: Rizon4-062077}`) —
+// the Flexiv arm through the vendor's RDK 1.x in its non-real-time Cartesian motion-force mode
+// (internal/flexiv_arm.h), built only when CMake finds flexiv_rdk (not a Debian package), else
+// refused in one line (make_arm).
 //
 // The emulated arm: the TCP follows the target with time constant `tau` (position and rotation,
 // the rotation along the geodesic), at most `max_speed` m/s and `max_angular_speed` rad/s;

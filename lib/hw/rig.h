@@ -28,8 +28,9 @@
 // has: the sim cell (backend sim: arm, cameras and hand in one), the ROHand (Modbus-RTU), the
 // gForce glove (serial), the SpaceMouse (spacenavd, through libspnav: its events are counted while
 // the check runs), the emulated arm, playback cameras and, when CMake found librealsense2,
-// RealSense cameras. The Flexiv arm (its RDK) is not in this build, and the WebXR controller is
-// checked by dq rig xr, not here: such a device is reported as failed, naming what is missing.
+// RealSense cameras, and when it found the Flexiv RDK, the Flexiv arm. The WebXR controller is
+// checked by dq rig xr, not here; a device this build has no driver for is reported as failed,
+// naming what is missing.
 #pragma once
 #include <optional>
 #include <string>
