@@ -506,7 +506,8 @@ CommandSpec spec() {
           "does not wait for the policy). --inference sync runs the policy inside the tick (deterministic;\n"
           "the simulated clock pauses while it runs), as dq eval does by default.\n"
           "--rig rig.yaml with backend: real drives the rig's arm, ROHand and cameras (lib/hw/rig.h; the\n"
-          "Flexiv and RealSense drivers only when built with their SDKs) at the rig's control rate, always in real time; a device fault stops the arm and ends the run. A rig\n"
+          "Flexiv and RealSense drivers only when built with their SDKs) at the rig's control rate,\n"
+          "always in real time; a device fault stops the arm and ends the run. A rig\n"
           "with a VR controller (vr: webxr) runs hold-to-run: the controller page is served and the arm\n"
           "moves only while its trigger is held (letting go holds it; a lost stream stops the run). On a\n"
           "terminal, Space pauses / resumes and any other key stops; without a controller Enter enables.",
