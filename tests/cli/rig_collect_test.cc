@@ -5,7 +5,8 @@
 // clutch at 0 while the squeeze is held (the arm holds, and does not jump on release), and carries
 // the glove's mapped hand targets. An unplugged glove stops the arm, keeps the frames (outcome
 // aborted) and ends the session with one line naming the glove's port. And the same recording
-// through the served page itself, in headless Chromium with a scripted navigator.xr. And with a
+// through the served page itself, in headless Chromium with a scripted navigator.xr. A VR stream
+// that stalls and reconnects holds the arm and re-references without a jump. And with a
 // SpaceMouse for the arm (an emulated spacenavd, through the real libspnav): velocity mode, the
 // pause button, the daemon going away.
 #include <gtest/gtest.h>
@@ -171,6 +172,51 @@ TEST(RigCollect, AnUnpluggedGloveStopsTheArmAndKeepsTheFrames) {
   EXPECT_EQ(ep.annotations().outcome, "aborted");
   EXPECT_NE(ep.annotations().notes.find("fault"), std::string::npos);
   EXPECT_GE(ep.num_frames(), 5);
+}
+
+// The VR stream stalls and reconnects: the page drops its WebSocket for 0.3 s (under the 0.5 s
+// after which the stream counts as lost) while the operator's hand moves 25 cm, then a new
+// connection streams from there. The arm holds through the stall (clutch 0) and takes the new
+// pose as its reference: the episode goes on and ends 10 cm from its start (5 cm before the
+// stall, 5 cm after), not 35.
+TEST(RigCollect, AVrStreamThatStallsAndReconnectsHoldsTheArmWithoutAJump) {
+  Rig rig;
+  testing::StdinFrom no_terminal;
+  testing::CliResult r{};
+  std::thread dq([&] {
+    r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--episodes", "1", "--session-seconds", "60",
+                         "--out", rig.out});
+  });
+  try {
+    {
+      auto c = rig.connect();
+      stream(*c, 0.4, [](double) { return 0.0; }, false, false);
+      stream(*c, 0.3, [](double) { return 0.0; }, false, true);  // A: start
+      stream(*c, 0.3, [](double) { return 0.0; }, false, false);
+      stream(*c, 1.0, [](double u) { return 0.05 * u; }, false, false);  // y -5 cm
+    }  // the connection drops
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    auto c = rig.connect();  // the page reconnects; the hand is 25 cm further
+    stream(*c, 1.0, [](double u) { return 0.30 + 0.05 * u; }, false, false);  // y -5 cm more
+    stream(*c, 0.5, [](double) { return 0.35; }, false, false);
+    stream(*c, 0.3, [](double) { return 0.35; }, false, true);  // A: success
+    stream(*c, 1.0, [](double) { return 0.35; }, false, false);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "controller: " << e.what();
+  }
+  dq.join();
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto ep = episode::Dataset::open(rig.out).episode(0);
+  EXPECT_EQ(ep.annotations().outcome, "success");
+  int held = 0;
+  double max_step = 0;
+  for (int64_t i = 1; i < ep.num_frames(); ++i) {
+    held += ep.frame(i).clutch == 0;
+    max_step = std::max(max_step, std::abs(ep.frame(i).action_tcp[1] - ep.frame(i - 1).action_tcp[1]));
+  }
+  EXPECT_GE(held, 2);  // the stall, at 10 Hz
+  EXPECT_NEAR(ep.frame(ep.num_frames() - 1).action_tcp[1] - ep.frame(0).action_tcp[1], -0.10, 0.015);
+  EXPECT_LE(max_step, 0.25 * 0.1 + 1e-6);
 }
 
 // A rig whose arm input is a SpaceMouse (the emulated spacenavd) and whose hand is the glove.
