@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
+#include "hw/internal/latest_frame.h"
 #if DQ_HAVE_REALSENSE
 #include "hw/internal/realsense_camera.h"
 #endif
@@ -54,14 +55,7 @@ class PlaybackCamera : public Camera {
   const episode::CameraInfo& info() const override { return info_; }
 
   int64_t grab(episode::CameraFrame& f, double* stamp, double timeout_s) override {
-    std::unique_lock<std::mutex> l(mu_);
-    if (!cv_.wait_for(l, std::chrono::duration<double>(timeout_s), [this] { return number_ >= 0 || error_; }))
-      throw Error(where_, fmt::format("no frame within {:.1f} s", timeout_s));
-    if (error_) std::rethrow_exception(error_);
-    latest_.color.copyTo(f.color);
-    latest_.depth.copyTo(f.depth);
-    if (stamp) *stamp = stamp_;
-    return number_;
+    return latest_.copy_to(f, stamp, timeout_s, where_);
   }
 
  private:
@@ -74,7 +68,6 @@ class PlaybackCamera : public Camera {
     const double span = ep_.frame(with_images_.back()).t - t_first;
     const double period = with_images_.size() > 1 ? span / (with_images_.size() - 1) : 0.1;
     double offset = 0;  // recording time of the loop's start, relative to t_first
-    int64_t n = 0;
     try {
       for (size_t k = 0;; ++k) {
         if (k == with_images_.size()) {
@@ -89,16 +82,11 @@ class PlaybackCamera : public Camera {
           std::unique_lock<std::mutex> l(mu_);
           if (cv_.wait_for(l, std::chrono::duration<double>(std::max(0.0, due - steady_s())), [this] { return quit_.load(); }))
             return;
-          latest_ = std::move(next);
-          stamp_ = steady_s();
-          number_ = n++;
         }
-        cv_.notify_all();
+        latest_.publish(steady_s(), [&](episode::CameraFrame& f) { f = std::move(next); });
       }
     } catch (...) {
-      std::lock_guard<std::mutex> l(mu_);
-      error_ = std::current_exception();
-      cv_.notify_all();
+      latest_.fail(std::current_exception());
     }
   }
 
@@ -108,12 +96,9 @@ class PlaybackCamera : public Camera {
   int cam_ = -1;
   episode::CameraInfo info_;
   std::vector<int64_t> with_images_;
-  std::mutex mu_;
+  std::mutex mu_;  // the schedule's wait, ended early by quit_
   std::condition_variable cv_;
-  episode::CameraFrame latest_;
-  double stamp_ = 0;
-  int64_t number_ = -1;
-  std::exception_ptr error_;
+  internal::LatestFrame latest_;
   std::atomic<bool> quit_{false};
   std::thread thread_;  // last: started once the members exist
 };

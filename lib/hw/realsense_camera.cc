@@ -7,15 +7,14 @@
 #include <librealsense2/rs.hpp>
 
 #include <chrono>
-#include <condition_variable>
 #include <exception>
-#include <mutex>
 
 #include <fmt/format.h>
 #include <opencv2/core.hpp>
 
 #include "core/error.h"
 #include "core/log.h"
+#include "hw/internal/latest_frame.h"
 #include "hw/internal/realsense_camera.h"
 
 namespace dq::hw::internal {
@@ -74,14 +73,7 @@ class RealSenseCamera : public Camera {
   const episode::CameraInfo& info() const override { return info_; }
 
   int64_t grab(episode::CameraFrame& f, double* stamp, double timeout_s) override {
-    std::unique_lock<std::mutex> l(mu_);
-    if (!cv_.wait_for(l, std::chrono::duration<double>(timeout_s), [this] { return number_ >= 0 || error_; }))
-      throw Error(where_, fmt::format("no frame within {:.1f} s", timeout_s));
-    if (error_) std::rethrow_exception(error_);
-    latest_.color.copyTo(f.color);
-    latest_.depth.copyTo(f.depth);
-    if (stamp) *stamp = stamp_;
-    return number_;
+    return latest_.copy_to(f, stamp, timeout_s, where_);
   }
 
  private:
@@ -125,20 +117,12 @@ class RealSenseCamera : public Camera {
                           static_cast<size_t>(c.get_stride_in_bytes()));
       const cv::Mat depth(d.get_height(), d.get_width(), CV_16UC1, const_cast<void*>(d.get_data()),
                           static_cast<size_t>(d.get_stride_in_bytes()));
-      {
-        std::lock_guard<std::mutex> l(mu_);
-        color.copyTo(latest_.color);
-        depth.copyTo(latest_.depth);
-        stamp_ = at;
-        ++number_;
-      }
-      cv_.notify_all();
+      latest_.publish(at, [&](episode::CameraFrame& out) {
+        color.copyTo(out.color);
+        depth.copyTo(out.depth);
+      });
     } catch (...) {
-      {
-        std::lock_guard<std::mutex> l(mu_);
-        error_ = std::current_exception();
-      }
-      cv_.notify_all();
+      latest_.fail(std::current_exception());
     }
   }
 
@@ -148,12 +132,7 @@ class RealSenseCamera : public Camera {
   rs2::pipeline pipe_;
   rs2::pipeline_profile profile_;
   bool started_ = false;
-  std::mutex mu_;
-  std::condition_variable cv_;
-  episode::CameraFrame latest_;
-  double stamp_ = 0;
-  int64_t number_ = -1;
-  std::exception_ptr error_;
+  LatestFrame latest_;
 };
 
 }  // namespace

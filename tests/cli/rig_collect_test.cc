@@ -37,13 +37,14 @@ std::string frame(double x, bool squeeze, bool a) {
       x, squeeze ? "true" : "false", a ? "true" : "false");
 }
 
-struct Rig {
+// The emulated rig with the glove (its operator calibration: 800 open .. 3200 fist) and an arm
+// input given as its rig.yaml line.
+struct GloveRig {
   testing::TempDir tmp{"rigcollect"};
   RoHandEmulator hand;
   GloveEmulator glove{std::vector<std::array<uint16_t, kGloveChannels>>{{2000, 2000, 2000, 2000, 2000, 2000}}};
-  int port = testing::free_port();
   std::string path = (tmp / "rig.yaml").string(), out = (tmp / "data").string();
-  Rig() {
+  void write(const std::string& arm_input) {
     GloveCalibration cal;
     cal.operator_name = "tester";
     cal.open.fill(800);
@@ -52,9 +53,15 @@ struct Rig {
     const std::string ep = testing::source_path("sample_data/pick_place/ep_000000").string();
     std::ofstream(path) << "backend: real\ncontrol_hz: 10\narm: {driver: emulated}\nhand: {driver: rohand, port: "
                         << hand.port() << "}\nglove: {driver: gforce, port: " << glove.port()
-                        << ", calibration: " << (tmp / "glove.json").string() << "}\nvr: {driver: webxr, port: " << port
-                        << "}\ncameras:\n  - {name: global_left, driver: playback, source: " << ep << "}\n";
+                        << ", calibration: " << (tmp / "glove.json").string() << "}\n" << arm_input
+                        << "\ncameras:\n  - {name: global_left, driver: playback, source: " << ep << "}\n";
   }
+};
+
+// With the VR controller.
+struct Rig : GloveRig {
+  int port = testing::free_port();
+  Rig() { write(fmt::format("vr: {{driver: webxr, port: {}}}", port)); }
   // Connects as the page would: its token, its origin.
   std::unique_ptr<testing::XrClient> connect() { return testing::connect_as_page(port); }
 };
@@ -219,25 +226,10 @@ TEST(RigCollect, AVrStreamThatStallsAndReconnectsHoldsTheArmWithoutAJump) {
   EXPECT_LE(max_step, 0.25 * 0.1 + 1e-6);
 }
 
-// A rig whose arm input is a SpaceMouse (the emulated spacenavd) and whose hand is the glove.
-struct SpaceMouseRig {
-  testing::TempDir tmp{"rigcollect"};
-  RoHandEmulator hand;
-  GloveEmulator glove{std::vector<std::array<uint16_t, kGloveChannels>>{{2000, 2000, 2000, 2000, 2000, 2000}}};
+// With a SpaceMouse for the arm (the emulated spacenavd).
+struct SpaceMouseRig : GloveRig {
   SpacenavdEmulator daemon;
-  std::string path = (tmp / "rig.yaml").string(), out = (tmp / "data").string();
-  SpaceMouseRig() {
-    GloveCalibration cal;
-    cal.operator_name = "tester";
-    cal.open.fill(800);
-    cal.fist.fill(3200);
-    cal.save((tmp / "glove.json").string());
-    const std::string ep = testing::source_path("sample_data/pick_place/ep_000000").string();
-    std::ofstream(path) << "backend: real\ncontrol_hz: 10\narm: {driver: emulated}\nhand: {driver: rohand, port: "
-                        << hand.port() << "}\nglove: {driver: gforce, port: " << glove.port()
-                        << ", calibration: " << (tmp / "glove.json").string() << "}\nspacemouse: {driver: spnav, port: "
-                        << daemon.socket() << "}\ncameras:\n  - {name: global_left, driver: playback, source: " << ep << "}\n";
-  }
+  SpaceMouseRig() { write("spacemouse: {driver: spnav, port: " + daemon.socket() + "}"); }
   // The puck deflected by `axes` for `seconds` (events at 50 Hz, as a touched puck jitters).
   void hold(std::array<int, 6> axes, double seconds) {
     for (int i = 0; i < static_cast<int>(seconds * 50); ++i) {

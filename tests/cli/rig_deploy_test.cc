@@ -157,6 +157,17 @@ TEST(RigDeploy, SpacePausesAndResumesTheArm) {
   EXPECT_NE(rep.value("stop_reason", "").find("stop requested"), std::string::npos) << rep.dump();
 }
 
+// The emulated rig with a VR controller on a free port, no terminal on stdin, the shipped policy.
+struct ControllerRig {
+  testing::TempDir tmp{"rigdeploy"};
+  testing::StdinFrom no_terminal;
+  RoHandEmulator hand;
+  int port = testing::free_port();
+  std::string rig = (tmp / "rig.yaml").string();
+  std::string ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  ControllerRig() { std::ofstream(rig) << rig_text(hand.port(), port); }
+};
+
 // A controller frame with the trigger (xr-standard button 0) held or not.
 std::string trigger_frame(bool held) {
   return fmt::format(R"({{"v": 1, "t": 0, "pose": [0, 1.2, -0.3, 0, 0, 0, 1], "buttons": [{{"pressed": {}, "value": {}}}, )"
@@ -168,16 +179,10 @@ std::string trigger_frame(bool held) {
 // while it is held — the recorded rollout has the held ticks at clutch 1 and a run of ~10 released
 // ticks at clutch 0 between them, at which the arm is sent nowhere; the report counts the pauses.
 TEST(RigDeploy, TheArmRunsOnlyWhileTheControllersTriggerIsHeld) {
-  testing::TempDir tmp("rigdeploy");
-  testing::StdinFrom no_terminal;
-  RoHandEmulator hand;
-  const int port = testing::free_port();
-  const auto rig = (tmp / "rig.yaml").string();
-  std::ofstream(rig) << rig_text(hand.port(), port);
-  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  ControllerRig cr;
   std::atomic<bool> done{false};
   std::thread op([&] {
-    auto c = testing::connect_as_page(port);
+    auto c = testing::connect_as_page(cr.port);
     // Held 1.5 s, released 1 s, then held until the run ends (50 Hz frames).
     for (int i = 0; !done.load(); ++i) {
       try {
@@ -188,15 +193,15 @@ TEST(RigDeploy, TheArmRunsOnlyWhileTheControllersTriggerIsHeld) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
   });
-  auto r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "45", "--inference", "sync", "--task",
-                            "pick_place", "--record", (tmp / "rollouts").string(), "--out", (tmp / "out").string()});
+  auto r = testing::run_dq({"deploy", "--rig", cr.rig, "--ckpt", cr.ckpt, "--steps", "45", "--inference", "sync", "--task",
+                            "pick_place", "--record", (cr.tmp / "rollouts").string(), "--out", (cr.tmp / "out").string()});
   done = true;
   op.join();
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.err.find("hold-to-run"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("trigger released: the arm holds"), std::string::npos) << r.err;
-  const auto rep = nlohmann::json::parse(fs::read_file((tmp / "out" / "deploy_report.json").string()));
-  const auto ep = episode::Dataset::open(tmp / "rollouts").episode(0);
+  const auto rep = nlohmann::json::parse(fs::read_file((cr.tmp / "out" / "deploy_report.json").string()));
+  const auto ep = episode::Dataset::open(cr.tmp / "rollouts").episode(0);
   ASSERT_EQ(ep.num_frames(), 45);
   // The clutch per tick as runs: [held ..., released ~10 ticks, held ...], possibly after a first
   // released run while the controller connects.
@@ -228,22 +233,16 @@ TEST(RigDeploy, TheArmRunsOnlyWhileTheControllersTriggerIsHeld) {
 // The controller stops sending (the page closed, the headset off): the run ends within a second
 // or so, non-zero, with one line saying the stream was lost and the arm was stopped.
 TEST(RigDeploy, ALostControllerStreamStopsTheRun) {
-  testing::TempDir tmp("rigdeploy");
-  testing::StdinFrom no_terminal;
-  RoHandEmulator hand;
-  const int port = testing::free_port();
-  const auto rig = (tmp / "rig.yaml").string();
-  std::ofstream(rig) << rig_text(hand.port(), port);
-  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  ControllerRig cr;
   std::thread op([&] {
-    auto c = testing::connect_as_page(port);
+    auto c = testing::connect_as_page(cr.port);
     for (int i = 0; i < 50; ++i) {  // held for 1 s, then the connection closes
       c->send(trigger_frame(true));
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
   });
   const auto t0 = std::chrono::steady_clock::now();
-  auto r = testing::run_dq({"deploy", "--rig", rig, "--ckpt", ckpt, "--steps", "300", "--inference", "sync"});
+  auto r = testing::run_dq({"deploy", "--rig", cr.rig, "--ckpt", cr.ckpt, "--steps", "300", "--inference", "sync"});
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   op.join();
   EXPECT_NE(r.code, 0);
