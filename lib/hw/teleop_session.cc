@@ -82,6 +82,14 @@ class Session {
         // The robot: observe, command, record, wait for the period.
         b_.capture(images_, nullptr);
         b_.read_state(state_);
+        const bool stamped = b_.image_stamps(&image_stamps_);
+        if (stamped)  // a camera's new image: its stamp changed since the last tick
+          for (size_t i = 0; i < images_.size() && i < image_stamps_.size(); ++i)
+            if (image_stamps_[i] != seen_stamps_[i]) {
+              seen_stamps_[i] = image_stamps_[i];
+              ++new_images_[i];
+              ++ep_new_images_[i];
+            }
         const Eigen::Vector3d& p = arm_.target_position();
         const Eigen::Quaterniond qt(arm_.target_rotation());
         const std::array<double, 7> target{p.x(), p.y(), p.z(), qt.w(), qt.x(), qt.y(), qt.z()};
@@ -97,7 +105,7 @@ class Session {
           f.clutch = arm_.following() ? 1 : 0;
           f.buttons = held;
           // How old each camera's image was at the state read (the backend's own image stamps).
-          if (b_.image_stamps(&image_stamps_))
+          if (stamped)
             for (size_t i = 0; i < images_.size() && i < image_stamps_.size(); ++i) {
               f.image_age_ms[i] = static_cast<float>(1000.0 * (state_.stamp - image_stamps_[i]));
               ages_ms_.push_back(f.image_age_ms[i]);
@@ -107,12 +115,19 @@ class Session {
         }
         ++rep_.ticks;
         if (std::chrono::duration<double>(std::chrono::steady_clock::now() - tick0).count() > dt) ++rep_.missed_deadlines;
-        if (o_.status && now - last_status >= 1.0) {
+        if (now - last_status >= 1.0) {
+          std::string cams;  // each camera's new images per second since the last status
+          for (size_t i = 0; stamped && i < images_.size() && i < new_images_.size(); ++i) {
+            cams += fmt::format("{}{:.0f}", cams.empty() ? "" : "/", new_images_[i] / (now - last_status));
+            new_images_[i] = 0;
+          }
           last_status = now;
-          o_.status(fmt::format("{} | {} | {} recorded ({} ok) | {} | {} missed deadlines",
-                                writer_ ? fmt::format("recording {} frame {}", name_, frames_)
-                                        : fmt::format("idle ({} / s: start)", arm_.start_hint()),
-                                arm_.state(), rep_.recorded, rep_.succeeded, arm_.status(), rep_.missed_deadlines));
+          if (o_.status)
+            o_.status(fmt::format("{} | {} | {} recorded ({} ok) | {} | cameras {} Hz | {} missed deadlines",
+                                  writer_ ? fmt::format("recording {} frame {}", name_, frames_)
+                                          : fmt::format("idle ({} / s: start)", arm_.start_hint()),
+                                  arm_.state(), rep_.recorded, rep_.succeeded, arm_.status(), cams.empty() ? "-" : cams,
+                                  rep_.missed_deadlines));
         }
         b_.advance();
       }
@@ -143,6 +158,7 @@ class Session {
     writer_ = std::make_unique<episode::Writer>(std::filesystem::path(o_.out) / name_, m);
     ep_start_ = now;
     frames_ = 0;
+    ep_new_images_.fill(0);
   }
   void end(const std::string& outcome, const std::string& notes) {
     episode::Annotations a;
@@ -155,6 +171,14 @@ class Session {
                                        {"min", ages_ms_.front()}};
     }
     ages_ms_.clear();
+    // Each camera's rate during the episode: new images per second (a camera that drops frames,
+    // or streams slower than the loop, shows here).
+    const double span = xr_clock_s() - ep_start_;
+    if (frames_ > 0 && span > 0 && !images_.empty()) {
+      nlohmann::json hz = nlohmann::json::array();
+      for (size_t i = 0; i < images_.size() && i < ep_new_images_.size(); ++i) hz.push_back(ep_new_images_[i] / span);
+      a.extra["camera_hz"] = hz;
+    }
     auto w = std::move(writer_);
     w->close(a);
     rep_.episodes.push_back(name_);
@@ -176,7 +200,8 @@ class Session {
   std::string name_;
   double ep_start_ = 0;
   int64_t frames_ = 0;
-  std::array<double, episode::kMaxCameras> image_stamps_{};
+  std::array<double, episode::kMaxCameras> image_stamps_{}, seen_stamps_{};
+  std::array<int64_t, episode::kMaxCameras> new_images_{}, ep_new_images_{};
   std::vector<double> ages_ms_;
   bool a_was_ = false, b_was_ = false;
   TeleopReport rep_;

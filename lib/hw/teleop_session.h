@@ -14,7 +14,8 @@
 // camera's newest frame (camera.h) and then reads the robot's state; how old each image was at
 // that read (state stamp - the image's capture stamp, both on the steady clock) is recorded per
 // frame and camera (lowdim image_age_ms) and summarised per episode in annotations.json
-// extra.camera_to_state_ms {median, min, max} over all cameras.
+// extra.camera_to_state_ms {median, min, max} over all cameras; each camera's rate during the
+// episode (new images per second) is extra.camera_hz, and the status line shows the rates live.
 //
 // Faults: a VR stream lost for XrTeleopConfig::lost_s, a SpaceMouse unplugged or its daemon gone,
 // a glove that vanishes, or a device error

@@ -148,6 +148,10 @@ TEST(RigCollect, ATeleoperatedEpisodeWithPauseAndGlove) {
   }
   EXPECT_GT(hi - lo, 1.0f) << lo << " .. " << hi;
   EXPECT_NEAR(skew["min"].get<double>(), lo, 1e-3);
+  // The camera's rate during the episode: the playback camera streams its recording's 10 Hz.
+  const auto& hz = ep.annotations().extra["camera_hz"];
+  ASSERT_TRUE(hz.is_array() && hz.size() == 1u) << ep.annotations().extra.dump();
+  EXPECT_NEAR(hz[0].get<double>(), 10.0, 2.5);
   auto v = testing::run_dq({"data", "validate", rig.out});
   EXPECT_EQ(v.code, 0) << v.out << v.err;
 }
