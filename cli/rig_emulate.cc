@@ -87,11 +87,16 @@ int run_spacemouse(const EmuOpts& o) {
   const auto period = std::chrono::duration<double>(1.0 / o.rate);
   uint32_t buttons = 0;
   int64_t sent = 0;
+  size_t row = 0;  // the script starts from its first row at each new client
   for (size_t k = 0; !g_stop; ++k) {
     if (o.seconds > 0 && std::chrono::steady_clock::now() - t0 > std::chrono::duration<double>(o.seconds)) break;
     std::this_thread::sleep_until(t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(period * static_cast<double>(k)));
-    if (!emu.connected()) continue;  // the script plays while a client listens
-    const PuckRow& r = rows[k % rows.size()];
+    if (!emu.connected()) {  // the script plays while a client listens
+      row = 0;
+      buttons = 0;
+      continue;
+    }
+    const PuckRow& r = rows[row++ % rows.size()];
     for (int b = 0; b < 32; ++b)
       if ((r.buttons ^ buttons) >> b & 1u) emu.button(b, r.buttons >> b & 1u);
     buttons = r.buttons;
@@ -137,8 +142,9 @@ CommandSpec emulate_spec() {
           "ROH_FINGER_SPEED, STATUS and ANGLE follow. glove: gForce glove frames at --rate Hz, from\n"
           "--channels FILE (one frame per line, 6 raw readings) looped, or an open/close cycle.\n"
           "spacemouse: a spacenavd on a socket of its own (libspnav's protocol v1), its puck moved at --rate\n"
-          "Hz by --channels FILE (x y z rx ry rz [button mask] per line, device counts, looped) or in a\n"
-          "square (a third of the range away, right, back, left: 1.5 s each).",
+          "Hz by --channels FILE (x y z rx ry rz [button mask] per line, device counts, looped; from its first\n"
+          "row whenever a client connects) or in a square (a third of the range away, right, back, left:\n"
+          "1.5 s each).",
           {"dq rig emulate rohand", "dq rig emulate glove --channels session.csv --rate 100", "dq rig emulate spacemouse"},
           [](CLI::App& app) {
             auto o = std::make_shared<EmuOpts>();
