@@ -37,6 +37,7 @@ namespace stdfs = std::filesystem;
 struct Opts {
   std::string backend = "sim", rig, task, ckpt, record, replay, out, split, part, oracle, calib;
   std::optional<hw::SafetySpec> safety;  // the rig's (--rig)
+  std::optional<hw::Rig> rig_file;       // --rig, read once
   bool seed_given = false, steps_given = false, inference_given = false;
   uint64_t seed = 0;
   int steps = 300, replan = 0;  // 0: the run's deploy.replan_every
@@ -364,7 +365,7 @@ int run_deploy(const Opts& o_in) {
     if (o.no_realtime) throw UsageError("--no-realtime: a real rig runs at its own pace");
     if (o.width > 0 || o.height > 0) log::warn("--resolution: a real rig's cameras stream at their own resolution");
     hw::RealBackendOptions ro;
-    ro.rig = hw::load_rig(o.rig);
+    ro.rig = o.rig_file ? *o.rig_file : hw::load_rig(o.rig);
     ro.base_T_cam = cal.base_T_cam;
     ro.calibration = cal.citation;
     backend = hw::make_real_backend(ro);
@@ -561,6 +562,7 @@ CommandSpec spec() {
                 o->backend = rig.backend;
                 if (o->calib.empty()) o->calib = rig.calibration;
                 o->safety = rig.safety;
+                o->rig_file = rig;
               }
               o->seed_given = seed->count() > 0;
               o->steps_given = steps->count() > 0;
