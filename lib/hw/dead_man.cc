@@ -21,11 +21,10 @@ DeadMan dead_man_state(const DeadManConfig& cfg, const XrFrame* newest, double a
   return newest->button(cfg.button) ? DeadMan::kHeld : DeadMan::kReleased;
 }
 
-DeadMan XrDeadMan::state() const {
-  XrFrame f;
+DeadMan XrDeadMan::state() {
   double at = 0;
-  if (!xr_.latest(&f, &at)) return dead_man_state(cfg_, nullptr, 0);
-  return dead_man_state(cfg_, &f, xr_clock_s() - at);
+  if (!xr_.latest(&frame_, &at)) return dead_man_state(cfg_, nullptr, 0);
+  return dead_man_state(cfg_, &frame_, xr_clock_s() - at);
 }
 
 }  // namespace dq::hw

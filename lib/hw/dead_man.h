@@ -10,7 +10,8 @@
 // A release, however short, holds the arm (deploy::LoopConfig::enabled: the policy replans from the
 // tick it is held again). Unlike a pause key on a terminal, which reports presses and not releases,
 // letting go of the controller — or dropping it, or the headset losing tracking — stops the motion.
-// XrDeadMan::state() is safe from any thread (XrServer::latest() is).
+// XrDeadMan::state() is for one thread (the control loop): it reads the server's newest frame into
+// a frame of its own, which allocates nothing once it has held one frame.
 #pragma once
 #include "hw/xr_server.h"
 
@@ -31,12 +32,13 @@ DeadMan dead_man_state(const DeadManConfig& cfg, const XrFrame* newest, double a
 class XrDeadMan {
  public:
   explicit XrDeadMan(const XrServer& xr, const DeadManConfig& cfg = {}) : xr_(xr), cfg_(cfg) {}
-  DeadMan state() const;  // now, from the server's newest frame
+  DeadMan state();  // now, from the server's newest frame
   const DeadManConfig& config() const { return cfg_; }
 
  private:
   const XrServer& xr_;
   DeadManConfig cfg_;
+  XrFrame frame_;  // reused: copying into its vectors' capacity allocates nothing
 };
 
 }  // namespace dq::hw

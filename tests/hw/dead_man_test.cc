@@ -1,12 +1,13 @@
 // The controller's hold-to-run enable (hw/dead_man.h): the rule per frame and age, and the same
 // through the WebXR server with a scripted controller — held, released, stale once the frames
-// stop, lost after lost_s.
+// stop, lost after lost_s — and its per-tick read allocating nothing (counting allocators).
 #include "hw/dead_man.h"
 
 #include <gtest/gtest.h>
 
 #include <fmt/format.h>
 
+#include "tests/testing/count_allocs.h"
 #include "tests/testing/xr_client.h"
 
 namespace dq::hw {
@@ -41,7 +42,7 @@ std::string msg(bool trigger) {
 
 TEST(DeadMan, ThroughTheServer) {
   XrServer server;
-  const XrDeadMan dm(server);
+  XrDeadMan dm(server);
   EXPECT_EQ(dm.state(), DeadMan::kWaiting);
   {
     testing::XrClient c(server.port(), fmt::format("http://localhost:{}", server.port()), "/ws?token=" + server.token());
@@ -51,6 +52,13 @@ TEST(DeadMan, ThroughTheServer) {
     EXPECT_TRUE(testing::wait_for([&] { return dm.state() == DeadMan::kReleased; }));
     c.send(msg(true));
     EXPECT_TRUE(testing::wait_for([&] { return dm.state() == DeadMan::kHeld; }));
+    // Polled every control tick: once it has held a frame, reading the newest allocates nothing.
+    testing::allocs::t_control = true;
+    testing::allocs::g_window = true;
+    for (int i = 0; i < 100; ++i) dm.state();
+    testing::allocs::g_window = false;
+    testing::allocs::t_control = false;
+    EXPECT_EQ(testing::allocs::g_control.load(), 0);
   }  // the controller goes away with the trigger held: stale, then lost
   EXPECT_TRUE(testing::wait_for([&] { return dm.state() == DeadMan::kStale; }, 0.45));
   EXPECT_TRUE(testing::wait_for([&] { return dm.state() == DeadMan::kLost; }, 2.0));
