@@ -190,11 +190,8 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
   if (rig.spacemouse) {
     mouse = std::make_unique<hw::SpaceMouse>(rig.spacemouse->port);
     hw::SpaceMouseTeleopConfig mc;
-    if (rig.safety) {
-      mc.box_min = Eigen::Vector3d(rig.safety->box_min[0], rig.safety->box_min[1], rig.safety->box_min[2]);
-      mc.box_max = Eigen::Vector3d(rig.safety->box_max[0], rig.safety->box_max[1], rig.safety->box_max[2]);
-      mc.max_speed = std::min(mc.max_speed, rig.safety->max_speed);
-    }
+    apply_safety(rig.safety, &mc);
+    if (rig.safety) mc.max_speed = std::min(mc.max_speed, rig.safety->max_speed);
     arm = hw::make_spacemouse_arm_input(*mouse, mc);
     log::info("SpaceMouse {}(protocol v{}): the puck moves the arm (full deflection {} m/s), the left button pauses it, "
               "the right button starts an episode and ends it as a success",
@@ -204,11 +201,8 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
     xo.port = vr_port(rig);
     xr = std::make_unique<hw::XrServer>(xo);
     hw::XrTeleopConfig tc;
-    if (rig.safety) {
-      tc.box_min = Eigen::Vector3d(rig.safety->box_min[0], rig.safety->box_min[1], rig.safety->box_min[2]);
-      tc.box_max = Eigen::Vector3d(rig.safety->box_max[0], rig.safety->box_max[1], rig.safety->box_max[2]);
-      tc.max_speed = rig.safety->max_speed;
-    }
+    apply_safety(rig.safety, &tc);
+    if (rig.safety) tc.max_speed = rig.safety->max_speed;
     arm = hw::make_xr_arm_input(*xr, tc);
     log::info("teleop page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open that URL", xr->url(),
               xr->port(), xr->port());

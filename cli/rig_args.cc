@@ -26,12 +26,6 @@ CalibrationInUse calibration_in_use(const std::string& dir) {
   return c;
 }
 
-void apply_safety(const std::optional<hw::SafetySpec>& s, deploy::SafetyConfig* cfg) {
-  if (!s) return;
-  cfg->box_min = Eigen::Vector3d(s->box_min[0], s->box_min[1], s->box_min[2]);
-  cfg->box_max = Eigen::Vector3d(s->box_max[0], s->box_max[1], s->box_max[2]);
-}
-
 int vr_port(const hw::Rig& rig) {
   int port = 0;
   if (rig.vr && !rig.vr->port.empty() && std::sscanf(rig.vr->port.c_str(), "%d", &port) != 1)

@@ -9,6 +9,7 @@
 #include <optional>
 #include <string>
 
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
 #include "deploy/safety.h"
@@ -53,7 +54,13 @@ class DeadManEnable {
 // The dead-man of `rig` when it has a VR controller, else nullptr.
 std::unique_ptr<DeadManEnable> dead_man_of(const hw::Rig& rig);
 
-// The rig's safety box (rig.yaml safety:) into a safety filter's config; nothing without one.
-void apply_safety(const std::optional<hw::SafetySpec>& s, deploy::SafetyConfig* cfg);
+// The rig's safety box (rig.yaml safety:) into a config with Eigen box_min / box_max — the safety
+// filter's (deploy, eval) or a teleop input's (collect); nothing without one.
+template <class Config>
+void apply_safety(const std::optional<hw::SafetySpec>& s, Config* cfg) {
+  if (!s) return;
+  cfg->box_min = Eigen::Vector3d(s->box_min[0], s->box_min[1], s->box_min[2]);
+  cfg->box_max = Eigen::Vector3d(s->box_max[0], s->box_max[1], s->box_max[2]);
+}
 
 }  // namespace dq::cli
