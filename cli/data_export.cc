@@ -1,4 +1,6 @@
 // dq data export: low-dim data of a dataset to a numpy .npz bundle or CSV.
+#include <algorithm>
+#include <array>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -32,8 +34,9 @@ int run_export(const Opts& o) {
   std::vector<int32_t> ep_index, seq;
   std::vector<double> t, tcp, hand, action_tcp, action_hand, joints;
   std::vector<int32_t> clutch, buttons;
+  std::vector<std::array<float, episode::kMaxCameras>> ages;  // per frame, every camera slot
   std::vector<std::string> ep_names;
-  int arm_dof = -1;
+  int arm_dof = -1, cameras = 0;
   Progress prog("export", static_cast<int64_t>(names.size()), "episodes");
   std::string csv;
   for (const auto& name : names) {
@@ -44,6 +47,7 @@ int run_export(const Opts& o) {
       throw Error(ep.dir().string(), fmt::format("arm_dof {} differs from earlier episodes ({})", ep.meta().arm_dof, arm_dof));
     int32_t ei = static_cast<int32_t>(ep_names.size());
     ep_names.push_back(name);
+    cameras = std::max(cameras, static_cast<int>(ep.meta().cameras.size()));
     for (const auto& f : ep.frames()) {
       ep_index.push_back(ei);
       seq.push_back(static_cast<int32_t>(f.seq));
@@ -55,12 +59,18 @@ int run_export(const Opts& o) {
       action_hand.insert(action_hand.end(), f.action_hand.begin(), f.action_hand.end());
       clutch.push_back(f.clutch);
       buttons.push_back(static_cast<int32_t>(f.buttons));
+      ages.push_back(f.image_age_ms);
     }
     prog.advance();
   }
   prog.finish();
   if (ep_names.empty()) throw Error(o.dir, "no episodes to export" + (o.task.empty() ? "" : " for task '" + o.task + "'"));
   const int64_t n = static_cast<int64_t>(t.size());
+  // Each camera's image age at the frame's state read (ms; NaN: not measured, or an episode with
+  // fewer cameras), as many columns as the episode with the most cameras.
+  std::vector<float> image_age_ms;
+  image_age_ms.reserve(static_cast<size_t>(n * cameras));
+  for (const auto& a : ages) image_age_ms.insert(image_age_ms.end(), a.begin(), a.begin() + cameras);
   if (format == "npz") {
     std::string names_blob;
     size_t width = 1;
@@ -80,6 +90,7 @@ int run_export(const Opts& o) {
                           {"action_hand", npy::from_doubles(action_hand, {n, episode::kHandDof})},
                           {"clutch", npy::from_int32(clutch, {n})},
                           {"buttons", npy::from_int32(buttons, {n})},
+                          {"image_age_ms", npy::from_floats(image_age_ms, {n, cameras})},
                           {"episode_names", names_arr}});
   } else {
     std::string s = "episode,seq,t,x,y,z,qw,qx,qy,qz";
@@ -87,7 +98,9 @@ int run_export(const Opts& o) {
     for (auto* h : episode::kHandJointNames) s += fmt::format(",hand_{}", h);
     s += ",action_x,action_y,action_z,action_qw,action_qx,action_qy,action_qz";
     for (auto* h : episode::kHandJointNames) s += fmt::format(",action_hand_{}", h);
-    s += ",clutch,buttons\n";
+    s += ",clutch,buttons";
+    for (int c = 0; c < cameras; ++c) s += fmt::format(",image_age_ms_{}", c);
+    s += "\n";
     for (int64_t i = 0; i < n; ++i) {
       s += fmt::format("{},{},{:.9g}", ep_names[ep_index[i]], seq[i], t[i]);
       for (int k = 0; k < 7; ++k) s += fmt::format(",{:.9g}", tcp[i * 7 + k]);
@@ -95,7 +108,9 @@ int run_export(const Opts& o) {
       for (int k = 0; k < 6; ++k) s += fmt::format(",{:.9g}", hand[i * 6 + k]);
       for (int k = 0; k < 7; ++k) s += fmt::format(",{:.9g}", action_tcp[i * 7 + k]);
       for (int k = 0; k < 6; ++k) s += fmt::format(",{:.9g}", action_hand[i * 6 + k]);
-      s += fmt::format(",{},{}\n", clutch[i], buttons[i]);
+      s += fmt::format(",{},{}", clutch[i], buttons[i]);
+      for (int c = 0; c < cameras; ++c) s += fmt::format(",{:.9g}", image_age_ms[i * cameras + c]);
+      s += "\n";
     }
     fs::atomic_write(o.out, s, false);
   }
@@ -105,11 +120,13 @@ int run_export(const Opts& o) {
 
 CommandSpec spec() {
   return {"data export",
-          "Export low-dim data (poses, joints, hand, actions, clutch) to .npz or CSV",
+          "Export low-dim data (poses, joints, hand, actions, clutch, image ages) to .npz or CSV",
           "The .npz holds one array per field, frames of all episodes stacked, with 'episode'\n"
           "(index into 'episode_names', a uint8 matrix of names) and 'seq' per frame:\n"
           "  d = np.load('out.npz'); d['hand'].shape == (frames, 6)\n"
-          "CSV has one row per frame with a header. Hand values are radians in ROHand order.",
+          "CSV has one row per frame with a header. Hand values are radians in ROHand order.\n"
+          "image_age_ms (frames x cameras, float32; CSV image_age_ms_<camera index>): each camera's\n"
+          "image age at the frame's state read (EPISODE.md), NaN where not measured.",
           {"dq data export sample_data/pick_place -o lowdim.npz", "dq data export dataset/ --split default --part val -o val.csv"},
           [](CLI::App& app) {
             auto o = std::make_shared<Opts>();

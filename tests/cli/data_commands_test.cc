@@ -1,6 +1,9 @@
 // dq data info/validate/recover/export/split/merge/index, run in-process.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "core/fs.h"
@@ -67,11 +70,23 @@ TEST_F(DataCommands, ExportNpzAndCsv) {
   ASSERT_EQ(arr.shape, (std::vector<int64_t>{15, 6}));
   auto ep = episode::Episode::open(ds / "ep_000001");
   EXPECT_DOUBLE_EQ(npy::to_doubles(arr, "")[4 * 6 + 2], ep.frame(0).hand[2]);
+  // 'image_age_ms' (15, 2) float32: camera 0's measured ages, camera 1's NaN (not measured).
+  pos = z.find("image_age_ms.npy");
+  ASSERT_NE(pos, std::string::npos);
+  auto ages = npy::parse(z.substr(pos + 16), "image_age_ms.npy");
+  ASSERT_EQ(ages.shape, (std::vector<int64_t>{15, 2}));
+  EXPECT_EQ(ages.dtype, "<f4");
+  const auto av = npy::to_doubles(ages, "");
+  EXPECT_FLOAT_EQ(static_cast<float>(av[4 * 2 + 0]), ep.frame(0).image_age_ms[0]);
+  EXPECT_TRUE(std::isnan(av[4 * 2 + 1]));
   auto csv = tmp / "out.csv";
   ASSERT_EQ(run_dq({"data", "export", ds.string(), "--task", "pour", "-o", csv.string()}).code, 0);
   std::string text = fs::read_file(csv);
   EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 1 + 5);
   EXPECT_EQ(text.rfind("episode,seq,t,x,y,z,qw", 0), 0u);
+  const std::string header = text.substr(0, text.find('\n')), row = text.substr(header.size() + 1, text.find('\n', header.size() + 1) - header.size() - 1);
+  EXPECT_TRUE(header.ends_with(",clutch,buttons,image_age_ms_0,image_age_ms_1")) << header;
+  EXPECT_TRUE(row.ends_with(fmt::format(",{:.9g},nan", 12.5))) << row;  // the first frame's ages
   EXPECT_EQ(run_dq({"data", "export", ds.string(), "--task", "nope", "-o", csv.string()}).code, 1);
 }
 
