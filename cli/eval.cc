@@ -67,6 +67,12 @@ class TapBackend : public hw::Backend {
     if (video_) video_->add(frames);
   }
   bool image_stamps(std::array<double, episode::kMaxCameras>* s) const override { return in_.image_stamps(s); }
+  bool capture_nearest(double stamp, std::vector<episode::CameraFrame>& frames) override {
+    if (!in_.capture_nearest(stamp, frames)) return false;
+    if (video_) video_->add(frames);
+    return true;
+  }
+  bool images_received(std::array<int64_t, episode::kMaxCameras>* n) const override { return in_.images_received(n); }
   hw::RobotState state() override { return in_.state(); }
   void read_state(hw::RobotState& s) override {
     in_.read_state(s);

@@ -90,7 +90,8 @@ struct Frame {
   // Bit i set: camera i has images for this frame (set by the writer).
   uint32_t cam_mask = 0;
   // Per camera (Meta::cameras order): how old its image was when this frame's state was read —
-  // state stamp minus the image's capture stamp, milliseconds, on one clock. NaN: not measured
+  // state stamp minus the image's capture stamp, milliseconds, on one clock (negative: the image
+  // was taken after the read, as a recording matched by time pairs them). NaN: not measured
   // (simulation renders the images from the frame's own state; imports; version-1 episodes).
   std::array<float, kMaxCameras> image_age_ms = nan_ages();
   static constexpr std::array<float, kMaxCameras> nan_ages() {

@@ -45,6 +45,21 @@ class Backend {
     (void)stamps;
     return false;
   }
+  // Each camera's image nearest in time to `stamp` (a RobotState::stamp) among the last few it
+  // holds (camera.h), into one frame per camera, as capture() fills them; image_stamps() then
+  // gives the chosen images' stamps. For a recording that pairs each state with the images taken
+  // nearest to it, called after those images had time to arrive (teleop_session.h). False, and
+  // nothing filled, when the backend has no image stamps (sim renders the images from the state).
+  virtual bool capture_nearest(double stamp, std::vector<episode::CameraFrame>& frames) {
+    (void)stamp, (void)frames;
+    return false;
+  }
+  // How many frames each camera has delivered so far (its rate is the change over time), as of
+  // the last capture; false when the backend does not count them.
+  virtual bool images_received(std::array<int64_t, episode::kMaxCameras>* counts) const {
+    (void)counts;
+    return false;
+  }
   virtual RobotState state() = 0;
   // state() into a caller-owned struct, reusing its joints vector: no allocation once sized
   // (the control loop's path; backends override it, the default copies state()).

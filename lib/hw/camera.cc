@@ -12,7 +12,7 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
-#include "hw/internal/latest_frame.h"
+#include "hw/internal/recent_frames.h"
 #if DQ_HAVE_REALSENSE
 #include "hw/internal/realsense_camera.h"
 #endif
@@ -55,7 +55,10 @@ class PlaybackCamera : public Camera {
   const episode::CameraInfo& info() const override { return info_; }
 
   int64_t grab(episode::CameraFrame& f, double* stamp, double timeout_s) override {
-    return latest_.copy_to(f, stamp, timeout_s, where_);
+    return recent_.copy_newest(f, stamp, timeout_s, where_);
+  }
+  int64_t grab_nearest(double target, episode::CameraFrame& f, double* stamp, double timeout_s) override {
+    return recent_.copy_nearest(target, f, stamp, timeout_s, where_);
   }
 
  private:
@@ -83,10 +86,10 @@ class PlaybackCamera : public Camera {
           if (cv_.wait_for(l, std::chrono::duration<double>(std::max(0.0, due - steady_s())), [this] { return quit_.load(); }))
             return;
         }
-        latest_.publish(steady_s(), [&](episode::CameraFrame& f) { f = std::move(next); });
+        recent_.publish(steady_s(), [&](episode::CameraFrame& f) { f = std::move(next); });
       }
     } catch (...) {
-      latest_.fail(std::current_exception());
+      recent_.fail(std::current_exception());
     }
   }
 
@@ -98,7 +101,7 @@ class PlaybackCamera : public Camera {
   std::vector<int64_t> with_images_;
   std::mutex mu_;  // the schedule's wait, ended early by quit_
   std::condition_variable cv_;
-  internal::LatestFrame latest_;
+  internal::RecentFrames recent_;
   std::atomic<bool> quit_{false};
   std::thread thread_;  // last: started once the members exist
 };

@@ -1,5 +1,7 @@
-// dq/hw: an RGB-D camera as the real backend reads it — its intrinsics (CameraInfo) and the latest
-// frame with its capture time, streamed by the camera's own thread as a RealSense driver streams.
+// dq/hw: an RGB-D camera as the real backend reads it — its intrinsics (CameraInfo) and its
+// frames with their capture times, streamed by the camera's own thread as a RealSense driver
+// streams: the newest (what a policy acts on), or the one nearest a given time among the last
+// few the camera holds (RecentFrames::kKeep, 8: what a recording pairs with a robot state).
 //
 // Drivers in this build: `playback` — plays one camera of a recorded episode (rig.yaml
 // `cameras: [{name: global_left, driver: playback, source: data/ep_000003}]`, the camera of that
@@ -13,8 +15,8 @@
 //
 // Timestamps are on the steady clock (seconds, as xr_clock_s()): the time a frame became the
 // camera's latest, as a driver's hardware timestamp mapped to the host clock would be.
-// Threading: grab() from one thread; the camera streams on its own. Allocation: grab() into the
-// same frame allocates nothing once the frame has the camera's size (the decoding is on the
+// Threading: grab() / grab_nearest() from one thread; the camera streams on its own. Allocation: grab() into the
+// same frame (or grab_nearest()) allocates nothing once the frame has the camera's size (the decoding is on the
 // camera's thread).
 #pragma once
 #include <memory>
@@ -36,6 +38,10 @@ class Camera {
   // (increasing; the same number twice means no new frame arrived). Throws dq::Error naming the
   // camera when no frame came within the timeout or the stream failed.
   virtual int64_t grab(episode::CameraFrame& f, double* stamp, double timeout_s = 1.0) = 0;
+  // Copies the held frame whose capture stamp is nearest `target` (same clock, seconds; the camera
+  // holds its last 8 frames), its stamp into *stamp, and returns the newest frame's number, as
+  // grab() does (waiting, throwing).
+  virtual int64_t grab_nearest(double target, episode::CameraFrame& f, double* stamp, double timeout_s = 1.0) = 0;
 };
 
 struct PlaybackOptions {

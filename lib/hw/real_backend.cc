@@ -69,23 +69,33 @@ class RealBackend : public Backend {
     return m;
   }
 
-  // The latest frame of every camera; the stamp is the newest frame's.
+  // The newest frame of every camera.
   void capture(std::vector<episode::CameraFrame>& frames, double* stamp) override {
     frames.resize(cameras_.size());
-    for (size_t i = 0; i < cameras_.size(); ++i) cameras_[i]->grab(frames[i], &image_stamps_[i]);
+    for (size_t i = 0; i < cameras_.size(); ++i) received_[i] = cameras_[i]->grab(frames[i], &image_stamps_[i]) + 1;
     // The capture time is the host's (the steady clock, as the arm's state stamps), not the
     // newest camera frame's: a camera that has no new frame by this tick (one at the control
     // rate, under load) hands the same frame again, and its stamp would repeat. The cameras' own
     // stamps are image_stamps() (recorded per frame as the images' age at the state read).
     if (stamp) *stamp = std::chrono::duration<double>(clock::now().time_since_epoch()).count();
-    if (!paced_) {  // the first period starts at the first capture
-      next_ = clock::now() + period_;
-      paced_ = true;
-    }
+    start_pacing();
+  }
+
+  bool capture_nearest(double stamp, std::vector<episode::CameraFrame>& frames) override {
+    frames.resize(cameras_.size());
+    for (size_t i = 0; i < cameras_.size(); ++i)
+      received_[i] = cameras_[i]->grab_nearest(stamp, frames[i], &image_stamps_[i]) + 1;
+    start_pacing();
+    return true;
   }
 
   bool image_stamps(std::array<double, episode::kMaxCameras>* stamps) const override {
     *stamps = image_stamps_;
+    return true;
+  }
+
+  bool images_received(std::array<int64_t, episode::kMaxCameras>* counts) const override {
+    *counts = received_;
     return true;
   }
 
@@ -113,10 +123,7 @@ class RealBackend : public Backend {
   // Streams the period's sub-targets at equal fractions of the period (the first now), then
   // waits for the period's end. An overrun period is not made up.
   void advance() override {
-    if (!paced_) {
-      next_ = clock::now() + period_;
-      paced_ = true;
-    }
+    start_pacing();
     const auto start = next_ - period_;
     const size_t n = pending_.size();
     for (size_t i = 0; i < n && !stopped_; ++i) {
@@ -141,12 +148,19 @@ class RealBackend : public Backend {
 
  private:
   using clock = std::chrono::steady_clock;
+  // The first period starts at the first capture (or advance).
+  void start_pacing() {
+    if (paced_) return;
+    next_ = clock::now() + period_;
+    paced_ = true;
+  }
   RealBackendOptions opt_;
   Rig rig_;
   std::unique_ptr<Arm> arm_;
   std::unique_ptr<RoHand> hand_;
   std::vector<std::unique_ptr<Camera>> cameras_;
   std::array<double, episode::kMaxCameras> image_stamps_{};
+  std::array<int64_t, episode::kMaxCameras> received_{};
   std::vector<episode::CameraInfo> infos_;
   ArmState arm_state_;
   std::vector<std::array<double, 7>> pending_;

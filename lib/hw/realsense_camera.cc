@@ -14,7 +14,7 @@
 
 #include "core/error.h"
 #include "core/log.h"
-#include "hw/internal/latest_frame.h"
+#include "hw/internal/recent_frames.h"
 #include "hw/internal/realsense_camera.h"
 
 namespace dq::hw::internal {
@@ -73,7 +73,10 @@ class RealSenseCamera : public Camera {
   const episode::CameraInfo& info() const override { return info_; }
 
   int64_t grab(episode::CameraFrame& f, double* stamp, double timeout_s) override {
-    return latest_.copy_to(f, stamp, timeout_s, where_);
+    return recent_.copy_newest(f, stamp, timeout_s, where_);
+  }
+  int64_t grab_nearest(double target, episode::CameraFrame& f, double* stamp, double timeout_s) override {
+    return recent_.copy_nearest(target, f, stamp, timeout_s, where_);
   }
 
  private:
@@ -117,12 +120,12 @@ class RealSenseCamera : public Camera {
                           static_cast<size_t>(c.get_stride_in_bytes()));
       const cv::Mat depth(d.get_height(), d.get_width(), CV_16UC1, const_cast<void*>(d.get_data()),
                           static_cast<size_t>(d.get_stride_in_bytes()));
-      latest_.publish(at, [&](episode::CameraFrame& out) {
+      recent_.publish(at, [&](episode::CameraFrame& out) {
         color.copyTo(out.color);
         depth.copyTo(out.depth);
       });
     } catch (...) {
-      latest_.fail(std::current_exception());
+      recent_.fail(std::current_exception());
     }
   }
 
@@ -132,7 +135,7 @@ class RealSenseCamera : public Camera {
   rs2::pipeline pipe_;
   rs2::pipeline_profile profile_;
   bool started_ = false;
-  LatestFrame latest_;
+  RecentFrames recent_;
 };
 
 }  // namespace

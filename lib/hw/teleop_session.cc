@@ -44,6 +44,11 @@ class Session {
     arm_.start(Eigen::Vector3d(state_.tcp[0], state_.tcp[1], state_.tcp[2]), rotation_of(state_.tcp));
     hand_q_ = state_.hand;
     try {
+      // Images matched to states by time where the backend stamps them (the real one): each
+      // recorded state waits one tick for the images nearest it. Otherwise (sim) the images are
+      // the ones captured just before the state read.
+      matched_ = b_.capture_nearest(state_.stamp, images_);
+      b_.images_received(&seen_received_);
       for (;;) {
         const auto tick0 = std::chrono::steady_clock::now();
         const double now = xr_clock_s();
@@ -58,6 +63,12 @@ class Session {
         a_was_ = a, b_was_ = bb;
         std::array<double, episode::kHandDof> q{};
         if (hand_ && hand_(arm_.xr_frame(), &q)) hand_q_ = q;
+        // The last tick's state, now that the images around it have arrived: recorded with the
+        // images nearest it.
+        if (matched_) {
+          b_.capture_nearest(state_.stamp, images_);
+          if (pending_) write_pending();
+        }
         // Episode control.
         if (key == TeleopKey::kQuit) {
           if (writer_) end("aborted", "the session was quit while recording");
@@ -80,22 +91,21 @@ class Session {
           break;
         }
         // The robot: observe, command, record, wait for the period.
-        b_.capture(images_, nullptr);
+        if (!matched_) b_.capture(images_, nullptr);
         b_.read_state(state_);
-        const bool stamped = b_.image_stamps(&image_stamps_);
-        if (stamped)  // a camera's new image: its stamp changed since the last tick
-          for (size_t i = 0; i < images_.size() && i < image_stamps_.size(); ++i)
-            if (image_stamps_[i] != seen_stamps_[i]) {
-              seen_stamps_[i] = image_stamps_[i];
-              ++new_images_[i];
-              ++ep_new_images_[i];
-            }
+        const bool counted = b_.images_received(&received_);
+        if (counted)  // each camera's new images since the last tick
+          for (size_t i = 0; i < images_.size() && i < received_.size(); ++i) {
+            new_images_[i] += received_[i] - seen_received_[i];
+            ep_new_images_[i] += received_[i] - seen_received_[i];
+            seen_received_[i] = received_[i];
+          }
         const Eigen::Vector3d& p = arm_.target_position();
         const Eigen::Quaterniond qt(arm_.target_rotation());
         const std::array<double, 7> target{p.x(), p.y(), p.z(), qt.w(), qt.x(), qt.y(), qt.z()};
         b_.command({target}, hand_q_);
         if (writer_) {
-          episode::Frame f;
+          episode::Frame& f = frame_;
           f.t = now - ep_start_;
           f.tcp = state_.tcp;
           f.joints = state_.joints;
@@ -104,20 +114,15 @@ class Session {
           f.action_hand = hand_q_;
           f.clutch = arm_.following() ? 1 : 0;
           f.buttons = held;
-          // How old each camera's image was at the state read (the backend's own image stamps).
-          if (stamped)
-            for (size_t i = 0; i < images_.size() && i < image_stamps_.size(); ++i) {
-              f.image_age_ms[i] = static_cast<float>(1000.0 * (state_.stamp - image_stamps_[i]));
-              ages_ms_.push_back(f.image_age_ms[i]);
-            }
-          writer_->append(f, images_);
-          ++frames_;
+          pending_ = true;
+          pending_stamp_ = state_.stamp;
+          if (!matched_) write_pending();
         }
         ++rep_.ticks;
         if (std::chrono::duration<double>(std::chrono::steady_clock::now() - tick0).count() > dt) ++rep_.missed_deadlines;
         if (now - last_status >= 1.0) {
           std::string cams;  // each camera's new images per second since the last status
-          for (size_t i = 0; stamped && i < images_.size() && i < new_images_.size(); ++i) {
+          for (size_t i = 0; counted && i < images_.size() && i < new_images_.size(); ++i) {
             cams += fmt::format("{}{:.0f}", cams.empty() ? "" : "/", new_images_[i] / (now - last_status));
             new_images_[i] = 0;
           }
@@ -137,6 +142,14 @@ class Session {
       rep_.stop = rep_.error;
       if (writer_) {
         try {
+          if (pending_ && matched_) {  // the last state, with the images there are (if the cameras still answer)
+            b_.capture_nearest(pending_stamp_, images_);
+            write_pending();
+          }
+        } catch (const std::exception&) {
+          pending_ = false;  // lost: the one frame being written
+        }
+        try {
           end("aborted", "stopped by a fault: " + rep_.error);
         } catch (const std::exception&) {
           writer_.reset();  // the frames so far are on disk; the episode stays un-annotated
@@ -151,6 +164,19 @@ class Session {
   }
 
  private:
+  // Appends the frame being recorded (frame_, its state read at pending_stamp_) with images_, and each
+  // camera's image age at that state (state stamp - image stamp: negative for an image taken after
+  // the state read) where the backend stamps its images.
+  void write_pending() {
+    if (b_.image_stamps(&image_stamps_))
+      for (size_t i = 0; i < images_.size() && i < image_stamps_.size(); ++i) {
+        frame_.image_age_ms[i] = static_cast<float>(1000.0 * (pending_stamp_ - image_stamps_[i]));
+        ages_ms_.push_back(frame_.image_age_ms[i]);
+      }
+    pending_ = false;
+    writer_->append(frame_, images_);
+    ++frames_;
+  }
   void begin(double now) {
     name_ = episode::Dataset::next_episode_name(o_.out);
     episode::Meta m = meta_;
@@ -200,8 +226,12 @@ class Session {
   std::string name_;
   double ep_start_ = 0;
   int64_t frames_ = 0;
-  std::array<double, episode::kMaxCameras> image_stamps_{}, seen_stamps_{};
-  std::array<int64_t, episode::kMaxCameras> new_images_{}, ep_new_images_{};
+  bool matched_ = false;  // the backend's images are stamped: each state is recorded with the nearest
+  episode::Frame frame_;  // the frame being recorded
+  bool pending_ = false;  // frame_ is waiting for its images
+  double pending_stamp_ = 0;
+  std::array<double, episode::kMaxCameras> image_stamps_{};
+  std::array<int64_t, episode::kMaxCameras> received_{}, seen_received_{}, new_images_{}, ep_new_images_{};
   std::vector<double> ages_ms_;
   bool a_was_ = false, b_was_ = false;
   TeleopReport rep_;

@@ -10,18 +10,24 @@
 // and ends as a success) or with keys polled from the caller (the terminal in dq collect).
 // "Discard" ends an episode as outcome "aborted" with a note — a recording is never deleted. Per
 // frame: the clutch (1 while the arm follows the input, 0 while paused, waiting or stale) and the
-// input's held buttons as a bit mask. Each frame takes every
-// camera's newest frame (camera.h) and then reads the robot's state; how old each image was at
-// that read (state stamp - the image's capture stamp, both on the steady clock) is recorded per
-// frame and camera (lowdim image_age_ms) and summarised per episode in annotations.json
-// extra.camera_to_state_ms {median, min, max} over all cameras; each camera's rate during the
-// episode (new images per second) is extra.camera_hz, and the status line shows the rates live.
+// input's held buttons as a bit mask.
+//
+// Images are matched to the robot's state by time: each frame's state waits one control tick,
+// until the images around it have arrived, and is then written with every camera's image whose
+// capture stamp is nearest the state's (Backend::capture_nearest, among the last 8 a camera holds).
+// The skew (state stamp - image stamp, both on the steady clock; negative for an image taken after
+// the state read) is recorded per frame and camera (lowdim image_age_ms) and summarised per episode
+// in annotations.json extra.camera_to_state_ms {median, min, max} over all cameras. A backend
+// without image stamps (sim) gives the images captured just before the state read, unmatched.
+// Each camera's rate during the episode (frames delivered per second) is extra.camera_hz, and the
+// status line shows the rates live.
 //
 // Faults: a VR stream lost for XrTeleopConfig::lost_s, a SpaceMouse unplugged or its daemon gone,
 // a glove that vanishes, or a device error
 // from the backend stop the arm (Backend::safe_stop), close the episode being recorded as
 // "aborted" with the reason in its notes (every frame written so far is kept — the writer commits
-// each frame), and end the session with that reason (TeleopReport::error).
+// each frame — and the one waiting for its images is written with those the cameras still give),
+// and end the session with that reason (TeleopReport::error).
 #pragma once
 #include <array>
 #include <functional>

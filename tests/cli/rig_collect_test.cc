@@ -131,23 +131,21 @@ TEST(RigCollect, ATeleoperatedEpisodeWithPauseAndGlove) {
   for (int j = 0; j < 6; ++j)
     EXPECT_NEAR(last.action_hand[j], 0.5 * (ranges[j].open_rad + ranges[j].bent_rad), 0.02) << j;
   EXPECT_GE(rig.hand.target_writes(), 1);
-  // The images are at most about a camera period (10 Hz playback) older than the state read after them.
+  // Each state is recorded with the camera's image nearest it in time: per frame the skew (state
+  // stamp - image stamp) is measured (not NaN) and within half the camera's period (10 Hz playback:
+  // 50 ms) plus scheduling, either side; over the episode it varies (camera and loop not in step).
   const auto& skew = ep.annotations().extra["camera_to_state_ms"];
   ASSERT_TRUE(skew.is_object()) << ep.annotations().extra.dump();
-  EXPECT_GE(skew["min"].get<double>(), 0);
-  EXPECT_LT(skew["median"].get<double>(), 150);
-  // And per frame: the camera's image age at each state read, measured (not NaN), below a camera
-  // period plus scheduling; over the episode it varies (the camera and the loop are not in step).
   float lo = 1e9f, hi = -1e9f;
   for (int64_t i = 0; i < ep.num_frames(); ++i) {
     const float age = ep.frame(i).image_age_ms[0];
     ASSERT_FALSE(std::isnan(age)) << "frame " << i;
-    EXPECT_GE(age, 0.0f) << "frame " << i;
-    EXPECT_LT(age, 250.0f) << "frame " << i;
+    EXPECT_LE(std::abs(age), 50.0f + 40.0f) << "frame " << i;
     lo = std::min(lo, age), hi = std::max(hi, age);
   }
   EXPECT_GT(hi - lo, 1.0f) << lo << " .. " << hi;
   EXPECT_NEAR(skew["min"].get<double>(), lo, 1e-3);
+  EXPECT_NEAR(skew["max"].get<double>(), hi, 1e-3);
   // The camera's rate during the episode: the playback camera streams its recording's 10 Hz.
   const auto& hz = ep.annotations().extra["camera_hz"];
   ASSERT_TRUE(hz.is_array() && hz.size() == 1u) << ep.annotations().extra.dump();

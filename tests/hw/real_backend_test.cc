@@ -1,6 +1,7 @@
 // The real backend's parts against emulated peers: the emulated arm (first-order follower: speed
 // limit, convergence, workspace clamp, stop, faults), the playback camera (a recorded episode's
-// frames at their times, looping, errors naming the episode), and the backend composing them with
+// frames at their times, looping, errors naming the episode; the frame nearest a time among the
+// last few it holds), and the backend composing them with
 // an emulated ROHand on a pseudo-terminal (pacing, the arm following command(), the hand's targets
 // written, calibration extrinsics, a device fault thrown naming the device).
 #include "hw/backend.h"
@@ -14,6 +15,7 @@
 #include "core/error.h"
 #include "hw/arm.h"
 #include "hw/camera.h"
+#include "hw/internal/recent_frames.h"
 #include "hw/rohand.h"
 #include "hw/rohand_emulator.h"
 #include "tests/testing/episodes.h"
@@ -144,10 +146,49 @@ TEST(PlaybackCamera, PlaysTheRecordingAtItsTimesAndLoops) {
   EXPECT_EQ(cam->grab(f, &t), 2);
   EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 2));
   EXPECT_NEAR(t - t0, 0.4, 0.08);
+  // The held frame nearest a time: frame 1 (due at 0.2 s), and the newest frame's number.
+  EXPECT_EQ(cam->grab_nearest(t0 + 0.21, f, &t), 2);
+  EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 1));
+  EXPECT_NEAR(t - t0, 0.2, 0.08);
   // After the last frame (0.6 s) playback starts again at frame 0 one period later (0.8 s).
   at(0.9);
   EXPECT_EQ(cam->grab(f, &t), 4);
   EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0), pixel_of(ep, 0));
+}
+
+// A camera's last 8 frames: the one nearest a time (the earlier on a tie), the oldest held for a
+// time before them all, the newest for one after; the newest frame's number either way.
+TEST(RecentFrames, GivesTheHeldFrameNearestATime) {
+  internal::RecentFrames r;
+  episode::CameraFrame f;
+  double s = -1;
+  EXPECT_THROW(r.copy_nearest(0, f, &s, 0.01, "cam"), Error);  // nothing yet
+  for (int k = 0; k < 12; ++k)  // frame k stamped 1 + k/8 s (exact in binary), pixels k
+    r.publish(1.0 + 0.125 * k, [k](episode::CameraFrame& out) {
+      out.color = cv::Mat(2, 3, CV_8UC3, cv::Scalar(k, 0, 0));
+      out.depth = cv::Mat(2, 3, CV_16UC1, cv::Scalar(100 + k));
+    });
+  const auto pick = [&](double target) {
+    EXPECT_EQ(r.copy_nearest(target, f, &s, 0.1, "cam"), 11);
+    EXPECT_EQ(f.depth.at<uint16_t>(1, 2), 100 + f.color.at<cv::Vec3b>(1, 2)[0]);  // colour and depth of one frame
+    return static_cast<int>(f.color.at<cv::Vec3b>(0, 0)[0]);
+  };
+  EXPECT_EQ(pick(1.0 + 0.125 * 7 + 0.05), 7);
+  EXPECT_DOUBLE_EQ(s, 1.875);
+  EXPECT_EQ(pick(1.0 + 0.125 * 7 + 0.08), 8);
+  EXPECT_EQ(pick(1.0 + 0.125 * 7.5), 7);  // a tie: the earlier
+  EXPECT_EQ(pick(0.0), 4);                // frames 0-3 are no longer held: the oldest held
+  EXPECT_EQ(pick(99.0), 11);
+  EXPECT_DOUBLE_EQ(s, 1.0 + 0.125 * 11);
+  EXPECT_EQ(r.copy_newest(f, &s, 0.1, "cam"), 11);
+  EXPECT_EQ(f.color.at<cv::Vec3b>(0, 0)[0], 11);
+  internal::RecentFrames one(1);  // keeps only the newest
+  for (int k = 0; k < 3; ++k)
+    one.publish(k, [k](episode::CameraFrame& out) { out.color = cv::Mat(1, 1, CV_8UC3, cv::Scalar(k, 0, 0)); });
+  one.copy_nearest(0.0, f, &s, 0.1, "cam");
+  EXPECT_EQ(s, 2.0);
+  r.fail(std::make_exception_ptr(Error("cam", "unplugged")));
+  EXPECT_THROW(r.copy_nearest(1.5, f, &s, 0.1, "cam"), Error);
 }
 
 TEST(PlaybackCamera, RefusesWhatItCannotPlay) {
@@ -248,6 +289,36 @@ TEST(RealBackend, DrivesTheEmulatedArmAndHandAtTheRigsRate) {
   b->advance();
   b->read_state(after);
   EXPECT_LT(dist(held.tcp, after.tcp), 1e-6);
+}
+
+// For a recording: a state read, then, a while later, each camera's image nearest that read —
+// within half the cameras' period (10 Hz) and earlier than their newest by then.
+TEST(RealBackend, PairsAStateWithTheImagesNearestIt) {
+  Cell c;
+  RealBackendOptions o;
+  o.rig = c.rig;
+  auto b = make_real_backend(o);
+  std::vector<episode::CameraFrame> frames;
+  std::array<double, episode::kMaxCameras> nearest{}, newest{};
+  std::array<int64_t, episode::kMaxCameras> n0{}, n1{};
+  b->capture(frames, nullptr);  // waits for the first frames
+  ASSERT_TRUE(b->images_received(&n0));
+  std::this_thread::sleep_for(milliseconds(250));
+  RobotState s;
+  b->read_state(s);
+  std::this_thread::sleep_for(milliseconds(200));
+  ASSERT_TRUE(b->capture_nearest(s.stamp, frames));
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[1].color.cols, 32);
+  ASSERT_TRUE(b->image_stamps(&nearest));
+  ASSERT_TRUE(b->images_received(&n1));
+  b->capture(frames, nullptr);
+  ASSERT_TRUE(b->image_stamps(&newest));
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_LE(std::abs(nearest[i] - s.stamp), 0.05 + 0.03) << "camera " << i;
+    EXPECT_GT(newest[i], nearest[i]) << "camera " << i;
+    EXPECT_GE(n1[i] - n0[i], 3) << "camera " << i;  // 0.45 s at 10 Hz: 4 or 5 frames
+  }
 }
 
 TEST(RealBackend, CalibrationExtrinsicsAndRefusals) {
