@@ -191,6 +191,7 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
     mouse = std::make_unique<hw::SpaceMouse>(rig.spacemouse->port);
     hw::SpaceMouseTeleopConfig mc;
     apply_safety(rig.safety, &mc);
+    apply_base_R(*rig.spacemouse, &mc.base_R_dev);
     if (rig.safety) mc.max_speed = std::min(mc.max_speed, rig.safety->max_speed);
     arm = hw::make_spacemouse_arm_input(*mouse, mc);
     log::info("SpaceMouse {}(protocol v{}): the puck moves the arm (full deflection {} m/s), the left button pauses it, "
@@ -202,6 +203,8 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
     xr = std::make_unique<hw::XrServer>(xo);
     hw::XrTeleopConfig tc;
     apply_safety(rig.safety, &tc);
+    apply_base_R(*rig.vr, &tc.base_R_xr);
+    tc.scale = rig.vr->scale;
     if (rig.safety) tc.max_speed = rig.safety->max_speed;
     arm = hw::make_xr_arm_input(*xr, tc);
     log::info("teleop page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open that URL", xr->url(),

@@ -63,4 +63,10 @@ void apply_safety(const std::optional<hw::SafetySpec>& s, Config* cfg) {
   cfg->box_max = Eigen::Vector3d(s->box_max[0], s->box_max[1], s->box_max[2]);
 }
 
+// An arm input's frame from the rig (vr / spacemouse: base_R, 9 numbers row by row, validated by
+// hw::parse_rig) into the input's config matrix; unchanged without one.
+inline void apply_base_R(const hw::DeviceSpec& d, Eigen::Matrix3d* base_R) {
+  if (d.base_R.size() == 9) *base_R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(d.base_R.data());
+}
+
 }  // namespace dq::cli

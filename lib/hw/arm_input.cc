@@ -2,6 +2,7 @@
 #include "hw/arm_input.h"
 
 #include <optional>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -10,6 +11,14 @@
 namespace dq::hw {
 
 namespace {
+
+// A 3x3 matrix as 9 numbers row by row (rig.yaml base_R's form), for the recording's provenance.
+std::vector<double> row_major(const Eigen::Matrix3d& m) {
+  std::vector<double> v;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) v.push_back(m(i, j));
+  return v;
+}
 
 class XrArmInput : public ArmInput {
  public:
@@ -47,6 +56,7 @@ class XrArmInput : public ArmInput {
   }
   nlohmann::json describe() const override {
     return {{"input", "webxr"},
+            {"base_R", row_major(cfg_.base_R_xr)},
             {"scale", cfg_.scale},
             {"pause_button", cfg_.pause_button},
             {"max_speed", cfg_.max_speed},
@@ -90,6 +100,7 @@ class SpaceMouseArmInput : public ArmInput {
   nlohmann::json describe() const override {
     return {{"input", "spacemouse"},
             {"device", m_.device_name()},
+            {"base_R", row_major(cfg_.base_R_dev)},
             {"full_scale", cfg_.full_scale},
             {"deadband", cfg_.deadband},
             {"pause_button", cfg_.pause_button},

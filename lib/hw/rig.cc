@@ -42,6 +42,37 @@ void check_device(const std::string& where, const std::string& what, const Devic
     throw Error(where, fmt::format("{}: driver '{}' unknown ({})", what, d.driver, fmt::join(drivers, ", ")));
 }
 
+// base_R and scale belong to the arm inputs: base_R orthonormal with the determinant of the input's
+// handedness (+1 vr, -1 spacemouse), scale in (0, 10] (vr).
+void check_input_frame(const std::string& where, const std::string& what, const DeviceSpec& d) {
+  const bool input = what == "vr" || what == "spacemouse";
+  if (!d.base_R.empty() && !input) throw Error(where, fmt::format("{}: 'base_R' is for the arm inputs (vr, spacemouse)", what));
+  if (d.scale != 1 && what != "vr") throw Error(where, fmt::format("{}: 'scale' is for vr", what));
+  if (!(d.scale > 0 && d.scale <= 10)) throw Error(where, fmt::format("{}: scale {} must be in (0, 10]", what, d.scale));
+  if (d.base_R.empty()) return;
+  if (d.base_R.size() != 9)
+    throw Error(where, fmt::format("{}: base_R has {} numbers; it is a 3x3 matrix written row by row (9)", what, d.base_R.size()));
+  const auto R = [&](int i, int j) { return d.base_R[static_cast<size_t>(3 * i + j)]; };
+  double worst = 0;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) {
+      double dot = 0;
+      for (int k = 0; k < 3; ++k) dot += R(i, k) * R(j, k);
+      worst = std::max(worst, std::abs(dot - (i == j ? 1.0 : 0.0)));
+    }
+  if (worst > 1e-3)
+    throw Error(where, fmt::format("{}: base_R is not orthonormal (rows' dot products off by up to {:.3g}): its rows are "
+                                   "the base's x, y, z in the input's axes",
+                                   what, worst));
+  const double det = R(0, 0) * (R(1, 1) * R(2, 2) - R(1, 2) * R(2, 1)) - R(0, 1) * (R(1, 0) * R(2, 2) - R(1, 2) * R(2, 0)) +
+                     R(0, 2) * (R(1, 0) * R(2, 1) - R(1, 1) * R(2, 0));
+  const double want = what == "vr" ? 1.0 : -1.0;
+  if (std::abs(det - want) > 1e-3)
+    throw Error(where, fmt::format("{}: base_R has determinant {:.0f}; it must be {:+.0f} ({})", what, det, want,
+                                   what == "vr" ? "WebXR's frame and the base are both right-handed"
+                                                : "libspnav's frame is left-handed, the base right-handed"));
+}
+
 DeviceStatus check_sim(const Rig& rig, const CheckOptions& opt) {
   DeviceStatus s{"sim cell", "mujoco", "-", false, 0, ""};
   try {
@@ -208,6 +239,9 @@ Rig parse_rig(const std::string& text, const std::string& where) {
   if (r.glove) check_device(where, "glove", *r.glove, {"gforce"});
   if (r.vr) check_device(where, "vr", *r.vr, {"webxr"});
   if (r.spacemouse) check_device(where, "spacemouse", *r.spacemouse, {"spnav"});
+  for (const auto& [what, d] : {std::pair{"arm", &r.arm}, {"hand", &r.hand}, {"glove", &r.glove}, {"vr", &r.vr},
+                                {"spacemouse", &r.spacemouse}})
+    if (*d) check_input_frame(where, what, **d);
   for (const auto* d : {&r.hand, &r.glove})
     if (*d && (*d)->port.empty()) throw Error(where, fmt::format("{}: 'port' missing", d == &r.hand ? "hand" : "glove"));
   std::vector<std::string> names;

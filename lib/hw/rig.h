@@ -9,9 +9,10 @@
 //                                                         # (driver: emulated — arm.h — without an arm)
 //   hand: {driver: rohand, port: /dev/ttyUSB0, node: 2}
 //   glove: {driver: gforce, port: /dev/ttyACM0}
-//   vr: {driver: webxr, port: 8443}
+//   vr: {driver: webxr, port: 8443}  # optional: base_R (the controller's frame in the base, 9
+//                                    # numbers row by row), scale (arm metres per controller metre)
 //   spacemouse: {driver: spnav}      # instead of vr for the arm (spacemouse.h); port: spacenavd's
-//                                    # socket if not libspnav's default
+//                                    # socket if not libspnav's default; optional base_R as vr's
 //   safety: {box_min: [0.2, -0.4, 0.0], box_max: [0.8, 0.4, 0.4], max_speed: 0.25}   # optional
 //   cameras:
 //     - {name: global_left, driver: realsense, serial: "750612070851"}   # width, height, fps: 640, 480, 30
@@ -46,6 +47,12 @@ struct DeviceSpec {
   int node = 2;             // Modbus node id (rohand)
   int baud = 115200;        // serial speed (rohand)
   std::string calibration;  // per-operator calibration file (gforce; dq rig calibrate-glove)
+  // vr, spacemouse: the input's axes in the robot base, a 3x3 matrix written row by row (9
+  // numbers), orthonormal; a proper rotation (det +1) for vr, whose WebXR frame is right-handed,
+  // and det -1 for spacemouse, whose libspnav frame is left-handed. Empty: the input's default,
+  // the operator facing the robot's +x (xr_teleop.h, spacemouse.h).
+  std::vector<double> base_R;
+  double scale = 1;  // vr: arm motion per metre of controller motion, (0, 10]
 };
 template <class F>
 void fields(DeviceSpec& d, F&& f) {
@@ -55,6 +62,8 @@ void fields(DeviceSpec& d, F&& f) {
   f("node", d.node);
   f("baud", d.baud);
   f("calibration", d.calibration);
+  f("base_R", d.base_R);
+  f("scale", d.scale);
 }
 
 struct CameraSpec {

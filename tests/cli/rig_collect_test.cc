@@ -231,7 +231,9 @@ TEST(RigCollect, AVrStreamThatStallsAndReconnectsHoldsTheArmWithoutAJump) {
 // With a SpaceMouse for the arm (the emulated spacenavd).
 struct SpaceMouseRig : GloveRig {
   SpacenavdEmulator daemon;
-  SpaceMouseRig() { write("spacemouse: {driver: spnav, port: " + daemon.socket() + "}"); }
+  explicit SpaceMouseRig(const std::string& keys = "") {
+    write("spacemouse: {driver: spnav, port: " + daemon.socket() + keys + "}");
+  }
   // The puck deflected by `axes` for `seconds` (events at 50 Hz, as a touched puck jitters).
   void hold(std::array<int, 6> axes, double seconds) {
     for (int i = 0; i < static_cast<int>(seconds * 50); ++i) {
@@ -294,6 +296,34 @@ TEST(RigCollect, ASpaceMouseMovesTheArmInVelocityModeWithItsPauseButton) {
   EXPECT_NEAR(ep.frame(ep.num_frames() - 1).action_tcp[1], ep.frame(0).action_tcp[1], 1e-9);  // only x
   auto v = testing::run_dq({"data", "validate", rig.out});
   EXPECT_EQ(v.code, 0) << v.out << v.err;
+}
+
+// The rig's base_R for an operator facing the robot's +y instead of +x (the puck's z, away from
+// the operator, to the base's +y; x, to the right, to +x; y, up, to +z): the same push moves the
+// target along +y, and the episode records the matrix.
+TEST(RigCollect, TheRigsBaseRTurnsTheSpaceMouse) {
+  SpaceMouseRig rig(", base_R: [1, 0, 0, 0, 0, 1, 0, 1, 0]");
+  testing::StdinFrom no_terminal;
+  testing::CliResult r{};
+  std::thread dq([&] {
+    r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--episodes", "1", "--session-seconds",
+                         "40", "--out", rig.out});
+  });
+  EXPECT_TRUE(testing::wait_for([&] { return rig.daemon.connected() && rig.daemon.protocol() == 1; }, 30.0));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  rig.click(1);                          // start
+  rig.hold({0, 0, 350, 0, 0, 0}, 1.0);   // pushed away from the operator
+  rig.hold({0, 0, 0, 0, 0, 0}, 0.3);
+  rig.click(1);                          // success
+  dq.join();
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto ep = episode::Dataset::open(rig.out).episode(0);
+  const auto& first = ep.frame(0).action_tcp;
+  const auto& last = ep.frame(ep.num_frames() - 1).action_tcp;
+  EXPECT_NEAR(last[1] - first[1], 0.15, 0.05);
+  EXPECT_NEAR(last[0], first[0], 1e-9);
+  EXPECT_NEAR(last[2], first[2], 1e-9);
+  EXPECT_EQ(ep.meta().extra["teleop"]["base_R"], nlohmann::json({1, 0, 0, 0, 0, 1, 0, 1, 0}));
 }
 
 // spacenavd goes away mid-episode: the arm stops, the episode is kept as aborted, one line says so.

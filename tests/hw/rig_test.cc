@@ -73,6 +73,31 @@ cameras:
   EXPECT_NE(error_of("backend: sim\nsafety: {box: 1}\n").find("safety.box"), std::string::npos);
 }
 
+// The arm inputs' frames: base_R, 9 numbers row by row, orthonormal, with the determinant of the
+// input's handedness (WebXR right-handed: +1; libspnav left-handed: -1); scale for the controller.
+TEST(Rig, TheArmInputsFramesAreCheckedMatrices) {
+  const Rig r = parse_rig("backend: sim\nvr: {driver: webxr, base_R: [0, -1, 0, 0, 0, 1, -1, 0, 0], scale: 0.5}\n", "rig.yaml");
+  EXPECT_EQ(r.vr->base_R, (std::vector<double>{0, -1, 0, 0, 0, 1, -1, 0, 0}));
+  EXPECT_EQ(r.vr->scale, 0.5);
+  EXPECT_TRUE(parse_rig("backend: sim\nvr: {driver: webxr}\n", "rig.yaml").vr->base_R.empty());
+  const Rig m = parse_rig("backend: sim\nspacemouse: {driver: spnav, base_R: [1, 0, 0, 0, 0, 1, 0, 1, 0]}\n", "rig.yaml");
+  EXPECT_EQ(m.spacemouse->base_R.size(), 9u);
+  EXPECT_NE(error_of("backend: sim\nvr: {driver: webxr, base_R: [1, 0, 0, 0, 1, 0]}\n").find("vr: base_R has 6 numbers"),
+            std::string::npos);
+  EXPECT_NE(error_of("backend: sim\nvr: {driver: webxr, base_R: [2, 0, 0, 0, 1, 0, 0, 0, 1]}\n").find("not orthonormal"),
+            std::string::npos);
+  // A reflection for the controller, a proper rotation for the puck: the wrong handedness.
+  EXPECT_NE(error_of("backend: sim\nvr: {driver: webxr, base_R: [1, 0, 0, 0, 0, 1, 0, 1, 0]}\n").find("determinant -1; it must be +1"),
+            std::string::npos);
+  EXPECT_NE(error_of("backend: sim\nspacemouse: {driver: spnav, base_R: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\n").find("must be -1"),
+            std::string::npos);
+  EXPECT_NE(error_of("backend: real\nhand: {driver: rohand, port: /dev/x, base_R: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\n")
+                .find("hand: 'base_R' is for the arm inputs"),
+            std::string::npos);
+  EXPECT_NE(error_of("backend: sim\nvr: {driver: webxr, scale: 0}\n").find("vr: scale 0 must be in (0, 10]"), std::string::npos);
+  EXPECT_NE(error_of("backend: sim\nspacemouse: {driver: spnav, scale: 2}\n").find("'scale' is for vr"), std::string::npos);
+}
+
 TEST(Rig, CheckReadsTheEmulatedHandAndGloveAndReportsMissingDrivers) {
   RoHandEmulator hand;
   GloveEmulator glove;
