@@ -9,7 +9,8 @@
 // and deploying a policy against recorded views without cameras, and for tests. `realsense` — an
 // Intel RealSense through librealsense2 (colour BGR8 + depth Z16 at the rig's width/height/fps,
 // depth aligned to colour, the colour intrinsics, the depth sensor's scale, hardware timestamps in
-// the global time domain mapped to the steady clock); librealsense2 is not a Debian package, so it
+// the global time domain mapped to the steady clock; with `source: x.bag`, a RealSense recording
+// played through the same path instead of a device); librealsense2 is not a Debian package, so it
 // is built only when CMake finds it, and otherwise `driver: realsense` is refused in one line
 // (make_camera).
 //

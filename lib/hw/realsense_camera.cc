@@ -3,14 +3,18 @@
 // rate; depth aligned to colour (rs2::align), so the episode's intrinsics are the colour stream's;
 // the depth scale from the depth sensor; each frame stamped on the steady clock — from the
 // camera's hardware clock when it runs in the global time domain (system-clock correlated),
-// otherwise at arrival.
+// otherwise at arrival. With a `source` (a .bag recording from the RealSense Viewer or rs-record)
+// the recording is played instead of a device, in real time and looped, through the same path:
+// its streams as recorded (colour BGR8 or RGB8, turned to BGR), its serial and intrinsics.
 #include <librealsense2/rs.hpp>
 
 #include <chrono>
 #include <exception>
+#include <filesystem>
 
 #include <fmt/format.h>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
 #include "core/log.h"
@@ -29,9 +33,14 @@ double system_ms() {
 class RealSenseCamera : public Camera {
  public:
   RealSenseCamera(const CameraSpec& spec, const std::string& rig_path)
-      : where_(fmt::format("camera {} (realsense {})", spec.name, spec.serial.empty() ? "any" : spec.serial)),
+      : where_(fmt::format("camera {} (realsense {})", spec.name,
+                           !spec.source.empty() ? spec.source : spec.serial.empty() ? "any" : spec.serial)),
         align_(RS2_STREAM_COLOR) {
     try {
+      if (!spec.source.empty()) {
+        open_recording(spec, rig_path);
+        return;
+      }
       rs2::context ctx;
       const rs2::device_list devs = ctx.query_devices();
       std::string serial = spec.serial, attached;
@@ -80,12 +89,33 @@ class RealSenseCamera : public Camera {
   }
 
  private:
+  // A .bag recording instead of a device: its own streams (a recording has the profiles it was
+  // made with; asking for others fails), played in real time and looped.
+  void open_recording(const CameraSpec& spec, const std::string& rig_path) {
+    if (!std::filesystem::is_regular_file(spec.source))
+      throw Error(rig_path, fmt::format("camera {}: no RealSense recording {}", spec.name, spec.source));
+    rs2::config cfg;
+    cfg.enable_device_from_file(spec.source, /*repeat_playback=*/true);
+    cfg.enable_stream(RS2_STREAM_COLOR);
+    cfg.enable_stream(RS2_STREAM_DEPTH);
+    // The colour format is known before the first frame arrives on librealsense's thread.
+    const rs2_format fmt = cfg.resolve(pipe_).get_stream(RS2_STREAM_COLOR).format();
+    if (fmt != RS2_FORMAT_BGR8 && fmt != RS2_FORMAT_RGB8)
+      throw Error(where_, fmt::format("colour stream in {}: BGR8 or RGB8 is needed", rs2_format_to_string(fmt)));
+    rgb_ = fmt == RS2_FORMAT_RGB8;
+    profile_ = pipe_.start(cfg, [this](const rs2::frame& f) { on_frames(f); });
+    started_ = true;
+    const rs2::device dev = profile_.get_device();
+    describe(spec, dev.supports(RS2_CAMERA_INFO_SERIAL_NUMBER) ? dev.get_info(RS2_CAMERA_INFO_SERIAL_NUMBER) : "");
+  }
+
   void describe(const CameraSpec& spec, const std::string& serial) {
     const auto vsp = profile_.get_stream(RS2_STREAM_COLOR).as<rs2::video_stream_profile>();
     const rs2_intrinsics in = vsp.get_intrinsics();
     info_.name = spec.name;
     info_.serial = serial;
-    std::string model = profile_.get_device().get_info(RS2_CAMERA_INFO_NAME);
+    const rs2::device dev = profile_.get_device();
+    std::string model = dev.supports(RS2_CAMERA_INFO_NAME) ? dev.get_info(RS2_CAMERA_INFO_NAME) : "RealSense";
     const std::string prefix = "Intel RealSense ";
     if (model.rfind(prefix, 0) == 0) model = model.substr(prefix.size());
     info_.model = model;
@@ -100,7 +130,7 @@ class RealSenseCamera : public Camera {
       log::warn("{}: colour distortion model {} is not plumb-bob; recorded without distortion", where_,
                 rs2_distortion_to_string(in.model));
     }
-    info_.depth_scale = profile_.get_device().first<rs2::depth_sensor>().get_depth_scale();
+    info_.depth_scale = dev.first<rs2::depth_sensor>().get_depth_scale();
     info_.has_color = info_.has_depth = true;
   }
 
@@ -121,7 +151,10 @@ class RealSenseCamera : public Camera {
       const cv::Mat depth(d.get_height(), d.get_width(), CV_16UC1, const_cast<void*>(d.get_data()),
                           static_cast<size_t>(d.get_stride_in_bytes()));
       recent_.publish(at, [&](episode::CameraFrame& out) {
-        color.copyTo(out.color);
+        if (rgb_)
+          cv::cvtColor(color, out.color, cv::COLOR_RGB2BGR);
+        else
+          color.copyTo(out.color);
         depth.copyTo(out.depth);
       });
     } catch (...) {
@@ -135,6 +168,7 @@ class RealSenseCamera : public Camera {
   rs2::pipeline pipe_;
   rs2::pipeline_profile profile_;
   bool started_ = false;
+  bool rgb_ = false;  // the colour stream is RGB8 (a recording's), turned to BGR
   RecentFrames recent_;
 };
 

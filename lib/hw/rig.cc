@@ -194,7 +194,7 @@ DeviceStatus check_arm(const Rig& rig, const CheckOptions& opt) {
 }
 
 DeviceStatus check_camera(const Rig& rig, const CameraSpec& c, const CheckOptions& opt) {
-  DeviceStatus s{"camera " + c.name, c.driver, c.driver == "playback" ? c.source : c.serial, false, 0, ""};
+  DeviceStatus s{"camera " + c.name, c.driver, !c.source.empty() ? c.source : c.serial, false, 0, ""};
   try {
     auto cam = make_camera(c, rig.path);
     episode::CameraFrame f;
@@ -258,6 +258,8 @@ Rig parse_rig(const std::string& text, const std::string& where) {
                                      c.width, c.height, c.fps));
     if (c.driver == "playback" && c.source.empty())
       throw Error(where, fmt::format("cameras[{}]: driver playback needs 'source' (an episode folder)", i));
+    if (c.driver == "realsense" && !c.source.empty() && !c.source.ends_with(".bag"))
+      throw Error(where, fmt::format("cameras[{}]: a realsense source is a RealSense recording (.bag), not {}", i, c.source));
   }
   if (r.safety) {
     const auto& b = *r.safety;

@@ -70,7 +70,8 @@ struct CameraSpec {
   std::string name;
   std::string driver = "realsense";  // realsense | playback
   std::string serial;  // realsense: the device (may be empty when exactly one is attached)
-  std::string source;  // playback: the episode folder whose camera of this name is played
+  std::string source;  // playback: the episode folder whose camera of this name is played;
+                       // realsense: a .bag recording played instead of a device (camera.h)
   int width = 640, height = 480, fps = 30;  // realsense: the colour and depth streams
 };
 template <class F>

@@ -20,3 +20,8 @@ dq_add_test(hw real_backend LIBS dq_hw)
 # The WebXR page's own JavaScript in headless Chromium with a scripted navigator.xr (DevTools protocol).
 dq_add_test(hw xr_page LIBS dq_hw)
 target_link_libraries(test_hw_xr_page PRIVATE Boost::headers)
+# The RealSense driver playing a recording made with librealsense's software device (only with librealsense2).
+if(realsense2_FOUND)
+  dq_add_test(hw realsense LIBS dq_hw)
+  target_link_libraries(test_hw_realsense PRIVATE realsense2::realsense2)
+endif()

@@ -211,7 +211,11 @@ TEST(PlaybackCamera, RefusesWhatItCannotPlay) {
     FAIL();
   } catch (const Error& e) {
     EXPECT_EQ(e.where(), "rig.yaml");
-    EXPECT_NE(std::string(e.what()).find("librealsense2"), std::string::npos);
+    // Without librealsense2 the driver is not built; with it, no device is attached here.
+    const std::string what = e.what();
+    EXPECT_TRUE(what.find("needs librealsense2") != std::string::npos ||
+                what.find("0 RealSense devices attached") != std::string::npos)
+        << what;
   }
 }
 

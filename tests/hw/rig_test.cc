@@ -71,6 +71,9 @@ cameras:
   EXPECT_NE(error_of("backend: sim\nsafety: {box_min: [0.3, -0.2], box_max: [0.7, 0.2, 0.5]}\n").find("[x, y, z]"), std::string::npos);
   EXPECT_NE(error_of("backend: sim\nsafety: {box_min: [0.9, -0.2, 0], box_max: [0.7, 0.2, 0.5]}\n").find("box_min[0]"), std::string::npos);
   EXPECT_NE(error_of("backend: sim\nsafety: {box: 1}\n").find("safety.box"), std::string::npos);
+  EXPECT_EQ(parse_rig("backend: real\ncameras: [{name: a, source: rec/a.bag}]\n", "rig.yaml").cameras[0].source, "rec/a.bag");
+  EXPECT_NE(error_of("backend: real\ncameras: [{name: a, source: data/ep_000003}]\n").find("a RealSense recording (.bag)"),
+            std::string::npos);
 }
 
 // The arm inputs' frames: base_R, 9 numbers row by row, orthonormal, with the determinant of the
@@ -121,7 +124,10 @@ TEST(Rig, CheckReadsTheEmulatedHandAndGloveAndReportsMissingDrivers) {
   EXPECT_FALSE(a.ok);
   EXPECT_NE(a.detail.find("Flexiv RDK"), std::string::npos) << a.detail;
   EXPECT_FALSE(c.ok);
-  EXPECT_NE(c.detail.find("librealsense2"), std::string::npos) << c.detail;
+  // Without librealsense2 the driver is not built; with it, no device is attached here.
+  EXPECT_TRUE(c.detail.find("librealsense2") != std::string::npos ||
+              c.detail.find("no RealSense with serial 7") != std::string::npos)
+      << c.detail;
   // A hand that does not answer (wrong node id) and a port that does not exist fail with the reason.
   r.hand->node = 7;
   r.glove->port = "/dev/does-not-exist";
