@@ -103,6 +103,7 @@ class RealSenseCamera : public Camera {
     if (fmt != RS2_FORMAT_BGR8 && fmt != RS2_FORMAT_RGB8)
       throw Error(where_, fmt::format("colour stream in {}: BGR8 or RGB8 is needed", rs2_format_to_string(fmt)));
     rgb_ = fmt == RS2_FORMAT_RGB8;
+    from_file_ = true;
     profile_ = pipe_.start(cfg, [this](const rs2::frame& f) { on_frames(f); });
     started_ = true;
     const rs2::device dev = profile_.get_device();
@@ -143,9 +144,15 @@ class RealSenseCamera : public Camera {
       const rs2::video_frame c = aligned.get_color_frame();
       const rs2::depth_frame d = aligned.get_depth_frame();
       if (!c || !d) return;
+      // How long ago the camera took it, from its system-correlated clock: a live device's stamp in
+      // the global time domain, when it is within a second of now (otherwise the clocks are not
+      // correlated). A recording's stamps are of when it was made: its frames are stamped at
+      // arrival, as it plays in real time.
       double at = steady_s();
-      if (c.get_frame_timestamp_domain() == RS2_TIMESTAMP_DOMAIN_GLOBAL_TIME)
-        at -= (system_ms() - c.get_timestamp()) / 1000.0;  // how long ago the camera took it
+      if (!from_file_ && c.get_frame_timestamp_domain() == RS2_TIMESTAMP_DOMAIN_GLOBAL_TIME) {
+        const double ago_ms = system_ms() - c.get_timestamp();
+        if (ago_ms > -1000 && ago_ms < 1000) at -= ago_ms / 1000.0;
+      }
       const cv::Mat color(c.get_height(), c.get_width(), CV_8UC3, const_cast<void*>(c.get_data()),
                           static_cast<size_t>(c.get_stride_in_bytes()));
       const cv::Mat depth(d.get_height(), d.get_width(), CV_16UC1, const_cast<void*>(d.get_data()),
@@ -168,7 +175,8 @@ class RealSenseCamera : public Camera {
   rs2::pipeline pipe_;
   rs2::pipeline_profile profile_;
   bool started_ = false;
-  bool rgb_ = false;  // the colour stream is RGB8 (a recording's), turned to BGR
+  bool rgb_ = false;        // the colour stream is RGB8 (a recording's), turned to BGR
+  bool from_file_ = false;  // playing a recording
   RecentFrames recent_;
 };
 

@@ -52,10 +52,12 @@ void write_recording(const std::string& path) {
         c[3 * p] = 200, c[3 * p + 1] = 100, c[3 * p + 2] = static_cast<uint8_t>(k);  // R G B
       }
       const double ms = k * 1000.0 / 30;
+      // Stamped in the global time domain, as a D400 streams by default: of the recording's time
+      // (here the epoch's first seconds), not the playing host's.
       depth.on_video_frame({d, [](void* p) { delete[] static_cast<uint16_t*>(p); }, W * 2, 2, ms,
-                            RS2_TIMESTAMP_DOMAIN_HARDWARE_CLOCK, k, dp, 0.001f});
+                            RS2_TIMESTAMP_DOMAIN_GLOBAL_TIME, k, dp, 0.001f});
       color.on_video_frame({c, [](void* p) { delete[] static_cast<uint8_t*>(p); }, W * 3, 3, ms,
-                            RS2_TIMESTAMP_DOMAIN_HARDWARE_CLOCK, k, cp});
+                            RS2_TIMESTAMP_DOMAIN_GLOBAL_TIME, k, cp});
       sync.wait_for_frames(1000);
       // A recording is played at the pace it was recorded (its capture times, not the frames'
       // stamps): record at 30 Hz.
@@ -95,6 +97,9 @@ TEST(RealSense, PlaysARecordingThroughTheDriver) {
   episode::CameraFrame f;
   double t0 = 0, t = 0, last = -1;
   const int64_t n0 = cam->grab(f, &t0, 5.0);
+  // Stamped on this host's steady clock at arrival, not at the recording's global times.
+  const double now = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  EXPECT_NEAR(t0, now, 0.5);
   std::set<int> seen;
   for (int i = 0; i < 10; ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
