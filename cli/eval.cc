@@ -378,10 +378,14 @@ int run_eval(const Opts& o) {
   Progress prog("eval", static_cast<int64_t>(todo.size()), "trials");
   if (o.real_rig) {
     // One trial at a time: the operator sets the scene, starts the trial, and scores its phases.
-    // The devices are connected once first, so a rig that does not answer fails before any prompt.
+    // The devices are connected once first, with the calibration the trials use, so a rig that
+    // does not answer, or a calibration that lacks one of its cameras, fails before any prompt.
     {
+      const CalibrationInUse cal = calibration_in_use(o.calib);
       hw::RealBackendOptions ro;
       ro.rig = *o.real_rig;
+      ro.base_T_cam = cal.base_T_cam;
+      ro.calibration = cal.citation;
       hw::make_real_backend(ro);
     }
     // With a VR controller the arm runs only while its trigger is held, in every trial.

@@ -71,6 +71,34 @@ TEST(RigEval, TheOperatorScoresEachPhaseAndTheProtocolResumes) {
   EXPECT_NE(r.err.find("--rig"), std::string::npos) << r.err;
 }
 
+// A calibration that lacks one of the rig's cameras is refused when the devices are first
+// connected, before the operator is asked to set any scene.
+TEST(RigEval, ACalibrationWithoutTheRigsCameraIsRefusedBeforeAnyTrial) {
+  testing::TempDir tmp("rigeval");
+  RoHandEmulator hand;
+  const std::string ep = testing::source_path("sample_data/pick_place/ep_000000").string();
+  const auto cal = tmp / "cal";
+  std::filesystem::create_directories(cal);
+  const std::string I = "[1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]";
+  std::ofstream(cal / "calibration.json")
+      << R"({"format": "dq-calibration", "board_mount": "table", "base_T_board": )" << I
+      << R"(, "cameras": {"750612070851": {"name": "global_left", "mount": "fixed", "base_T_cam": )" << I
+      << R"(, "K": [600, 0, 320, 0, 600, 240, 0, 0, 1]}}})";
+  const auto rig = (tmp / "rig.yaml").string();
+  std::ofstream(rig) << "backend: real\ncalibration: " << cal.string() << "\ncontrol_hz: 20\narm: {driver: emulated}\n"
+                     << "hand: {driver: rohand, port: " << hand.port() << "}\ncameras:\n"
+                     << "  - {name: global_left, driver: playback, source: " << ep << "}\n"
+                     << "  - {name: global_right, driver: playback, source: " << ep << "}\n";
+  const auto ckpt = testing::source_path("sample_data/policies/pick_place_dqrise").string();
+  const auto proto = (tmp / "protocol.yaml").string();
+  std::ofstream(proto) << "task: pick_place\ntrials: 1\nseed_start: 0\nphases: [grasp]\nmax_steps: 4\npolicies:\n"
+                          "  - {name: P, ckpt: " << ckpt << "}\n";
+  const auto r = run_with_input({"eval", proto, "--rig", rig, "--out", (tmp / "eval").string()}, "\ny\n");
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find("no extrinsics for the rig's camera 'global_right'"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("set the scene"), std::string::npos) << r.err;
+}
+
 // A rig with a VR controller that nobody holds: the trial runs its ticks with the arm held (every
 // tick paused), and is scored as usual.
 TEST(RigEval, WithAControllerTheTrialsAreHoldToRun) {
