@@ -22,6 +22,7 @@
 #include "hw/rohand_emulator.h"
 #include "hw/spacemouse_emulator.h"
 #include "tests/testing/browser.h"
+#include "tests/testing/episodes.h"
 #include "tests/testing/testing.h"
 #include "tests/testing/xr_client.h"
 
@@ -44,13 +45,15 @@ struct GloveRig {
   RoHandEmulator hand;
   GloveEmulator glove{std::vector<std::array<uint16_t, kGloveChannels>>{{2000, 2000, 2000, 2000, 2000, 2000}}};
   std::string path = (tmp / "rig.yaml").string(), out = (tmp / "data").string();
+  // The rig's camera: global_left of this recording (the sample's, 10 Hz, unless a test sets it).
+  std::string camera = testing::source_path("sample_data/pick_place/ep_000000").string();
   void write(const std::string& arm_input) {
     GloveCalibration cal;
     cal.operator_name = "tester";
     cal.open.fill(800);
     cal.fist.fill(3200);
     cal.save((tmp / "glove.json").string());
-    const std::string ep = testing::source_path("sample_data/pick_place/ep_000000").string();
+    const std::string& ep = camera;
     std::ofstream(path) << "backend: real\ncontrol_hz: 10\narm: {driver: emulated}\nhand: {driver: rohand, port: "
                         << hand.port() << "}\nglove: {driver: gforce, port: " << glove.port()
                         << ", calibration: " << (tmp / "glove.json").string() << "}\n" << arm_input
@@ -231,7 +234,8 @@ TEST(RigCollect, AVrStreamThatStallsAndReconnectsHoldsTheArmWithoutAJump) {
 // With a SpaceMouse for the arm (the emulated spacenavd).
 struct SpaceMouseRig : GloveRig {
   SpacenavdEmulator daemon;
-  explicit SpaceMouseRig(const std::string& keys = "") {
+  explicit SpaceMouseRig(const std::string& keys = "", const std::string& camera_source = "") {
+    if (!camera_source.empty()) camera = camera_source;
     write("spacemouse: {driver: spnav, port: " + daemon.socket() + keys + "}");
   }
   // The puck deflected by `axes` for `seconds` (events at 50 Hz, as a touched puck jitters).
@@ -298,11 +302,28 @@ TEST(RigCollect, ASpaceMouseMovesTheArmInVelocityModeWithItsPauseButton) {
   EXPECT_EQ(v.code, 0) << v.out << v.err;
 }
 
+// A recording whose camera global_left streams at 30 Hz (30 frames, a second, looped).
+std::string write_30hz_camera(const std::filesystem::path& dir) {
+  episode::Meta m = testing::synthetic_meta(1);
+  m.cameras[0].name = "global_left";
+  episode::Writer w(dir, m);
+  for (int i = 0; i < 30; ++i) {
+    episode::Frame f = testing::synthetic_frame(i);
+    f.t = i / 30.0;
+    w.append(f, testing::synthetic_images(i, m));
+  }
+  w.close(episode::Annotations{});
+  return dir.string();
+}
+
 // The rig's base_R for an operator facing the robot's +y instead of +x (the puck's z, away from
 // the operator, to the base's +y; x, to the right, to +x; y, up, to +z): the same push moves the
-// target along +y, and the episode records the matrix.
+// target along +y, and the episode records the matrix. The camera streams at 30 Hz, three times
+// the loop's rate: its rate is counted from the frames it delivered (30 Hz, not capped at the
+// loop's 10), and each state's image is within half its period (16.7 ms, plus scheduling).
 TEST(RigCollect, TheRigsBaseRTurnsTheSpaceMouse) {
-  SpaceMouseRig rig(", base_R: [1, 0, 0, 0, 0, 1, 0, 1, 0]");
+  testing::TempDir cams("rigcollect_cam");
+  SpaceMouseRig rig(", base_R: [1, 0, 0, 0, 0, 1, 0, 1, 0]", write_30hz_camera(cams / "ep_000000"));
   testing::StdinFrom no_terminal;
   testing::CliResult r{};
   std::thread dq([&] {
@@ -324,6 +345,11 @@ TEST(RigCollect, TheRigsBaseRTurnsTheSpaceMouse) {
   EXPECT_NEAR(last[0], first[0], 1e-9);
   EXPECT_NEAR(last[2], first[2], 1e-9);
   EXPECT_EQ(ep.meta().extra["teleop"]["base_R"], nlohmann::json({1, 0, 0, 0, 0, 1, 0, 1, 0}));
+  const auto& hz = ep.annotations().extra["camera_hz"];
+  ASSERT_TRUE(hz.is_array() && hz.size() == 1u) << ep.annotations().extra.dump();
+  EXPECT_NEAR(hz[0].get<double>(), 30.0, 6.0);
+  for (int64_t i = 0; i < ep.num_frames(); ++i)
+    EXPECT_LE(std::abs(ep.frame(i).image_age_ms[0]), 1000.0f / 60 + 25.0f) << "frame " << i;
 }
 
 // spacenavd goes away mid-episode: the arm stops, the episode is kept as aborted, one line says so.
