@@ -14,9 +14,8 @@ namespace {
 
 // A 3x3 matrix as 9 numbers row by row (rig.yaml base_R's form), for the recording's provenance.
 std::vector<double> row_major(const Eigen::Matrix3d& m) {
-  std::vector<double> v;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) v.push_back(m(i, j));
+  std::vector<double> v(9);
+  Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(v.data()) = m;
   return v;
 }
 

@@ -16,9 +16,9 @@
 //
 // Timestamps are on the steady clock (seconds, as xr_clock_s()): the time a frame became the
 // camera's latest, as a driver's hardware timestamp mapped to the host clock would be.
-// Threading: grab() / grab_nearest() from one thread; the camera streams on its own. Allocation: grab() into the
-// same frame (or grab_nearest()) allocates nothing once the frame has the camera's size (the decoding is on the
-// camera's thread).
+// Threading: grab() / grab_nearest() from one thread; the camera streams on its own. Allocation:
+// either, into the same frame, allocates nothing once the frame has the camera's size (the
+// decoding is on the camera's thread).
 #pragma once
 #include <memory>
 #include <string>

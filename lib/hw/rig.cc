@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <thread>
 
+#include <Eigen/Core>
+#include <Eigen/LU>
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
@@ -52,20 +54,13 @@ void check_input_frame(const std::string& where, const std::string& what, const 
   if (d.base_R.empty()) return;
   if (d.base_R.size() != 9)
     throw Error(where, fmt::format("{}: base_R has {} numbers; it is a 3x3 matrix written row by row (9)", what, d.base_R.size()));
-  const auto R = [&](int i, int j) { return d.base_R[static_cast<size_t>(3 * i + j)]; };
-  double worst = 0;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) {
-      double dot = 0;
-      for (int k = 0; k < 3; ++k) dot += R(i, k) * R(j, k);
-      worst = std::max(worst, std::abs(dot - (i == j ? 1.0 : 0.0)));
-    }
+  const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(d.base_R.data());
+  const double worst = (R * R.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
   if (worst > 1e-3)
     throw Error(where, fmt::format("{}: base_R is not orthonormal (rows' dot products off by up to {:.3g}): its rows are "
                                    "the base's x, y, z in the input's axes",
                                    what, worst));
-  const double det = R(0, 0) * (R(1, 1) * R(2, 2) - R(1, 2) * R(2, 1)) - R(0, 1) * (R(1, 0) * R(2, 2) - R(1, 2) * R(2, 0)) +
-                     R(0, 2) * (R(1, 0) * R(2, 1) - R(1, 1) * R(2, 0));
+  const double det = R.determinant();
   const double want = what == "vr" ? 1.0 : -1.0;
   if (std::abs(det - want) > 1e-3)
     throw Error(where, fmt::format("{}: base_R has determinant {:.0f}; it must be {:+.0f} ({})", what, det, want,

@@ -63,10 +63,12 @@ class RecentFrames {
     std::unique_lock<std::mutex> l(mu_);
     wait_first(l, timeout_s, where);
     const Slot* best = nullptr;
-    for (const Slot& s : slots_)
-      if (s.number >= 0 && (!best || std::abs(s.stamp - target) < std::abs(best->stamp - target) ||
-                            (std::abs(s.stamp - target) == std::abs(best->stamp - target) && s.stamp < best->stamp)))
-        best = &s;
+    double best_gap = 0;
+    for (const Slot& s : slots_) {
+      const double gap = std::abs(s.stamp - target);
+      if (s.number < 0 || (best && (gap > best_gap || (gap == best_gap && s.stamp > best->stamp)))) continue;
+      best = &s, best_gap = gap;
+    }
     copy(*best, f, stamp);
     return newest_;
   }
