@@ -2,35 +2,20 @@
 """Assembles docs/results/sim-table1.md from the cells scripts/table1.sh wrote.
 
 Usage: scripts/table1_assemble.py RESULTS_DIR OUT.md
-Each cell is RESULTS_DIR/<task>/<scheme>/ with cell.json and eval/trials/<policy>/trial_*.json;
-RESULTS_DIR/README.md (the findings, by hand) is appended after the tables.
-Rows follow the paper's Table I (RISE, RISE-S, DQ-RISE-C, DQ-RISE w/o re-index, DQ-RISE);
-a missing cell is shown as "not run". Success rates come with 95% Wilson intervals.
+Each cell is RESULTS_DIR/<task>/<scheme>/ with cell.json, train_provenance.json, eval/provenance.json
+and eval/trials/<policy>/trial_*.json (or seed_<S>/eval/trials/... per training seed). The tables and
+comparisons are scripts/table1_stats.py's (from the trial files alone), one section for the test
+placements (seed >= 300000) and one for the validation placements (100000-299999) when cells have
+them; the Runs table lists each cell's training and evaluation binaries from its provenance files.
+RESULTS_DIR/PREFACE.md (by hand: protocol, caveats) goes before the tables and RESULTS_DIR/README.md
+(the findings, by hand) after them.
 """
-import glob
 import json
-import math
 import os
 import sys
 
 SCHEMES = [("raw", "RISE"), ("separate", "RISE-S"), ("classify", "DQ-RISE-C"),
            ("code_vq", "DQ-RISE w/o re-index"), ("code", "DQ-RISE")]
-# (cell folder, phases, heading): "<task>-human" cells were collected with --operator human.
-TASKS = [("pick_place", ["grasp", "place"], "pick_place (scripted operator: a clean hand)"),
-         ("pick_place-human", ["grasp", "place"], "pick_place, human hand (`--operator human`)"),
-         ("open_jar", ["hook", "open"], "open_jar (scripted operator)"),
-         ("open_jar-human", ["hook", "open"], "open_jar, human hand (`--operator human`)")]
-
-
-def wilson(k, n, z=1.959963984540054):
-    if n == 0:
-        return 0.0, 0.0
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
-
 
 def machine(m):
     cpu = m.get("cpu", "")
@@ -41,61 +26,77 @@ def machine(m):
     return f"{m.get('cpus')} cores ({cpu}{flags})" + (f", {threads} thread(s)" if threads else "")
 
 
-def cell_stats(cell_dir, phases):
-    trials = sorted(glob.glob(os.path.join(cell_dir, "eval", "trials", "*", "trial_*.json")))
-    if not trials:
-        return None
-    ok = {p: 0 for p in phases}
-    for t in trials:
-        j = json.load(open(t))
-        for ph in j.get("phases", []):
-            if ph.get("phase") in ok and ph.get("success"):
-                ok[ph["phase"]] += 1
-    return len(trials), ok
+def first_line(path, key="build"):
+    """The binary's describe line ("dq 0.1.0 (<git describe>[-dirty])") from a provenance file."""
+    try:
+        return json.load(open(path)).get(key, "").splitlines()[0]
+    except (OSError, ValueError, IndexError):
+        return ""
+
+
+def inputs(path):
+    try:
+        return {i.get("role"): i.get("sha256", "") for i in json.load(open(path)).get("inputs", [])}
+    except (OSError, ValueError):
+        return {}
+
+
+def binary(describe):
+    """`dq 0.1.0 (abc1234-dirty)` -> `abc1234-dirty`, the binary's own describe string."""
+    return describe.rsplit("(", 1)[-1].rstrip(")") if "(" in describe else (describe or "not recorded")
 
 
 def main():
     results, out = sys.argv[1], sys.argv[2]
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import table1_stats
     lines = ["# Table I in simulation", "",
              "Success rates of the paper's action schemes (Table I of the DQ-RISE paper) on the simulated",
-             "tasks, each policy evaluated over the same unseen placements. Built by",
-             "`scripts/table1.sh --assemble` from the cells under `docs/results/table1/`; each cell is",
-             "one `scripts/table1.sh --task T --scheme S` run (its `cell.json` has the commit, seeds,",
-             "wall times and machine). 95% Wilson intervals in brackets.", ""]
+             "tasks. Built by `scripts/table1.sh --assemble` from the cells under `docs/results/table1/`:",
+             "the tables and comparisons by `scripts/table1_stats.py` from the cells' trial files alone,",
+             "the Runs table from each cell's `train_provenance.json` and `eval/provenance.json` (the",
+             "binaries' own describe strings, `-dirty` when built from a tree with uncommitted changes) and",
+             "`cell.json` (wall times, machine). 95% Wilson intervals in brackets.", ""]
+    preface = os.path.join(results, "PREFACE.md")
+    if os.path.exists(preface):
+        lines += [open(preface).read().rstrip(), ""]
+    sections = [("test", "Test placements (seeds from 300000; nothing was tuned on them)"),
+                ("validation", "Old results: validation placements (seeds 100000–100019, the placements the "
+                               "sim recipe was tuned on), one training seed per cell")]
+    for which, heading in sections:
+        cells, rows = table1_stats.build(results, which)
+        if not cells:
+            continue
+        if which == "validation" and any(len(c.runs) > 1 for c in cells.values()):
+            heading = heading.replace(", one training seed per cell", "")
+        lines += [f"## {heading}", "",
+                  f"`scripts/table1_stats.py {results} --placements {which}`; the comparisons' Holm "
+                  "correction runs over this section's comparisons.", "",
+                  table1_stats.markdown(cells, rows), ""]
     facts = []
-    for task, phases, heading in TASKS:
-        header = "| Scheme | " + " | ".join(f"{task}: {p}" for p in phases) + " | Avg. |"
-        rows = [header, "|---|" + "---|" * (len(phases) + 1)]
-        any_cell = False
+    for task in sorted(os.listdir(results), key=table1_stats.task_key):
         for scheme, name in SCHEMES:
             d = os.path.join(results, task, scheme)
-            st = cell_stats(d, phases) if os.path.isdir(d) else None
-            if st is None:
-                rows.append(f"| {name} | " + " | ".join("not run" for _ in phases) + " | |")
-                continue
-            any_cell = True
-            n, ok = st
-            cells, rates = [], []
-            for p in phases:
-                lo, hi = wilson(ok[p], n)
-                rates.append(ok[p] / n)
-                cells.append(f"{100 * ok[p] / n:.0f}% ({ok[p]}/{n}) [{100 * lo:.0f}–{100 * hi:.0f}%]")
-            rows.append(f"| {name} | " + " | ".join(cells) + f" | {100 * sum(rates) / len(rates):.1f}% |")
             cj = os.path.join(d, "cell.json")
-            if os.path.exists(cj):
-                c = json.load(open(cj))
-                s = c.get("seconds", {})
-                facts.append(f"| {task} | {name} | `{c.get('commit', '')[:10]}`{' (dirty)' if c.get('tree_dirty') else ''} | "
-                             f"{s.get('train')} s | {s.get('evaluate')} s | {machine(c.get('machine', {}))} | `{c.get('command')}` |")
-        if not any_cell and task.endswith("-human"):
-            continue  # the human-hand variants appear once they have a cell
-        lines.append(f"## {heading}")
-        lines.append("")
-        lines += rows if any_cell else [f"No cell of {task} has been run yet."]
-        lines.append("")
+            if not os.path.exists(cj):
+                continue
+            c = json.load(open(cj))
+            s = c.get("seconds", {})
+            tp, ep = os.path.join(d, "train_provenance.json"), os.path.join(d, "eval", "provenance.json")
+            tb, eb = binary(first_line(tp)), binary(first_line(ep))
+            ins = inputs(tp)
+            data = ins.get("dataset", "")[:8] or "—"
+            quant = ins.get("quantizer", "")[:8] or "—"
+            facts.append(f"| {task} | {name} | `{tb}` | `{eb}` | `{data}` | `{quant}` | "
+                         f"{s.get('train')} s | {s.get('evaluate')} s | {machine(c.get('machine', {}))} | `{c.get('command')}` |")
     if facts:
-        lines += ["## Runs", "", "| Task | Scheme | Commit | Train | Evaluate | Machine | Command |",
-                  "|---|---|---|---|---|---|---|"] + facts + [""]
+        lines += ["## Runs", "",
+                  "Binaries as their own `dq --version` recorded them in the provenance files (not the",
+                  "checkout's HEAD); dataset and quantizer: the first 8 hex digits of the SHA-256 that",
+                  "`dq train` recorded for its inputs (a `code_vq` cell's quantizer folder is re-indexed in VQ",
+                  "order, so its digest differs from the `code` cell's even for one k-means model).", "",
+                  "| Task | Scheme | Training binary | Evaluation binary | Dataset | Quantizer | Train | Evaluate | Machine | Command |",
+                  "|---|---|---|---|---|---|---|---|---|---|"] + facts + [""]
     # What the numbers mean (written by hand, kept beside the cells): RESULTS_DIR/README.md.
     notes = os.path.join(results, "README.md")
     if os.path.exists(notes):
