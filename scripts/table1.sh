@@ -4,8 +4,11 @@
 # A cell: collect 50 scripted demonstrations (seeds 0-49; deterministic), quantize and re-index
 # their hand states (seed 0), train the scheme with the sim recipe (trainers/configs/sim.yaml,
 # one process), evaluate it over 20 placements never seen in the demonstrations (seeds
-# 100000-100019), and write the cell's trial JSONs, summary, timings and provenance to
-# docs/results/table1/<task>/<scheme>/. The data and run folders stay under --work (not in git).
+# 100000-100019, the default), and write the cell's trial JSONs, summary, timings and provenance to
+# docs/results/table1/<task>/<scheme>/. Seeds 100000-100019 are the *validation* placements: the sim
+# recipe was tuned on them (issue 28). Table I's test placements are 50 trials from seed 300000
+# (--seed-start 300000 --trials 50), which nothing may be tuned on; scripts/table1_stats.py
+# reports the two sets apart (--placements). The data and run folders stay under --work (not in git).
 # Collection and quantization are shared by the cells of a task and kept between runs; a cell
 # whose results exist is skipped (delete its folder to redo it). --assemble builds
 # docs/results/sim-table1.md from whatever cells are there, so the table grows a part at a time.
@@ -21,6 +24,7 @@
 #   --results DIR   where the cells go                       [docs/results/table1]
 #   --jobs N        parallel evaluation processes            [2]
 #   --trials N      evaluation trials                        [20]
+#   --seed-start N  first evaluation placement seed          [100000: validation; test: 300000]
 #   --operator O    scripted (a clean hand; the default) | human (a person's glove: per-finger
 #                   lag, noise, glitches, distinct grasp styles, a regrasp; dq collect --help).
 #                   | gesture (the hand through five keyed gestures chosen at collection time,
@@ -31,7 +35,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DQ="${DQ:-build/cli/dq}"
-task="" scheme="" work=out/table1 results=docs/results/table1 jobs=2 trials=20 all=0 assemble=0 operator=scripted
+task="" scheme="" work=out/table1 results=docs/results/table1 jobs=2 trials=20 seed_start=100000 all=0 assemble=0 operator=scripted
 sets=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -41,11 +45,12 @@ while [ $# -gt 0 ]; do
     --results) results="$2"; shift 2 ;;
     --jobs) jobs="$2"; shift 2 ;;
     --trials) trials="$2"; shift 2 ;;
+    --seed-start) seed_start="$2"; shift 2 ;;
     --set) sets+=(--set "$2"); shift 2 ;;
     --operator) operator="$2"; shift 2 ;;
     --all) all=1; shift ;;
     --assemble) assemble=1; shift ;;
-    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,34p' "$0"; exit 0 ;;
     *) echo "table1: error: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -55,6 +60,7 @@ if [ "$assemble" = 1 ]; then
 fi
 [ -x "$DQ" ] || { echo "table1: error: $DQ: not built (run scripts/build.sh)" >&2; exit 1; }
 
+case "$seed_start$trials" in *[!0-9]*) echo "table1: error: --seed-start and --trials take whole numbers" >&2; exit 2 ;; esac
 case "$operator" in scripted|human|gesture) ;; *) echo "table1: error: --operator $operator: scripted, human or gesture" >&2; exit 2 ;; esac
 # The cell's task key: the task, or <task>-human / <task>-gesture for another operator.
 key_of() { if [ "$operator" = scripted ]; then echo "$1"; else echo "$1-$operator"; fi; }
@@ -126,12 +132,12 @@ run_cell() {
   fi
   touch "$run/done"
   local t1; t1=$(now)
-  echo "== [$t/$s] evaluate over $trials unseen placements"
+  echo "== [$t/$s] evaluate over $trials placements from seed $seed_start"
   mkdir -p "$cell"
   cat > "$cell/protocol.yaml" <<YAML
 task: $t
 trials: $trials
-seed_start: 100000     # placements never seen in the demonstrations (seeds 0-49)
+seed_start: $seed_start     # placements never seen in the demonstrations (seeds 0-49); 100000-: validation, 300000-: test
 phases: $(phases_of "$t")
 max_steps: 300
 policies:
@@ -166,7 +172,7 @@ describe = binary[0].rsplit("(", 1)[-1].rstrip(")") if binary and "(" in binary[
 dirty = describe.endswith("-dirty")
 rev = describe[:-len("-dirty")] if dirty else describe
 commit = subprocess.run(["git", "rev-parse", "--verify", "-q", rev + "^{commit}"], capture_output=True, text=True).stdout.strip() or rev or None
-cell = {"task": "$t", "scheme": "$s", "operator": "$operator", "name": "$name", "trials": $trials, "eval_seed_start": 100000,
+cell = {"task": "$t", "scheme": "$s", "operator": "$operator", "name": "$name", "trials": $trials, "eval_seed_start": $seed_start,
         "demo_seeds": "0-49", "quantizer_seed": 0, "train_seed": 233, "config": "sim",
         "overrides": "${sets[*]:-}".split(), "commit": commit, "tree_dirty": dirty, "dq_version": binary[0] if binary else None,
         "seconds": {"collect": sec("$d/collect_seconds"), "quantize": sec("$d/quantize_seconds"),
