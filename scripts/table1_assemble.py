@@ -6,7 +6,9 @@ Each cell is RESULTS_DIR/<task>/<scheme>/ with cell.json, train_provenance.json,
 and eval/trials/<policy>/trial_*.json (or seed_<S>/eval/trials/... per training seed). The tables and
 comparisons are scripts/table1_stats.py's (from the trial files alone), one section for the test
 placements (seed >= 300000) and one for the validation placements (100000-299999) when cells have
-them; the Runs table lists each cell's training and evaluation binaries from its provenance files.
+them; the Runs table lists each cell's training and evaluation binaries from its provenance files. The
+sections' tables are also written as CSV beside OUT.md (OUT-<placements>-cells.csv and
+OUT-<placements>-comparisons.csv).
 RESULTS_DIR/PREFACE.md (by hand: protocol, caveats) goes before the tables and RESULTS_DIR/README.md
 (the findings, by hand) after them.
 """
@@ -46,6 +48,44 @@ def binary(describe):
     return describe.rsplit("(", 1)[-1].rstrip(")") if "(" in describe else (describe or "not recorded")
 
 
+def like_for_like(results):
+    """Per task: whether its cells share one training binary, one evaluation binary and one dataset,
+    and which binaries were built from a dirty tree (from the provenance files)."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import table1_stats
+    out = ["**Like for like?** From the provenance files: a task's cells should share one dataset and "
+           "one clean binary (the quantizers are listed in the table above).", ""]
+    for task in sorted(os.listdir(results), key=table1_stats.task_key):
+        seen = {"training binary": {}, "evaluation binary": {}, "dataset": {}}
+        plural = {"training binary": "training binaries", "evaluation binary": "evaluation binaries",
+                  "dataset": "datasets"}
+        dirty, cells = [], 0
+        for scheme, name in SCHEMES:
+            d = os.path.join(results, task, scheme)
+            tp, ep = os.path.join(d, "train_provenance.json"), os.path.join(d, "eval", "provenance.json")
+            if not os.path.exists(tp):
+                continue
+            tb, eb = binary(first_line(tp)), binary(first_line(ep))
+            cells += 1
+            for key, val in (("training binary", tb), ("evaluation binary", eb),
+                             ("dataset", inputs(tp).get("dataset", "")[:8] or "not recorded")):
+                seen[key].setdefault(val, []).append(name)
+            dirty += [f"{name} ({b})" for b in {tb, eb} if b.endswith("-dirty")]
+        if cells < 2:
+            continue  # nothing to compare
+        parts = []
+        for key, vals in seen.items():
+            if len(vals) == 1:
+                parts.append(f"one {key} (`{next(iter(vals))}`)")
+            else:
+                parts.append(f"{len(vals)} {plural[key]} (" + "; ".join(
+                    f"`{v}`: {', '.join(n)}" for v, n in vals.items()) + ")")
+        if dirty:
+            parts.append("built from a dirty tree: " + ", ".join(sorted(dirty)))
+        out.append(f"- `{task}`: " + "; ".join(parts) + ".")
+    return out
+
+
 def main():
     results, out = sys.argv[1], sys.argv[2]
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -69,9 +109,12 @@ def main():
             continue
         if which == "validation" and any(len(c.runs) > 1 for c in cells.values()):
             heading = heading.replace(", one training seed per cell", "")
+        prefix = os.path.splitext(out)[0] + f"-{which}-"
+        table1_stats.write_csv(prefix, cells, rows)
         lines += [f"## {heading}", "",
                   f"`scripts/table1_stats.py {results} --placements {which}`; the comparisons' Holm "
-                  "correction runs over this section's comparisons.", "",
+                  "correction runs over this section's comparisons. As CSV: "
+                  f"`{os.path.basename(prefix)}cells.csv`, `{os.path.basename(prefix)}comparisons.csv`.", "",
                   table1_stats.markdown(cells, rows), ""]
     facts = []
     for task in sorted(os.listdir(results), key=table1_stats.task_key):
@@ -97,6 +140,7 @@ def main():
                   "order, so its digest differs from the `code` cell's even for one k-means model).", "",
                   "| Task | Scheme | Training binary | Evaluation binary | Dataset | Quantizer | Train | Evaluate | Machine | Command |",
                   "|---|---|---|---|---|---|---|---|---|---|"] + facts + [""]
+        lines += like_for_like(results) + [""]
     # What the numbers mean (written by hand, kept beside the cells): RESULTS_DIR/README.md.
     notes = os.path.join(results, "README.md")
     if os.path.exists(notes):

@@ -310,7 +310,7 @@ def fmt_p(p):
     if p >= 0.9995:
         return "1"
     if p >= 0.001:
-        return f"{p:.3f}"
+        return f"{p:.2g}"
     return f"{p:.1e}"
 
 
