@@ -188,7 +188,10 @@ def load_cell(cell_dir, keep):
         files = glob.glob(os.path.join(sd, "eval", "trials", "*", "trial_*.json"))
         if files:
             t, ph = read_trials(files, keep)
-            runs[os.path.basename(sd)[len("seed_"):]] = t
+            label = os.path.basename(sd)[len("seed_"):]
+            if label in runs:  # the cell's own eval/ has the same training seed: keep both apart
+                label += " (seed_ folder)"
+            runs[label] = t
             phases += [p for p in ph if p not in phases]
     runs = {k: v for k, v in runs.items() if v}
     return (runs, phases) if runs else None
