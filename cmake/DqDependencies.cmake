@@ -17,6 +17,10 @@ dq_require(Eigen3_FOUND libeigen3-dev)
 find_package(ZLIB QUIET)
 dq_require(ZLIB_FOUND zlib1g-dev)
 
+# SHA-256 (core/hash.h) through libcrypto.
+find_package(OpenSSL QUIET COMPONENTS Crypto)
+dq_require(OpenSSL_FOUND libssl-dev)
+
 find_package(PNG QUIET)
 dq_require(PNG_FOUND libpng-dev)
 

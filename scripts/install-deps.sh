@@ -22,6 +22,8 @@ PACKAGES=(
   libboost-dev
   # images and compression
   libpng-dev zlib1g-dev
+  # SHA-256 (libcrypto)
+  libssl-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3 python3-numpy python3-pil
   # the teleop page's test runs its JavaScript in a real browser (headless)

@@ -1,4 +1,5 @@
-// dq/core: content hashes. SHA-256 for provenance (what a result was derived from),
+// dq/core: content hashes. SHA-256 for provenance (what a result was derived from), computed
+// by OpenSSL (libcrypto's EVP interface, SHA-NI/AVX2 code paths where the CPU has them);
 // CRC-32 (zlib's polynomial, as Python's zlib.crc32) for record integrity.
 #pragma once
 #include <array>
@@ -9,20 +10,22 @@
 
 namespace dq {
 
+// Incremental SHA-256. Movable, not copyable; digest()/hex() finalise (no update after).
 class Sha256 {
  public:
   Sha256();
+  ~Sha256();
+  Sha256(Sha256&& o) noexcept;
+  Sha256& operator=(Sha256&& o) noexcept;
+  Sha256(const Sha256&) = delete;
+  Sha256& operator=(const Sha256&) = delete;
   void update(const void* data, size_t n);
   void update(std::string_view s) { update(s.data(), s.size()); }
   std::array<uint8_t, 32> digest();  // finalises
   std::string hex();                 // finalises; lowercase hex
 
  private:
-  void block(const uint8_t* p);
-  uint32_t h_[8];
-  uint8_t buf_[64];
-  size_t buf_len_ = 0;
-  uint64_t total_ = 0;
+  void* ctx_;  // EVP_MD_CTX*, kept out of this header
 };
 
 std::string sha256_hex(std::string_view data);

@@ -2,6 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdio>
+#include <string>
+
+#include "core/error.h"
+
 namespace dq {
 namespace {
 
@@ -15,6 +21,35 @@ TEST(Sha256, KnownVectors) {
   std::string a(1000, 'a');
   for (int i = 0; i < 1000; ++i) h.update(a);
   EXPECT_EQ(h.hex(), "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+}
+
+// Chunking does not change the digest (updates of every size from 0 to 200 bytes over a 1 MB
+// message), a moved hasher carries its state, and the file hash equals the string hash.
+TEST(Sha256, ChunkedMovedAndFileAgree) {
+  std::string msg;
+  for (int i = 0; i < (1 << 20); ++i) msg += static_cast<char>((i * 131) ^ (i >> 7));
+  const std::string whole = sha256_hex(msg);
+  Sha256 h;
+  size_t at = 0;
+  for (size_t step = 0; at < msg.size(); step = (step + 1) % 201) {
+    size_t n = std::min(step, msg.size() - at);
+    h.update(msg.data() + at, n);
+    at += n;
+  }
+  Sha256 moved(std::move(h));
+  EXPECT_EQ(moved.hex(), whole);
+  // python3 -c "import hashlib;print(hashlib.sha256(b'a'*1000000).hexdigest())"
+  std::string path = ::testing::TempDir() + "/dq_sha256_test.bin";
+  {
+    std::FILE* f = std::fopen(path.c_str(), "wb");
+    ASSERT_TRUE(f);
+    std::string a(1000000, 'a');
+    std::fwrite(a.data(), 1, a.size(), f);
+    std::fclose(f);
+  }
+  EXPECT_EQ(sha256_file(path), "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+  std::remove(path.c_str());
+  EXPECT_THROW(sha256_file(path), Error);
 }
 
 TEST(Crc32, MatchesZlibReference) {
