@@ -13,6 +13,7 @@
 #include "cli/rig_args.h"
 #include "cli/command.h"
 #include "cli/video.h"
+#include "core/comm.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/hash.h"
@@ -25,6 +26,7 @@
 #include "deploy/protocol.h"
 #include "deploy/rollout_record.h"
 #include "deploy/trial_plot.h"
+#include "deploy/trial_split.h"
 
 namespace dq::cli {
 namespace {
@@ -34,6 +36,8 @@ using nlohmann::json;
 
 struct Opts {
   std::string protocol, out, record, calib, rig;
+  std::string shard;                 // --shard K/N (empty: every trial)
+  std::vector<std::string> merge;    // --merge SHARD_DIR...: join shards, run nothing
   std::optional<hw::Rig> real_rig;  // --rig with backend: real (trials on the rig, scored by the operator)
   std::optional<hw::SafetySpec> safety;  // the rig's (--rig)
   int jobs = 1;
@@ -330,6 +334,53 @@ std::vector<PolicyPlan> plan_policies(const deploy::Protocol& p, const Opts& o) 
   return plans;
 }
 
+// results.md / results.csv from the trial files in OUT (with a line per missing trial count).
+void write_table(const deploy::Protocol& p, const Opts& o) {
+  auto results = deploy::read_trials(o.out, p);
+  const size_t want = deploy::all_trials(p).size();
+  if (results.size() < want)
+    log::warn("{}: {} of {} trials have no result yet; the table counts the {} that do", o.out, want - results.size(), want,
+              results.size());
+  auto s = deploy::summarize(p, results);
+  std::string md = "# " + p.task + ": " + std::to_string(p.trials) + " trials per policy\n\n" + deploy::summary_markdown(s, p.task);
+  md += failed_trials_markdown(results, o);
+  fs::atomic_write(stdfs::path(o.out) / "results.md", md);
+  fs::atomic_write(stdfs::path(o.out) / "results.csv", deploy::summary_csv(s));
+  std::printf("%s", md.c_str());
+}
+
+// Under mpirun: every rank's trial files (their text) reach rank 0, which writes those it does
+// not have, so the ranks need no shared file system. (Videos, plots and --record episodes stay
+// where the rank that ran the trial wrote them.)
+void collect_ranks_trials(const Comm& comm, const Opts& o, const std::vector<std::pair<std::string, int>>& written) {
+  json mine = json::array();
+  if (comm.rank() != 0)
+    for (const auto& [policy, trial] : written)
+      mine.push_back({{"policy", policy}, {"trial", trial}, {"text", fs::read_file(deploy::trial_path(o.out, policy, trial))}});
+  const auto all = comm.gather(mine.dump());
+  for (size_t r = 1; r < all.size(); ++r)
+    for (const auto& t : json::parse(all[r])) {
+      const stdfs::path f = deploy::trial_path(o.out, t.at("policy").get<std::string>(), t.at("trial").get<int>());
+      const std::string text = t.at("text").get<std::string>();
+      if (stdfs::exists(f) && fs::read_file(f) == text) continue;  // a shared file system: already there
+      fs::make_dirs(f.parent_path());
+      fs::atomic_write(f, text);
+    }
+}
+
+// dq eval --merge: the shards' trial files joined into OUT, then the table; no trial runs.
+int run_merge(const deploy::Protocol& p, const Opts& o) {
+  fs::make_dirs(o.out);
+  std::vector<stdfs::path> shards(o.merge.begin(), o.merge.end());
+  const int copied = deploy::merge_trials(o.out, shards, p);
+  std::vector<InputRecord> inputs = {{"protocol", o.protocol, sha256_file(o.protocol)}};
+  for (const auto& sh : shards) inputs.push_back({"shard", sh.string(), ""});
+  write_provenance(o.out, inputs, {{"merged_trials", copied}});
+  log::info("merged {} trial files from {} shard folders into {}", copied, shards.size(), o.out);
+  write_table(p, o);
+  return 0;
+}
+
 int run_eval(const Opts& o) {
   auto p = deploy::load_protocol(o.protocol);
   if (p.backend != "sim" && p.backend != "real")
@@ -339,20 +390,53 @@ int run_eval(const Opts& o) {
   if (o.jobs < 1) throw UsageError("--jobs must be >= 1");
   if (o.real_rig && o.jobs > 1) throw UsageError("--jobs: trials on a real rig run one at a time");
   if (o.width < 0 || o.height < 0) throw UsageError("--width / --height must be positive");
+  if (!o.merge.empty()) {
+    if (!o.shard.empty()) throw UsageError("--merge joins shards; it takes no --shard");
+    return run_merge(p, o);
+  }
+  const deploy::Shard shard = o.shard.empty() ? deploy::Shard{} : deploy::parse_shard(o.shard);
+  // Under mpirun the ranks share the missing trials; rank 0 writes the run's files and the table.
+  const Comm& comm = Comm::world();
+  const bool distributed = comm.distributed(), writer = comm.rank() == 0;
+  if (distributed) {
+    if (o.jobs > 1) throw UsageError("--jobs with mpirun: the ranks are the parallel processes (use -np)");
+    if (o.real_rig) throw UsageError("mpirun: trials on a real rig run one at a time");
+    if (!shard.all()) throw UsageError("--shard with mpirun: use one or the other");
+    if (!writer) log::set_level(log::Level::kQuiet);
+  }
   for (const auto& pol : p.policies)
     if (!stdfs::exists(stdfs::path(pol.ckpt) / "run.json")) throw Error(pol.ckpt, "policy '" + pol.name + "': not a dq train run");
   const auto plans = plan_policies(p, o);
-  fs::make_dirs(o.out);
   std::vector<InputRecord> inputs = {{"protocol", o.protocol, sha256_file(o.protocol)}};
   for (const auto& pol : p.policies)
     inputs.push_back({"checkpoint", pol.ckpt, sha256_file((stdfs::path(pol.ckpt) / "policy.safetensors").string()), {{"name", pol.name}}});
-  write_provenance(o.out, inputs);
-  auto done = deploy::read_trials(o.out, p);
+  // What is left to run: this shard's trials (all of them without --shard) whose file is
+  // missing, as rank 0 sees the output folder; every rank then takes its share of that list.
   std::vector<std::pair<int, int>> todo;  // (policy index, trial)
-  for (size_t k = 0; k < p.policies.size(); ++k)
-    for (int t = 0; t < p.trials; ++t)
-      if (!stdfs::exists(deploy::trial_path(o.out, p.policies[k].name, t))) todo.push_back({static_cast<int>(k), t});
-  if (!done.empty()) log::info("resuming: {} trials done, {} to run", done.size(), todo.size());
+  size_t mine_total = 0;
+  {
+    std::string list;
+    if (writer) {
+      fs::make_dirs(o.out);
+      write_provenance(o.out, inputs, shard.all() ? json::object() : json{{"shard", o.shard}});
+      const auto share = deploy::take_share(deploy::all_trials(p), shard.index, shard.count);
+      mine_total = share.size();
+      json l = json::array();
+      for (const auto& [k, t] : share)
+        if (!stdfs::exists(deploy::trial_path(o.out, p.policies[k].name, t))) l.push_back({k, t});
+      if (l.size() < share.size()) log::info("resuming: {} trials done, {} to run", share.size() - l.size(), l.size());
+      list = l.dump();
+    }
+    comm.broadcast(list);
+    for (const auto& kt : json::parse(list)) todo.push_back({kt[0].get<int>(), kt[1].get<int>()});
+  }
+  if (distributed) {
+    fs::make_dirs(o.out);
+    todo = deploy::take_share(todo, comm.rank(), comm.size());
+    log::info("{} ranks: rank 0 runs {} trials (progress below), the others theirs", comm.size(), todo.size());
+  }
+  std::vector<std::pair<std::string, int>> mine_written;  // (policy, trial) this process wrote
+  const auto done = writer ? deploy::read_trials(o.out, p) : std::vector<deploy::TrialResult>{};
   // Trials recorded with other DDIM steps or cameras would be mixed into one table row.
   for (size_t k = 0; k < p.policies.size() && !todo.empty(); ++k)
     for (const auto& r : done) {
@@ -413,6 +497,7 @@ int run_eval(const Opts& o) {
     for (size_t i = 0; i < todo.size(); ++i) {
       auto [k, t] = todo[i];
       deploy::write_trial(o.out, run_trial(p, p.policies[k], plans[k], t, o, first[i]));
+      mine_written.push_back({p.policies[k].name, t});
       prog.advance();
     }
   } else {
@@ -427,6 +512,8 @@ int run_eval(const Opts& o) {
     if (failed) throw Error(o.out, fmt::format("{} worker processes failed; rerun to resume the missing trials", failed));
   }
   prog.finish();
+  if (distributed) collect_ranks_trials(comm, o, mine_written);
+  if (!writer) return 0;
   if (!o.record.empty())
     for (size_t k = 0; k < p.policies.size(); ++k) {
       const stdfs::path ds = stdfs::path(o.record) / p.policies[k].name;
@@ -434,13 +521,13 @@ int run_eval(const Opts& o) {
       episode::Dataset::write_index(ds);
       write_provenance(ds.string(), {inputs[0], inputs[k + 1]}, {{"policy", p.policies[k].name}});
     }
-  auto results = deploy::read_trials(o.out, p);
-  auto s = deploy::summarize(p, results);
-  std::string md = "# " + p.task + ": " + std::to_string(p.trials) + " trials per policy\n\n" + deploy::summary_markdown(s, p.task);
-  md += failed_trials_markdown(results, o);
-  fs::atomic_write(stdfs::path(o.out) / "results.md", md);
-  fs::atomic_write(stdfs::path(o.out) / "results.csv", deploy::summary_csv(s));
-  std::printf("%s", md.c_str());
+  if (!shard.all()) {
+    log::info("shard {}/{}: {} of the protocol's {} trials are this shard's; join the shards with dq eval {} --out DIR --merge "
+              "SHARD_DIRS...",
+              shard.index, shard.count, mine_total, deploy::all_trials(p).size(), o.protocol);
+    return 0;
+  }
+  write_table(p, o);
   return 0;
 }
 
@@ -467,8 +554,15 @@ CommandSpec spec() {
           "resumes), the policy runs for max_steps ticks (Ctrl-C ends the trial early, the arm stopped),\n"
           "and the operator answers y/n per phase on stdin; the trial JSONs and the table are the same.\n"
           "A rig with a VR controller (vr: webxr) runs every trial hold-to-run: the arm moves only while\n"
-          "the controller's trigger is held (paused ticks count toward max_steps).",
+          "the controller's trigger is held (paused ticks count toward max_steps).\n"
+          "Across processes and machines: under mpirun the ranks share the missing trials and rank 0\n"
+          "collects every rank's trial files (over MPI: no shared file system needed for the table) and\n"
+          "writes the table; --shard K/N runs one share of a job array and --merge joins the shards'\n"
+          "folders. One process, N ranks and N shards write the same trial files.",
           {"dq eval protocols/pick_place.yaml --out out/eval --jobs 2",
+           "mpirun -np 4 dq eval protocols/pick_place.yaml --out out/eval",
+           "dq eval protocols/pick_place.yaml --out out/eval_$SLURM_ARRAY_TASK_ID --shard $SLURM_ARRAY_TASK_ID/8  "
+           "# then: dq eval protocols/pick_place.yaml --out out/eval --merge out/eval_*",
            "dq eval protocols/pick_place.yaml --out out/eval --record out/eval_rollouts --video --inference-steps 8"},
           [](CLI::App& app) {
             auto o = std::make_shared<Opts>();
@@ -485,6 +579,13 @@ CommandSpec spec() {
                            "Rig description (rig.yaml): its calibration is the default --calib; with backend: real the "
                            "trials run on the rig, one at a time, and the operator scores each phase (y/n)");
             app.add_option("--record", o->record, "Save every trial as an episode under DIR/<policy>/ (one dataset per policy)");
+            app.add_option("--shard", o->shard,
+                           "K/N: run only shard K (0-based) of N of the protocol's trials, for job arrays (Slurm, GNU "
+                           "parallel); no table is written; join the shards' folders with --merge");
+            app.add_option("--merge", o->merge,
+                           "Shard output folders to join into --out (their trial files, videos and plots); runs no trial, "
+                           "writes results.md / results.csv")
+                ->expected(1, -1);
             app.add_flag("--video", o->video, "Write a video (MP4, or PNG strip) and a plot per trial under OUT/videos/<policy>/");
             auto* steps = app.add_option("--inference-steps", o->inference_steps,
                                          "DDIM steps per prediction for every policy (overrides the protocol's "
@@ -497,7 +598,17 @@ CommandSpec spec() {
                 if (rig.backend == "real") o->real_rig = rig;
                 o->safety = rig.safety;
               }
-              return run_eval(*o);
+              // Under mpirun an error on one rank would leave the others waiting in a collective
+              // call: report it with the rank and end the whole job.
+              const Comm& comm = Comm::world();
+              try {
+                return run_eval(*o);
+              } catch (const std::exception& e) {
+                if (!comm.distributed()) throw;
+                std::fprintf(stderr, "%s: error: rank %d of %d: %s\n", log::prefix().c_str(), comm.rank(), comm.size(), e.what());
+                std::fflush(stderr);
+                comm.abort(1);
+              }
             };
           }};
 }

@@ -15,28 +15,10 @@
 // Without an MPI launcher (no OMPI_COMM_WORLD_SIZE / PMI_SIZE / PMIX_RANK in the environment)
 // MPI is never initialised and the world is this one process.
 #pragma once
-#include <cstdint>
+#include "core/comm.h"
 
 namespace dq::trainers {
 
-class Comm {
- public:
-  // The job's processes; MPI is initialised on the first call when under a launcher.
-  static Comm& world();
-  int rank() const { return rank_; }
-  int size() const { return size_; }
-  bool distributed() const { return size_ > 1; }
-  // Element-wise sums over all ranks, in place (MPI_Allreduce); no-ops for one process.
-  void sum(double* data, int64_t n) const;
-  void sum(float* data, int64_t n) const;
-  void barrier() const;
-  // Ends every rank of the job (after an error on one rank, so the others do not wait forever).
-  [[noreturn]] void abort(int code) const;
-
- private:
-  Comm();
-  int rank_ = 0, size_ = 1;
-  bool mpi_ = false;
-};
+using dq::Comm;  // lib/core/comm.h: the job's processes (moved there so deploy/ can use it)
 
 }  // namespace dq::trainers

@@ -21,3 +21,8 @@ target_sources(test_deploy_train_replay PRIVATE ${PROJECT_SOURCE_DIR}/tests/test
 # Recorded demonstrations replayed through the deploy path complete their task.
 dq_add_test(deploy oracle LIBS dq_cli TIMEOUT 600)
 target_sources(test_deploy_oracle PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+# dq eval under mpirun, as shards joined by --merge, and as one process: the same trial files.
+dq_add_test(deploy eval_split LIBS dq_cli TIMEOUT 600)
+target_sources(test_deploy_eval_split PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc ${CMAKE_CURRENT_SOURCE_DIR}/tiny_run.cc)
+target_compile_definitions(test_deploy_eval_split PRIVATE DQ_BIN="$<TARGET_FILE:dq>" DQ_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+add_dependencies(test_deploy_eval_split dq)

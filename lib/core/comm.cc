@@ -1,7 +1,8 @@
-#include "trainers/data_parallel.h"
+#include "core/comm.h"
 
 #include <cstdlib>
 #include <limits>
+#include <numeric>
 
 #include <mpi.h>
 
@@ -9,7 +10,7 @@
 
 #include "core/error.h"
 
-namespace dq::trainers {
+namespace dq {
 namespace {
 
 bool under_launcher() {
@@ -74,9 +75,40 @@ void Comm::sum(float* data, int64_t n) const {
 void Comm::barrier() const {
   if (distributed()) check(MPI_Barrier(MPI_COMM_WORLD), "barrier");
 }
+void Comm::broadcast(std::string& s) const {
+  if (!distributed()) return;
+  int64_t n = static_cast<int64_t>(s.size());
+  check(MPI_Bcast(&n, 1, MPI_INT64_T, 0, MPI_COMM_WORLD), "broadcast");
+  if (n < 0 || n > std::numeric_limits<int>::max()) throw Error(fmt::format("MPI broadcast: {} bytes", n));
+  s.resize(static_cast<size_t>(n));
+  if (n) check(MPI_Bcast(s.data(), static_cast<int>(n), MPI_CHAR, 0, MPI_COMM_WORLD), "broadcast");
+}
+
+std::vector<std::string> Comm::gather(const std::string& mine) const {
+  if (!distributed()) return {mine};
+  if (mine.size() > static_cast<size_t>(std::numeric_limits<int>::max()))
+    throw Error(fmt::format("MPI gather: {} bytes from rank {}", mine.size(), rank_));
+  int n = static_cast<int>(mine.size());
+  std::vector<int> sizes(rank_ == 0 ? size_ : 0);
+  check(MPI_Gather(&n, 1, MPI_INT, sizes.data(), 1, MPI_INT, 0, MPI_COMM_WORLD), "gather");
+  std::vector<int> offsets(sizes.size(), 0);
+  int64_t total = 0;
+  for (size_t r = 0; r < sizes.size(); ++r) {
+    offsets[r] = static_cast<int>(total);
+    total += sizes[r];
+  }
+  if (total > std::numeric_limits<int>::max()) throw Error(fmt::format("MPI gather: {} bytes in all", total));
+  std::string all(static_cast<size_t>(total), '\0');
+  check(MPI_Gatherv(mine.data(), n, MPI_CHAR, all.data(), sizes.data(), offsets.data(), MPI_CHAR, 0, MPI_COMM_WORLD),
+        "gather");
+  std::vector<std::string> out;
+  for (size_t r = 0; r < sizes.size(); ++r) out.push_back(all.substr(static_cast<size_t>(offsets[r]), static_cast<size_t>(sizes[r])));
+  return out;
+}
+
 void Comm::abort(int code) const {
   if (mpi_) MPI_Abort(MPI_COMM_WORLD, code);
   std::exit(code);
 }
 
-}  // namespace dq::trainers
+}  // namespace dq
