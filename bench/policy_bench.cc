@@ -11,11 +11,15 @@
 
 #include <array>
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <ctime>
+#include <memory>
 #include <set>
 
 #include <Eigen/Core>
 
+#include "autograd/profile.h"
 #include "core/parallel.h"
 #include "optim/optim.h"
 #include "policy/policy.h"
@@ -213,8 +217,14 @@ void run_train(benchmark::State& state, const PolicyConfig& cfg, bool sim = fals
   };
   LossTerms warm = step();  // warm the buffer pool
   Peak peak = gemm_peak();
+  // DQ_BENCH_PROFILE=1: per-op and per-stage times of the timed steps on stderr.
+  std::unique_ptr<ag::Profile> prof;
+  if (std::getenv("DQ_BENCH_PROFILE")) prof = std::make_unique<ag::Profile>();
   Clock clk;
-  for (auto _ : state) benchmark::DoNotOptimize(step().arm);
+  for (auto _ : state) {
+    ag::ProfileStage st("step");
+    benchmark::DoNotOptimize(step().arm);
+  }
   double wall = clk.wall() / state.iterations(), cpu = clk.cpu_used() / state.iterations();
   double flops = 3 * forward_flops(cfg, batch.clouds, 1);  // forward + backward ≈ 3x forward
   int th = num_threads();
@@ -231,6 +241,7 @@ void run_train(benchmark::State& state, const PolicyConfig& cfg, bool sim = fals
   state.counters["voxels"] = static_cast<double>(batch.clouds[0].size());
   state.counters["tokens"] = static_cast<double>(warm.tokens) / B;
   state.counters["dropped_sites"] = static_cast<double>(warm.dropped_sites) / B;
+  if (prof) std::fprintf(stderr, "\n%s\n", prof->markdown(state.iterations()).c_str());
 }
 
 void BM_TrainSmall(benchmark::State& s) { run_train(s, PolicyConfig::small()); }

@@ -81,6 +81,9 @@ CommandSpec spec() {
             app.add_option("--lr", o->lr, "Shortcut for --set train.lr=X");
             app.add_flag("--print-config", o->print_config, "Print the resolved configuration and exit");
             app.add_option("--stop-after", o->t.stop_after_epochs, "Stop (checkpointed) after N epochs of this process; --resume continues");
+            app.add_flag("--profile", o->t.profile,
+                         "Time every op (forward, backward) and stage (data, forward, backward, optimiser) of every step; "
+                         "writes RUN/profile.md");
             return [o] { return run_train(*o); };
           }};
 }

@@ -5,9 +5,11 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <future>
 
 #include <fmt/format.h>
 
+#include "autograd/profile.h"
 #include "core/config.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -110,6 +112,15 @@ policy::Batch make_batch(const PolicyDataset& data, const std::vector<size_t>& i
   if (scheme == HandScheme::kClassify) batch.hand_class = IndexTensor::from(Shape{B, H}, cls);
   return batch;
 }
+
+// One step's input, built ahead of the step (train_policy's data thread).
+struct PreparedBatch {
+  policy::Batch batch;
+  bool real = true;      // this rank holds real samples (not the zero-weight stand-in)
+  double weight = 1.0;   // this rank's share of the global batch's mean loss
+  size_t global = 0;     // samples in the global batch
+  int out_of_range = 0;  // samples with actions outside the normalisation range
+};
 
 // Optimiser + EMA state as safetensors.
 void save_state(const std::string& path, const optim::Adam& opt, const std::vector<Tensor>* ema, const json& meta) {
@@ -424,20 +435,31 @@ StepTerms distributed_step(policy::Policy& model, const policy::Batch& batch, do
                            const Comm& comm, DataParallel& dp, optim::AdamW& adam, double lr, double clip,
                            const std::vector<ag::Var>& params, optim::Ema* ema) {
   adam.set_lr(lr);
-  adam.zero_grad();
+  {
+    ag::ProfileStage st("zero_grad");
+    adam.zero_grad();
+  }
   Rng unused(0);
   policy::LossTerms l;
   {
     std::unique_ptr<policy::BatchNormSync> sync;
     if (comm.distributed())
       sync = std::make_unique<policy::BatchNormSync>([&](double* d, int64_t n) { comm.sum(d, n); }, real);
-    l = model.compute_loss(batch, unused);
+    {
+      ag::ProfileStage st("forward");
+      l = model.compute_loss(batch, unused);
+    }
+    ag::ProfileStage st("backward");
     (weight == 1.0 ? l.total : ag::mul_scalar(l.total, weight)).backward();
   }
-  dp.sum_gradients();
+  {
+    ag::ProfileStage st("allreduce");
+    dp.sum_gradients();
+  }
   double terms[5] = {l.total.item() * weight, l.arm * weight, l.hand * weight,
                      real ? static_cast<double>(l.dropped_sites) : 0.0, real ? static_cast<double>(oor) : 0.0};
   comm.sum(terms, 5);
+  ag::ProfileStage st("optimiser");
   if (clip > 0) optim::clip_grad_norm(params, clip);
   adam.step();
   if (ema) ema->update();
@@ -628,6 +650,9 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   };
 
   TrainSummary summary;
+  std::unique_ptr<ag::Profile> profile;
+  if (opt.profile && writer) profile = std::make_unique<ag::Profile>();
+  int64_t profiled_steps = 0;
   Progress prog("train", static_cast<int64_t>(epochs - start_epoch) * steps_per_epoch, "steps");
   bool warned_tokens = false, warned_range = false;
   auto t_start = std::chrono::steady_clock::now();
@@ -640,16 +665,37 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     Rng sh = stream(seed, kShuffle, static_cast<uint64_t>(epoch));
     for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[sh.below(i)]);
     double loss_sum = 0, arm_sum = 0, hand_sum = 0;
-    std::vector<size_t> mine;
-    for (int64_t s = 0; s < steps_per_epoch; ++s, ++step) {
-      size_t b = static_cast<size_t>(s * batch_size), e = std::min(order.size(), b + static_cast<size_t>(batch_size));
-      const bool real = dp.share(order, b, e, mine);
+    // Step s's batch (this rank's share, read, augmented and encoded). Every draw comes from
+    // per-sample streams, so the batch is the same whichever thread builds it.
+    auto prepare = [&, epoch](int64_t s) {
+      PreparedBatch pb;
+      const size_t b = static_cast<size_t>(s * batch_size), e = std::min(order.size(), b + static_cast<size_t>(batch_size));
+      std::vector<size_t> mine;
+      pb.real = dp.share(order, b, e, mine);
       // This rank's samples count for their share of the global batch's mean loss.
-      const double weight = real ? static_cast<double>(mine.size()) / static_cast<double>(e - b) : 0.0;
-      int oor = 0;
-      auto batch = make_batch(train, mine, 0, mine.size(), norm, scheme, dc.cloud.voxel_size, aug.enabled ? &aug : nullptr,
-                              seed, kStep, static_cast<uint64_t>(epoch), &oor);
-      const StepTerms t = distributed_step(model, batch, weight, real, oor, comm, dp, adam, sched.at(step), clip, params, ema.get());
+      pb.weight = pb.real ? static_cast<double>(mine.size()) / static_cast<double>(e - b) : 0.0;
+      pb.global = e - b;
+      pb.batch = make_batch(train, mine, 0, mine.size(), norm, scheme, dc.cloud.voxel_size, aug.enabled ? &aug : nullptr, seed,
+                            kStep, static_cast<uint64_t>(epoch), &pb.out_of_range);
+      return pb;
+    };
+    // The data path runs one step ahead on its own thread (serially, leaving the thread pool to
+    // the step): batch s + 1 is built while step s computes.
+    std::future<PreparedBatch> next;
+    for (int64_t s = 0; s < steps_per_epoch; ++s, ++step) {
+      PreparedBatch cur;
+      {
+        // With the data thread ahead this is only the wait for it (all of the batch on step 0).
+        ag::ProfileStage st(s == 0 ? "data (first batch of the epoch)" : "data (waiting for the data thread)");
+        cur = s == 0 ? prepare(0) : next.get();
+      }
+      if (s + 1 < steps_per_epoch)
+        next = std::async(std::launch::async, [&prepare, s] {
+          SerialScope serial;
+          return prepare(s + 1);
+        });
+      const StepTerms t = distributed_step(model, cur.batch, cur.weight, cur.real, cur.out_of_range, comm, dp, adam,
+                                           sched.at(step), clip, params, ema.get());
       if (writer && t.out_of_range > 0 && !warned_range) {
         log::warn("training actions fall outside the normalisation range (augmentation beyond norm_margin?)");
         warned_range = true;
@@ -661,10 +707,11 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
       }
       const double lv = t.loss;
       if (!std::isfinite(lv)) throw Error(run.string(), fmt::format("loss is not finite at epoch {} step {}", epoch, step));
-      loss_sum += lv * static_cast<double>(e - b);
-      arm_sum += t.arm * static_cast<double>(e - b);
-      hand_sum += t.hand * static_cast<double>(e - b);
-      samples_seen += static_cast<int64_t>(e - b);
+      loss_sum += lv * static_cast<double>(cur.global);
+      arm_sum += t.arm * static_cast<double>(cur.global);
+      hand_sum += t.hand * static_cast<double>(cur.global);
+      samples_seen += static_cast<int64_t>(cur.global);
+      ++profiled_steps;
       prog.set_status(fmt::format("epoch {}/{} loss {:.4f}", epoch + 1, epochs, lv));
       prog.advance();
     }
@@ -700,6 +747,15 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   prog.finish();
   double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   summary.samples_per_second = secs > 0 ? samples_seen / secs : 0;
+  if (profile) {
+    const std::string md = fmt::format(
+        "# dq train --profile\n\n{} steps of {} samples in {:.1f} s ({:.1f} samples/s, {} threads{}), validation and "
+        "checkpoints included in the wall time, not in the stages.\n\n{}",
+        profiled_steps, batch_size, secs, summary.samples_per_second, num_threads(),
+        nproc > 1 ? fmt::format(", rank 0 of {}", nproc) : "", profile->markdown(profiled_steps));
+    fs::atomic_write(run / "profile.md", md);
+    log::info("profile: {}", (run / "profile.md").string());
+  }
   return summary;
 }
 

@@ -28,6 +28,9 @@ struct TrainOptions {
   // Stop (after checkpointing) once this many epochs have run in this process, e.g. to fit a
   // batch job's time limit; --resume continues the same schedule. 0 = run to train.epochs.
   int stop_after_epochs = 0;
+  // Time every op (forward and backward) and every stage of the steps on rank 0 and write
+  // RUN/profile.md at the end (autograd/profile.h); costs a clock read per op.
+  bool profile = false;
 };
 
 // The built-in configuration files ("small", "default", "sim") as YAML text.

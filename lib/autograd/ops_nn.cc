@@ -555,9 +555,11 @@ template <class T>
 TensorT<T> im2col_t(const T* x, int64_t N, int64_t Cin, int64_t L, int64_t K, int stride, int padding, int64_t Lout) {
   TensorT<T> cols(Shape{N * Lout, Cin * K});
   T* p = cols.data();
-  for (int64_t n = 0; n < N; ++n)
-    for (int64_t t = 0; t < Lout; ++t) {
-      T* row = p + (n * Lout + t) * Cin * K;
+  // Rows (one per output position) are independent: split between threads.
+  pfor(N * Lout, std::max<int64_t>(1, internal::kElemGrain / std::max<int64_t>(Cin * K, 1)), [&](int64_t r0, int64_t r1) {
+    for (int64_t r = r0; r < r1; ++r) {
+      const int64_t n = r / Lout, t = r % Lout;
+      T* row = p + r * Cin * K;
       const int64_t base = t * stride - padding;
       for (int64_t c = 0; c < Cin; ++c) {
         const T* xc = x + (n * Cin + c) * L;
@@ -567,6 +569,7 @@ TensorT<T> im2col_t(const T* x, int64_t N, int64_t Cin, int64_t L, int64_t K, in
         }
       }
     }
+  });
   return cols;
 }
 }  // namespace
@@ -612,27 +615,31 @@ VarT<T> conv1d(const VarT<T>& x, const VarT<T>& w, const VarT<T>& b, int stride,
       const int64_t P = N * Lout, CK = Cin * K;
       TensorT<T> g(Shape{Cout, P});  // dY as [Cout, N·Lout]
       ncl_to_cnl(n.grad.data(), g.data(), N, Cout, Lout);
+      // Both products split C's rows between threads (gemm), which keeps every output's
+      // summation order; the scatter back to x splits the batch (disjoint rows of gx).
       if (n.input(1)->requires_grad) {
         TensorT<T> gw(Shape{Cout, Cin, K});
-        gemm_serial<T>(false, false, Cout, CK, P, g.data(), cols.data(), gw.data(), false);
+        gemm<T>(false, false, Cout, CK, P, g.data(), cols.data(), gw.data(), false);
         n.accumulate(1, std::move(gw));
       }
       if (n.input(0)->requires_grad) {
         TensorT<T> gc(Shape{P, CK});
-        gemm_serial<T>(true, false, P, CK, Cout, g.data(), n.input(1)->value.data(), gc.data(), false);
+        gemm<T>(true, false, P, CK, Cout, g.data(), n.input(1)->value.data(), gc.data(), false);
         TensorT<T> gx = TensorT<T>::zeros(Shape{N, Cin, L});
-        for (int64_t b = 0; b < N; ++b)
-          for (int64_t t = 0; t < Lout; ++t) {
-            const T* row = gc.data() + (b * Lout + t) * CK;
-            const int64_t base = t * stride - padding;
-            for (int64_t c = 0; c < Cin; ++c) {
-              T* xc = gx.data() + (b * Cin + c) * L;
-              for (int64_t k = 0; k < K; ++k) {
-                const int64_t s = base + k;
-                if (s >= 0 && s < L) xc[s] += row[c * K + k];
+        pfor(N, std::max<int64_t>(1, internal::kElemGrain / std::max<int64_t>(Lout * CK, 1)), [&](int64_t b0, int64_t b1) {
+          for (int64_t b = b0; b < b1; ++b)
+            for (int64_t t = 0; t < Lout; ++t) {
+              const T* row = gc.data() + (b * Lout + t) * CK;
+              const int64_t base = t * stride - padding;
+              for (int64_t c = 0; c < Cin; ++c) {
+                T* xc = gx.data() + (b * Cin + c) * L;
+                for (int64_t k = 0; k < K; ++k) {
+                  const int64_t s = base + k;
+                  if (s >= 0 && s < L) xc[s] += row[c * K + k];
+                }
               }
             }
-          }
+        });
         n.accumulate(0, std::move(gx));
       }
       if (n.input(2)->requires_grad) {

@@ -1,10 +1,12 @@
 #include "autograd/var.h"
 
 #include <atomic>
+#include <chrono>
 #include <mutex>
 
 #include <fmt/format.h>
 
+#include "autograd/profile.h"
 #include "core/error.h"
 
 namespace dq::ag {
@@ -106,6 +108,7 @@ VarT<T> make_result(TensorT<T> value, const char* op, std::initializer_list<cons
   n->requires_grad = req;
   if (req)
     for (auto* v : inputs) n->add_input(v->defined() ? v->node_ptr() : make_node<T>());
+  if (Profile* prof = Profile::current()) prof->op_result(op);
   return out;
 }
 
@@ -121,6 +124,7 @@ VarT<T> make_result(TensorT<T> value, const char* op, const std::vector<VarT<T>>
   n->requires_grad = req;
   if (req)
     for (auto& v : inputs) n->add_input(v.node_ptr());
+  if (Profile* prof = Profile::current()) prof->op_result(op);
   return out;
 }
 
@@ -169,10 +173,19 @@ void run_backward(const NodePtr<T>& root, TensorT<T> seed) {
   ++g_visit;  // reserve stamp + 1
   if (root->grad.defined()) root->grad.arr() += seed.arr();
   else root->grad = seed.use_count() == 1 ? std::move(seed) : seed.clone();
+  Profile* prof = Profile::current();
   for (auto it = raw.rbegin(); it != raw.rend(); ++it) {
     NodeT<T>* n = *it;
     if (n->is_leaf()) continue;
-    if (n->grad.defined()) n->backward(*n);
+    if (n->grad.defined()) {
+      if (prof) {
+        const auto t0 = std::chrono::steady_clock::now();
+        n->backward(*n);
+        prof->op_backward(n->op, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      } else {
+        n->backward(*n);
+      }
+    }
     n->backward.reset();
     n->grad = TensorT<T>();
     n->clear_inputs();

@@ -128,6 +128,9 @@ Pool& pool() {
 
 }  // namespace
 
+SerialScope::SerialScope() : prev_(t_in_worker) { t_in_worker = true; }
+SerialScope::~SerialScope() { t_in_worker = prev_; }
+
 void set_num_threads(int n) {
   std::lock_guard<std::mutex> l(g_pool_mu);
   g_threads = n > 0 ? n : default_threads();

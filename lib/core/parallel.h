@@ -20,6 +20,20 @@ int num_threads();
 // exception thrown by fn.
 void parallel_for(int64_t n, int64_t grain, const std::function<void(int64_t, int64_t)>& fn);
 
+// While one is alive, parallel_for on this thread runs inline (for a helper thread that must
+// leave the pool to another, e.g. the training data path building the next batch while the
+// step runs).
+class SerialScope {
+ public:
+  SerialScope();
+  ~SerialScope();
+  SerialScope(const SerialScope&) = delete;
+  SerialScope& operator=(const SerialScope&) = delete;
+
+ private:
+  bool prev_;
+};
+
 // Same partition rule, exposed so callers can size per-range scratch: the number of
 // ranges parallel_for(n, grain, ...) will use.
 int64_t parallel_ranges(int64_t n, int64_t grain);

@@ -163,7 +163,15 @@ double Ema::current_decay() const {
 void Ema::update() {
   float d = static_cast<float>(current_decay());
   ++t_;
-  for (size_t i = 0; i < params_.size(); ++i) shadow_[i].arr() = d * shadow_[i].arr() + (1 - d) * params_[i].value().arr();
+  // Element-wise, so any split between threads gives the same result (it was one serial pass
+  // over every weight at the end of each step).
+  for (size_t i = 0; i < params_.size(); ++i) {
+    float* s = shadow_[i].data();
+    const float* w = params_[i].value().data();
+    parallel_for(shadow_[i].numel(), 1 << 15, [=](int64_t j0, int64_t j1) {
+      for (int64_t j = j0; j < j1; ++j) s[j] = d * s[j] + (1 - d) * w[j];
+    });
+  }
 }
 
 void Ema::load_state(const std::vector<Tensor>& shadow, int64_t updates) {

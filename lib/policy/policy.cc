@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "autograd/profile.h"
 #include "core/error.h"
 #include "core/config_table.h"
 #include "core/fs.h"
@@ -274,13 +275,18 @@ Var Policy::readout(const std::vector<Cloud>& clouds, SampleStreams* rnd, int64_
       coords.insert(coords.end(), {int32_t(b), cl.coords[3 * i], cl.coords[3 * i + 1], cl.coords[3 * i + 2]});
     pf = std::copy(cl.feats.begin(), cl.feats.end(), pf);
   }
-  SparseTensor in{std::make_shared<CoordSet>(std::move(coords), 1), Var(feats)};
-  Tokens t = encoder_.forward(in, B);
+  Tokens t;
+  {
+    ag::ProfileStage st("forward: sparse encoder (kernel maps included)");
+    SparseTensor in{std::make_shared<CoordSet>(std::move(coords), 1), Var(feats)};
+    t = encoder_.forward(in, B);
+  }
   if (tokens) *tokens = std::accumulate(t.counts.begin(), t.counts.end(), int64_t(0));
   if (dropped) {
     *dropped = 0;
     for (int64_t b = 0; b < B; ++b) *dropped += t.sites[b] - t.counts[b];
   }
+  ag::ProfileStage st("forward: transformer");
   Var hs = transformer_.forward(t.feats, Var(t.pos), t.mask, readout_embed_, rnd);  // [B, 1, d]
   return ag::reshape(hs, Shape{B, c_.transformer.d_model});
 }

@@ -40,6 +40,7 @@ CoordSet::CoordSet(std::vector<int32_t> coords, int stride) : c_(std::move(coord
   while (cap < uint64_t(2 * n_)) cap <<= 1;
   slots_.assign(cap, Slot{kEmpty, -1});
   mask_ = cap - 1;
+  keys_.resize(static_cast<size_t>(n_));
   for (int64_t i = 0; i < n_; ++i) {
     const int32_t* p = coord(i);
     if (p[0] < 0 || p[0] > 65535)
@@ -52,6 +53,8 @@ CoordSet::CoordSet(std::vector<int32_t> coords, int stride) : c_(std::move(coord
                                 stride));
     }
     uint64_t k = pack(p[0], p[1], p[2], p[3]);
+    keys_[static_cast<size_t>(i)] = k;
+    if (i > 0 && !(keys_[static_cast<size_t>(i) - 1] < k)) sorted_ = false;
     for (uint64_t h = mix(k) & mask_;; h = (h + 1) & mask_) {
       if (slots_[h].key == kEmpty) {
         slots_[h] = Slot{k, static_cast<int32_t>(i)};
@@ -120,6 +123,49 @@ KernelMapPtr make_kernel_map(const CoordSet& in, const CoordSet& out, int kernel
   const int centre = m->volume / 2;
   auto mirrored = [&](int64_t k) { return symmetric && k > centre; };
   const int64_t computed = symmetric ? centre + 1 : m->volume;  // offsets [0, computed) are built
+  // Both sets sorted: for each offset the output keys shifted by it are still sorted (adding
+  // one vector to every site keeps the lexicographic order), so one merge with the input keys
+  // finds every pair, in increasing output row and increasing input row at once (no probes, no
+  // sort of the transposed order).
+  if (in.sorted() && out.sorted()) {
+    const int64_t ni = in.size(), no = out.size();
+    parallel_for(m->volume, 1, [&](int64_t k0, int64_t k1) {
+      for (int64_t k = k0; k < k1; ++k) {
+        auto& ik = ins[k];
+        auto& ok = outs[k];
+        const int32_t dx = (lo + int(k / (kernel * kernel))) * s, dy = (lo + int(k / kernel % kernel)) * s,
+                      dz = (lo + int(k % kernel)) * s;
+        ik.reserve(static_cast<size_t>(std::min(ni, no)));
+        ok.reserve(static_cast<size_t>(std::min(ni, no)));
+        int64_t p = 0;
+        for (int64_t o = 0; o < no && p < ni; ++o) {
+          const int32_t* c = out.coord(o);
+          const int32_t x = c[1] + dx, y = c[2] + dy, z = c[3] + dz;
+          if (x < -kMaxCoord || x > kMaxCoord || y < -kMaxCoord || y > kMaxCoord || z < -kMaxCoord || z > kMaxCoord)
+            continue;
+          const uint64_t q = pack(c[0], x, y, z);
+          while (p < ni && in.key(p) < q) ++p;
+          if (p < ni && in.key(p) == q) {
+            ik.push_back(static_cast<int32_t>(p));
+            ok.push_back(static_cast<int32_t>(o));
+          }
+        }
+      }
+    });
+    for (int k = 0; k < m->volume; ++k) m->start[k + 1] = m->start[k] + static_cast<int64_t>(ins[k].size());
+    const int64_t total = m->start.back();
+    m->in_idx.resize(total);
+    m->out_idx.resize(total);
+    parallel_for(m->volume, 1, [&](int64_t k0, int64_t k1) {
+      for (int64_t k = k0; k < k1; ++k) {
+        std::copy(ins[k].begin(), ins[k].end(), m->in_idx.begin() + m->start[k]);
+        std::copy(outs[k].begin(), outs[k].end(), m->out_idx.begin() + m->start[k]);
+      }
+    });
+    m->t_in = m->in_idx;  // already sorted by input row within each offset
+    m->t_out = m->out_idx;
+    return m;
+  }
   // Offsets are independent: each is built (and its transposed order sorted) by one task.
   parallel_for(computed, 1, [&](int64_t k0, int64_t k1) {
     for (int64_t k = k0; k < k1; ++k) {

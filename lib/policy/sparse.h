@@ -13,8 +13,10 @@
 //    MinkowskiEngine's 1×1 stride-2 downsample).
 //  * Sum pooling (kernel 2, stride 2): as the kernel-2 strided convolution with identity weights.
 //
-// Convolutions are gather–GEMM–scatter over a hashed kernel map (for each offset k the pairs
-// (input row, output row)). Forward partitions the output rows between threads and backward
+// Convolutions are gather–GEMM–scatter over a kernel map (for each offset k the pairs (input
+// row, output row)), built by a merge of sorted keys when both coordinate sets are sorted (the
+// shifted output keys stay sorted, so one pass per offset finds every pair, sorted by input and
+// by output row at once) and by hash probes otherwise. Forward partitions the output rows between threads and backward
 // partitions the input rows (input gradient) or the offsets (weight gradient), so no two
 // threads ever add into the same row: results do not depend on the thread count.
 // Weights are [K, Cin, Cout] with K = kernel³ offsets ordered (dx, dy, dz) lexicographically.
@@ -44,9 +46,17 @@ class CoordSet {
   int64_t find(int32_t b, int32_t x, int32_t y, int32_t z) const;
   // Sites per batch index 0..max.
   std::vector<int64_t> batch_counts() const;
+  // True when the rows are in strictly increasing (batch, x, y, z) order — what voxelised
+  // clouds, batches of them and downsample() give; kernel maps between sorted sets are built
+  // by merging sorted key lists instead of probing the hash.
+  bool sorted() const { return sorted_; }
+  // Row i's packed key: order-preserving for (batch, x, y, z).
+  uint64_t key(int64_t i) const { return keys_[static_cast<size_t>(i)]; }
 
  private:
   std::vector<int32_t> c_;
+  std::vector<uint64_t> keys_;
+  bool sorted_ = true;
   int64_t n_ = 0;
   int stride_ = 1;
   struct Slot {  // key and row side by side: one cache line per probe

@@ -3,6 +3,8 @@
 // finite-difference gradients of sparse_conv and sparse_sum_pool.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <map>
 #include <set>
@@ -88,11 +90,25 @@ std::vector<double> dense_conv(const CoordSet& in, const TensorD& x, const Tenso
   return y;
 }
 
-void check_against_dense(int in_stride, int kernel, bool strided, uint64_t seed) {
+// The sites as (batch, x, y, z) 4-tuples in increasing order (how voxelised clouds come).
+std::vector<int32_t> sorted_sites(const std::vector<int32_t>& c) {
+  std::vector<std::array<int32_t, 4>> v(c.size() / 4);
+  for (size_t i = 0; i < v.size(); ++i) v[i] = {c[4 * i], c[4 * i + 1], c[4 * i + 2], c[4 * i + 3]};
+  std::sort(v.begin(), v.end());
+  std::vector<int32_t> out;
+  for (auto& a : v) out.insert(out.end(), a.begin(), a.end());
+  return out;
+}
+
+// sorted: the sites in (batch, x, y, z) order, so the map is built by merging sorted keys;
+// otherwise in generation order (hash probes).
+void check_against_dense(int in_stride, int kernel, bool strided, uint64_t seed, bool sorted = false) {
   auto sites = random_sites(60, 2, -6, 6, seed);
   for (size_t i = 0; i < sites.size(); ++i)
     if (i % 4) sites[i] *= in_stride;
+  if (sorted) sites = sorted_sites(sites);
   auto in = std::make_shared<CoordSet>(sites, in_stride);
+  ASSERT_EQ(in->sorted(), sorted);
   CoordSetPtr out = strided ? downsample(*in) : in;
   auto map = make_kernel_map(*in, *out, kernel);
   const int64_t Cin = 3, Cout = 4;
@@ -114,6 +130,54 @@ TEST(SparseConv, StridedMatchesDense) {
   check_against_dense(1, 2, true, 22);
   check_against_dense(2, 3, true, 23);
   check_against_dense(1, 1, true, 24);
+}
+
+TEST(SparseConv, SortedSetsMatchDense) {
+  check_against_dense(1, 3, false, 11, true);
+  check_against_dense(4, 3, false, 12, true);
+  check_against_dense(1, 3, true, 21, true);
+  check_against_dense(1, 2, true, 22, true);
+  check_against_dense(2, 3, true, 23, true);
+  check_against_dense(1, 1, true, 24, true);
+}
+
+// A map built by merging sorted keys holds the same (input site, output site) pairs per offset
+// as one built by hash probes over the same sites in another order, and keeps the map's
+// orderings (pairs by output row; the transposed copy by input row).
+TEST(SparseConv, MergedMapEqualsProbedMap) {
+  const auto sites = random_sites(150, 3, -7, 7, 61);
+  std::vector<int32_t> reversed;
+  for (size_t i = sites.size() / 4; i-- > 0;) reversed.insert(reversed.end(), sites.begin() + 4 * i, sites.begin() + 4 * i + 4);
+  auto s_in = std::make_shared<CoordSet>(sorted_sites(sites), 1);
+  auto r_in = std::make_shared<CoordSet>(reversed, 1);
+  ASSERT_TRUE(s_in->sorted());
+  ASSERT_FALSE(r_in->sorted());
+  auto pairs = [](const KernelMap& m, const CoordSet& in, const CoordSet& out, int k) {
+    std::set<std::array<int32_t, 8>> v;
+    for (int64_t j = m.start[k]; j < m.start[k + 1]; ++j) {
+      const int32_t *a = in.coord(m.in_idx[j]), *b = out.coord(m.out_idx[j]);
+      v.insert({a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]});
+    }
+    return v;
+  };
+  struct Case {
+    bool strided;
+    int kernel;
+  };
+  for (Case c : {Case{false, 3}, Case{true, 3}, Case{true, 2}, Case{true, 1}}) {
+    CoordSetPtr s_out = c.strided ? downsample(*s_in) : s_in, r_out = c.strided ? downsample(*r_in) : r_in;
+    auto merged = make_kernel_map(*s_in, *s_out, c.kernel);
+    auto probed = make_kernel_map(*r_in, *r_out, c.kernel);
+    ASSERT_EQ(merged->volume, probed->volume);
+    for (int k = 0; k < merged->volume; ++k) {
+      EXPECT_EQ(pairs(*merged, *s_in, *s_out, k), pairs(*probed, *r_in, *r_out, k)) << "kernel " << c.kernel << " offset " << k;
+      for (int64_t j = merged->start[k] + 1; j < merged->start[k + 1]; ++j) {
+        EXPECT_LT(merged->out_idx[j - 1], merged->out_idx[j]);
+        EXPECT_LT(merged->t_in[j - 1], merged->t_in[j]);
+      }
+      EXPECT_GT(merged->start[k + 1] - merged->start[k], 0) << "offset " << k << " has no pairs: a weak test";
+    }
+  }
 }
 
 TEST(SparseConv, DownsampleCoordinates) {
