@@ -8,10 +8,11 @@
 //                 gemm_serial's Eigen product on the row block.
 //   small_gemm    C = A · Btᵀ for few columns (n ≤ kSmallGemmMaxN), without packing: Eigen packs
 //                 A on every call, which dominates when n is a few tens (UNet and FiLM layers at
-//                 batch 1); here A is streamed once per block of 4 rows and each output is a 4 × 4
-//                 register-blocked dot product over K with 64-byte vectors. Rows split between
-//                 threads in fixed blocks and the summation order is fixed, so the result does
-//                 not depend on the thread count.
+//                 batch 1); here A is streamed once per block of rows and each output is a
+//                 register-blocked dot product over K with the target's native vectors (4 × 4
+//                 blocks of 64-byte vectors on AVX-512, 2 × 4 of 32-byte ones on AVX2). Rows
+//                 split between threads in fixed blocks and the summation order is fixed, so the
+//                 result does not depend on the thread count.
 //
 // op(A) is [M, K] (A stored [K, M] when ta), op(B) is [K, N] (B stored [N, K] when tb).
 // Thread safety: reentrant; gemm and small_gemm may use core's pool (parallel_for).
@@ -82,24 +83,36 @@ void gemm(bool ta, bool tb, int64_t M, int64_t N, int64_t K, const T* A, const T
 }
 
 // Number of Bt rows (output columns) up to which the ops take small_gemm over Eigen's packed
-// GEMM. Its 64-byte vectors are native only with AVX-512; elsewhere GCC emulates them and
-// small_gemm is 3-7x slower than Eigen at every shape measured (dq_bench_engine
-// BM_SmallGemm / BM_EigenGemm on an AVX2 host), so the ops never pick it there.
+// GEMM. small_gemm uses the target's native vectors: 64 bytes with a 4 x 4 block of
+// accumulators under AVX-512 (32 registers), 32 bytes with a 2 x 4 block under AVX/AVX2 (16
+// registers, so the block and its operands stay in registers). Measured with dq_bench_engine
+// (BM_SmallGemm against BM_EigenGemm at the UNet's batch-1 and FiLM shapes); without AVX the
+// ops never pick it.
 #if defined(__AVX512F__)
+inline constexpr int64_t kSmallGemmMaxN = 48;
+#elif defined(__AVX__)
 inline constexpr int64_t kSmallGemmMaxN = 48;
 #else
 inline constexpr int64_t kSmallGemmMaxN = 0;
 #endif
 
 namespace gemm_detail {
-// 64-byte GCC vectors in inline functions: the ABI note (-Wpsabi) for builds without AVX-512
-// concerns calls across translation units compiled differently, which these never are.
+#if defined(__AVX512F__)
+inline constexpr int kVecBytes = 64, kBlockRows = 4, kBlockCols = 4;
+#elif defined(__AVX__)
+inline constexpr int kVecBytes = 32, kBlockRows = 2, kBlockCols = 4;
+#else
+inline constexpr int kVecBytes = 16, kBlockRows = 2, kBlockCols = 2;
+#endif
+// GCC vectors in inline functions: the ABI note (-Wpsabi) for builds without them concerns
+// calls across translation units compiled differently, which these never are.
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wpsabi"
 template <class T>
 struct Small {
-  static constexpr int VL = 64 / sizeof(T);
-  using V [[gnu::vector_size(64)]] = T;
+  static constexpr int VL = kVecBytes / sizeof(T);
+  static constexpr int R = kBlockRows, CB = kBlockCols;
+  using V [[gnu::vector_size(kVecBytes)]] = T;
   static V load(const T* p) {
     V v;
     std::memcpy(&v, p, sizeof(V));
@@ -117,33 +130,33 @@ struct Small {
     for (int64_t k = Kv; k < K; ++k) s += a[k] * b[k];
     return s;
   }
-  // Rows [m0, m1) of C.
+  // Rows [m0, m1) of C, in blocks of R rows x CB columns of register accumulators.
   static void rows(int64_t m0, int64_t m1, int64_t n, int64_t K, const T* A, const T* Bt, T* C, int64_t cs_m,
                    int64_t cs_n) {
     const int64_t Kv = K / VL * VL;
     int64_t m = m0;
-    for (; m + 4 <= m1; m += 4) {
+    for (; m + R <= m1; m += R) {
       const T* a0 = A + m * K;
       int64_t j = 0;
-      for (; j + 4 <= n; j += 4) {
+      for (; j + CB <= n; j += CB) {
         const T* b0 = Bt + j * K;
-        V acc[4][4] = {};
+        V acc[R][CB] = {};
         for (int64_t k = 0; k < Kv; k += VL) {
-          V a[4], b[4];
-          for (int r = 0; r < 4; ++r) a[r] = load(a0 + r * K + k);
-          for (int c = 0; c < 4; ++c) b[c] = load(b0 + c * K + k);
-          for (int r = 0; r < 4; ++r)
-            for (int c = 0; c < 4; ++c) acc[r][c] += a[r] * b[c];
+          V a[R], b[CB];
+          for (int r = 0; r < R; ++r) a[r] = load(a0 + r * K + k);
+          for (int c = 0; c < CB; ++c) b[c] = load(b0 + c * K + k);
+          for (int r = 0; r < R; ++r)
+            for (int c = 0; c < CB; ++c) acc[r][c] += a[r] * b[c];
         }
-        for (int r = 0; r < 4; ++r)
-          for (int c = 0; c < 4; ++c) {
+        for (int r = 0; r < R; ++r)
+          for (int c = 0; c < CB; ++c) {
             T s = hsum(acc[r][c]);
             for (int64_t k = Kv; k < K; ++k) s += a0[r * K + k] * b0[c * K + k];
             C[(m + r) * cs_m + (j + c) * cs_n] = s;
           }
       }
       for (; j < n; ++j)
-        for (int r = 0; r < 4; ++r) C[(m + r) * cs_m + j * cs_n] = dot(a0 + r * K, Bt + j * K, K, Kv);
+        for (int r = 0; r < R; ++r) C[(m + r) * cs_m + j * cs_n] = dot(a0 + r * K, Bt + j * K, K, Kv);
     }
     for (; m < m1; ++m)
       for (int64_t j = 0; j < n; ++j) C[m * cs_m + j * cs_n] = dot(A + m * K, Bt + j * K, K, Kv);

@@ -36,10 +36,6 @@ CoordSet::CoordSet(std::vector<int32_t> coords, int stride) : c_(std::move(coord
   if (stride < 1) throw Error(fmt::format("sparse: tensor stride must be >= 1, got {}", stride));
   n_ = static_cast<int64_t>(c_.size() / 4);
   if (n_ > INT32_MAX / 2) throw Error(fmt::format("sparse: too many sites ({})", n_));
-  uint64_t cap = 16;
-  while (cap < uint64_t(2 * n_)) cap <<= 1;
-  slots_.assign(cap, Slot{kEmpty, -1});
-  mask_ = cap - 1;
   keys_.resize(static_cast<size_t>(n_));
   for (int64_t i = 0; i < n_; ++i) {
     const int32_t* p = coord(i);
@@ -52,23 +48,38 @@ CoordSet::CoordSet(std::vector<int32_t> coords, int stride) : c_(std::move(coord
         throw Error(fmt::format("sparse: site {} coordinate {} is not a multiple of the tensor stride {}", i, p[a],
                                 stride));
     }
-    uint64_t k = pack(p[0], p[1], p[2], p[3]);
+    const uint64_t k = pack(p[0], p[1], p[2], p[3]);
     keys_[static_cast<size_t>(i)] = k;
     if (i > 0 && !(keys_[static_cast<size_t>(i) - 1] < k)) sorted_ = false;
+  }
+  // Strictly increasing keys cannot repeat a site; otherwise the hash finds duplicates now.
+  if (!sorted_) std::call_once(hash_once_, [this] { build_hash(); });
+}
+
+void CoordSet::build_hash() const {
+  uint64_t cap = 16;
+  while (cap < uint64_t(2 * n_)) cap <<= 1;
+  slots_.assign(cap, Slot{kEmpty, -1});
+  mask_ = cap - 1;
+  for (int64_t i = 0; i < n_; ++i) {
+    const uint64_t k = keys_[static_cast<size_t>(i)];
     for (uint64_t h = mix(k) & mask_;; h = (h + 1) & mask_) {
       if (slots_[h].key == kEmpty) {
         slots_[h] = Slot{k, static_cast<int32_t>(i)};
         break;
       }
-      if (slots_[h].key == k)
+      if (slots_[h].key == k) {
+        const int32_t* p = coord(i);
         throw Error(fmt::format("sparse: duplicate site ({}, {}, {}, {}) at rows {} and {}", p[0], p[1], p[2], p[3],
                                 slots_[h].row, i));
+      }
     }
   }
 }
 
 int64_t CoordSet::find(int32_t b, int32_t x, int32_t y, int32_t z) const {
   if (x < -kMaxCoord || x > kMaxCoord || y < -kMaxCoord || y > kMaxCoord || z < -kMaxCoord || z > kMaxCoord) return -1;
+  std::call_once(hash_once_, [this] { build_hash(); });
   uint64_t k = pack(b, x, y, z);
   for (uint64_t h = mix(k) & mask_;; h = (h + 1) & mask_) {
     const Slot& sl = slots_[h];

@@ -25,6 +25,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <tuple>
 #include <vector>
 
@@ -54,6 +55,8 @@ class CoordSet {
   uint64_t key(int64_t i) const { return keys_[static_cast<size_t>(i)]; }
 
  private:
+  void build_hash() const;  // throws dq::Error on a duplicate site
+
   std::vector<int32_t> c_;
   std::vector<uint64_t> keys_;
   bool sorted_ = true;
@@ -63,8 +66,12 @@ class CoordSet {
     uint64_t key;
     int32_t row;
   };
-  std::vector<Slot> slots_;
-  uint64_t mask_ = 0;
+  // The hash from key to row: built by the constructor for an unsorted set (which is where a
+  // duplicate can hide), on the first find() for a sorted one (kernel maps between sorted sets
+  // never probe it). Not copyable or movable (share it through CoordSetPtr).
+  mutable std::once_flag hash_once_;
+  mutable std::vector<Slot> slots_;
+  mutable uint64_t mask_ = 0;
 };
 using CoordSetPtr = std::shared_ptr<const CoordSet>;
 

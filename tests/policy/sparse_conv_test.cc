@@ -102,7 +102,9 @@ std::vector<int32_t> sorted_sites(const std::vector<int32_t>& c) {
 
 // sorted: the sites in (batch, x, y, z) order, so the map is built by merging sorted keys;
 // otherwise in generation order (hash probes).
-void check_against_dense(int in_stride, int kernel, bool strided, uint64_t seed, bool sorted = false) {
+// Cin = 3 takes the stem's path (all offsets' neighbours gathered side by side, one GEMM);
+// Cin = 20 the per-offset gather-GEMM-scatter.
+void check_against_dense(int in_stride, int kernel, bool strided, uint64_t seed, bool sorted = false, int64_t Cin = 3) {
   auto sites = random_sites(60, 2, -6, 6, seed);
   for (size_t i = 0; i < sites.size(); ++i)
     if (i % 4) sites[i] *= in_stride;
@@ -111,7 +113,7 @@ void check_against_dense(int in_stride, int kernel, bool strided, uint64_t seed,
   ASSERT_EQ(in->sorted(), sorted);
   CoordSetPtr out = strided ? downsample(*in) : in;
   auto map = make_kernel_map(*in, *out, kernel);
-  const int64_t Cin = 3, Cout = 4;
+  const int64_t Cout = 4;
   TensorD x = rand_t(Shape{in->size(), Cin}, seed + 1);
   TensorD w = rand_t(Shape{int64_t(kernel * kernel * kernel), Cin, Cout}, seed + 2);
   VarD y = sparse_conv(VarD(x), VarD(w), map);
@@ -130,6 +132,12 @@ TEST(SparseConv, StridedMatchesDense) {
   check_against_dense(1, 2, true, 22);
   check_against_dense(2, 3, true, 23);
   check_against_dense(1, 1, true, 24);
+}
+
+TEST(SparseConv, ManyInputChannelsMatchDense) {
+  check_against_dense(1, 3, false, 13, false, 20);
+  check_against_dense(1, 3, true, 25, true, 20);
+  check_against_dense(1, 2, true, 26, false, 20);
 }
 
 TEST(SparseConv, SortedSetsMatchDense) {
@@ -267,6 +275,18 @@ TEST(SparseConvGrad, Submanifold) {
   auto r = ag::grad_check(f, {rand_t(Shape{in->size(), 3}, 1), rand_t(Shape{27, 3, 2}, 2)}, 1e-6, 1e-6);
   EXPECT_TRUE(r.ok) << r.max_error << " " << r.worst;
   EXPECT_GT(r.checked, 0);
+}
+
+// The per-offset path (more input channels than the stem's gathered path takes).
+TEST(SparseConvGrad, ManyInputChannels) {
+  auto in = std::make_shared<CoordSet>(random_sites(10, 2, -2, 2, 33), 1);
+  for (int kernel : {3, 2}) {
+    CoordSetPtr out = kernel == 3 ? in : downsample(*in);
+    auto map = make_kernel_map(*in, *out, kernel);
+    auto f = [&](const std::vector<VarD>& v) { return sparse_conv(v[0], v[1], map); };
+    auto r = ag::grad_check(f, {rand_t(Shape{in->size(), 17}, 7), rand_t(Shape{map->volume, 17, 2}, 8)}, 1e-6, 1e-6);
+    EXPECT_TRUE(r.ok) << "kernel " << kernel << ": " << r.max_error << " " << r.worst;
+  }
 }
 
 TEST(SparseConvGrad, Strided) {

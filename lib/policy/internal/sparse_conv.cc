@@ -1,6 +1,8 @@
 // Sparse convolution and sum pooling over a kernel map: forward and backward side by side.
 //
-// Forward: the output rows are split into fixed chunks shared out between threads. For each
+// Forward: the output rows are split into fixed chunks shared out between threads. With few
+// input channels (the stem) a chunk gathers all offsets' neighbours into one [rows, K·Cin]
+// matrix and takes one GEMM (and the weight gradient the transposed product per chunk). For each
 // kernel offset, a chunk takes the pairs whose output row falls inside it (pairs are sorted
 // by output row, so this is a contiguous slice), gathers those input rows into scratch,
 // multiplies by W[k] and adds the product into its own output rows. Input gradient: the
@@ -76,6 +78,25 @@ void for_chunks(int64_t rows, F&& f) {
   });
 }
 
+// Few input channels (the stem: xyz + rgb): per-offset products of Cin columns are too thin
+// for a GEMM to run well, so a chunk of output rows gathers its neighbours of every offset
+// side by side — cols [rows, K·Cin], zeros where a neighbour is absent — and multiplies once by
+// the weight seen as [K·Cin, Cout].
+inline bool use_cols(int64_t Cin, int volume) { return Cin <= 16 && Cin * volume <= 512; }
+
+// cols[(o - lo), k·Cin + c] = src[in row of (k, o), c] for the pairs whose output row o is in
+// [lo, hi); the rest stays zero.
+template <class T>
+void gather_cols(const T* src, int64_t Cin, const KernelMap& m, int64_t lo, int64_t hi, std::vector<T>& cols) {
+  const int64_t width = int64_t(m.volume) * Cin;
+  cols.assign(static_cast<size_t>((hi - lo) * width), T(0));
+  for (int k = 0; k < m.volume; ++k) {
+    auto [b, e] = key_range(m.out_idx, m.start[k], m.start[k + 1], lo, hi);
+    for (int64_t j = b; j < e; ++j)
+      std::copy_n(src + int64_t(m.in_idx[j]) * Cin, Cin, cols.data() + (m.out_idx[j] - lo) * width + k * Cin);
+  }
+}
+
 }  // namespace
 
 template <class T>
@@ -92,9 +113,17 @@ VarT<T> sparse_conv(const VarT<T>& x, const VarT<T>& w, const KernelMapPtr& map)
     const T* px = x.value().data();
     const T* pw = w.value().data();
     T* po = o.data();
-    for_chunks(m.n_out, [&](int64_t s, int64_t e) {
-      gather_gemm_scatter<T>(px, Cin, pw, false, Cout, po, m, m.in_idx, m.out_idx, s, e);
-    });
+    if (use_cols(Cin, m.volume)) {
+      for_chunks(m.n_out, [&](int64_t s, int64_t e) {
+        std::vector<T>& cols = scratch<T>(0);
+        gather_cols(px, Cin, m, s, e, cols);
+        ag::gemm_serial<T>(false, false, e - s, Cout, int64_t(m.volume) * Cin, cols.data(), pw, po + s * Cout, false);
+      });
+    } else {
+      for_chunks(m.n_out, [&](int64_t s, int64_t e) {
+        gather_gemm_scatter<T>(px, Cin, pw, false, Cout, po, m, m.in_idx, m.out_idx, s, e);
+      });
+    }
   }
   auto out = ag::make_result(std::move(o), "sparse_conv", {&x, &w});
   if (out.requires_grad())
@@ -126,7 +155,29 @@ VarT<T> sparse_conv(const VarT<T>& x, const VarT<T>& w, const KernelMapPtr& map)
         });
         n.accumulate(0, std::move(gx));
       }
-      if (n.input(1)->requires_grad) {
+      if (n.input(1)->requires_grad && use_cols(Cin, m.volume)) {
+        // dW [K·Cin, Cout] = Σ over chunks of colsᵀ · dy[chunk]: each chunk's product in its own
+        // slot, then added in chunk order (the same result for any number of threads).
+        const int64_t width = int64_t(m.volume) * Cin, chunks = (m.n_out + kChunk - 1) / kChunk;
+        std::vector<T> part(static_cast<size_t>(chunks * width * Cout));
+        const T* px = n.input(0)->value.data();
+        for_chunks(m.n_out, [&](int64_t s, int64_t e) {
+          std::vector<T>& cols = scratch<T>(0);
+          gather_cols(px, Cin, m, s, e, cols);
+          ag::gemm_serial<T>(true, false, width, Cout, e - s, cols.data(), gy + s * Cout, part.data() + s / kChunk * width * Cout,
+                             false);
+        });
+        TensorT<T> gw = TensorT<T>::zeros(Shape{m.volume, Cin, Cout});
+        T* pgw = gw.data();
+        const int64_t n_w = width * Cout;
+        parallel_for(n_w, 4096, [&](int64_t a, int64_t b) {
+          for (int64_t c = 0; c < chunks; ++c) {
+            const T* q = part.data() + c * n_w;
+            for (int64_t i = a; i < b; ++i) pgw[i] += q[i];
+          }
+        });
+        n.accumulate(1, std::move(gw));
+      } else if (n.input(1)->requires_grad) {
         TensorT<T> gw = TensorT<T>::zeros(Shape{m.volume, Cin, Cout});
         const T* px = n.input(0)->value.data();
         T* pgw = gw.data();
