@@ -22,3 +22,7 @@ endfunction()
 foreach(m core tensor autograd nn optim quant perception policy sim hw calib data_formats trainers deploy cli)
   add_subdirectory(${m})
 endforeach()
+
+# scripts/table1_stats.py (Wilson, Newcombe, Fisher, Holm) against independently known values.
+add_test(NAME scripts.table1_stats COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/scripts/table1_stats_test.py)
+set_tests_properties(scripts.table1_stats PROPERTIES LABELS scripts TIMEOUT 120)
