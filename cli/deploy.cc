@@ -488,7 +488,7 @@ CommandSpec spec() {
   return {"deploy",
           "Run a trained policy on a robot backend (sim, or a real rig), or replay an episode through it",
           "The control loop at the backend's rate: cameras -> cloud -> policy every --replan ticks ->\n"
-          "temporal ensembling (--ensemble new|old|avg|act|hato) -> safety (box clip, per-tick limits,\n"
+          "temporal ensembling (--ensemble new|old|avg|act|hato) -> safety (box clip, speed limits,\n"
           "rotation sub-steps of at most pi/16) -> arm TCP + hand command (code: nearest code's hand state;\n"
           "classify: argmax code; raw/separate: joints). Prints per-stage latency (median/p99/max) and\n"
           "every missed deadline. Ctrl-C / SIGTERM stop the arm safely; a watchdog stops it if inference\n"

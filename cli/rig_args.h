@@ -54,13 +54,22 @@ class DeadManEnable {
 // The dead-man of `rig` when it has a VR controller, else nullptr.
 std::unique_ptr<DeadManEnable> dead_man_of(const hw::Rig& rig);
 
-// The rig's safety box (rig.yaml safety:) into a config with Eigen box_min / box_max — the safety
-// filter's (deploy, eval) or a teleop input's (collect); nothing without one.
+// The rig's safety box (rig.yaml safety:) into a config with Eigen box_min / box_max — a teleop
+// input's (collect; its speed is set by the command); nothing without one.
 template <class Config>
 void apply_safety(const std::optional<hw::SafetySpec>& s, Config* cfg) {
   if (!s) return;
   cfg->box_min = Eigen::Vector3d(s->box_min[0], s->box_min[1], s->box_min[2]);
   cfg->box_max = Eigen::Vector3d(s->box_max[0], s->box_max[1], s->box_max[2]);
+}
+
+// dq deploy / dq eval: the rig's box and its speed limits (m/s, rad/s) into the safety filter's config.
+inline void apply_safety(const std::optional<hw::SafetySpec>& s, deploy::SafetyConfig* cfg) {
+  if (!s) return;
+  cfg->box_min = Eigen::Vector3d(s->box_min[0], s->box_min[1], s->box_min[2]);
+  cfg->box_max = Eigen::Vector3d(s->box_max[0], s->box_max[1], s->box_max[2]);
+  cfg->max_speed = s->max_speed;
+  cfg->max_angular_speed = s->max_angular_speed;
 }
 
 // An arm input's frame from the rig (vr / spacemouse: base_R, 9 numbers row by row, validated by

@@ -335,6 +335,7 @@ const char* to_string(InferenceMode m) { return m == InferenceMode::kAsync ? "as
 
 void request_stop() { g_stop.store(true); }
 void reset_stop_request() { g_stop.store(false); }
+bool stop_requested() { return g_stop.load(); }
 void install_signal_handlers() {
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
@@ -417,7 +418,8 @@ class Loop {
       : backend_(backend), policy_(policy), cfg_(cfg), recorder_(recorder), async_(cfg.inference == InferenceMode::kAsync),
         meta_(backend.describe()), dim_(policy.ensemble_dim()), H_(policy.horizon()),
         ens_(cfg.ensemble, dim_, H_, (H_ + cfg.replan_every - 1) / cfg.replan_every + 1, cfg.act_k, cfg.hato_tau),
-        safety_(cfg.safety), rng_(cfg.seed), dog_(backend, cfg.watchdog_s) {
+        safety_(cfg.safety, meta_.control_rate_hz), rng_(cfg.seed), dog_(backend, cfg.watchdog_s) {
+    check_ages_ = backend.image_age_limits(&age_limits_);
     rep_.period_ms = 1000.0 / meta_.control_rate_hz;
     rep_.inference_mode = cfg.inference;
     rep_.watchdog_s = cfg.watchdog_s;
@@ -454,6 +456,7 @@ class Loop {
         double stamp = 0;
         backend_.capture(frames_, &stamp);
         backend_.read_state(st_);
+        if (check_ages_) check_image_ages(t);
         const auto b = Clock::now();
         const bool hold = cfg_.enabled && !cfg_.enabled();
         if (hold) {
@@ -512,6 +515,23 @@ class Loop {
       return true;
     }
     return false;
+  }
+
+  // Every tick, before anything is planned or sent: each camera's image at most its limit old at
+  // the state read (a camera that stopped streaming hands its last image again, however old).
+  // NaN-safe: an age that is not a number fails the comparison too.
+  void check_image_ages(int t) {
+    if (!backend_.image_stamps(&image_stamps_)) return;
+    for (size_t c = 0; c < frames_.size() && c < image_stamps_.size(); ++c) {
+      const double age = st_.stamp - image_stamps_[c];
+      if (!(age <= age_limits_[c])) {
+        backend_.safe_stop();
+        throw Error(fmt::format("camera {}", meta_.cameras[c].name),
+                    fmt::format("its newest image is {:.0f} ms old at tick {}, more than the {:.0f} ms allowed (did it "
+                                "stop streaming?); the arm was stopped",
+                                1000 * age, t, 1000 * age_limits_[c]));
+      }
+    }
   }
 
   // A paused tick: the ensemble forgets what was planned before the pause, and async chunks that
@@ -667,6 +687,8 @@ class Loop {
   std::string failure_;
   bool holding_ = false;  // paused (LoopConfig::enabled false)
   std::array<double, episode::kMaxCameras> image_stamps_{};
+  std::array<double, episode::kMaxCameras> age_limits_{};  // per camera, s (Backend::image_age_limits)
+  bool check_ages_ = false;
   int resume_t_ = 0;      // the tick the loop last resumed at: replans count from it
   Watchdog dog_;
   std::unique_ptr<InferenceWorker> worker_;     // after dog_: it uses the watchdog

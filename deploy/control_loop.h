@@ -1,8 +1,12 @@
 // deploy: the fixed-rate control loop of `dq deploy` and `dq eval`.
 //
-// Every tick: capture the cameras; every `replan_every` ticks build the cloud and run the policy,
+// Every tick: capture the cameras and check each image's age (a backend that stamps its images —
+// a rig — gives each camera's limit, Backend::image_age_limits: an older image, a camera that
+// stopped streaming, stops the arm and throws dq::Error("camera <name>", its age and the limit));
+// every `replan_every` ticks build the cloud and run the policy,
 // adding its chunk to the temporal ensemble; take the ensembled action for this tick; pass the
-// TCP target through the safety filter (box, per-tick limits, π/16 rotation sub-steps); send the
+// TCP target through the safety filter (box, speed limits in m/s and rad/s turned into per-tick
+// limits at the backend's control rate, π/16 rotation sub-steps); send the
 // arm path and the hand command; advance the backend one period. Each stage's latency is logged
 // per tick; a tick longer than the control period is a missed deadline and is counted. SIGINT /
 // SIGTERM (request_stop()) and a watchdog (inference longer than watchdog_s) bring the arm to a
@@ -118,6 +122,7 @@ struct LoopReport {
 // Asks every running loop to stop safely (async-signal-safe: sets a flag).
 void request_stop();
 void reset_stop_request();
+bool stop_requested();  // whether request_stop() (or a signal) asked since the last reset
 // Installs SIGINT/SIGTERM handlers that call request_stop().
 void install_signal_handlers();
 

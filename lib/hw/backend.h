@@ -60,6 +60,13 @@ class Backend {
     (void)counts;
     return false;
   }
+  // The oldest image each camera may give the control loop (seconds from its capture stamp to the
+  // state read, image_stamps()), one per camera; false when the backend does not stamp images. The
+  // control loop checks every tick and stops the arm naming the camera (deploy/control_loop.h).
+  virtual bool image_age_limits(std::array<double, episode::kMaxCameras>* limits) const {
+    (void)limits;
+    return false;
+  }
   virtual RobotState state() = 0;
   // state() into a caller-owned struct, reusing its joints vector: no allocation once sized
   // (the control loop's path; backends override it, the default copies state()).
@@ -114,6 +121,13 @@ struct RealBackendOptions {
 // the wall clock at the rig's control_hz. command()'s path is streamed to the arm at equal
 // fractions of the period; the hand's targets are written when they change; safe_stop() stops
 // the arm. A device that fails throws dq::Error naming it (the control loop then stops the arm).
+// command() is the one place every arm and hand target of a rig passes through (deploy, eval and
+// collect alike), and it checks them before any reaches a driver: every pose finite, its
+// quaternion of unit length (within 1e-3; sent normalised) and its position inside the rig's
+// workspace (rig.h workspace_of; 1e-9 m of rounding allowed); every hand joint finite. Anything
+// else is refused: the arm is stopped and dq::Error("arm" / "hand", the values) thrown; nothing of
+// that command is sent. image_age_limits(): the camera's max_image_age, else three of its frame
+// periods.
 // No task outcome: phases() is empty (on the rig, the operator scores trials).
 std::unique_ptr<Backend> make_real_backend(const RealBackendOptions& opt);
 

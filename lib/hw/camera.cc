@@ -40,6 +40,8 @@ class PlaybackCamera : public Camera {
     for (int64_t i = 0; i < ep_.num_frames(); ++i)
       if (ep_.frame(i).cam_mask & (1u << cam_)) with_images_.push_back(i);
     if (with_images_.empty()) throw Error(dir, fmt::format("camera '{}' has no frame with images", name));
+    const double span = ep_.frame(with_images_.back()).t - ep_.frame(with_images_.front()).t;
+    period_ = (with_images_.size() > 1 ? span / static_cast<double>(with_images_.size() - 1) : 0.1) / opt.speed;
     thread_ = std::thread([this] { stream(); });
   }
   ~PlaybackCamera() override {
@@ -60,6 +62,7 @@ class PlaybackCamera : public Camera {
   int64_t grab_nearest(double target, episode::CameraFrame& f, double* stamp, double timeout_s) override {
     return recent_.copy_nearest(target, f, stamp, timeout_s, where_);
   }
+  double frame_period_s() const override { return period_; }
 
  private:
   // The camera's thread: decodes each frame ahead of its time, publishes it at its time. The
@@ -97,6 +100,7 @@ class PlaybackCamera : public Camera {
   PlaybackOptions opt_;
   std::string where_;
   int cam_ = -1;
+  double period_ = 0.1;  // wall-clock seconds between frames
   episode::CameraInfo info_;
   std::vector<int64_t> with_images_;
   std::mutex mu_;  // the schedule's wait, ended early by quit_
@@ -117,7 +121,9 @@ std::unique_ptr<Camera> make_camera(const CameraSpec& spec, const std::string& r
   if (spec.driver == "playback") {
     if (spec.source.empty())
       throw Error(rig_path, fmt::format("camera {}: driver playback needs 'source' (an episode folder)", spec.name));
-    return make_playback_camera(spec.source, spec.name);
+    PlaybackOptions po;
+    po.loop = spec.loop;
+    return make_playback_camera(spec.source, spec.name, po);
   }
   if (spec.driver == "realsense") {
 #if DQ_HAVE_REALSENSE

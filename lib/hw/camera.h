@@ -43,6 +43,9 @@ class Camera {
   // holds its last 8 frames), its stamp into *stamp, and returns the newest frame's number, as
   // grab() does (waiting, throwing).
   virtual int64_t grab_nearest(double target, episode::CameraFrame& f, double* stamp, double timeout_s = 1.0) = 0;
+  // The time between the camera's frames (seconds), as it streams them; 0 when the driver does not
+  // know it (the rig's fps then gives it). The image-age limit's default is three of them (rig.h).
+  virtual double frame_period_s() const { return 0; }
 };
 
 struct PlaybackOptions {

@@ -3,9 +3,11 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <thread>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "core/error.h"
 #include "hw/arm.h"
@@ -42,7 +44,10 @@ class RealBackend : public Backend {
         ci.base_T_cam = it->second;
       }
       infos_.push_back(ci);
+      const double period = cameras_.back()->frame_period_s() > 0 ? cameras_.back()->frame_period_s() : 1.0 / c.fps;
+      age_limits_[cameras_.size() - 1] = c.max_image_age > 0 ? c.max_image_age : 3 * period;
     }
+    box_ = workspace_of(rig_);
     period_ = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / rig_.control_hz));
     pending_.reserve(64);
   }
@@ -99,6 +104,11 @@ class RealBackend : public Backend {
     return true;
   }
 
+  bool image_age_limits(std::array<double, episode::kMaxCameras>* limits) const override {
+    *limits = age_limits_;
+    return true;
+  }
+
   RobotState state() override {
     RobotState s;
     read_state(s);
@@ -116,7 +126,16 @@ class RealBackend : public Backend {
 
   void command(const std::vector<std::array<double, 7>>& path, const std::array<double, 6>& hand) override {
     if (stopped_ || path.empty()) return;
+    for (size_t i = 0; i < path.size(); ++i) check_pose(path[i], i, path.size());
+    for (int j = 0; j < episode::kHandDof; ++j)
+      if (!std::isfinite(hand[j]))
+        refuse("hand", fmt::format("a non-finite target for joint {} ({}) was refused: [{:.4g}]", j,
+                                   episode::kHandJointNames[j], fmt::join(hand, ", ")));
     pending_.assign(path.begin(), path.end());
+    for (auto& p : pending_) {  // sent with a unit quaternion
+      const double n = std::sqrt(p[3] * p[3] + p[4] * p[4] + p[5] * p[5] + p[6] * p[6]);
+      for (int k = 3; k < 7; ++k) p[k] /= n;
+    }
     hand_->set_targets(hand);  // sends only when the targets change (rohand.h)
   }
 
@@ -148,6 +167,28 @@ class RealBackend : public Backend {
 
  private:
   using clock = std::chrono::steady_clock;
+  // Stops the arm and throws: nothing of the command reaches a driver.
+  [[noreturn]] void refuse(const char* device, const std::string& why) {
+    pending_.clear();
+    safe_stop();
+    throw Error(device, why + "; the arm was stopped");
+  }
+  // NaN-safe: every comparison is written so that a NaN fails it.
+  void check_pose(const std::array<double, 7>& p, size_t i, size_t n) {
+    const auto values = [&] { return fmt::format("[{:.6g}]", fmt::join(p, ", ")); };
+    for (double v : p)
+      if (!std::isfinite(v)) refuse("arm", fmt::format("a non-finite TCP target (sub-step {} of {}) was refused: {}", i + 1, n, values()));
+    const double qn = std::sqrt(p[3] * p[3] + p[4] * p[4] + p[5] * p[5] + p[6] * p[6]);
+    if (!(std::abs(qn - 1) <= 1e-3))
+      refuse("arm", fmt::format("a TCP target whose quaternion has norm {:.6g}, not 1, was refused: {}", qn, values()));
+    constexpr double kTol = 1e-9;
+    for (int k = 0; k < 3; ++k)
+      if (!(p[k] >= box_.lo[k] - kTol && p[k] <= box_.hi[k] + kTol))
+        refuse("arm", fmt::format("a TCP target outside the workspace [{:.3f}, {:.3f}, {:.3f}] .. [{:.3f}, {:.3f}, {:.3f}] "
+                                  "m was refused ({} {:.6g}): {}",
+                                  box_.lo[0], box_.lo[1], box_.lo[2], box_.hi[0], box_.hi[1], box_.hi[2], "xyz"[k], p[k],
+                                  values()));
+  }
   // The first period starts at the first capture (or advance).
   void start_pacing() {
     if (paced_) return;
@@ -161,6 +202,8 @@ class RealBackend : public Backend {
   std::vector<std::unique_ptr<Camera>> cameras_;
   std::array<double, episode::kMaxCameras> image_stamps_{};
   std::array<int64_t, episode::kMaxCameras> received_{};
+  std::array<double, episode::kMaxCameras> age_limits_{};
+  Workspace box_;
   std::vector<episode::CameraInfo> infos_;
   ArmState arm_state_;
   std::vector<std::array<double, 7>> pending_;

@@ -251,6 +251,10 @@ Rig parse_rig(const std::string& text, const std::string& where) {
     if (c.width < 64 || c.height < 48 || c.width > 4096 || c.height > 4096 || c.fps < 1 || c.fps > 300)
       throw Error(where, fmt::format("cameras[{}]: {}x{} at {} fps out of range (64x48 .. 4096x4096, 1 .. 300 fps)", i,
                                      c.width, c.height, c.fps));
+    if (!(c.max_image_age >= 0 && c.max_image_age <= 10))
+      throw Error(where, fmt::format("cameras[{}]: max_image_age {} s must be in [0, 10] (0: three frame periods)", i,
+                                     c.max_image_age));
+    if (!c.loop && c.driver != "playback") throw Error(where, fmt::format("cameras[{}]: 'loop' is for playback", i));
     if (c.driver == "playback" && c.source.empty())
       throw Error(where, fmt::format("cameras[{}]: driver playback needs 'source' (an episode folder)", i));
     if (c.driver == "realsense" && !c.source.empty() && !c.source.ends_with(".bag"))
@@ -264,10 +268,19 @@ Rig parse_rig(const std::string& text, const std::string& where) {
       if (!(b.box_min[k] < b.box_max[k]))
         throw Error(where, fmt::format("safety: box_min[{0}] {1} must be below box_max[{0}] {2}", k, b.box_min[k], b.box_max[k]));
     if (!(b.max_speed > 0 && b.max_speed <= 2)) throw Error(where, fmt::format("safety: max_speed {} must be in (0, 2] m/s", b.max_speed));
+    if (!(b.max_angular_speed > 0 && b.max_angular_speed <= 2 * M_PI))
+      throw Error(where, fmt::format("safety: max_angular_speed {} must be in (0, 6.28] rad/s", b.max_angular_speed));
   }
   if (r.backend == "real" && !r.arm && r.cameras.empty() && !r.hand)
     throw Error(where, "backend real names no device (arm, hand, cameras)");
   return r;
+}
+
+Workspace workspace_of(const Rig& rig) {
+  Workspace w;
+  if (rig.safety && rig.safety->box_min.size() == 3 && rig.safety->box_max.size() == 3)
+    for (int k = 0; k < 3; ++k) w.lo[k] = rig.safety->box_min[k], w.hi[k] = rig.safety->box_max[k];
+  return w;
 }
 
 Rig load_rig(const std::string& path) {

@@ -13,10 +13,12 @@
 //                                    # numbers row by row), scale (arm metres per controller metre)
 //   spacemouse: {driver: spnav}      # instead of vr for the arm (spacemouse.h); port: spacenavd's
 //                                    # socket if not libspnav's default; optional base_R as vr's
-//   safety: {box_min: [0.2, -0.4, 0.0], box_max: [0.8, 0.4, 0.4], max_speed: 0.25}   # optional
+//   safety: {box_min: [0.2, -0.4, 0.0], box_max: [0.8, 0.4, 0.4], max_speed: 0.25,   # optional
+//            max_angular_speed: 1.8}                                            # m/s, rad/s
 //   cameras:
 //     - {name: global_left, driver: realsense, serial: "750612070851"}   # width, height, fps: 640, 480, 30
 //     - {name: global_right, driver: playback, source: data/ep_000003}   # a recording's camera (camera.h)
+//   # any camera: max_image_age (s; default three frame periods): an older image stops the arm
 //
 // The file is read through one field table per part (core/config_table.h): unknown keys and values
 // of the wrong type are refused naming the dotted key (e.g. "sim.bogus", "cameras[1].serial").
@@ -33,6 +35,7 @@
 // checked by dq rig xr, not here; a device this build has no driver for is reported as failed,
 // naming what is missing.
 #pragma once
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
@@ -73,6 +76,11 @@ struct CameraSpec {
   std::string source;  // playback: the episode folder whose camera of this name is played;
                        // realsense: a .bag recording played instead of a device (camera.h)
   int width = 640, height = 480, fps = 30;  // realsense: the colour and depth streams
+  // The oldest image the control loop acts on (seconds from the image's capture to the state read):
+  // an older one stops the arm (a camera that stopped streaming). 0: three of the camera's frame
+  // periods (realsense: 1 / fps; playback: the recording's).
+  double max_image_age = 0;
+  bool loop = true;  // playback: start again after the last frame (false: it goes silent there)
 };
 template <class F>
 void fields(CameraSpec& c, F&& f) {
@@ -83,6 +91,8 @@ void fields(CameraSpec& c, F&& f) {
   f("width", c.width);
   f("height", c.height);
   f("fps", c.fps);
+  f("max_image_age", c.max_image_age);
+  f("loop", c.loop);
 }
 
 struct SimSpec {
@@ -96,18 +106,29 @@ void fields(SimSpec& s, F&& f) {
   f("wrist", s.wrist);
 }
 
-// Where the arm may go (base frame, metres) and how fast teleoperation may move it; applied by
-// dq deploy / dq eval (the safety filter's box) and dq collect (the teleop target's box and speed).
+// Where the arm may go (base frame, metres) and how fast it may be moved; applied by dq deploy /
+// dq eval (the safety filter's box and speed limits, whatever the control rate) and dq collect
+// (the teleop target's box and speed). Every target the real backend sends is checked against the
+// box once more (make_real_backend).
 struct SafetySpec {
   std::vector<double> box_min, box_max;  // [x, y, z] each; box_min < box_max
-  double max_speed = 0.25;               // m/s, the teleop target (dq collect)
+  double max_speed = 0.25;               // m/s: the TCP target's speed (deploy, eval; collect's teleop)
+  double max_angular_speed = 1.8;        // rad/s: the TCP target's rotation rate (deploy, eval)
 };
 template <class F>
 void fields(SafetySpec& s, F&& f) {
   f("box_min", s.box_min);
   f("box_max", s.box_max);
   f("max_speed", s.max_speed);
+  f("max_angular_speed", s.max_angular_speed);
 }
+
+// The box every arm target of a real rig must be in (base frame, metres): the rig's safety box, or
+// without one the default workspace [0.2, -0.5, 0.0] .. [0.9, 0.5, 0.7] (which holds the commands'
+// default boxes).
+struct Workspace {
+  std::array<double, 3> lo{0.2, -0.5, 0.0}, hi{0.9, 0.5, 0.7};
+};
 
 struct Rig {
   std::string path;                  // the file (not a key)
@@ -133,6 +154,8 @@ void fields(Rig& r, F&& f) {
   f("cameras", r.cameras);
   f("safety", r.safety);
 }
+
+Workspace workspace_of(const Rig& rig);
 
 // Reads and validates rig.yaml; throws dq::Error(path, ...) naming the bad key or value.
 Rig load_rig(const std::string& path);

@@ -21,3 +21,5 @@ target_sources(test_deploy_train_replay PRIVATE ${PROJECT_SOURCE_DIR}/tests/test
 # Recorded demonstrations replayed through the deploy path complete their task.
 dq_add_test(deploy oracle LIBS dq_cli TIMEOUT 600)
 target_sources(test_deploy_oracle PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+# The control loop on the real backend against emulated peers: a camera that goes silent stops the arm.
+dq_add_test(deploy control_loop LIBS dq_deploy dq_hw)

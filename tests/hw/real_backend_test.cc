@@ -370,5 +370,65 @@ TEST(RealBackend, AHandThatStopsAnsweringThrowsNamingItsPort) {
   }
 }
 
+// Every target passes one check before any driver sees it (RealBackend::command): a pose with a
+// NaN, a finite pose far outside the workspace (1.7e308, which the emulated arm would have clamped
+// and a Flexiv would have been sent), a quaternion that is not of unit length, a NaN hand joint.
+// Each is refused at command(): the backend is stopped, nothing moves, the hand gets no frame.
+TEST(RealBackend, TargetsThatAreNotFiniteOrOutsideTheWorkspaceNeverReachADriver) {
+  Cell c;
+  RealBackendOptions o;
+  o.rig = c.rig;
+  const std::array<double, 6> open{};
+  struct Case {
+    const char* name;
+    std::array<double, 7> pose;
+    std::array<double, 6> hand;
+    const char* device;
+    const char* says;
+  };
+  const double nan = std::nan(""), huge = 1.7e308;
+  const std::array<double, 7> home{0.5, 0.0, 0.3, 0, 1, 0, 0};
+  std::array<double, 6> nan_hand = open;
+  nan_hand[2] = nan;
+  const std::vector<Case> cases = {
+      {"NaN x", {nan, 0.0, 0.3, 0, 1, 0, 0}, open, "arm", "non-finite"},
+      {"huge x", {huge, 0.0, 0.3, 0, 1, 0, 0}, open, "arm", "outside the workspace"},
+      {"huge -y", {0.5, -huge, 0.3, 0, 1, 0, 0}, open, "arm", "outside the workspace"},
+      {"below the table", {0.5, 0.0, -0.2, 0, 1, 0, 0}, open, "arm", "outside the workspace"},
+      {"zero quaternion", {0.5, 0.0, 0.3, 0, 0, 0, 0}, open, "arm", "norm 0"},
+      {"NaN hand joint", home, nan_hand, "hand", "non-finite target for joint 2"},
+  };
+  for (const auto& k : cases) {
+    auto b = make_real_backend(o);
+    RobotState before, after;
+    b->read_state(before);
+    const int64_t writes = c.hand.target_writes();
+    try {
+      b->command({home, k.pose}, k.hand);  // the bad pose is the path's second sub-step
+      FAIL() << k.name << ": accepted";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.where(), k.device) << k.name;
+      EXPECT_NE(std::string(e.what()).find(k.says), std::string::npos) << k.name << ": " << e.what();
+      EXPECT_NE(std::string(e.what()).find("the arm was stopped"), std::string::npos) << k.name << ": " << e.what();
+    }
+    EXPECT_TRUE(b->stopped()) << k.name;
+    b->advance();  // nothing pending: not even the good first sub-step is sent
+    b->read_state(after);
+    EXPECT_LT(dist(before.tcp, after.tcp), 1e-6) << k.name;
+    EXPECT_EQ(c.hand.target_writes(), writes) << k.name;
+  }
+  // The rig's safety box is the workspace when it has one; a target inside it passes.
+  RealBackendOptions boxed = o;
+  boxed.rig.safety = SafetySpec{{0.45, -0.05, 0.25}, {0.55, 0.05, 0.35}};
+  auto b = make_real_backend(boxed);
+  EXPECT_THROW(b->command({{0.6, 0.0, 0.3, 0, 1, 0, 0}}, open), Error);  // inside the default workspace, outside this box
+  b = make_real_backend(boxed);
+  EXPECT_THROW(b->command({{0.52, 0.0, 0.3, 0, 2, 0, 0}}, open), Error);  // a quaternion of norm 2 is refused,
+  EXPECT_TRUE(b->stopped());
+  b = make_real_backend(boxed);
+  b->command({{0.52, 0.0, 0.3, 0, 1.0005, 0, 0}}, open);  // one off by less than 1e-3 is sent normalised
+  EXPECT_FALSE(b->stopped());
+}
+
 }  // namespace
 }  // namespace dq::hw
