@@ -31,15 +31,18 @@ struct Targets {
 };
 
 Targets targets_of(const XrHand& h) {
-  for (const auto& p : h.joints)
+  for (const auto& p : h.joints) {
     if (!p.allFinite()) bad("a joint position is not finite");
+    if (!(p.cwiseAbs().maxCoeff() <= kXrMaxPosition))
+      bad(fmt::format("a joint at ({:.4g}, {:.4g}, {:.4g}) m is beyond {:g} m of the origin", p.x(), p.y(), p.z(), kXrMaxPosition));
+  }
   const auto& J = h.joints;
   Vec y = J[kIndexKnuckle] - J[kLittleKnuckle];
-  if (y.norm() < 0.01) bad(fmt::format("the index and little knuckles are {:.1f} mm apart: not a hand", 1000 * y.norm()));
+  if (!(y.norm() >= 0.01)) bad(fmt::format("the index and little knuckles are {:.1f} mm apart: not a hand", 1000 * y.norm()));
   y.normalize();
   Vec z = J[kMiddleKnuckle] - J[kWrist];
   z -= z.dot(y) * y;
-  if (z.norm() < 0.01) bad("the wrist lies on the knuckles' line: not a hand");
+  if (!(z.norm() >= 0.01)) bad("the wrist lies on the knuckles' line: not a hand");
   z.normalize();
   const Vec x = h.right ? Vec(y.cross(z)) : Vec(-y.cross(z));
   Eigen::Matrix3d R;  // rows: the hand axes in the input frame
@@ -53,7 +56,7 @@ Targets targets_of(const XrHand& h) {
   for (int d = 0; d < 5; ++d) {
     double len = 0;
     for (int j = kRoot[d]; j < kTip[d]; ++j) len += (J[j + 1] - J[j]).norm();
-    if (len < 0.005) bad(fmt::format("digit {} is {:.1f} mm long: not a hand", d, 1000 * len));
+    if (!(len >= 0.005 && len <= 0.5)) bad(fmt::format("digit {} is {:.1f} mm long: not a hand", d, 1000 * len));
     const double s = robot_len[d] / len;
     mean_s += s / 5;
     t.digit[d] = s * (R * (J[kTip[d]] - J[kRoot[d]]));
@@ -131,7 +134,10 @@ RetargetResult HandRetargeter::retarget(const XrHand& hand) {
   nlopt_destroy(opt);
   if (r < 0 && r != NLOPT_ROUNDOFF_LIMITED) bad(fmt::format("the optimiser failed (NLopt code {})", static_cast<int>(r)));
   RetargetResult out;
-  for (int i = 0; i < kDof; ++i) out.q[i] = std::clamp(x[i], lo[i], hi[i]);
+  for (int i = 0; i < kDof; ++i) {
+    if (!std::isfinite(x[i])) bad(fmt::format("the optimiser's joint {} is not finite", i));  // prev_ kept
+    out.q[i] = std::clamp(x[i], lo[i], hi[i]);
+  }
   out.cost = f;
   out.evaluations = p.evaluations;
   prev_ = out.q;

@@ -30,6 +30,10 @@
 namespace dq::hw {
 
 inline constexpr int kXrHandJoints = 25;
+// Metres from the XR reference space's origin: controller positions and hand joints farther away
+// are refused (parse_xr_message, HandRetargeter) — room-scale tracking never reports them, and
+// larger values overflow once squared, rotated or scaled.
+inline constexpr double kXrMaxPosition = 100;
 
 struct XrHand {
   XrHand() { joints.fill(Eigen::Vector3d::Zero()); }
@@ -52,8 +56,9 @@ struct RetargetResult {
 class HandRetargeter {
  public:
   explicit HandRetargeter(const RetargetConfig& cfg = {});
-  // Throws dq::Error("hand tracking", reason) for a frame that cannot be a hand: non-finite joints,
-  // knuckles on top of each other, a digit of zero length.
+  // Throws dq::Error("hand tracking", reason) for a frame that cannot be a hand: non-finite joints
+  // or joints beyond kXrMaxPosition, knuckles on top of each other, a digit of zero length or
+  // longer than 0.5 m; and when the solution is not finite (the previous one is then kept).
   RetargetResult retarget(const XrHand& hand);
   void reset() { have_prev_ = false; }  // forget the previous solution (a new operator, a lost hand)
 

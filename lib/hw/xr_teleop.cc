@@ -13,10 +13,12 @@ namespace dq::hw {
 namespace {
 [[noreturn]] void bad(const std::string& why) { throw Error("xr message", why); }
 
-double number(const nlohmann::json& v, const char* what) {
+// A finite number of at most `bound` in magnitude (NaN-safe: a NaN fails `<=`).
+double number(const nlohmann::json& v, const char* what, double bound = 1e6) {
   if (!v.is_number()) bad(fmt::format("{} is not a number", what));
   const double d = v.get<double>();
   if (!std::isfinite(d)) bad(fmt::format("{} is not finite", what));
+  if (!(std::abs(d) <= bound)) bad(fmt::format("{} {:.4g} is out of range (at most {:g} in magnitude)", what, d, bound));
   return d;
 }
 }  // namespace
@@ -32,13 +34,13 @@ XrFrame parse_xr_message(const std::string& text, size_t max_bytes) {
   if (!j.is_object()) bad("not a JSON object");
   if (!j.contains("v") || !j["v"].is_number_integer() || j["v"].get<int>() != 1) bad("schema version 'v' is not 1");
   XrFrame f;
-  f.t = j.contains("t") ? number(j["t"], "t") : 0.0;
+  f.t = j.contains("t") ? number(j["t"], "t", 1e10) : 0.0;
   if (!j.contains("pose") || !j["pose"].is_array() || j["pose"].size() != 7) bad("'pose' must be [x, y, z, qx, qy, qz, qw]");
   double v[7];
-  for (int i = 0; i < 7; ++i) v[i] = number(j["pose"][i], "a pose value");
+  for (int i = 0; i < 7; ++i) v[i] = number(j["pose"][i], "a pose value", i < 3 ? kXrMaxPosition : 2.0);
   f.p = {v[0], v[1], v[2]};
   f.q = Eigen::Quaterniond(v[6], v[3], v[4], v[5]);
-  if (std::abs(f.q.norm() - 1.0) > 1e-3) bad(fmt::format("the pose quaternion has norm {:.4f}, not 1", f.q.norm()));
+  if (!(std::abs(f.q.norm() - 1.0) <= 1e-3)) bad(fmt::format("the pose quaternion has norm {:.4f}, not 1", f.q.norm()));
   f.q.normalize();
   if (j.contains("buttons")) {
     if (!j["buttons"].is_array() || j["buttons"].size() > 32) bad("'buttons' must be a list of at most 32");
@@ -63,7 +65,8 @@ XrFrame parse_xr_message(const std::string& text, size_t max_bytes) {
     for (int i = 0; i < kXrHandJoints; ++i) {
       const auto& p = h["joints"][i];
       if (!p.is_array() || p.size() != 3) bad("a hand joint must be [x, y, z]");
-      hand.joints[i] = {number(p[0], "a hand joint"), number(p[1], "a hand joint"), number(p[2], "a hand joint")};
+      hand.joints[i] = {number(p[0], "a hand joint", kXrMaxPosition), number(p[1], "a hand joint", kXrMaxPosition),
+                        number(p[2], "a hand joint", kXrMaxPosition)};
     }
     f.hand = hand;
   }
@@ -72,7 +75,7 @@ XrFrame parse_xr_message(const std::string& text, size_t max_bytes) {
 
 XrTeleop::XrTeleop(const XrTeleopConfig& cfg, const Eigen::Vector3d& p, const Eigen::Matrix3d& R) : cfg_(cfg) {
   if (!(cfg.scale > 0) || !(cfg.max_speed > 0) || !(cfg.max_angular_speed > 0) || !(cfg.stale_s > 0) ||
-      !(cfg.lost_s > cfg.stale_s) || (cfg.box_max - cfg.box_min).minCoeff() <= 0)
+      !(cfg.lost_s > cfg.stale_s) || !((cfg.box_max - cfg.box_min).minCoeff() > 0) || !cfg.base_R_xr.allFinite())
     throw UsageError("xr teleop: scale, speeds and timeouts must be > 0, lost_s > stale_s, and the box non-empty");
   reset(p, R);
 }
@@ -128,17 +131,26 @@ void XrTeleop::update(double now, double dt) {
   const Eigen::Matrix3d Rc = cfg_.base_R_xr * last_->q.toRotationMatrix() * cfg_.base_R_xr.transpose();
   Eigen::Vector3d want_p = ref_p_ + cfg_.scale * (c - ctl_ref_p_);
   const Eigen::Matrix3d want_R = Rc * ctl_ref_R_.transpose() * ref_R_;
-  // Workspace, then the rate limits from the last target.
+  // A frame whose pose overflows on the way (the parser bounds it; a caller's frame may not be):
+  // the target holds, and the next good frame re-references. The box and the rate limit below
+  // would not stop a NaN.
+  if (!want_p.allFinite() || !want_R.allFinite()) {
+    ++rejected_;
+    need_ref_ = true;
+    state_ = State::kStale;
+    return;
+  }
+  // Workspace, then the rate limits from the last target (NaN-safe comparisons).
   const Eigen::Vector3d clamped = want_p.cwiseMax(cfg_.box_min).cwiseMin(cfg_.box_max);
-  clipped_ = (clamped - want_p).norm() > 0;
+  clipped_ = clamped != want_p;
   want_p = clamped;
   const double max_step = cfg_.max_speed * std::max(dt, 0.0);
   Eigen::Vector3d step = want_p - p_;
-  if (step.norm() > max_step) step *= max_step / step.norm();
+  if (!(step.norm() <= max_step)) step *= max_step / step.norm();
   p_ += step;
   const Eigen::Quaterniond q0(R_), q1(want_R);
   const double ang = q0.angularDistance(q1), max_ang = cfg_.max_angular_speed * std::max(dt, 0.0);
-  R_ = (ang > max_ang ? q0.slerp(max_ang / ang, q1) : q1).normalized().toRotationMatrix();
+  R_ = (!(ang <= max_ang) ? q0.slerp(max_ang / ang, q1) : q1).normalized().toRotationMatrix();
 }
 
 const char* xr_state_name(XrTeleop::State s) {

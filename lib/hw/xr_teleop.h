@@ -11,7 +11,9 @@
 //    "hand": {"handedness": "right",                   optional, with hand tracking: the tracked hand's
 //             "joints": [[x, y, z], ...]}}             25 XRHand joint positions (hand_retarget.h order)
 // parse_xr_message() refuses anything else with a one-line reason: oversized, not JSON, another
-// version, a missing or non-finite pose, a quaternion far from unit length.
+// version, a missing or non-finite pose, a position or hand joint farther than kXrMaxPosition
+// (100 m) from the reference space's origin or another number above 1e6 in magnitude (values that
+// would overflow once rotated and scaled), a quaternion far from unit length.
 //
 // XrTeleop turns frames into targets:
 //   - the XR frame is rotated into the robot base by a fixed rotation (default: XR -Z forward ->
@@ -23,13 +25,15 @@
 //     controller's current pose becomes the new reference and the held target the arm's, so the arm
 //     does not jump — the operator re-positions their hand while paused;
 //   - each tick the target moves at most max_speed / max_angular_speed x dt from the last one, and
-//     its position is clamped to the workspace box;
+//     its position is clamped to the workspace box; a frame whose target is not finite is not
+//     followed (the target holds; rejected() counts them) — the comparisons are NaN-safe;
 //   - a stream without a frame for stale_s holds the target (and re-references when frames return,
 //     as after a pause); without one for lost_s the state becomes kLost and stays so until reset():
 //     the caller stops the arm safely (hw::Backend::safe_stop).
 // Not thread-safe: one thread (the control loop) calls on_frame() with the frames received since
 // the last tick and update() once per tick.
 #pragma once
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -81,6 +85,7 @@ class XrTeleop {
   const Eigen::Vector3d& target_position() const { return p_; }
   const Eigen::Matrix3d& target_rotation() const { return R_; }
   bool clipped() const { return clipped_; }  // the last update hit the workspace box
+  int64_t rejected() const { return rejected_; }  // updates whose target was not finite (held)
   // After kLost (the arm was stopped): start again from the arm's pose.
   void reset(const Eigen::Vector3d& p, const Eigen::Matrix3d& R);
 
@@ -96,6 +101,7 @@ class XrTeleop {
   double last_time_ = 0;
   bool need_ref_ = true;
   bool clipped_ = false;
+  int64_t rejected_ = 0;
 };
 
 const char* xr_state_name(XrTeleop::State s);

@@ -205,6 +205,23 @@ TEST(HandRetarget, FramesThatCannotBeAHandAreRefused) {
   XrHand h = robot_as_xr(Q{}, random_placement(rng, 1.0));
   h.joints[7].y() = std::nan("");
   EXPECT_THROW(rt.retarget(h), Error);
+  // Finite but huge joints (squared, they overflow: the solution would be NaN or nonsense): refused,
+  // and a good frame afterwards still retargets.
+  for (double k : {1e200, 1.7e308}) {
+    XrHand big = robot_as_xr(Q{}, random_placement(rng, 1.0));
+    for (auto& j : big.joints) j *= k / (1 + j.norm());
+    try {
+      const auto r = rt.retarget(big);
+      FAIL() << "accepted, q[0] = " << r.q[0];
+    } catch (const Error& e) {
+      EXPECT_EQ(e.where(), "hand tracking");
+    }
+  }
+  XrHand shifted = robot_as_xr(Q{}, random_placement(rng, 1.0));
+  for (auto& j : shifted.joints) j.x() += 1e9;
+  EXPECT_THROW(rt.retarget(shifted), Error);
+  const auto good = rt.retarget(robot_as_xr(Q{}, random_placement(rng, 1.0)));
+  for (double q : good.q) EXPECT_TRUE(std::isfinite(q));
   XrHand flat;  // every joint at the origin
   try {
     rt.retarget(flat);

@@ -125,6 +125,30 @@ TEST(XrTeleop, StaleStreamHoldsAndLostStreamStaysLostUntilReset) {
   EXPECT_EQ(d.tele.state(), XrTeleop::State::kFollowing);
 }
 
+// A frame near the largest double with a base_R that mixes axes overflows once rotated (inf - inf:
+// NaN), and a NaN passes the box clamp and the rate limit (their comparisons are false for it).
+// Such a frame is not followed: the target holds, finite and in the box, and the next good frame
+// takes over without a jump. (The parser refuses these values; a frame made in code may not be.)
+TEST(XrTeleop, AnOverflowingPoseWithARotatedBaseRHoldsTheTarget) {
+  XrTeleopConfig c;
+  c.base_R_xr = Eigen::AngleAxisd(0.5, Eigen::Vector3d::UnitZ()).toRotationMatrix() * c.base_R_xr;
+  Driver d(c);
+  for (double v : {1.7e308, -1.7e308}) {
+    d.run(Eigen::Vector3d(v, v, v), 3);
+    d.run(Eigen::Vector3d(v, -v, 0.5 * v), 3);
+    EXPECT_TRUE(d.tele.target_position().allFinite()) << d.tele.target_position().transpose();
+    EXPECT_TRUE(d.tele.target_rotation().allFinite());
+    EXPECT_LT((d.tele.target_position() - kStart).norm(), 1e-12);
+  }
+  EXPECT_GE(d.tele.rejected(), 12);
+  d.run(Eigen::Vector3d(0.0, 1.0, 0.0), 1);  // a good frame: re-referenced, no jump
+  EXPECT_EQ(d.tele.state(), XrTeleop::State::kFollowing);
+  EXPECT_LT((d.tele.target_position() - kStart).norm(), 1e-12);
+  d.run(Eigen::Vector3d(0.0, 1.0, -0.01), 10);  // then it follows
+  EXPECT_GT((d.tele.target_position() - kStart).norm(), 0.005);
+  EXPECT_TRUE(d.tele.target_position().allFinite());
+}
+
 TEST(XrMessage, ParsesTheSchemaAndRefusesEverythingElse) {
   const XrFrame f = parse_xr_message(
       R"({"v": 1, "t": 3.5, "pose": [0.1, 1.2, -0.3, 0, 0, 0, 1], "buttons": [{"pressed": false, "value": 0}, {"pressed": true, "value": 1}], "axes": [0.5, -0.5]})");
@@ -152,6 +176,11 @@ TEST(XrMessage, ParsesTheSchemaAndRefusesEverythingElse) {
   EXPECT_NE(why(R"({"v": 1, "pose": [0,0,0,0,0,0,2]})").find("norm"), std::string::npos);
   EXPECT_NE(why(R"({"v": 1, "pose": [0,0,0,0,0,0,1], "buttons": [{"value": 1}]})").find("pressed"), std::string::npos);
   EXPECT_NE(why(R"([1, 2])").find("object"), std::string::npos);
+  // Finite but huge: a pose beyond 100 m of the origin (1.7e308 would overflow once rotated).
+  EXPECT_NE(why(R"({"v": 1, "pose": [1.7e308, 0, 0, 0, 0, 0, 1]})").find("out of range"), std::string::npos);
+  EXPECT_NE(why(R"({"v": 1, "pose": [0, -101, 0, 0, 0, 0, 1]})").find("out of range"), std::string::npos);
+  EXPECT_NE(why(R"({"v": 1, "pose": [0, 0, 0, 0, 0, 0, 1], "axes": [1e300]})").find("out of range"), std::string::npos);
+  EXPECT_EQ(why(R"({"v": 1, "pose": [0, 99, 0, 0, 0, 0, 1]})"), "accepted");
   EXPECT_FALSE(f.hand.has_value());
 
   // Hand tracking: 25 joints and the handedness.
@@ -167,6 +196,9 @@ TEST(XrMessage, ParsesTheSchemaAndRefusesEverythingElse) {
   EXPECT_LT(hand_msg(25, "right").size(), 4096u);  // fits the message limit
   EXPECT_NE(why(hand_msg(24, "right")).find("25"), std::string::npos);
   EXPECT_NE(why(hand_msg(25, "both")).find("handedness"), std::string::npos);
+  std::string huge_hand = hand_msg(25, "right");
+  huge_hand.replace(huge_hand.find("1.0"), 3, "1.7e308");
+  EXPECT_NE(why(huge_hand).find("out of range"), std::string::npos);
 }
 
 }  // namespace
