@@ -28,6 +28,7 @@
 #include "core/progress.h"
 #include "core/provenance.h"
 #include "data_formats/episode.h"
+#include "deploy/control_loop.h"
 #include "hw/backend.h"
 #include "hw/glove.h"
 #include "hw/hand_retarget.h"
@@ -153,6 +154,10 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
   if (rig.spacemouse && !rig.glove)
     throw Error(rig.path, "spacemouse: the hand then needs the glove (glove: {driver: gforce, ...}); hand tracking comes "
                           "with the VR headset");
+  // SIGINT / SIGTERM as in dq deploy, from here on: the arm stopped, the episode being recorded
+  // closed (aborted, valid), the session ended (TeleopOptions::stop_requested).
+  deploy::reset_stop_request();
+  deploy::install_signal_handlers();
   hw::RealBackendOptions ro;
   ro.rig = rig;
   const CalibrationInUse cal = calibration_in_use(o.calib);
@@ -168,17 +173,39 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
     mapper = std::make_unique<hw::GloveMapper>(hw::GloveCalibration::load(rig.glove->calibration));
     glove = std::make_unique<hw::Glove>(rig.glove->port);
   }
+  // A glove streams ~100 frames a second: none for kGloveSilentS is a glove that hung (the port still
+  // open, so no read error comes) — the session stops the arm. One hand-tracking frame that cannot be
+  // a hand keeps the last targets; kBadHandFrames in a row (~1 s at the page's rate) end the session.
+  constexpr double kGloveSilentS = 0.5;
+  constexpr int kBadHandFrames = 30;
+  double last_glove_s = -1;
+  int bad_hand_frames = 0;
+  const std::string glove_port = rig.glove ? rig.glove->port : "";
   hw::HandInput hand = [&](const hw::XrFrame* xf, std::array<double, episode::kHandDof>* q) {
     if (glove) {  // the newest frame that arrived since the last tick
       hw::GloveFrame f, newest;
       bool any = false;
       while (glove->read(&f, 0.0)) newest = f, any = true;
+      const double now = hw::xr_clock_s();
+      if (any || last_glove_s < 0) last_glove_s = now;
+      if (!(now - last_glove_s <= kGloveSilentS))
+        throw Error(glove_port, fmt::format("no frame from the glove for {:.1f} s: it went silent (hung firmware or USB "
+                                            "link?)",
+                                            now - last_glove_s));
       if (any) *q = mapper->map(newest);
       return any;
     }
     if (xf && xf->hand) {
-      *q = retarget.retarget(*xf->hand).q;
-      return true;
+      try {
+        *q = retarget.retarget(*xf->hand).q;
+        bad_hand_frames = 0;
+        return true;
+      } catch (const Error& e) {
+        if (++bad_hand_frames >= kBadHandFrames) throw;
+        if (bad_hand_frames == 1) log::warn("hand tracking: {} (the hand holds its targets)", e.what());
+        retarget.reset();
+        return false;
+      }
     }
     return false;
   };
@@ -226,7 +253,9 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
   };
   to.extra = {{"rig", rig.path}};
   if (keys.active()) log::info("keys: s start, y/Enter success, n failure, d discard, q quit");
+  to.stop_requested = [] { return deploy::stop_requested(); };
   const hw::TeleopReport rep = hw::run_teleop_session(*backend, *arm, hand, to);
+  if (rep.stop == "stop requested (signal)") log::warn("stop requested (SIGINT / SIGTERM): the arm was stopped");
   if (tty) std::fprintf(stderr, "\n");
   nlohmann::json summary = {{"task", o.task},         {"episodes", rep.episodes}, {"success", rep.succeeded},
                             {"failure", rep.failed},  {"aborted", rep.aborted},   {"backend", "real"},

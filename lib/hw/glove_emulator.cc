@@ -53,6 +53,8 @@ void GloveEmulator::corrupt_next(int n) {
   corrupt_ = n;
 }
 
+void GloveEmulator::go_silent() { silent_ = true; }
+
 void GloveEmulator::unplug() {
   stop_ = true;
   if (thread_.joinable()) thread_.join();
@@ -79,7 +81,7 @@ void GloveEmulator::stream() {
       }
       // Non-blocking: with no reader the pseudo-terminal fills and frames are dropped, as a
       // USB CDC device's are.
-      if (master_ >= 0 && ::write(master_, bytes.data(), bytes.size()) == static_cast<ssize_t>(bytes.size())) ++sent_;
+      if (master_ >= 0 && !silent_ && ::write(master_, bytes.data(), bytes.size()) == static_cast<ssize_t>(bytes.size())) ++sent_;
     }
     next += period;
     std::this_thread::sleep_until(next);

@@ -34,6 +34,7 @@ class GloveEmulator {
   const std::string& port() const { return port_; }
   void corrupt_next(int n);  // the next n frames carry a wrong LRC
   void unplug();             // stops streaming and closes the pseudo-terminal
+  void go_silent();          // stops streaming, the port left open (a hung glove: no error, no frames)
   int64_t frames_sent() const { return sent_; }
 
   // Reads a table of raw channel readings: one frame per line, 6 integers 0..65535 separated by
@@ -49,7 +50,7 @@ class GloveEmulator {
   std::mutex mu_;
   int corrupt_ = 0;
   std::atomic<int64_t> sent_{0};
-  std::atomic<bool> stop_{false};
+  std::atomic<bool> stop_{false}, silent_{false};
   std::thread thread_;
 };
 

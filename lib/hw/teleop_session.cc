@@ -51,6 +51,10 @@ class Session {
       b_.images_received(&seen_received_);
       for (;;) {
         const auto tick0 = std::chrono::steady_clock::now();
+        if (o_.stop_requested && o_.stop_requested()) {
+          stop_on_request();
+          break;
+        }
         const double now = xr_clock_s();
         // Inputs: the arm's, its buttons' edges, the keys, the hand.
         arm_.tick(now, dt);
@@ -176,6 +180,22 @@ class Session {
     pending_ = false;
     writer_->append(frame_, images_);
     ++frames_;
+  }
+  // A stop request (signal): the arm stopped first, then the frame waiting for its images written
+  // with those the cameras give, and the episode closed as aborted.
+  void stop_on_request() {
+    b_.safe_stop();
+    rep_.stop = "stop requested (signal)";
+    if (!writer_) return;
+    try {
+      if (pending_ && matched_) {
+        b_.capture_nearest(pending_stamp_, images_);
+        write_pending();
+      }
+    } catch (const std::exception&) {
+      pending_ = false;  // lost: the one frame being written
+    }
+    end("aborted", "the session was stopped by a signal (SIGINT / SIGTERM) while recording; the arm was stopped");
   }
   void begin(double now) {
     name_ = episode::Dataset::next_episode_name(o_.out);

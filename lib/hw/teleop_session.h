@@ -54,6 +54,11 @@ struct TeleopOptions {
   double max_episode_s = 300;  // an episode running this long ends as a failure
   double max_session_s = 0;    // 0: no limit (tests)
   std::function<TeleopKey()> keys;                  // polled each tick (may be empty)
+  // Polled at the start of every tick (may be empty): true (a SIGINT / SIGTERM in dq collect) stops
+  // the arm, writes the frame waiting for its images, closes the episode being recorded as
+  // "aborted" (a valid episode: every frame so far is kept) and ends the session with stop
+  // "stop requested (signal)" — not an error.
+  std::function<bool()> stop_requested;
   std::function<void(const std::string&)> status;   // a status line about once a second (may be empty)
   nlohmann::json extra;    // added to each episode's meta.json extra (rig, calibration, ...)
 };

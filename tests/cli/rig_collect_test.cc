@@ -11,6 +11,9 @@
 // pause button, the daemon going away.
 #include <gtest/gtest.h>
 
+#include <signal.h>
+#include <unistd.h>
+
 #include <atomic>
 #include <cmath>
 #include <fstream>
@@ -185,6 +188,72 @@ TEST(RigCollect, AnUnpluggedGloveStopsTheArmAndKeepsTheFrames) {
   EXPECT_NE(ep.annotations().notes.find("fault"), std::string::npos);
   EXPECT_GE(ep.num_frames(), 5);
 }
+
+// A glove that goes silent with its port still open (hung firmware: no read error, no frames) is
+// noticed within 0.5 s: the arm stops, the episode is kept as aborted, one line names the port.
+TEST(RigCollect, AGloveThatGoesSilentStopsTheArmAndKeepsTheFrames) {
+  Rig rig;
+  testing::StdinFrom no_terminal;
+  testing::CliResult r{};
+  std::thread dq([&] {
+    r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--session-seconds", "30", "--out", rig.out});
+  });
+  try {
+    auto c = rig.connect();
+    stream(*c, 0.4, [](double) { return 0.0; }, false, false);
+    stream(*c, 0.3, [](double) { return 0.0; }, false, true);  // A: start
+    stream(*c, 0.8, [](double u) { return 0.03 * u; }, false, false);
+    rig.glove.go_silent();
+    stream(*c, 2.0, [](double) { return 0.03; }, false, false);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "controller: " << e.what();
+  }
+  dq.join();
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find(rig.glove.port()), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("went silent"), std::string::npos) << r.err;
+  const auto ds = episode::Dataset::open(rig.out);
+  ASSERT_EQ(ds.episodes().size(), 1u);
+  EXPECT_EQ(ds.episode(0).annotations().outcome, "aborted");
+  EXPECT_GE(ds.episode(0).num_frames(), 5);
+}
+
+// SIGINT or SIGTERM while recording (as Ctrl-C, or a supervisor stopping the process): as in dq
+// deploy, the arm is stopped, the episode is closed (outcome aborted, a note saying why) and
+// validates, and dq collect exits 0 with one line saying so — it used to die at once (130 / 143)
+// with the episode left open.
+void signal_while_recording(int sig) {
+  Rig rig;
+  testing::StdinFrom no_terminal;
+  testing::CliResult r{};
+  std::thread dq([&] {
+    r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--session-seconds", "30", "--out", rig.out});
+  });
+  try {
+    auto c = rig.connect();
+    stream(*c, 0.4, [](double) { return 0.0; }, false, false);
+    stream(*c, 0.3, [](double) { return 0.0; }, false, true);  // A: start
+    stream(*c, 0.8, [](double u) { return 0.03 * u; }, false, false);
+    EXPECT_EQ(kill(getpid(), sig), 0);
+    stream(*c, 1.0, [](double) { return 0.03; }, false, false);  // until the session closes the connection
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "controller: " << e.what();
+  }
+  dq.join();
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("stop requested (SIGINT / SIGTERM): the arm was stopped"), std::string::npos) << r.err;
+  const auto ds = episode::Dataset::open(rig.out);
+  ASSERT_EQ(ds.episodes().size(), 1u);
+  const auto ep = ds.episode(0);
+  EXPECT_EQ(ep.annotations().outcome, "aborted");
+  EXPECT_NE(ep.annotations().notes.find("signal"), std::string::npos) << ep.annotations().notes;
+  EXPECT_GE(ep.num_frames(), 5);
+  auto v = testing::run_dq({"data", "validate", rig.out});
+  EXPECT_EQ(v.code, 0) << v.out << v.err;
+}
+
+TEST(RigCollect, SigintWhileRecordingStopsTheArmAndClosesTheEpisode) { signal_while_recording(SIGINT); }
+TEST(RigCollect, SigtermWhileRecordingStopsTheArmAndClosesTheEpisode) { signal_while_recording(SIGTERM); }
 
 // The VR stream stalls and reconnects: the page drops its WebSocket for 0.3 s (under the 0.5 s
 // after which the stream counts as lost) while the operator's hand moves 25 cm, then a new
