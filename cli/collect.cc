@@ -227,6 +227,7 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
   } else {
     hw::XrServerOptions xo;
     xo.port = vr_port(rig);
+    xo.hosts = rig.vr->hosts;
     xr = std::make_unique<hw::XrServer>(xo);
     hw::XrTeleopConfig tc;
     apply_safety(rig.safety, &tc);

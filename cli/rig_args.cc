@@ -36,6 +36,7 @@ int vr_port(const hw::Rig& rig) {
 DeadManEnable::DeadManEnable(const hw::Rig& rig) {
   hw::XrServerOptions xo;
   xo.port = vr_port(rig);
+  xo.hosts = rig.vr->hosts;
   xr_ = std::make_unique<hw::XrServer>(xo);
   dm_ = std::make_unique<hw::XrDeadMan>(*xr_);
   log::info("controller page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open that URL", xr_->url(),

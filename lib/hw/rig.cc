@@ -1,6 +1,7 @@
 #include "hw/rig.h"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -50,6 +51,11 @@ void check_input_frame(const std::string& where, const std::string& what, const 
   const bool input = what == "vr" || what == "spacemouse";
   if (!d.base_R.empty() && !input) throw Error(where, fmt::format("{}: 'base_R' is for the arm inputs (vr, spacemouse)", what));
   if (d.scale != 1 && what != "vr") throw Error(where, fmt::format("{}: 'scale' is for vr", what));
+  if (!d.hosts.empty() && what != "vr") throw Error(where, fmt::format("{}: 'hosts' is for vr", what));
+  for (const auto& h : d.hosts)
+    if (h.empty() || h.size() > 253 ||
+        !std::all_of(h.begin(), h.end(), [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-'; }))
+      throw Error(where, fmt::format("{}: host '{}' is not a host name (letters, digits, '.', '-')", what, h.substr(0, 64)));
   if (!(d.scale > 0 && d.scale <= 10)) throw Error(where, fmt::format("{}: scale {} must be in (0, 10]", what, d.scale));
   if (d.base_R.empty()) return;
   if (d.base_R.size() != 9)

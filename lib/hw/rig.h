@@ -56,6 +56,9 @@ struct DeviceSpec {
   // the operator facing the robot's +x (xr_teleop.h, spacemouse.h).
   std::vector<double> base_R;
   double scale = 1;  // vr: arm motion per metre of controller motion, (0, 10]
+  // vr: host names the page may be reached by besides localhost and 127.0.0.1 (the Host header
+  // of every request is checked against them: a DNS-rebinding page is refused).
+  std::vector<std::string> hosts;
 };
 template <class F>
 void fields(DeviceSpec& d, F&& f) {
@@ -67,6 +70,7 @@ void fields(DeviceSpec& d, F&& f) {
   f("calibration", d.calibration);
   f("base_R", d.base_R);
   f("scale", d.scale);
+  f("hosts", d.hosts);
 }
 
 struct CameraSpec {

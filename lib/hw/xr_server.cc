@@ -4,8 +4,12 @@
 #include <sys/socket.h>
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
+#include <limits>
+#include <map>
 #include <random>
+#include <system_error>
 #include <vector>
 
 #include <boost/asio/ip/tcp.hpp>
@@ -13,6 +17,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "core/error.h"
 #include "core/log.h"
@@ -41,6 +46,27 @@ bool same(const std::string& a, const std::string& b) {
   for (size_t i = 0; i < a.size(); ++i) d |= static_cast<unsigned char>(a[i] ^ b[i]);
   return d == 0;
 }
+// A header value for the log: at most 80 characters, anything unprintable as '?'.
+std::string printable(const std::string& v) {
+  std::string out;
+  for (size_t i = 0; i < v.size() && i < 80; ++i) out += std::isprint(static_cast<unsigned char>(v[i])) ? v[i] : '?';
+  if (v.size() > 80) out += fmt::format("... ({} bytes)", v.size());
+  return out;
+}
+bool is_keepalive(const std::string& text) {
+  if (text.size() > 64) return false;
+  try {
+    const auto j = nlohmann::json::parse(text);
+    return j.is_object() && j.size() == 2 && j.contains("v") && j["v"] == 1 && j.contains("keepalive") &&
+           j["keepalive"] == true;
+  } catch (const nlohmann::json::exception&) {
+    return false;
+  }
+}
+std::string lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
 std::string query_value(const std::string& target, const std::string& key) {
   const auto q = target.find('?');
   if (q == std::string::npos) return "";
@@ -65,7 +91,9 @@ struct XrServer::Impl {
     std::shared_ptr<std::atomic<bool>> done;
   };
   std::vector<Handler> handlers;  // finished ones are joined at the next accept
-  std::vector<int> open_fds;      // sockets of running handlers (shut down on stop)
+  // Sockets of running handlers (shut down on stop) and the time (xr_clock_s()) by which each must
+  // have made progress: the reaper shuts down those past it.
+  std::map<int, double> open_fds;
 };
 
 XrServer::XrServer(const XrServerOptions& opt) : opt_(opt), impl_(std::make_unique<Impl>()), token_(random_token()) {
@@ -80,6 +108,7 @@ XrServer::XrServer(const XrServerOptions& opt) : opt_(opt), impl_(std::make_uniq
     throw Error(fmt::format("127.0.0.1:{}", opt.port), std::string("cannot serve the teleop page: ") + e.what());
   }
   thread_ = std::thread([this] { serve(); });
+  reaper_ = std::thread([this] { reap(); });
 }
 
 XrServer::~XrServer() {
@@ -91,12 +120,22 @@ XrServer::~XrServer() {
   } catch (const std::exception&) {
   }
   if (thread_.joinable()) thread_.join();
+  if (reaper_.joinable()) reaper_.join();
   {
     std::lock_guard<std::mutex> lk(impl_->mu);
-    for (int fd : impl_->open_fds) ::shutdown(fd, SHUT_RDWR);  // unblocks their reads
+    for (const auto& [fd, deadline] : impl_->open_fds) ::shutdown(fd, SHUT_RDWR);  // unblocks their reads
   }
   for (auto& h : impl_->handlers)
     if (h.thread.joinable()) h.thread.join();
+}
+
+bool XrServer::host_ok(const std::string& host_header) const {
+  const std::string h = lower(host_header);
+  std::vector<std::string> names = {"localhost", "127.0.0.1"};
+  for (const auto& n : opt_.hosts) names.push_back(lower(n));
+  for (const auto& n : names)
+    if (h == n || h == fmt::format("{}:{}", n, port_)) return true;
+  return false;
 }
 
 std::string XrServer::url() const { return fmt::format("http://localhost:{}/", port_); }
@@ -114,33 +153,116 @@ XrServerStats XrServer::stats() const {
   return stats_;
 }
 
-void XrServer::serve() {
+void XrServer::set_deadline(int fd, double t) {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  auto it = impl_->open_fds.find(fd);
+  if (it != impl_->open_fds.end()) it->second = t;
+}
+
+// Every 20 ms: a connection past its deadline is shut down (its handler's blocking read then
+// fails and the handler ends, freeing its thread and, for the controller, the slot).
+void XrServer::reap() {
   while (!stop_) {
-    auto sock = std::make_unique<tcp::socket>(impl_->ioc);
-    boost::system::error_code ec;
-    impl_->acceptor.accept(*sock, ec);
-    if (stop_) break;
-    if (ec) continue;
-    std::lock_guard<std::mutex> lk(impl_->mu);
-    for (auto it = impl_->handlers.begin(); it != impl_->handlers.end();)
-      if (it->done->load()) {
-        it->thread.join();
-        it = impl_->handlers.erase(it);
-      } else {
-        ++it;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    const double now = xr_clock_s();
+    int64_t n = 0;
+    {
+      std::lock_guard<std::mutex> lk(impl_->mu);
+      for (auto& [fd, deadline] : impl_->open_fds)
+        if (!(now <= deadline)) {
+          ::shutdown(fd, SHUT_RDWR);
+          deadline = std::numeric_limits<double>::infinity();  // once
+          ++n;
+        }
+    }
+    if (n) {
+      std::lock_guard<std::mutex> lk(mu_);
+      stats_.timed_out += n;
+    }
+    // The newest message of a burst beyond the rate limit (a released trigger after a stall):
+    // taken once the rate allows, so a burst never ends on a dropped frame.
+    std::string held;
+    double held_at = 0;
+    {
+      std::lock_guard<std::mutex> lk(mu_);
+      if (!held_text_.empty() && now - latest_s_ >= 1.0 / opt_.max_rate_hz) {
+        held.swap(held_text_);
+        held_at = held_s_;
       }
-    const int fd = sock->native_handle();
-    impl_->open_fds.push_back(fd);
-    auto done = std::make_shared<std::atomic<bool>>(false);
-    tcp::socket* raw = sock.release();
-    impl_->handlers.push_back({std::thread([this, raw, fd, done] {
-                                 std::unique_ptr<tcp::socket> s(raw);  // closed after fd leaves open_fds
-                                 handle(s.get());
-                                 std::lock_guard<std::mutex> l(impl_->mu);
-                                 impl_->open_fds.erase(std::find(impl_->open_fds.begin(), impl_->open_fds.end(), fd));
-                                 *done = true;
-                               }),
-                               done});
+    }
+    if (held.empty()) continue;
+    try {
+      XrFrame f = parse_xr_message(held, opt_.max_message);
+      std::lock_guard<std::mutex> lk(mu_);
+      if (held_at >= latest_s_) {  // still the newest
+        latest_ = std::move(f);
+        latest_s_ = held_at;
+        ++stats_.frames_late;
+      }
+    } catch (const Error&) {
+      std::lock_guard<std::mutex> lk(mu_);
+      ++stats_.dropped_malformed;
+    }
+  }
+}
+
+void XrServer::serve() {
+  bool backing_off = false;
+  while (!stop_) {
+    try {
+      auto sock = std::make_unique<tcp::socket>(impl_->ioc);
+      boost::system::error_code ec;
+      impl_->acceptor.accept(*sock, ec);
+      if (stop_) break;
+      if (ec) {
+        // Out of descriptors (EMFILE / ENFILE) or memory: the pending connection stays queued and
+        // accept would fail again at once — wait instead of spinning.
+        {
+          std::lock_guard<std::mutex> lk(mu_);
+          ++stats_.accept_backoffs;
+        }
+        if (!backing_off) log::warn("teleop: cannot accept a connection ({}); retrying every 100 ms", ec.message());
+        backing_off = true;
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        continue;
+      }
+      backing_off = false;
+      std::lock_guard<std::mutex> lk(impl_->mu);
+      for (auto it = impl_->handlers.begin(); it != impl_->handlers.end();)
+        if (it->done->load()) {
+          it->thread.join();
+          it = impl_->handlers.erase(it);
+        } else {
+          ++it;
+        }
+      if (static_cast<int>(impl_->open_fds.size()) >= opt_.max_connections) {
+        std::lock_guard<std::mutex> l(mu_);
+        ++stats_.refused_busy;
+        continue;  // closed as `sock` goes
+      }
+      const int fd = sock->native_handle();
+      impl_->open_fds[fd] = xr_clock_s() + opt_.handshake_timeout_s;
+      auto done = std::make_shared<std::atomic<bool>>(false);
+      try {
+        std::thread th([this, s = std::shared_ptr<tcp::socket>(std::move(sock)), fd, done] {
+          handle(s.get());
+          std::lock_guard<std::mutex> l(impl_->mu);
+          impl_->open_fds.erase(fd);  // the socket is closed after this (s released with the lambda)
+          *done = true;
+        });
+        impl_->handlers.push_back({std::move(th), done});
+      } catch (const std::system_error& e) {  // no thread (resource limits): this connection is closed
+        impl_->open_fds.erase(fd);
+        {
+          std::lock_guard<std::mutex> l(mu_);
+          ++stats_.thread_failures;
+        }
+        log::warn("teleop: closed a connection: no thread for it ({})", e.what());
+      }
+    } catch (const std::exception& e) {  // never let the accept loop end (or abort) the process
+      log::warn("teleop: accept loop: {}", e.what());
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
   }
 }
 
@@ -162,12 +284,24 @@ void XrServer::handle(void* p) {
       http::response<http::string_body> res{st, req.version()};
       res.set(http::field::content_type, type);
       res.set(http::field::cache_control, "no-store");
+      res.set("X-Frame-Options", "DENY");  // no other site frames the page (and takes the slot)
+      res.set("Content-Security-Policy", "frame-ancestors 'none'");
+      res.set("X-Content-Type-Options", "nosniff");
+      res.set("Referrer-Policy", "no-referrer");
       res.keep_alive(false);
       res.body() = body;
       res.prepare_payload();
       http::write(sock, res);
     };
     const std::string target(req.target());
+    const std::string host(req[http::field::host]);
+    if (!host_ok(host)) {
+      count(&XrServerStats::refused_host);
+      log::warn("teleop: refused a request for host '{}' (not this server: localhost, 127.0.0.1 or the rig's vr.hosts)",
+                printable(host));
+      reply(http::status::forbidden, "wrong host\n", "text/plain");
+      return;
+    }
     if (!websocket::is_upgrade(req)) {
       if (req.method() == http::verb::get && (target == "/" || target == "/index.html")) {
         count(&XrServerStats::pages);
@@ -180,7 +314,7 @@ void XrServer::handle(void* p) {
     const std::string origin(req[http::field::origin]);
     if (origin != fmt::format("http://localhost:{}", port_) && origin != fmt::format("http://127.0.0.1:{}", port_)) {
       count(&XrServerStats::refused_origin);
-      log::warn("teleop: refused a WebSocket from origin '{}' (not this server's page)", origin);
+      log::warn("teleop: refused a WebSocket from origin '{}' (not this server's page)", printable(origin));
       reply(http::status::forbidden, "wrong origin\n", "text/plain");
       return;
     }
@@ -207,6 +341,8 @@ void XrServer::handle(void* p) {
     // limit is applied below, and an oversized message drops the TCP connection at once.
     ws.read_message_max(0);
     ws.accept(req);
+    const int fd = sock.native_handle();
+    set_deadline(fd, xr_clock_s() + opt_.idle_timeout_s);  // the first valid message is due by then
     count(&XrServerStats::connections);
     log::info("teleop: controller connected");
     double tokens = 1, last = xr_clock_s();
@@ -231,19 +367,30 @@ void XrServer::handle(void* p) {
       const double now = xr_clock_s();
       tokens = std::min(burst, tokens + (now - last) * opt_.max_rate_hz);
       last = now;
-      if (tokens < 1) {
-        count(&XrServerStats::dropped_flood);
+      if (tokens < 1) {  // over the rate: not parsed now, but the newest is kept for the reaper
+        std::lock_guard<std::mutex> lk(mu_);
+        ++stats_.dropped_flood;
+        held_text_ = beast::buffers_to_string(msg.data());
+        held_s_ = now;
         continue;
       }
       tokens -= 1;
+      const std::string text = beast::buffers_to_string(msg.data());
+      if (is_keepalive(text)) {  // the page waiting for the operator: the connection is alive
+        count(&XrServerStats::keepalives);
+        set_deadline(fd, now + opt_.idle_timeout_s);
+        continue;
+      }
       try {
-        XrFrame f = parse_xr_message(beast::buffers_to_string(msg.data()), opt_.max_message);
+        XrFrame f = parse_xr_message(text, opt_.max_message);
+        set_deadline(fd, now + opt_.idle_timeout_s);
         std::lock_guard<std::mutex> lk(mu_);
         latest_ = std::move(f);
         latest_s_ = now;
+        held_text_.clear();  // older than this one
         ++stats_.frames;
       } catch (const Error&) {
-        count(&XrServerStats::dropped_malformed);
+        count(&XrServerStats::dropped_malformed);  // does not keep the connection alive
       }
     }
   } catch (const std::exception&) {
@@ -269,6 +416,9 @@ let sent = 0, paused = false, t0 = performance.now();
 ws.onopen = () => status.textContent = "connected";
 ws.onclose = () => status.textContent = "disconnected (reload to reconnect)";
 setInterval(() => {{
+  // A keep-alive while no frames flow (before Start VR, or the controller out of view): the server
+  // closes a controller connection silent for longer than its idle timeout.
+  if (ws.readyState === 1 && sent === 0) ws.send(JSON.stringify({{v: 1, keepalive: true}}));
   const hz = sent / ((performance.now() - t0) / 1000);
   sent = 0; t0 = performance.now();
   if (ws.readyState === 1) status.textContent = "connected, " + hz.toFixed(0) + " Hz" + (paused ? ", PAUSED" : "");

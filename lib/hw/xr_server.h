@@ -10,10 +10,26 @@
 //   - an upgrade must carry the Origin of the server's own page (http://localhost:PORT or
 //     http://127.0.0.1:PORT) and the random per-run token that only the served page carries
 //     (ws://localhost:PORT/ws?token=...); otherwise it is refused (HTTP 403) and logged;
+//   - every request's Host header must name this server: localhost or 127.0.0.1 (with this port or
+//     none) or a name the rig lists (vr: {hosts: [...]}); otherwise 403 — a DNS-rebinding page,
+//     whose Host is its own name, cannot read the page or open the socket;
+//   - every response carries X-Frame-Options: DENY and Content-Security-Policy: frame-ancestors
+//     'none' (no other site can frame the page), no-store and nosniff;
+//   - a refused Origin or Host is logged truncated to 80 printable characters;
 //   - while one controller is connected, a second connection is refused (HTTP 409), not merged;
+//   - a connection must complete its HTTP request (or upgrade) within handshake_timeout_s, and the
+//     controller's connection must deliver a valid message (a frame, or the keep-alive the page
+//     sends while it waits for the operator: {"v": 1, "keepalive": true}) at least every
+//     idle_timeout_s; otherwise it is closed (a malformed or flooding message does not count), so
+//     neither a slow client nor an idle one holds a thread or the controller slot;
+//   - at most max_connections connections at once (more are closed at accept); when the process
+//     runs out of file descriptors the accept loop backs off (100 ms) instead of spinning; a
+//     connection whose thread cannot be created is closed and counted, never an abort;
 //   - a message larger than max_message bytes closes that connection; malformed messages are
 //     dropped; messages beyond max_rate_hz are dropped (a flood cannot starve the loop or move the
-//     arm faster than frames arrive from a real page).
+//     arm faster than frames arrive from a real page) — except the newest of a burst, which is kept
+//     and taken within 20 ms once the rate allows (stats().frames_late), so the stream's last state
+//     (a trigger released at the end of a burst) is never lost.
 // Every refusal and drop is counted in stats(). Threads: one for the server; latest() and
 // stats() are safe from any thread.
 #pragma once
@@ -23,6 +39,7 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "hw/xr_teleop.h"
 
@@ -32,12 +49,21 @@ struct XrServerOptions {
   int port = 0;                 // 0: any free port
   size_t max_message = 4096;    // bytes
   double max_rate_hz = 200;     // messages per second kept; the rest dropped
+  std::vector<std::string> hosts;   // Host names accepted besides localhost and 127.0.0.1 (rig vr.hosts)
+  double handshake_timeout_s = 5;   // from accept to a complete request / upgrade
+  double idle_timeout_s = 5;        // the controller's connection: longest gap between valid messages
+  int max_connections = 16;         // at once (page fetches, upgrades, the controller)
 };
 
 struct XrServerStats {
   int64_t pages = 0, connections = 0, frames = 0;
-  int64_t refused_origin = 0, refused_token = 0, refused_second = 0;
+  int64_t refused_origin = 0, refused_token = 0, refused_second = 0, refused_host = 0, refused_busy = 0;
   int64_t dropped_malformed = 0, dropped_flood = 0, closed_oversized = 0;
+  int64_t timed_out = 0;       // connections closed by the handshake or idle timeout
+  int64_t accept_backoffs = 0; // accept failures (out of descriptors) waited out
+  int64_t thread_failures = 0; // connections closed because no thread could be made for them
+  int64_t keepalives = 0;
+  int64_t frames_late = 0;     // a burst's newest message beyond the rate, taken when the rate allowed
 };
 
 // The clock latest() stamps frames with (steady clock, seconds): XrTeleop's `now` must be on it too.
@@ -64,7 +90,10 @@ class XrServer {
  private:
   struct Impl;
   void serve();
+  void reap();
   void handle(void* socket);
+  void set_deadline(int fd, double t);
+  bool host_ok(const std::string& host) const;
   XrServerOptions opt_;
   std::unique_ptr<Impl> impl_;
   int port_ = 0;
@@ -73,8 +102,10 @@ class XrServer {
   mutable std::mutex mu_;
   XrFrame latest_;
   double latest_s_ = -1;
+  std::string held_text_;  // the newest message dropped by the rate limit (empty: none)
+  double held_s_ = -1;
   XrServerStats stats_;
-  std::thread thread_;
+  std::thread thread_, reaper_;
 };
 
 }  // namespace dq::hw

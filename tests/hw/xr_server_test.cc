@@ -6,6 +6,16 @@
 
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <thread>
+#include <vector>
+
+#include <boost/asio/write.hpp>
 #include <boost/beast/core/error.hpp>
 #include <fmt/format.h>
 
@@ -95,6 +105,194 @@ TEST(XrServer, StrangersAreRefusedAndTheArmIsUnaffected) {
   // The controller can connect again after its connection closed.
   Client again(port, origin, good);
   EXPECT_TRUE(wait_for([&] { return server.connected(); }));
+}
+
+// A burst beyond the rate limit (a page catching up after a stall) that ends with the trigger
+// released: the burst's last message is the one the arm ends up with, not one of its first.
+TEST(XrServer, TheRateLimitKeepsTheNewestFrameOfABurst) {
+  XrServer server;
+  const std::string origin = fmt::format("http://localhost:{}", server.port());
+  Client c(server.port(), origin, "/ws?token=" + server.token());
+  ASSERT_TRUE(wait_for([&] { return server.connected(); }));
+  for (int i = 0; i < 300; ++i) c.send(msg(0.3, /*pause=*/true));
+  c.send(msg(0.9, /*pause=*/false));
+  XrFrame f;
+  EXPECT_TRUE(wait_for([&] { return server.latest(&f, nullptr) && f.p.x() == 0.9; }, 2.0)) << "latest x " << f.p.x();
+  EXPECT_FALSE(f.button(1));
+  EXPECT_GT(server.stats().dropped_flood, 0);
+  EXPECT_GE(server.stats().frames_late, 1);
+}
+
+// A raw HTTP exchange: `request` sent as is; the response's status line and headers (up to the
+// blank line), or "closed" when the server closed the connection without answering.
+std::string raw_http(int port, const std::string& request) {
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::socket s(io);
+  s.connect(boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
+  boost::asio::write(s, boost::asio::buffer(request));
+  std::string got;
+  char buf[4096];
+  boost::system::error_code ec;
+  while (got.find("\r\n\r\n") == std::string::npos) {
+    const size_t n = s.read_some(boost::asio::buffer(buf), ec);
+    if (ec) break;
+    got.append(buf, n);
+  }
+  return got.empty() ? "closed" : got.substr(0, got.find("\r\n\r\n"));
+}
+std::string get_with_host(int port, const std::string& host) {
+  return raw_http(port, "GET / HTTP/1.1\r\nHost: " + host + "\r\nConnection: close\r\n\r\n");
+}
+
+// DNS rebinding: a page on evil.example resolved to 127.0.0.1 reaches the server with its own
+// name as the Host — refused, for the page and for the WebSocket; localhost, 127.0.0.1 (this port
+// or none) and the names the rig lists are served. Every answer forbids framing.
+TEST(XrServer, TheHostHeaderIsCheckedAndThePageCannotBeFramed) {
+  XrServerOptions o;
+  o.hosts = {"rig-pc.local"};
+  XrServer server(o);
+  const int port = server.port();
+  for (const std::string host : {fmt::format("evil.example:{}", port), std::string("evil.example"),
+                                 fmt::format("localhost:{}", port + 1), std::string(""), fmt::format("127.0.0.1.evil:{}", port)})
+    EXPECT_NE(get_with_host(port, host).find("403"), std::string::npos) << "Host '" << host << "'";
+  const std::string upgrade = fmt::format(
+      "GET /ws?token={} HTTP/1.1\r\nHost: evil.example:{}\r\nOrigin: http://localhost:{}\r\nUpgrade: websocket\r\n"
+      "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n",
+      server.token(), port, port);
+  EXPECT_NE(raw_http(port, upgrade).find("403"), std::string::npos);
+  EXPECT_EQ(server.stats().refused_host, 6);
+  EXPECT_FALSE(server.connected());
+  for (const std::string host : {fmt::format("localhost:{}", port), fmt::format("LOCALHOST:{}", port),
+                                 fmt::format("127.0.0.1:{}", port), std::string("rig-pc.local")}) {
+    const std::string head = get_with_host(port, host);
+    EXPECT_NE(head.find("200 OK"), std::string::npos) << "Host '" << host << "': " << head;
+    EXPECT_NE(head.find("X-Frame-Options: DENY"), std::string::npos) << head;
+    EXPECT_NE(head.find("Content-Security-Policy: frame-ancestors 'none'"), std::string::npos) << head;
+  }
+  EXPECT_NE(get_with_host(port, "nowhere:1").find("X-Frame-Options: DENY"), std::string::npos);  // refusals too
+  EXPECT_EQ(server.stats().pages, 4);
+}
+
+// A refused Origin of 7,000 characters is logged in one short line.
+TEST(XrServer, ARefusedOriginIsLoggedTruncated) {
+  XrServer server;
+  const int port = server.port();
+  char tmpl[] = "/tmp/dq-xr-log-XXXXXX";
+  const int log_fd = mkstemp(tmpl);
+  ASSERT_GE(log_fd, 0);
+  std::fflush(stderr);
+  const int saved = dup(STDERR_FILENO);
+  dup2(log_fd, STDERR_FILENO);
+  EXPECT_THROW(Client(port, "http://" + std::string(7000, 'a') + ".example", "/ws?token=" + server.token()),
+               beast::system_error);
+  std::fflush(stderr);
+  dup2(saved, STDERR_FILENO);
+  close(saved);
+  std::string log(8192 * 2, '\0');
+  log.resize(static_cast<size_t>(pread(log_fd, log.data(), log.size(), 0)));
+  close(log_fd);
+  unlink(tmpl);
+  EXPECT_NE(log.find("refused a WebSocket from origin"), std::string::npos) << log;
+  EXPECT_LT(log.size(), 400u) << log.size() << " bytes logged";
+  EXPECT_NE(log.find("bytes)"), std::string::npos) << log;
+}
+
+// A client that connects and sends nothing (or half a request) is closed after the handshake
+// timeout; a controller that goes quiet (no valid message: a malformed one does not count) loses
+// the slot after the idle timeout, so another can connect; the page's keep-alive keeps it.
+TEST(XrServer, HandshakeAndIdleTimeoutsFreeTheThreadAndTheSlot) {
+  XrServerOptions o;
+  o.handshake_timeout_s = 0.3;
+  o.idle_timeout_s = 0.4;
+  XrServer server(o);
+  const int port = server.port();
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(raw_http(port, "GET / HTTP/1.1\r\nHost: local"), "closed");  // half a request, never finished
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_GE(waited, 0.25);
+  EXPECT_LT(waited, 2.0);
+  EXPECT_TRUE(wait_for([&] { return server.stats().timed_out == 1; }));
+  const std::string origin = fmt::format("http://localhost:{}", port), good = "/ws?token=" + server.token();
+  {
+    Client c(port, origin, good);
+    ASSERT_TRUE(wait_for([&] { return server.connected(); }));
+    for (int i = 0; i < 10; ++i) {  // 1 s of keep-alives: still connected
+      c.send(R"({"v": 1, "keepalive": true})");
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    EXPECT_TRUE(server.connected());
+    EXPECT_GE(server.stats().keepalives, 9);
+    c.send(msg(0.1));
+    for (int i = 0; i < 10; ++i) {  // then only malformed messages: dropped after 0.4 s
+      try {
+        c.send("{not json");
+      } catch (const std::exception&) {
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    EXPECT_TRUE(wait_for([&] { return !server.connected(); }, 2.0));
+  }
+  Client idle(port, origin, good);  // connects, never sends
+  ASSERT_TRUE(wait_for([&] { return server.connected(); }));
+  EXPECT_TRUE(wait_for([&] { return !server.connected(); }, 2.0));
+  Client next(port, origin, good);  // the slot is free again
+  EXPECT_TRUE(wait_for([&] { return server.connected(); }));
+  EXPECT_GE(server.stats().timed_out, 3);
+}
+
+// More than max_connections at once: the extra ones are closed at accept (no thread for them);
+// once the idle ones time out the server serves again.
+TEST(XrServer, ConcurrentConnectionsAreCapped) {
+  XrServerOptions o;
+  o.max_connections = 3;
+  o.handshake_timeout_s = 0.5;
+  XrServer server(o);
+  const int port = server.port();
+  boost::asio::io_context io;
+  std::vector<std::unique_ptr<boost::asio::ip::tcp::socket>> held;
+  for (int i = 0; i < 3; ++i) {
+    held.push_back(std::make_unique<boost::asio::ip::tcp::socket>(io));
+    held.back()->connect(boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));  // the three accepted
+  EXPECT_EQ(get_with_host(port, "localhost"), "closed");
+  EXPECT_GE(server.stats().refused_busy, 1);
+  EXPECT_TRUE(wait_for([&] { return get_with_host(port, "localhost").find("200 OK") != std::string::npos; }, 3.0));
+  EXPECT_GE(server.stats().timed_out, 3);
+}
+
+// Out of file descriptors (EMFILE) with a connection waiting: the accept loop backs off instead of
+// spinning (it spun at ~93% of a core), and serves again once descriptors are free.
+TEST(XrServer, OutOfDescriptorsTheAcceptLoopBacksOff) {
+  XrServer server;
+  const int port = server.port();
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::socket waiting(io);
+  waiting.open(boost::asio::ip::tcp::v4());  // its descriptor, before the limit
+  rlimit saved{};
+  ASSERT_EQ(getrlimit(RLIMIT_NOFILE, &saved), 0);
+  rlimit low = saved;
+  low.rlim_cur = 256;
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &low), 0);
+  std::vector<int> fill;  // every free descriptor below the limit taken
+  for (int fd; (fd = open("/dev/null", O_RDONLY)) >= 0;) fill.push_back(fd);
+  waiting.connect(boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
+  rusage r0{}, r1{};
+  getrusage(RUSAGE_SELF, &r0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  getrusage(RUSAGE_SELF, &r1);
+  const auto secs = [](const rusage& r) {
+    return r.ru_utime.tv_sec + r.ru_stime.tv_sec + 1e-6 * static_cast<double>(r.ru_utime.tv_usec + r.ru_stime.tv_usec);
+  };
+  const double cpu = secs(r1) - secs(r0);
+  const int64_t backoffs = server.stats().accept_backoffs;
+  for (int fd : fill) close(fd);
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &saved), 0);
+  EXPECT_GE(backoffs, 2);
+  EXPECT_LE(backoffs, 10);  // one per 100 ms, not thousands
+  EXPECT_LT(cpu, 0.15) << cpu << " s of CPU in 0.6 s";
+  EXPECT_TRUE(wait_for([&] { return get_with_host(port, "localhost").find("200 OK") != std::string::npos; }, 3.0));
 }
 
 }  // namespace
