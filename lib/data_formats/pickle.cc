@@ -1,7 +1,9 @@
 #include "data_formats/pickle.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <unordered_map>
 
 #include <fmt/format.h>
 
@@ -13,6 +15,8 @@ namespace dq::pickle {
 namespace {
 
 using K = Value::Kind;
+constexpr int kMaxDepth = 64;
+constexpr int64_t kMaxNodes = 1 << 22;
 
 ValuePtr make(K k) {
   auto v = std::make_shared<Value>();
@@ -40,7 +44,21 @@ class Parser {
  public:
   Parser(const std::string& b, std::string where) : b_(b), where_(std::move(where)) {}
 
+  // Whatever fails, the values made so far are unlinked one by one (teardown()): a hostile pickle's
+  // deep nesting or cycle is never destroyed recursively.
   ValuePtr run() {
+    try {
+      ValuePtr v = parse_all();
+      check_shape(v);
+      return v;
+    } catch (...) {
+      teardown();
+      throw;
+    }
+  }
+
+ private:
+  ValuePtr parse_all() {
     for (;;) {
       if (pos_ >= b_.size()) fail("pickle ends without STOP");
       uint8_t op = static_cast<uint8_t>(b_[pos_++]);
@@ -98,10 +116,91 @@ class Parser {
     }
   }
 
- private:
+  // The values a value refers to (container items, dict keys and values, object-array elements).
+  template <class F>
+  static void for_children(const Value& v, F&& f) {
+    for (const auto& c : v.items) f(c);
+    for (const auto& [k, x] : v.dict) f(k), f(x);
+    for (const auto& c : v.array.objects) f(c);
+  }
+  // Every value made (the result, and whatever the memo and the stack still hold) must be acyclic
+  // (no value containing itself through the memo), at most kMaxDepth levels deep, and expand to at
+  // most kMaxNodes values (shared sub-values counted each time they appear: 60 lists each holding
+  // the next twice expand to 2^60). One iterative pass over the distinct values (longest path and
+  // expanded size by dynamic programming), so neither this check, nor reading the result, nor
+  // destroying it recurses deeper than kMaxDepth.
+  void check_shape(const ValuePtr& result) {
+    struct Info {
+      int state = 0;  // 1 in progress, 2 done
+      int depth = 1;
+      int64_t count = 1;
+    };
+    std::unordered_map<const Value*, Info> info;
+    struct Frame {
+      const Value* v;
+      std::vector<const Value*> kids;
+      size_t next = 0;
+    };
+    std::vector<const Value*> roots = {result.get()};
+    for (const auto& v : stack_) roots.push_back(v.get());
+    for (const auto& [k, v] : memo_) roots.push_back(v.get());
+    std::vector<Frame> path;
+    auto open = [&](const Value* v) {
+      Frame f{v, {}, 0};
+      for_children(*v, [&](const ValuePtr& x) {
+        if (!x) fail("malformed pickle (a missing value)");
+        f.kids.push_back(x.get());
+      });
+      info[v].state = 1;
+      path.push_back(std::move(f));
+    };
+    for (const Value* r : roots) {
+      if (!r || info[r].state == 2) continue;
+      open(r);
+      while (!path.empty()) {
+        Frame& f = path.back();
+        if (f.next < f.kids.size()) {
+          const Value* c = f.kids[f.next++];
+          const int st = info[c].state;
+          if (st == 1) fail("the pickle holds a value that contains itself (a memo cycle); refusing it");
+          if (st == 0) open(c);
+          continue;
+        }
+        Info& me = info[f.v];
+        for (const Value* c : f.kids) {
+          const Info& ci = info[c];
+          me.depth = std::max(me.depth, ci.depth + 1);
+          me.count = std::min<int64_t>(kMaxNodes + 1, me.count + ci.count);
+        }
+        me.state = 2;
+        if (me.depth > kMaxDepth) fail(fmt::format("the pickle nests deeper than {} levels; refusing it", kMaxDepth));
+        if (me.count > kMaxNodes) fail(fmt::format("the pickle expands to more than {} values; refusing it", kMaxNodes));
+        path.pop_back();
+      }
+    }
+  }
+  // Unlinks every value reachable from the stack and the memo, one at a time.
+  void teardown() {
+    std::vector<ValuePtr> todo(stack_.begin(), stack_.end());
+    for (auto& [k, v] : memo_) todo.push_back(v);
+    stack_.clear();
+    memo_.clear();
+    while (!todo.empty()) {
+      ValuePtr v = std::move(todo.back());
+      todo.pop_back();
+      if (!v) continue;
+      for (auto& c : v->items) todo.push_back(std::move(c));
+      for (auto& [k, x] : v->dict) todo.push_back(std::move(k)), todo.push_back(std::move(x));
+      for (auto& c : v->array.objects) todo.push_back(std::move(c));
+      v->items.clear();
+      v->dict.clear();
+      v->array.objects.clear();
+    }
+  }
+
   [[noreturn]] void fail(const std::string& what) { throw Error(where_, what); }
   std::string take(size_t n) {
-    if (pos_ + n > b_.size()) fail("truncated pickle");
+    if (n > b_.size() - pos_) fail(fmt::format("truncated pickle (a length of {} at byte {}, {} bytes left)", n, pos_, b_.size() - pos_));
     std::string s = b_.substr(pos_, n);
     pos_ += n;
     return s;
@@ -274,6 +373,24 @@ class Parser {
 };
 
 }  // namespace
+
+Value::~Value() {
+  std::vector<ValuePtr> todo;
+  auto unlink = [&todo](Value& v) {
+    for (auto& c : v.items) todo.push_back(std::move(c));
+    for (auto& [k, x] : v.dict) todo.push_back(std::move(k)), todo.push_back(std::move(x));
+    for (auto& c : v.array.objects) todo.push_back(std::move(c));
+    v.items.clear();
+    v.dict.clear();
+    v.array.objects.clear();
+  };
+  unlink(*this);
+  while (!todo.empty()) {
+    ValuePtr p = std::move(todo.back());
+    todo.pop_back();
+    if (p && p.use_count() == 1) unlink(*p);  // the last owner: its children first, so it dies childless
+  }
+}
 
 ValuePtr Value::get(const std::string& key) const {
   for (const auto& [k, v] : dict)

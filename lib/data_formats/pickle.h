@@ -2,7 +2,9 @@
 // strings, bytes, numbers and numpy arrays/scalars — as found in .npy files saved with
 // allow_pickle (e.g. the RISE dataset's extrinsics). It interprets the pickle opcodes itself and
 // never calls or imports anything: a pickle that names any other Python object (os.system, a
-// class, ...) is refused with an error naming it.
+// class, ...) is refused with an error naming it. Bounded against hostile input: a length that
+// runs past the end (however large) is refused, the values must be acyclic (a list that holds
+// itself through the memo is refused), at most 64 levels deep and expand to at most 4M values.
 #pragma once
 #include <cstdint>
 #include <map>
@@ -33,6 +35,12 @@ struct Value {
   std::vector<ValuePtr> items;                       // list, tuple
   std::vector<std::pair<ValuePtr, ValuePtr>> dict;   // insertion order
   NdArray array;
+
+  Value() = default;
+  Value(const Value&) = default;
+  Value& operator=(const Value&) = default;
+  // Iterative: a value nested however deep is destroyed without recursing.
+  ~Value();
 
   // Dict lookup by string key; nullptr if absent.
   ValuePtr get(const std::string& key) const;

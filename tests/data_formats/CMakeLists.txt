@@ -1,5 +1,7 @@
 dq_add_test(data_formats episode LIBS dq_episode)
 dq_add_test(data_formats npy LIBS dq_episode)
+# The restricted unpickler against hostile pickles (lengths, memo cycles, nesting, expansion).
+dq_add_test(data_formats pickle LIBS dq_episode)
 dq_add_test(data_formats corpus LIBS dq_episode)
 
 # The SIGKILL test runs a separate writer process and kills it at random points.
