@@ -12,15 +12,38 @@ using nlohmann::json;
 
 namespace {
 
-json to_json(const YAML::Node& n) {
+// YAML aliases share a node wherever they are used, and turning the document into JSON copies
+// it each time: nine aliases of nine aliases of ... (a 512-byte file) expand to gigabytes. The
+// expansion is bounded: at most kMaxValues values, kMaxBytes bytes of scalars and kMaxDepth
+// levels, else the file is refused naming the bound.
+constexpr int64_t kMaxValues = 500000;
+constexpr int64_t kMaxBytes = 64 << 20;
+constexpr int kMaxDepth = 128;
+
+struct Budget {
+  const std::string& where;
+  int64_t values = 0, bytes = 0;
+  void spend(int64_t n_bytes, int depth) {
+    if (++values > kMaxValues || (bytes += n_bytes) > kMaxBytes)
+      throw Error(where, fmt::format("the YAML expands to more than {} values or {} MiB (aliases of aliases?); refusing it",
+                                     kMaxValues, kMaxBytes >> 20));
+    if (depth > kMaxDepth) throw Error(where, fmt::format("the YAML nests deeper than {} levels; refusing it", kMaxDepth));
+  }
+};
+
+json to_json(const YAML::Node& n, Budget& budget, int depth) {
+  budget.spend(n.IsScalar() ? static_cast<int64_t>(n.Scalar().size()) : 0, depth);
   if (n.IsMap()) {
     json j = json::object();
-    for (const auto& kv : n) j[kv.first.as<std::string>()] = to_json(kv.second);
+    for (const auto& kv : n) {
+      budget.spend(kv.first.IsScalar() ? static_cast<int64_t>(kv.first.Scalar().size()) : 0, depth + 1);
+      j[kv.first.as<std::string>()] = to_json(kv.second, budget, depth + 1);
+    }
     return j;
   }
   if (n.IsSequence()) {
     json j = json::array();
-    for (const auto& v : n) j.push_back(to_json(v));
+    for (const auto& v : n) j.push_back(to_json(v, budget, depth + 1));
     return j;
   }
   if (n.IsScalar()) {
@@ -46,7 +69,8 @@ json to_json(const YAML::Node& n) {
 
 json parse_yaml(const std::string& text, const std::string& where) {
   try {
-    return to_json(YAML::Load(text));
+    Budget budget{where};
+    return to_json(YAML::Load(text), budget, 0);
   } catch (const YAML::Exception& e) {
     throw Error(fmt::format("{}:{}", where, e.mark.line + 1), "invalid YAML: " + e.msg);
   }

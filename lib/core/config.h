@@ -9,7 +9,9 @@
 
 namespace dq::config {
 
-// Parses YAML text (`where` names it in errors, with the line number).
+// Parses YAML text (`where` names it in errors, with the line number). Aliases are expanded, within
+// bounds: a document that expands to more than 500,000 values, 64 MiB of scalars or 128 levels
+// (a "billion laughs" of aliases of aliases) is refused with dq::Error(where, ...).
 nlohmann::json parse_yaml(const std::string& text, const std::string& where);
 nlohmann::json load_yaml(const std::string& path);
 

@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
+
 #include "core/error.h"
 
 namespace dq::config {
@@ -26,6 +28,30 @@ TEST(Config, BadYamlNamesTheFile) {
   } catch (const Error& e) {
     EXPECT_NE(e.message().find("bad.yaml"), std::string::npos) << e.message();
   }
+}
+
+// A "billion laughs": nine aliases of nine aliases, nine levels deep — a rig.yaml of a few hundred
+// bytes that expanded to gigabytes (and aborted) — is refused naming the file; the same aliases a
+// few times over still read.
+TEST(Config, AliasExpansionIsBounded) {
+  std::string y = "a0: &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n";
+  for (int i = 1; i <= 9; ++i) {
+    y += fmt::format("a{}: &a{} [", i, i);
+    for (int k = 0; k < 9; ++k) y += fmt::format("{}*a{}", k ? ", " : "", i - 1);
+    y += "]\n";
+  }
+  EXPECT_LT(y.size(), 600u);
+  try {
+    parse_yaml(y, "rig.yaml");
+    FAIL() << "accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), "rig.yaml");
+    EXPECT_NE(std::string(e.what()).find("expands to more than"), std::string::npos) << e.what();
+  }
+  const json ok = parse_yaml("base: &b {lr: 0.1, epochs: 3}\nrun1: *b\nrun2: *b\n", "ok.yaml");
+  EXPECT_EQ(ok["run2"]["epochs"].get<int>(), 3);
+  std::string deep = "x: " + std::string(200, '[') + std::string(200, ']') + "\n";
+  EXPECT_THROW(parse_yaml(deep, "deep.yaml"), Error);
 }
 
 TEST(Config, OverridesParseTheirValueAsYaml) {
