@@ -79,13 +79,27 @@ Header parse_header(const char* data, size_t size, const std::string& name) {
     size_t end = pos;
     while (end < inner.size() && std::isdigit(static_cast<unsigned char>(inner[end]))) ++end;
     if (end == pos) throw Error(name, "malformed npy shape '" + inner + "'");
+    if (end - pos > 18) throw Error(name, fmt::format("npy shape '{}': a dimension out of range", inner.substr(0, 80)));
     a.shape.push_back(std::stoll(inner.substr(pos, end - pos)));
     pos = end;
   }
   a.data_offset = hstart + hlen;
-  size_t need = static_cast<size_t>(a.size()) * dtype_size(a.dtype);
-  if (b.size() - a.data_offset < need)
-    throw Error(name, fmt::format("truncated .npy data: need {} bytes, have {}", need, b.size() - a.data_offset));
+  // The element count, checked as it is multiplied (a hostile shape would overflow it and pass):
+  // the nonzero dimensions' product times the item size must fit the bytes after the header.
+  const uint64_t have = b.size() - a.data_offset;
+  uint64_t need = dtype_size(a.dtype);
+  bool empty = false;
+  for (int64_t d : a.shape) {
+    if (d == 0) {
+      empty = true;
+      continue;
+    }
+    if (static_cast<uint64_t>(d) > have / need)
+      throw Error(name, fmt::format("npy shape ({}) of {} needs more than the {} bytes of data", inner.substr(0, 80), a.dtype, have));
+    need *= static_cast<uint64_t>(d);
+  }
+  if (empty) need = 0;
+  if (have < need) throw Error(name, fmt::format("truncated .npy data: need {} bytes, have {}", need, have));
   return a;
 }
 

@@ -88,7 +88,21 @@ File parse(const std::string& bytes, const std::string& name) {
         throw Error(name, fmt::format("tensor '{}': data_offsets outside the data ({} bytes)", it.key(), data_size));
       for (int64_t d : e.shape)
         if (d < 0) throw Error(name, fmt::format("tensor '{}': negative dimension", it.key()));
-      uint64_t want = static_cast<uint64_t>(e.numel()) * dtype_size(e.dtype);
+      // The element count, checked as it is multiplied (a hostile shape would overflow it): the
+      // nonzero dimensions' product times the item size must fit the data.
+      uint64_t want = dtype_size(e.dtype);
+      bool empty = false;
+      for (int64_t d : e.shape) {
+        if (d == 0) {
+          empty = true;
+          continue;
+        }
+        if (static_cast<uint64_t>(d) > data_size / want)
+          throw Error(name, fmt::format("tensor '{}': shape {} of {} needs more than the {} bytes of data", it.key(),
+                                        nlohmann::json(e.shape).dump(), e.dtype, data_size));
+        want *= static_cast<uint64_t>(d);
+      }
+      if (empty) want = 0;
       if (off[1] - off[0] != want)
         throw Error(name, fmt::format("tensor '{}': {} bytes for shape {} of {} (needs {})", it.key(), off[1] - off[0],
                                       nlohmann::json(e.shape).dump(), e.dtype, want));

@@ -45,6 +45,28 @@ TEST(Npy, RefusesDamagedOrUnsupported) {
   EXPECT_THROW(parse(big, "t.npy"), Error);
 }
 
+// A shape whose element count overflows 64 bits (2^32 x 2^32 x 16 wraps to 0, and so "needed" no
+// data), or a dimension past int64: refused naming the file, not read as an empty array.
+TEST(Npy, AShapeWhoseCountOverflowsIsRefused) {
+  const std::string b = numpy_i4_789();
+  for (const std::string shape : {"(4294967296, 4294967296, 16)", "(2, 4611686018427387904)", "(99999999999999999999,)",
+                                  "(3, 3)"}) {
+    std::string h = b;
+    h.replace(h.find("(3,)"), 4, shape);
+    h.erase(127, shape.size() - 4);  // padding taken out before the header's '\n': its length stays
+    try {
+      parse(h, "hostile.npy");
+      FAIL() << shape << ": accepted";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.where(), "hostile.npy") << shape;
+    }
+  }
+  std::string empty = b;  // a zero dimension with huge others is an empty array, not an overflow
+  empty.replace(empty.find("(3,)"), 4, "(0, 4294967296, 4294967296)");
+  empty.erase(127, 23);
+  EXPECT_EQ(parse(empty, "ok.npy").size(), 0);
+}
+
 TEST(Npz, IsAStoredZipOfNpyMembers) {
   std::string z = serialize_npz({{"a", from_int32({7, 8, 9}, {3})}});
   // local header signature, member name, the member's bytes, end-of-central-directory.

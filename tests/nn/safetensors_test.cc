@@ -72,6 +72,28 @@ TEST(Safetensors, RejectsDamagedFiles) {
   }
 }
 
+// A shape whose element count overflows 64 bits (2^32 x 2^32 x 4 floats wraps to 0 bytes, and so
+// matched empty data_offsets): refused naming the tensor; a zero dimension is still an empty tensor.
+TEST(Safetensors, AShapeWhoseCountOverflowsIsRefused) {
+  const auto file = [](const std::string& shape) {
+    const std::string h = R"({"a": {"dtype": "F32", "shape": )" + shape + R"(, "data_offsets": [0, 0]}})";
+    std::string len(8, '\0');
+    for (int i = 0; i < 8; ++i) len[i] = static_cast<char>((h.size() >> (8 * i)) & 0xff);
+    return len + h;
+  };
+  for (const std::string shape : {"[4294967296, 4294967296, 4]", "[4611686018427387904, 4]", "[9223372036854775807, 2]"}) {
+    try {
+      safetensors::parse(file(shape), "hostile.safetensors");
+      FAIL() << shape << ": accepted";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.where(), "hostile.safetensors");
+      EXPECT_NE(std::string(e.what()).find("'a'"), std::string::npos) << e.what();
+    }
+  }
+  const auto f = safetensors::parse(file("[0, 4294967296, 4294967296]"), "ok.safetensors");
+  EXPECT_EQ(f.tensors.at("a").numel(), 0);
+}
+
 TEST(Checkpoint, SaveLoadRoundTripAndMismatchReport) {
   testing::TempDir dir("dq-ckpt");
   std::string path = (dir / "m.safetensors").string();
