@@ -320,6 +320,13 @@ CameraFrame Episode::images(int64_t i, int cam) const {
     } catch (const Error&) {
       throw Error(p.string(), "image missing (run dq data validate)");
     }
+    // The size the PNG claims, before decoding (a hostile file claiming 20000x20000 would have
+    // the decoder allocate gigabytes for it).
+    const internal::PngHeader h = internal::png_header(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size());
+    if (!h.ok) throw Error(p.string(), "image is not a PNG (no PNG signature and IHDR)");
+    if (static_cast<int64_t>(h.width) != ci.width || static_cast<int64_t>(h.height) != ci.height)
+      throw Error(p.string(), fmt::format("image claims {}x{}, camera '{}' is {}x{}; not decoded", h.width, h.height,
+                                          ci.name, ci.width, ci.height));
     cv::Mat m = cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8UC1, bytes.data()), flags);
     if (m.empty()) throw Error(p.string(), "image is not a decodable PNG");
     if (m.cols != ci.width || m.rows != ci.height || m.type() != type)

@@ -68,6 +68,43 @@ TEST(Episode, RoundTripLowdimAndImages) {
   EXPECT_NEAR(ep.duration(), written[11].t - written[0].t, 1e-12);
 }
 
+// A PNG chunk: length, type, data, CRC-32 of type and data.
+std::string png_chunk(const std::string& type, const std::string& data) {
+  auto be32 = [](uint32_t v) {
+    return std::string{static_cast<char>(v >> 24), static_cast<char>(v >> 16), static_cast<char>(v >> 8), static_cast<char>(v)};
+  };
+  uint32_t crc = 0xffffffffu;
+  for (unsigned char c : type + data) {
+    crc ^= c;
+    for (int k = 0; k < 8; ++k) crc = (crc >> 1) ^ (0xedb88320u & (0u - (crc & 1u)));
+  }
+  return be32(static_cast<uint32_t>(data.size())) + type + data + be32(~crc);
+}
+
+// An image file replaced by a 60-byte PNG that claims 20000x20000 pixels: refused from its header,
+// naming the file and both sizes, before the decoder allocates 1.2 GB for it.
+TEST(Episode, APngClaimingAHugeSizeIsRefusedBeforeDecoding) {
+  TempDir tmp;
+  dq::testing::write_synthetic_episode(tmp / "ep", 2, 1);
+  Episode ep = Episode::open(tmp / "ep");
+  const auto path = ep.color_path(ep.frame(0).seq, 0);
+  // IHDR: 20000 x 20000, 8-bit RGB.
+  const std::string ihdr("\x00\x00\x4e\x20\x00\x00\x4e\x20\x08\x02\x00\x00\x00", 13);
+  const std::string png = std::string("\x89PNG\r\n\x1a\n", 8) + png_chunk("IHDR", ihdr) + png_chunk("IEND", "");
+  fs::atomic_write(path.string(), png);
+  try {
+    ep.images(0, 0);
+    FAIL() << "decoded";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.where(), path.string());
+    EXPECT_NE(std::string(e.what()).find("claims 20000x20000"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("32x24"), std::string::npos) << e.what();
+  }
+  fs::atomic_write(path.string(), "not a png at all, but long enough to have a header");
+  EXPECT_THROW(ep.images(0, 0), Error);
+  EXPECT_FALSE(ep.images(1, 0).color.empty());  // the other frame still reads
+}
+
 TEST(Episode, FramesWithoutImages) {
   TempDir tmp;
   auto meta = dq::testing::synthetic_meta(2);

@@ -4,6 +4,7 @@
 #include <zlib.h>
 
 #include <csetjmp>
+#include <cstring>
 
 #include "core/error.h"
 
@@ -54,6 +55,19 @@ void encode_png(const cv::Mat& img, int level, std::vector<uint8_t>* out) {
   png_write_image(png, rows.data());
   png_write_end(png, nullptr);
   png_destroy_write_struct(&png, &info);
+}
+
+PngHeader png_header(const uint8_t* b, size_t size) {
+  PngHeader h;
+  static const unsigned char sig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (size < 26 || std::memcmp(b, sig, 8) != 0 || std::memcmp(b + 12, "IHDR", 4) != 0) return h;
+  auto be = [&](int o) { return (uint32_t(b[o]) << 24) | (uint32_t(b[o + 1]) << 16) | (uint32_t(b[o + 2]) << 8) | b[o + 3]; };
+  h.width = be(16);
+  h.height = be(20);
+  h.bit_depth = b[24];
+  h.color_type = b[25];
+  h.ok = true;
+  return h;
 }
 
 }  // namespace dq::episode::internal
