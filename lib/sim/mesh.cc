@@ -43,11 +43,32 @@ void append(const aiMesh& am, const aiMatrix4x4& T, double scale, Mesh& out, std
   }
 }
 
+// What append() relies on, checked here too (assimp's own validation runs first, kFlags): vertices
+// present and finite, every face index inside the vertex list.
+void check_mesh(const aiMesh& am, const std::string& path) {
+  if (am.mNumVertices > 0 && !am.mVertices) throw Error(path, "malformed mesh: vertices missing");
+  if (am.mNumFaces > 0 && !am.mFaces) throw Error(path, "malformed mesh: faces missing");
+  for (unsigned i = 0; i < am.mNumVertices; ++i)
+    if (!std::isfinite(am.mVertices[i].x) || !std::isfinite(am.mVertices[i].y) || !std::isfinite(am.mVertices[i].z))
+      throw Error(path, fmt::format("malformed mesh: vertex {} is not finite", i));
+  for (unsigned f = 0; f < am.mNumFaces; ++f) {
+    const aiFace& face = am.mFaces[f];
+    if (face.mNumIndices > 0 && !face.mIndices) throw Error(path, fmt::format("malformed mesh: face {} has no indices", f));
+    for (unsigned k = 0; k < face.mNumIndices; ++k)
+      if (face.mIndices[k] >= am.mNumVertices)
+        throw Error(path, fmt::format("malformed mesh: face {} uses vertex {} of {}", f, face.mIndices[k], am.mNumVertices));
+  }
+}
+
 void walk(const aiScene& s, const aiNode& n, const aiMatrix4x4& parent, double scale, bool split, std::vector<Mesh>& parts,
-          std::map<Key, int>& shared_index, const std::string& path) {
+          std::map<Key, int>& shared_index, const std::string& path, int depth = 0) {
+  if (depth > 64) throw Error(path, "malformed mesh: its node tree is deeper than 64 levels");
   const aiMatrix4x4 T = parent * n.mTransformation;
   for (unsigned k = 0; k < n.mNumMeshes; ++k) {
+    if (n.mMeshes[k] >= s.mNumMeshes || !s.mMeshes[n.mMeshes[k]])
+      throw Error(path, fmt::format("malformed mesh: a node refers to mesh {} of {}", n.mMeshes[k], s.mNumMeshes));
     const aiMesh& am = *s.mMeshes[n.mMeshes[k]];
+    check_mesh(am, path);
     if (split) {
       parts.push_back(Mesh{path, {}, {}, false});
       std::map<Key, int> idx;
@@ -56,7 +77,8 @@ void walk(const aiScene& s, const aiNode& n, const aiMatrix4x4& parent, double s
       append(am, T, scale, parts[0], shared_index);
     }
   }
-  for (unsigned c = 0; c < n.mNumChildren; ++c) walk(s, *n.mChildren[c], T, scale, split, parts, shared_index, path);
+  for (unsigned c = 0; c < n.mNumChildren; ++c)
+    if (n.mChildren[c]) walk(s, *n.mChildren[c], T, scale, split, parts, shared_index, path, depth + 1);
 }
 
 void finish(Mesh& m, const std::string& path) {
@@ -74,7 +96,10 @@ void finish(Mesh& m, const std::string& path) {
   m.closed = std::all_of(edges.begin(), edges.end(), [](const auto& kv) { return kv.second == 2; });
 }
 
-constexpr unsigned kFlags = aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType;
+// ValidateDataStructure first: assimp checks what its importer produced (indices in range, arrays
+// present) before any other step uses it — a malformed PLY crashed inside assimp without it.
+constexpr unsigned kFlags =
+    aiProcess_ValidateDataStructure | aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType;
 
 // The scene assimp read (from a file or from memory) as meshes; `path` names it in errors.
 std::vector<Mesh> convert(const Assimp::Importer& imp, const aiScene* s, const std::string& path, const MeshOptions& opt,

@@ -162,6 +162,21 @@ TEST(Mesh, BadFilesAreErrorsNamingTheFile) {
   MeshOptions zero;
   zero.scale = 0;
   EXPECT_NE(where(box, zero).find("scale"), std::string::npos);
+  // Malformed PLY files — faces that index past the vertex list, a face claiming 200 corners, a
+  // vertex count larger than the file — are errors naming the file, never a crash or a garbage mesh.
+  const std::string head = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+                           "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
+                           "0 0 0\n1 0 0\n0 1 0\n0 0 1\n";
+  for (const std::string faces : {"3 0 1 2\n3 0 1 99999\n", "3 0 1 2\n3 -5 1 2\n", "3 0 1 2\n200 0 1 2\n"}) {
+    const std::string ply = (tmp / "bad.ply").string();
+    fs::atomic_write(ply, head + faces);
+    EXPECT_NE(where(ply), "no error") << faces;
+  }
+  const std::string many = (tmp / "many.ply").string();
+  fs::atomic_write(many, "ply\nformat binary_little_endian 1.0\nelement vertex 1000000000\nproperty float x\nproperty float y\n"
+                         "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n" +
+                             std::string(40, '\0'));
+  EXPECT_NE(where(many), "no error");
 }
 
 }  // namespace
