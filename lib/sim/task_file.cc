@@ -6,6 +6,8 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <functional>
@@ -191,6 +193,21 @@ const BodySpec* find_body(const Spec& s, const std::string& name) {
   return found;
 }
 
+// Names that reach the MJCF (objects, parts, joints) and the task's own: a safe identifier —
+// a letter or '_', then letters, digits, '_', '-' or '.', at most 64 — so nothing in a task file
+// can break out of an XML attribute (a quote, '<', '&': an injected <include> was loaded).
+void check_identifier(const Reader& r, const std::string& key, const std::string& name, const char* what) {
+  const auto ok_first = [](char c) { return std::isalpha(static_cast<unsigned char>(c)) || c == '_'; };
+  const auto ok = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.'; };
+  if (name.empty() || name.size() > 64 || !ok_first(name[0]) || !std::all_of(name.begin(), name.end(), ok)) {
+    std::string shown;
+    for (size_t i = 0; i < name.size() && i < 40; ++i)
+      shown += std::isprint(static_cast<unsigned char>(name[i])) ? name[i] : '?';
+    r.fail(key, fmt::format("'{}{}' cannot name {}: a letter or '_', then letters, digits, '_', '-' or '.' (at most 64)",
+                            shown, name.size() > 40 ? "..." : "", what));
+  }
+}
+
 JointSpec read_joint(const Reader& r, const json& j, const std::string& key, const std::string& body, bool top) {
   JointSpec js;
   if (j.is_string()) {
@@ -225,7 +242,10 @@ JointSpec read_joint(const Reader& r, const json& j, const std::string& key, con
   }
   if (js.type == "free" && !top) r.fail(key, "a part cannot be free (only a top-level object)");
   js.name = body + "_" + (js.type == "free" ? "free" : js.type);
-  if (j.is_object() && j.contains("name")) js.name = r.text(j["name"], key + ".name");
+  if (j.is_object() && j.contains("name")) {
+    js.name = r.text(j["name"], key + ".name");
+    check_identifier(r, key + ".name", js.name, "a joint");
+  }
   return js;
 }
 
@@ -242,8 +262,8 @@ BodySpec read_body(const Reader& r, const json& j, const std::string& key, const
   if (!j.contains("name")) r.fail(key + ".name", "missing");
   b.name = r.text(j["name"], key + ".name");
   static const std::set<std::string> reserved = {"world", "table", "hand", "arm", "base"};
-  if (b.name.empty() || reserved.count(b.name) || b.name.find_first_of(" \"<>&") != std::string::npos)
-    r.fail(key + ".name", fmt::format("'{}' cannot name an object", b.name));
+  check_identifier(r, key + ".name", b.name, "an object");
+  if (reserved.count(b.name)) r.fail(key + ".name", fmt::format("'{}' cannot name an object (the cell uses it)", b.name));
   if (!names.insert(b.name).second) r.fail(key + ".name", fmt::format("'{}' is used twice", b.name));
 
   const int kinds = j.contains("shape") + j.contains("open_box") + j.contains("mesh");
@@ -450,7 +470,7 @@ Spec read_spec(const json& doc, const std::string& where, const std::string& bas
   Spec s;
   if (!doc.contains("name")) r.fail("name", "missing");
   s.name = r.text(doc["name"], "name");
-  if (s.name.empty() || s.name.find_first_of(" /\\\"") != std::string::npos) r.fail("name", fmt::format("'{}' cannot name a task", s.name));
+  check_identifier(r, "name", s.name, "a task");
   if (doc.contains("description")) s.description = r.text(doc["description"], "description");
   if (doc.contains("time_limit")) s.time_limit = r.number(doc["time_limit"], "time_limit", 1, 3600);
   if (!doc.contains("objects") || !doc["objects"].is_array() || doc["objects"].empty()) r.fail("objects", "expected a non-empty list");

@@ -206,6 +206,14 @@ TEST(TaskFile, BadFilesNameTheKey) {
       {"name: t\nobjects:\n" + good_object + "    joint: {type: ball}\n" + good_phases, "objects[0].joint.type: 'ball'"},
       {"name: t\nobjects:\n  - name: toy\n    mesh: {file: m.obj, collision: sphere}\n    xy: [0.5, 0]\n" + good_phases,
        "objects[0].mesh.collision: 'sphere'"},
+      // Names reach the MJCF: a joint name that closes its attribute and adds an <include>, an
+      // object or task name outside the safe identifier set.
+      {"name: t\nobjects:\n" + good_object +
+           "    joint: {type: hinge, name: 'lid\"/><include file=\"/etc/passwd\"/><joint name=\"x'}\n" + good_phases,
+       "objects[0].joint.name: 'lid\"/><include"},
+      {"name: t\nobjects:\n  - name: \"toy'\"\n    shape: box\n    size: [0.02, 0.02, 0.02]\n    xy: [0.5, 0]\n" + good_phases,
+       "objects[0].name: 'toy''"},
+      {"name: '<t>'\nobjects:\n" + good_object + good_phases, "name: '<t>' cannot name a task"},
   };
   for (const auto& c : cases) {
     write(dir / "bad.yaml", c.text);
