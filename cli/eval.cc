@@ -73,6 +73,7 @@ class TapBackend : public hw::Backend {
     return true;
   }
   bool images_received(std::array<int64_t, episode::kMaxCameras>* n) const override { return in_.images_received(n); }
+  bool image_age_limits(std::array<double, episode::kMaxCameras>* l) const override { return in_.image_age_limits(l); }
   hw::RobotState state() override { return in_.state(); }
   void read_state(hw::RobotState& s) override {
     in_.read_state(s);

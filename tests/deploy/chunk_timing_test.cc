@@ -57,7 +57,7 @@ class RecordingBackend : public hw::Backend {
   std::string name() const override { return "recording"; }
   episode::Meta describe() const override {
     episode::Meta m;
-    m.control_rate_hz = 1000.0 / period_;
+    m.control_rate_hz = period_ > 0 ? 1000.0 / period_ : 100;  // unpaced: as at 100 Hz (the safety filter's rate)
     return m;
   }
   void capture(std::vector<episode::CameraFrame>&, double* stamp) override { *stamp = 0; }
