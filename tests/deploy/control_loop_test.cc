@@ -12,6 +12,7 @@
 #include <string>
 
 #include <Eigen/Geometry>
+#include <fmt/format.h>
 
 #include "core/error.h"
 #include "hw/backend.h"

@@ -422,9 +422,11 @@ TEST(RealBackend, TargetsThatAreNotFiniteOrOutsideTheWorkspaceNeverReachADriver)
   boxed.rig.safety = SafetySpec{{0.45, -0.05, 0.25}, {0.55, 0.05, 0.35}};
   auto b = make_real_backend(boxed);
   EXPECT_THROW(b->command({{0.6, 0.0, 0.3, 0, 1, 0, 0}}, open), Error);  // inside the default workspace, outside this box
+  b.reset();  // one backend on the emulated hand at a time
   b = make_real_backend(boxed);
   EXPECT_THROW(b->command({{0.52, 0.0, 0.3, 0, 2, 0, 0}}, open), Error);  // a quaternion of norm 2 is refused,
   EXPECT_TRUE(b->stopped());
+  b.reset();
   b = make_real_backend(boxed);
   b->command({{0.52, 0.0, 0.3, 0, 1.0005, 0, 0}}, open);  // one off by less than 1e-3 is sent normalised
   EXPECT_FALSE(b->stopped());
