@@ -71,6 +71,7 @@ class Session {
         // images nearest it.
         if (matched_) {
           b_.capture_nearest(state_.stamp, images_);
+          check_image_ages(state_.stamp);
           if (pending_) write_pending();
         }
         // Episode control.
@@ -181,6 +182,20 @@ class Session {
     writer_->append(frame_, images_);
     ++frames_;
   }
+  // The images matched to the state read at `stamp`: each at most its camera's limit away from it
+  // (Backend::image_age_limits) — a camera that stopped streaming hands its last image however
+  // old. Throws dq::Error("camera <name>", ...): the session stops the arm.
+  void check_image_ages(double stamp) {
+    if (!b_.image_age_limits(&age_limits_) || !b_.image_stamps(&image_stamps_)) return;
+    for (size_t i = 0; i < images_.size() && i < image_stamps_.size() && i < meta_.cameras.size(); ++i) {
+      const double age = stamp - image_stamps_[i];
+      if (!(age <= age_limits_[i]))
+        throw Error(fmt::format("camera {}", meta_.cameras[i].name),
+                    fmt::format("its image nearest the state is {:.0f} ms old, more than the {:.0f} ms allowed (did it "
+                                "stop streaming?)",
+                                1000 * age, 1000 * age_limits_[i]));
+    }
+  }
   // A stop request (signal): the arm stopped first, then the frame waiting for its images written
   // with those the cameras give, and the episode closed as aborted.
   void stop_on_request() {
@@ -250,7 +265,7 @@ class Session {
   episode::Frame frame_;  // the frame being recorded
   bool pending_ = false;  // frame_ is waiting for its images
   double pending_stamp_ = 0;
-  std::array<double, episode::kMaxCameras> image_stamps_{};
+  std::array<double, episode::kMaxCameras> image_stamps_{}, age_limits_{};
   std::array<int64_t, episode::kMaxCameras> received_{}, seen_received_{}, new_images_{}, ep_new_images_{};
   std::vector<double> ages_ms_;
   bool a_was_ = false, b_was_ = false;

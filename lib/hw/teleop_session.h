@@ -23,7 +23,8 @@
 // status line shows the rates live.
 //
 // Faults: a VR stream lost for XrTeleopConfig::lost_s, a SpaceMouse unplugged or its daemon gone,
-// a glove that vanishes, or a device error
+// a glove that vanishes, a camera whose image nearest a state is older than its limit
+// (Backend::image_age_limits: a camera that stopped streaming), or a device error
 // from the backend stop the arm (Backend::safe_stop), close the episode being recorded as
 // "aborted" with the reason in its notes (every frame written so far is kept — the writer commits
 // each frame — and the one waiting for its images is written with those the cameras still give),

@@ -385,6 +385,25 @@ std::string write_30hz_camera(const std::filesystem::path& dir) {
   return dir.string();
 }
 
+// A camera that goes silent (its 1 s recording played once, loop: false) is noticed within its
+// limit (three 33 ms periods): the arm stops and the session ends in one line naming the camera.
+TEST(RigCollect, ACameraThatGoesSilentStopsTheArm) {
+  testing::TempDir cams("rigcollect_cam");
+  Rig rig;
+  rig.camera = write_30hz_camera(cams / "ep_000000") + ", loop: false";
+  rig.write(fmt::format("vr: {{driver: webxr, port: {}}}", rig.port));
+  testing::StdinFrom no_terminal;
+  testing::CliResult r{};
+  std::thread dq([&] {
+    r = testing::run_dq({"collect", "--rig", rig.path, "--task", "pick_place", "--session-seconds", "30", "--out", rig.out});
+  });
+  dq.join();  // no controller needed: the session checks the cameras from its first tick
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find("camera global_left: its image nearest the state is"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("more than the 100 ms allowed"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("stopped the arm"), std::string::npos) << r.err;
+}
+
 // The rig's base_R for an operator facing the robot's +y instead of +x (the puck's z, away from
 // the operator, to the base's +y; x, to the right, to +x; y, up, to +z): the same push moves the
 // target along +y, and the episode records the matrix. The camera streams at 30 Hz, three times
