@@ -178,7 +178,7 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
   // a hand keeps the last targets; kBadHandFrames in a row (~1 s at the page's rate) end the session.
   constexpr double kGloveSilentS = 0.5;
   constexpr int kBadHandFrames = 30;
-  double last_glove_s = -1;
+  double first_glove_s = -1, last_glove_s = -1;
   int bad_hand_frames = 0;
   const std::string glove_port = rig.glove ? rig.glove->port : "";
   hw::HandInput hand = [&](const hw::XrFrame* xf, std::array<double, episode::kHandDof>* q) {
@@ -187,11 +187,13 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
       bool any = false;
       while (glove->read(&f, 0.0)) newest = f, any = true;
       const double now = hw::xr_clock_s();
-      if (any || last_glove_s < 0) last_glove_s = now;
-      if (!(now - last_glove_s <= kGloveSilentS))
+      if (first_glove_s < 0) first_glove_s = now;
+      if (any) last_glove_s = now;
+      // Before its first frame the glove has 2 s to start streaming.
+      if (last_glove_s < 0 ? !(now - first_glove_s <= 2.0) : !(now - last_glove_s <= kGloveSilentS))
         throw Error(glove_port, fmt::format("no frame from the glove for {:.1f} s: it went silent (hung firmware or USB "
                                             "link?)",
-                                            now - last_glove_s));
+                                            now - (last_glove_s < 0 ? first_glove_s : last_glove_s)));
       if (any) *q = mapper->map(newest);
       return any;
     }
