@@ -12,6 +12,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <thread>
 #include <vector>
 
@@ -188,13 +189,13 @@ TEST(XrServer, ARefusedOriginIsLoggedTruncated) {
   std::fflush(stderr);
   dup2(saved, STDERR_FILENO);
   close(saved);
-  std::string log(8192 * 2, '\0');
-  log.resize(static_cast<size_t>(pread(log_fd, log.data(), log.size(), 0)));
+  std::string logged(8192 * 2, '\0');
+  logged.resize(static_cast<size_t>(pread(log_fd, logged.data(), logged.size(), 0)));
   close(log_fd);
   unlink(tmpl);
-  EXPECT_NE(log.find("refused a WebSocket from origin"), std::string::npos) << log;
-  EXPECT_LT(log.size(), 400u) << log.size() << " bytes logged";
-  EXPECT_NE(log.find("bytes)"), std::string::npos) << log;
+  EXPECT_NE(logged.find("refused a WebSocket from origin"), std::string::npos) << logged;
+  EXPECT_LT(logged.size(), 400u) << logged.size() << " bytes logged";
+  EXPECT_NE(logged.find("bytes)"), std::string::npos) << logged;
 }
 
 // A client that connects and sends nothing (or half a request) is closed after the handshake
