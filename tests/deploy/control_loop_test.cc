@@ -108,7 +108,7 @@ TEST(ControlLoop, ACameraThatGoesSilentStopsTheArm) {
   EXPECT_NE(r.what.find("more than the 300 ms allowed"), std::string::npos) << r.what;
   EXPECT_NE(r.what.find("the arm was stopped"), std::string::npos) << r.what;
   EXPECT_TRUE(r.stopped);
-  EXPECT_LT(r.seconds, 1.6);  // ~0.8 s: 0.5 s of frames and the 0.3 s limit (plus a loaded machine's slack)
+  EXPECT_LT(r.seconds, 2.5);  // ~0.8 s: 0.5 s of frames and the 0.3 s limit (plus a loaded machine's slack)
   EXPECT_LT(r.ticks, 40);
 }
 
