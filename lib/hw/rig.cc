@@ -1,6 +1,7 @@
 #include "hw/rig.h"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -50,6 +51,11 @@ void check_input_frame(const std::string& where, const std::string& what, const 
   const bool input = what == "vr" || what == "spacemouse";
   if (!d.base_R.empty() && !input) throw Error(where, fmt::format("{}: 'base_R' is for the arm inputs (vr, spacemouse)", what));
   if (d.scale != 1 && what != "vr") throw Error(where, fmt::format("{}: 'scale' is for vr", what));
+  if (!d.hosts.empty() && what != "vr") throw Error(where, fmt::format("{}: 'hosts' is for vr", what));
+  for (const auto& h : d.hosts)
+    if (h.empty() || h.size() > 253 ||
+        !std::all_of(h.begin(), h.end(), [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-'; }))
+      throw Error(where, fmt::format("{}: host '{}' is not a host name (letters, digits, '.', '-')", what, h.substr(0, 64)));
   if (!(d.scale > 0 && d.scale <= 10)) throw Error(where, fmt::format("{}: scale {} must be in (0, 10]", what, d.scale));
   if (d.base_R.empty()) return;
   if (d.base_R.size() != 9)
@@ -251,6 +257,10 @@ Rig parse_rig(const std::string& text, const std::string& where) {
     if (c.width < 64 || c.height < 48 || c.width > 4096 || c.height > 4096 || c.fps < 1 || c.fps > 300)
       throw Error(where, fmt::format("cameras[{}]: {}x{} at {} fps out of range (64x48 .. 4096x4096, 1 .. 300 fps)", i,
                                      c.width, c.height, c.fps));
+    if (!(c.max_image_age >= 0 && c.max_image_age <= 10))
+      throw Error(where, fmt::format("cameras[{}]: max_image_age {} s must be in [0, 10] (0: three frame periods)", i,
+                                     c.max_image_age));
+    if (!c.loop && c.driver != "playback") throw Error(where, fmt::format("cameras[{}]: 'loop' is for playback", i));
     if (c.driver == "playback" && c.source.empty())
       throw Error(where, fmt::format("cameras[{}]: driver playback needs 'source' (an episode folder)", i));
     if (c.driver == "realsense" && !c.source.empty() && !c.source.ends_with(".bag"))
@@ -264,10 +274,19 @@ Rig parse_rig(const std::string& text, const std::string& where) {
       if (!(b.box_min[k] < b.box_max[k]))
         throw Error(where, fmt::format("safety: box_min[{0}] {1} must be below box_max[{0}] {2}", k, b.box_min[k], b.box_max[k]));
     if (!(b.max_speed > 0 && b.max_speed <= 2)) throw Error(where, fmt::format("safety: max_speed {} must be in (0, 2] m/s", b.max_speed));
+    if (!(b.max_angular_speed > 0 && b.max_angular_speed <= 2 * M_PI))
+      throw Error(where, fmt::format("safety: max_angular_speed {} must be in (0, 6.28] rad/s", b.max_angular_speed));
   }
   if (r.backend == "real" && !r.arm && r.cameras.empty() && !r.hand)
     throw Error(where, "backend real names no device (arm, hand, cameras)");
   return r;
+}
+
+Workspace workspace_of(const Rig& rig) {
+  Workspace w;
+  if (rig.safety && rig.safety->box_min.size() == 3 && rig.safety->box_max.size() == 3)
+    for (int k = 0; k < 3; ++k) w.lo[k] = rig.safety->box_min[k], w.hi[k] = rig.safety->box_max[k];
+  return w;
 }
 
 Rig load_rig(const std::string& path) {

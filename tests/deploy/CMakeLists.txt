@@ -26,3 +26,5 @@ dq_add_test(deploy eval_split LIBS dq_cli TIMEOUT 600)
 target_sources(test_deploy_eval_split PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc ${CMAKE_CURRENT_SOURCE_DIR}/tiny_run.cc)
 target_compile_definitions(test_deploy_eval_split PRIVATE DQ_BIN="$<TARGET_FILE:dq>" DQ_MPIEXEC="${MPIEXEC_EXECUTABLE}")
 add_dependencies(test_deploy_eval_split dq)
+# The control loop on the real backend against emulated peers: a camera that goes silent stops the arm.
+dq_add_test(deploy control_loop LIBS dq_deploy dq_hw)
