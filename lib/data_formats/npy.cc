@@ -1,5 +1,6 @@
 #include "data_formats/npy.h"
 
+#include <algorithm>
 #include <cstring>
 #include <string_view>
 #include <fmt/format.h>
@@ -88,12 +89,9 @@ Header parse_header(const char* data, size_t size, const std::string& name) {
   // the nonzero dimensions' product times the item size must fit the bytes after the header.
   const uint64_t have = b.size() - a.data_offset;
   uint64_t need = dtype_size(a.dtype);
-  bool empty = false;
+  const bool empty = std::find(a.shape.begin(), a.shape.end(), 0) != a.shape.end();
   for (int64_t d : a.shape) {
-    if (d == 0) {
-      empty = true;
-      continue;
-    }
+    if (empty) break;  // no elements, whatever the other dimensions
     if (static_cast<uint64_t>(d) > have / need)
       throw Error(name, fmt::format("npy shape ({}) of {} needs more than the {} bytes of data", inner.substr(0, 80), a.dtype, have));
     need *= static_cast<uint64_t>(d);

@@ -91,12 +91,9 @@ File parse(const std::string& bytes, const std::string& name) {
       // The element count, checked as it is multiplied (a hostile shape would overflow it): the
       // nonzero dimensions' product times the item size must fit the data.
       uint64_t want = dtype_size(e.dtype);
-      bool empty = false;
+      const bool empty = std::find(e.shape.begin(), e.shape.end(), 0) != e.shape.end();
       for (int64_t d : e.shape) {
-        if (d == 0) {
-          empty = true;
-          continue;
-        }
+        if (empty) break;  // no elements, whatever the other dimensions
         if (static_cast<uint64_t>(d) > data_size / want)
           throw Error(name, fmt::format("tensor '{}': shape {} of {} needs more than the {} bytes of data", it.key(),
                                         nlohmann::json(e.shape).dump(), e.dtype, data_size));
