@@ -101,11 +101,11 @@ TEST(ControlLoop, ACameraThatGoesSilentStopsTheArm) {
   auto b = rig.backend(/*loop=*/false);
   std::array<double, episode::kMaxCameras> limits{};
   ASSERT_TRUE(b->image_age_limits(&limits));
-  EXPECT_NEAR(limits[0], 0.3, 1e-9);  // three of the recording's 0.1 s periods
+  EXPECT_NEAR(limits[0], 0.3, 0.005);  // three of the recording's ~0.1 s periods (measured from its stamps)
   const SilentRun r = run_until_stopped(*b);
   EXPECT_EQ(r.where, "camera cam0");
   EXPECT_NE(r.what.find("ms old"), std::string::npos) << r.what;
-  EXPECT_NE(r.what.find("more than the 300 ms allowed"), std::string::npos) << r.what;
+  EXPECT_NE(r.what.find(fmt::format("more than the {:.0f} ms allowed", 1e3 * limits[0])), std::string::npos) << r.what;
   EXPECT_NE(r.what.find("the arm was stopped"), std::string::npos) << r.what;
   EXPECT_TRUE(r.stopped);
   EXPECT_LT(r.seconds, 2.5);  // ~0.8 s: 0.5 s of frames and the 0.3 s limit (plus a loaded machine's slack)

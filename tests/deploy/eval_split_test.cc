@@ -53,14 +53,15 @@ std::string mpirun(int np, const std::string& args) {
       DQ_MPIEXEC, np, DQ_BIN, args);
 }
 
-// A trial file without the fields that measure time (inference latency, wall time).
+// A trial file without the fields that measure time (inference latency, wall time, deadlines
+// missed and recorder waits, which depend on the machine's load).
 json outcome(const stdfs::path& f) {
   json j = json::parse(fs::read_file(f));
   json& e = j["extra"];
   for (auto it = e.begin(); it != e.end();) {
     const std::string k = it.key();
     if (k.find("ms") != std::string::npos || k.find("latency") != std::string::npos || k.find("seconds") != std::string::npos ||
-        k.find("wall") != std::string::npos)
+        k.find("wall") != std::string::npos || k == "missed_deadlines" || k == "recorder_waits")
       it = e.erase(it);
     else
       ++it;
