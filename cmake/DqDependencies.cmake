@@ -103,6 +103,29 @@ if(SPNAV_LIBRARY AND SPNAV_INCLUDE_DIR AND X11_XLIB_INCLUDE_DIR)
 endif()
 dq_require(Spnav_FOUND "libspnav-dev libx11-dev")
 
+# The dataset exports (lib/exports): Blosc for zarr's chunks, libhdf5's C API for robomimic
+# files (the serial build, as python3-h5py uses; Debian's default pkg-config entry is OpenMPI's).
+find_library(BLOSC_LIBRARY blosc)
+find_path(BLOSC_INCLUDE_DIR blosc.h)
+if(BLOSC_LIBRARY AND BLOSC_INCLUDE_DIR)
+  set(Blosc_FOUND TRUE)
+  add_library(dq::blosc UNKNOWN IMPORTED)
+  set_target_properties(dq::blosc PROPERTIES IMPORTED_LOCATION ${BLOSC_LIBRARY}
+                        INTERFACE_INCLUDE_DIRECTORIES ${BLOSC_INCLUDE_DIR})
+endif()
+dq_require(Blosc_FOUND libblosc-dev)
+find_library(HDF5_C_LIBRARY hdf5 PATHS /usr/lib/x86_64-linux-gnu/hdf5/serial NO_DEFAULT_PATH)
+find_library(HDF5_C_LIBRARY hdf5)
+find_path(HDF5_C_INCLUDE_DIR hdf5.h PATHS /usr/include/hdf5/serial NO_DEFAULT_PATH)
+find_path(HDF5_C_INCLUDE_DIR hdf5.h)
+if(HDF5_C_LIBRARY AND HDF5_C_INCLUDE_DIR)
+  set(Hdf5_FOUND TRUE)
+  add_library(dq::hdf5 UNKNOWN IMPORTED)
+  set_target_properties(dq::hdf5 PROPERTIES IMPORTED_LOCATION ${HDF5_C_LIBRARY}
+                        INTERFACE_INCLUDE_DIRECTORIES ${HDF5_C_INCLUDE_DIR})
+endif()
+dq_require(Hdf5_FOUND libhdf5-dev)
+
 # Optional, not Debian packages: the Flexiv RDK 1.x (the Rizon arm, hw/flexiv_arm.cc; 2.x changed the
 # API and is not supported) and Intel's librealsense2 (RealSense cameras, hw/realsense_camera.cc).
 # Without it, a rig camera with driver: realsense is refused in one line.
@@ -139,6 +162,19 @@ if(DQ_BUILD_TESTS)
     set(DQ_PY_MODULES_FOUND TRUE)
   endif()
   dq_require(DQ_PY_MODULES_FOUND "python3-numpy python3-pil (for ${Python3_EXECUTABLE})")
+  # The exports' tests open them with the field's readers: h5py, zarr (Debian's), and npm packages under node.
+  execute_process(COMMAND ${Python3_EXECUTABLE} -c "import h5py, zarr"
+                  RESULT_VARIABLE _py_export_mods OUTPUT_QUIET ERROR_QUIET)
+  if(_py_export_mods EQUAL 0)
+    set(DQ_PY_EXPORT_MODULES_FOUND TRUE)
+  endif()
+  dq_require(DQ_PY_EXPORT_MODULES_FOUND "python3-h5py python3-zarr (for ${Python3_EXECUTABLE})")
+  find_program(DQ_NODE node)
+  find_program(DQ_NPM npm)
+  if(DQ_NODE AND DQ_NPM)
+    set(DQ_NODE_FOUND TRUE)
+  endif()
+  dq_require(DQ_NODE_FOUND "nodejs npm")
 endif()
 if(DQ_BUILD_BENCH)
   find_package(benchmark QUIET)

@@ -24,8 +24,11 @@ PACKAGES=(
   libpng-dev zlib1g-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3 python3-numpy python3-pil
-  # the teleop page's test runs its JavaScript in a real browser (headless)
+  # the teleop page's test runs its JavaScript in a real browser (headless); the video test too
   chromium
+  # dataset exports (lib/exports): zarr chunks (Blosc), robomimic HDF5; their tests read them
+  # with the field's own readers: h5py, zarr, and npm packages (hyparquet, @mcap/core) under node
+  libblosc-dev libhdf5-dev python3-h5py python3-zarr nodejs
 )
 
 if [ "$(id -u)" -ne 0 ]; then
@@ -37,6 +40,11 @@ missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+
+# Debian's nodejs comes without npm (a separate package); NodeSource's nodejs includes it.
+if ! command -v npm > /dev/null; then
+  dpkg-query -W -f='${Status}' npm 2>/dev/null | grep -q "install ok installed" || missing+=(npm)
+fi
 
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#PACKAGES[@]} packages already installed"
