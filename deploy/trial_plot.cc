@@ -223,7 +223,7 @@ Demonstrations load_demonstrations(const std::string& ckpt) {
   stdfs::path data = j["data"].get<std::string>();
   if (!stdfs::is_directory(data) && data.is_relative() && stdfs::is_directory(tc.parent_path() / data)) data = tc.parent_path() / data;
   if (!stdfs::is_directory(data)) {
-    d.note = "demonstrations: dataset " + data.string() + " not found";
+    d.note = "demonstrations: training dataset not found";  // its path may be another machine's: not named
     return d;
   }
   for (const auto& name : j["train_episodes"]) {
