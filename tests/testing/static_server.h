@@ -32,9 +32,14 @@ class StaticServer {
   }
   ~StaticServer() {
     stop_ = true;
+    // A blocked accept() does not return when another thread closes the acceptor: wake it with
+    // a connection of our own, then close.
     boost::system::error_code ec;
-    acceptor_.close(ec);
+    boost::asio::io_context io;
+    boost::asio::ip::tcp::socket wake(io);
+    wake.connect({boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port_)}, ec);
     thread_.join();
+    acceptor_.close(ec);
   }
   int port() const { return port_; }
   std::string url(const std::string& rel) const { return "http://127.0.0.1:" + std::to_string(port_) + "/" + rel; }
@@ -47,7 +52,7 @@ class StaticServer {
       boost::asio::ip::tcp::socket s(io_);
       boost::system::error_code ec;
       acceptor_.accept(s, ec);
-      if (ec) return;
+      if (ec || stop_) return;
       // A browser opens connections ahead of need and may leave one idle: give up on it after 1 s.
       const timeval tv{1, 0};
       setsockopt(s.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
