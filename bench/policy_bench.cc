@@ -258,14 +258,21 @@ void run_infer(benchmark::State& state, const PolicyConfig& cfg, bool sim = fals
   std::vector<Cloud> obs = {sim ? sim_scene(0) : synthetic_scene(0)};
   Rng rng(3);
   policy.predict(obs, rng);
+  // DQ_BENCH_PROFILE=1: per-op and per-stage times of the timed predictions on stderr.
+  std::unique_ptr<ag::Profile> prof;
+  if (std::getenv("DQ_BENCH_PROFILE")) prof = std::make_unique<ag::Profile>();
   Clock clk;
-  for (auto _ : state) benchmark::DoNotOptimize(policy.predict(obs, rng).arm.data());
+  for (auto _ : state) {
+    ag::ProfileStage st("predict");
+    benchmark::DoNotOptimize(policy.predict(obs, rng).arm.data());
+  }
   double wall = clk.wall() / state.iterations(), cpu = clk.cpu_used() / state.iterations();
   int th = num_threads();
   state.counters["ms"] = 1e3 * wall;
   state.counters["ms_if_dedicated"] = 1e3 * cpu / th;
   state.counters["cpu_util"] = cpu / (th * wall);
   state.counters["GFLOP/s"] = forward_flops(cfg, obs, cfg.diffusion.num_inference_steps) / 1e9 / wall;
+  if (prof) std::fprintf(stderr, "\n%s\n", prof->markdown(state.iterations()).c_str());
 }
 void BM_InferSmall(benchmark::State& s) { run_infer(s, PolicyConfig::small()); }
 void BM_InferSim(benchmark::State& s) { run_infer(s, sim_config(), true); }

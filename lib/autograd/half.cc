@@ -1,15 +1,21 @@
 // Forward-only conv1d / linear with half-precision weights (see half.h). The weights are kept
 // in 16-row panels (k-major inside a panel); the kernel converts a panel's 16 weights of one k
-// to float (vcvtph2ps) and multiplies them with broadcast inputs into a 32-row x 10-column
-// register tile (outer products, no horizontal sums).
+// to float (vcvtph2ps) and multiplies them with broadcast inputs into a register tile (outer
+// products, no horizontal sums): 32 rows x 10 columns under AVX-512, 16 x 6 under AVX2.
 #include <algorithm>
 #include <utility>
 
 #include <fmt/format.h>
 
+// AVX-512: a panel's 16 weights of one k are one vector. AVX2 + FMA: two vectors of 8.
 #if defined(__F16C__) && defined(__AVX512F__)
 #include <immintrin.h>
 #define DQ_HAVE_HALF 1
+#define DQ_HALF_AVX512 1
+#elif defined(__F16C__) && defined(__AVX2__) && defined(__FMA__)
+#include <immintrin.h>
+#define DQ_HAVE_HALF 1
+#define DQ_HALF_AVX512 0
 #else
 #define DQ_HAVE_HALF 0
 #endif
@@ -25,6 +31,7 @@ bool half_supported() { return DQ_HAVE_HALF; }
 #if DQ_HAVE_HALF
 namespace {
 
+#if DQ_HALF_AVX512
 inline __m512 load_h(const uint16_t* p) { return _mm512_cvtph_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p))); }
 
 // One register tile of C = A · B: NP panels of 16 weight rows (NP = 1 or 2) by NJ columns.
@@ -49,6 +56,34 @@ void tile(const uint16_t* panel, int64_t K, const float* const* b, float* out) {
 }
 
 constexpr int kTileCols = 10;  // 2 panels x 10 columns: 20 accumulators of the 32 registers
+constexpr int kTilePanels = 2;
+#else
+inline __m256 load_h8(const uint16_t* p) { return _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))); }
+
+// The AVX2 tile: one panel of 16 rows (two vectors of 8 per k) by NJ columns, the same
+// out layout as above (NP = 1). 2·NJ accumulators + 2 weights + 1 broadcast of 16 registers.
+template <int NP, int NJ>
+void tile(const uint16_t* panel, int64_t K, const float* const* b, float* out) {
+  static_assert(NP == 1, "the AVX2 tile is one panel wide");
+  __m256 acc[NJ][2];
+  for (auto& v : acc) v[0] = v[1] = _mm256_setzero_ps();
+  for (int64_t k = 0; k < K; ++k) {
+    const __m256 a0 = load_h8(panel + 16 * k), a1 = load_h8(panel + 16 * k + 8);
+    for (int j = 0; j < NJ; ++j) {
+      const __m256 bj = _mm256_broadcast_ss(b[j] + k);
+      acc[j][0] = _mm256_fmadd_ps(a0, bj, acc[j][0]);
+      acc[j][1] = _mm256_fmadd_ps(a1, bj, acc[j][1]);
+    }
+  }
+  for (int j = 0; j < NJ; ++j) {
+    _mm256_storeu_ps(out + j * 16, acc[j][0]);
+    _mm256_storeu_ps(out + j * 16 + 8, acc[j][1]);
+  }
+}
+
+constexpr int kTileCols = 6;  // 6 columns x 2 vectors: 12 accumulators of the 16 registers
+constexpr int kTilePanels = 1;
+#endif
 
 template <int NP, int... J>
 void tile_dispatch(int nj, const uint16_t* panel, int64_t K, const float* const* b, float* out,
@@ -58,19 +93,23 @@ void tile_dispatch(int nj, const uint16_t* panel, int64_t K, const float* const*
 
 // C[m·cs_m + j·cs_n] = Σ_k A[m, k] Bt[j, k] for the M rows of A (panel layout) and n columns.
 void gemm_h(const HalfMatrix& A, int64_t n, const float* Bt, float* C, int64_t cs_m, int64_t cs_n) {
-  const int64_t M = A.rows, K = A.cols, panels = (M + 15) / 16, pairs = (panels + 1) / 2;
+  const int64_t M = A.rows, K = A.cols, panels = (M + 15) / 16;
+  const int64_t pairs = (panels + kTilePanels - 1) / kTilePanels;  // groups of kTilePanels panels
   auto run = [&](int64_t s, int64_t e) {
-    float tmp[2 * kTileCols * 16];
+    float tmp[kTilePanels * kTileCols * 16];
     const float* b[kTileCols];
     for (int64_t q = s; q < e; ++q) {
-      const int64_t p0 = 2 * q;
-      const int np = static_cast<int>(std::min<int64_t>(2, panels - p0));
+      const int64_t p0 = kTilePanels * q;
+      const int np = static_cast<int>(std::min<int64_t>(kTilePanels, panels - p0));
       const uint16_t* panel = A.data.data() + p0 * 16 * K;
       for (int64_t j = 0; j < n; j += kTileCols) {
         const int nj = static_cast<int>(std::min<int64_t>(kTileCols, n - j));
         for (int jj = 0; jj < nj; ++jj) b[jj] = Bt + (j + jj) * K;
+#if DQ_HALF_AVX512
         if (np == 2) tile_dispatch<2>(nj, panel, K, b, tmp, std::make_integer_sequence<int, kTileCols>{});
-        else tile_dispatch<1>(nj, panel, K, b, tmp, std::make_integer_sequence<int, kTileCols>{});
+        else
+#endif
+          tile_dispatch<1>(nj, panel, K, b, tmp, std::make_integer_sequence<int, kTileCols>{});
         for (int pp = 0; pp < np; ++pp)
           for (int jj = 0; jj < nj; ++jj)
             for (int r = 0; r < 16; ++r) {
@@ -88,7 +127,7 @@ void gemm_h(const HalfMatrix& A, int64_t n, const float* Bt, float* C, int64_t c
 #endif
 
 HalfMatrix to_half(const Tensor& w) {
-  if (!half_supported()) throw Error("half-precision weights need a build with F16C and AVX-512");
+  if (!half_supported()) throw Error("half-precision weights need a build with F16C and AVX2/FMA or AVX-512");
   HalfMatrix h;
   h.rows = w.dim() ? w.size(0) : 1;
   h.cols = h.rows ? w.numel() / h.rows : 0;
@@ -130,7 +169,7 @@ Tensor conv1d_half(const Tensor& x, const HalfMatrix& w, int64_t K, const Tensor
   }
 #else
   (void)N, (void)Cin, (void)L, (void)Cout, (void)CK;
-  throw Error("conv1d_half: this build has no F16C / AVX-512 (half_supported() is false)");
+  throw Error("conv1d_half: this build has no F16C with AVX2/FMA or AVX-512 (half_supported() is false)");
 #endif
   return o;
 }
@@ -149,7 +188,7 @@ Tensor linear_half(const Tensor& x, const HalfMatrix& w, const Tensor* bias) {
       for (int64_t j = 0; j < w.rows; ++j) o[r * w.rows + j] += (*bias)[j];
 #else
   (void)R;
-  throw Error("linear_half: this build has no F16C / AVX-512 (half_supported() is false)");
+  throw Error("linear_half: this build has no F16C with AVX2/FMA or AVX-512 (half_supported() is false)");
 #endif
   return o;
 }

@@ -20,7 +20,8 @@ struct HalfMatrix {
   std::vector<uint16_t> data;
   int64_t rows = 0, cols = 0;
 };
-// True when the build has the F16C / AVX-512 conversions the kernels use.
+// True when the build has the F16C conversions and the AVX2+FMA or AVX-512 arithmetic the
+// kernels use.
 bool half_supported();
 // The kernels pay off for few output columns (batch-1 inference); above this many, the float
 // ops are used.

@@ -1,6 +1,8 @@
 #include "core/parallel.h"
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdlib>
 #include <exception>
@@ -29,6 +31,43 @@ int default_threads() {
   return n;
 }
 
+// How long an idle thread spins before it sleeps, in microseconds (env DQ_SPIN_US, default
+// 200, 0 = always sleep). The ops of a batch-1 UNet pass come back to back a few microseconds
+// apart, and waking a sleeping thread costs tens of microseconds (a futex call on each side):
+// spinning across those gaps is what OpenMP runtimes do (GOMP_SPINCOUNT). A thread that has
+// spun this long without work sleeps, so an idle process does not burn its cores.
+int64_t spin_ns() {
+  static const int64_t ns = [] {
+    int64_t us = 200;
+    if (const char* e = std::getenv("DQ_SPIN_US")) us = std::clamp<int64_t>(std::atoll(e), 0, 100000);
+    return us * 1000;
+  }();
+  return ns;
+}
+
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_ia32_pause();
+#elif defined(__aarch64__)
+  asm volatile("yield");
+#endif
+}
+
+// Spins until pred() holds or spin_ns() have passed; returns pred().
+template <class Pred>
+bool spin_until(Pred pred) {
+  const int64_t limit = spin_ns();
+  if (limit <= 0) return pred();
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0;; ++i) {
+    if (pred()) return true;
+    for (int k = 0; k < 16; ++k) cpu_relax();
+    if ((i & 63) == 63 &&
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count() > limit)
+      return pred();
+  }
+}
+
 class Pool {
  public:
   explicit Pool(int n) {
@@ -37,7 +76,7 @@ class Pool {
   ~Pool() {
     {
       std::lock_guard<std::mutex> l(mu_);
-      stop_ = true;
+      stop_.store(true);
     }
     cv_.notify_all();
     for (auto& w : workers_) w.join();
@@ -49,18 +88,25 @@ class Pool {
   bool try_run(int64_t count, const std::function<void(int64_t)>& job) {
     std::unique_lock<std::mutex> busy(run_mu_, std::try_to_lock);
     if (!busy.owns_lock()) return false;
-    std::unique_lock<std::mutex> l(mu_);
-    job_ = &job;
-    count_ = count;
-    next_ = 0;
-    pending_ = count;
-    error_ = nullptr;
-    ++generation_;
-    l.unlock();
-    cv_.notify_all();
+    {
+      std::lock_guard<std::mutex> l(mu_);
+      job_ = &job;
+      count_ = count;
+      next_ = 0;
+      pending_.store(count);
+      error_ = nullptr;
+      generation_.fetch_add(1);
+    }
+    // Sleeping workers need the futex; spinning ones see the generation change by themselves.
+    if (sleepers_.load() > 0) cv_.notify_all();
     work();
-    l.lock();
-    done_cv_.wait(l, [this] { return pending_ == 0; });
+    if (!spin_until([this] { return pending_.load(std::memory_order_acquire) == 0; })) {
+      std::unique_lock<std::mutex> l(mu_);
+      caller_waiting_.store(true);
+      done_cv_.wait(l, [this] { return pending_.load() == 0; });
+      caller_waiting_.store(false);
+    }
+    std::lock_guard<std::mutex> l(mu_);
     job_ = nullptr;
     if (error_) std::rethrow_exception(error_);
     return true;
@@ -83,19 +129,28 @@ class Pool {
         std::lock_guard<std::mutex> l(mu_);
         if (!error_) error_ = std::current_exception();
       }
-      std::lock_guard<std::mutex> l(mu_);
-      if (--pending_ == 0) done_cv_.notify_all();
+      // The last range done: wake the caller only if it went to sleep (it re-checks pending_
+      // under mu_ after announcing itself, so the notify below cannot be lost).
+      if (pending_.fetch_sub(1) == 1 && caller_waiting_.load()) {
+        std::lock_guard<std::mutex> l(mu_);
+        done_cv_.notify_all();
+      }
     }
   }
   void loop() {
     t_in_worker = true;
     uint64_t seen = 0;
     for (;;) {
+      spin_until([&] { return stop_.load(std::memory_order_relaxed) || generation_.load(std::memory_order_acquire) != seen; });
       {
         std::unique_lock<std::mutex> l(mu_);
-        cv_.wait(l, [&] { return stop_ || (generation_ != seen && job_ && next_ < count_); });
-        if (stop_) return;
-        seen = generation_;
+        if (!stop_.load() && generation_.load() == seen) {
+          sleepers_.fetch_add(1);
+          cv_.wait(l, [&] { return stop_.load() || generation_.load() != seen; });
+          sleepers_.fetch_sub(1);
+        }
+        if (stop_.load()) return;
+        seen = generation_.load();
       }
       work();
     }
@@ -103,13 +158,16 @@ class Pool {
 
   std::vector<std::thread> workers_;
   std::mutex run_mu_;  // held by the caller of a run
-  std::mutex mu_;
+  std::mutex mu_;      // guards job_, count_, next_, error_; the cvs wait on it
   std::condition_variable cv_, done_cv_;
   const std::function<void(int64_t)>* job_ = nullptr;
-  int64_t count_ = 0, next_ = 0, pending_ = 0;
-  uint64_t generation_ = 0;
+  int64_t count_ = 0, next_ = 0;
+  std::atomic<int64_t> pending_{0};
+  std::atomic<uint64_t> generation_{0};  // changed under mu_, read without it while spinning
+  std::atomic<int> sleepers_{0};         // workers blocked (or about to block) on cv_
+  std::atomic<bool> caller_waiting_{false};
   std::exception_ptr error_;
-  bool stop_ = false;
+  std::atomic<bool> stop_{false};
 };
 
 std::mutex g_pool_mu;

@@ -218,7 +218,7 @@ TEST(Conv, Conv1dBothKernels) {
 
 // The half-precision inference kernels (autograd/half.h) against the float ops.
 TEST(Conv, HalfWeightKernelsMatchFloat) {
-  if (!half_supported()) GTEST_SKIP() << "build without F16C / AVX-512";
+  if (!half_supported()) GTEST_SKIP() << "build without F16C and AVX2/FMA or AVX-512";
   auto f = [](const TensorD& d) {
     Tensor t(d.shape());
     for (int64_t i = 0; i < d.numel(); ++i) t[i] = static_cast<float>(d[i]);

@@ -293,7 +293,7 @@ TEST(PolicyTest, HalfPrecisionInferenceMatchesFloat) {
   Batch b = make_batch(c, 1);
   Rng r1(8), r2(8), r3(8);
   Prediction f = p.predict(b.clouds, r1);
-  if (!p.prepare_inference()) GTEST_SKIP() << "build without F16C / AVX-512";
+  if (!p.prepare_inference()) GTEST_SKIP() << "build without F16C and AVX2/FMA or AVX-512";
   Prediction h = p.predict(b.clouds, r2);
   double worst = 0;
   for (int64_t i = 0; i < f.arm.numel(); ++i) worst = std::max(worst, double(std::abs(f.arm[i] - h.arm[i])));
