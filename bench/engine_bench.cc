@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include "autograd/gemm.h"
+#include "autograd/half.h"
 #include "autograd/ops.h"
 #include "core/parallel.h"
 #include "core/rng.h"
@@ -63,6 +64,23 @@ void BM_EigenGemm(benchmark::State& st) { gemm_case(st, false); }
       ->Unit(benchmark::kMicrosecond)->UseRealTime()
 DQ_GEMM_SHAPES(BENCHMARK(BM_SmallGemm));
 DQ_GEMM_SHAPES(BENCHMARK(BM_EigenGemm));
+
+// The half-precision inference kernel (autograd/half.h) as linear_half(X [n, K], W [M, K]) at
+// the sim UNet's batch-1 shapes (n = horizon 16 or 8 after the downsample, K = Cin·5). Args: n, K, M.
+void BM_HalfGemm(benchmark::State& st) {
+  if (!ag::half_supported()) {
+    st.SkipWithError("build without half-precision kernels");
+    return;
+  }
+  const int64_t n = st.range(0), K = st.range(1), M = st.range(2);
+  ag::HalfMatrix w = ag::to_half(randn(Shape{M, K}, 1));
+  Tensor x = randn(Shape{n, K}, 2);
+  for (auto _ : st) benchmark::DoNotOptimize(ag::linear_half(x, w, nullptr).data());
+  set_flops(st, 2.0 * n * K * M);
+}
+BENCHMARK(BM_HalfGemm)->Args({16, 640, 128})->Args({8, 640, 256})->Args({8, 1280, 256})->Args({8, 2560, 128})
+    ->Args({16, 1280, 512})->Unit(benchmark::kMicrosecond)->UseRealTime();
+DQ_GEMM_SHAPES(BENCHMARK(BM_SmallGemm));
 
 // linear(x [M, K], W [N, K], b) forward + backward (dx, dW, db): 6 M N K flops.
 void BM_LinearFwdBwd(benchmark::State& st) {
