@@ -1,7 +1,7 @@
 #!/bin/bash
 # One epoch of the sim recipe (217 steps of 32) on the 50-demo pick_place dataset, base and new
 # binaries, on an otherwise idle machine: start-up time (to the first step) and steps/s.
-OUT=/work/val/e2e; mkdir -p $OUT
+OUT=${OUT:-/work/val/e2e}; mkdir -p $OUT
 for which in base new; do
   /tmp/pause.sh STOP 2>/dev/null
   if [ $which = base ]; then DQ=/work/base-bin/dq; else DQ=/work/main/build/cli/dq; fi
@@ -18,3 +18,4 @@ OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_btl_vader_sin
   mpirun -np 2 --oversubscribe /work/main/build/cli/dq train --data /work/val/data --quant /work/val/quant --hand code --config sim \
   --out $OUT/run_mpi2 --set train.epochs=1 2>&1 | while IFS= read -r l; do echo "$(echo "$(date +%s.%N) - $t0" | bc) $l"; done > $OUT/mpi2.log
 echo done > $OUT/done
+/tmp/pause.sh CONT 2>/dev/null
