@@ -26,3 +26,10 @@ endforeach()
 # scripts/table1_stats.py (Wilson, Newcombe, Fisher, Holm) against independently known values.
 add_test(NAME scripts.table1_stats COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/scripts/table1_stats_test.py)
 set_tests_properties(scripts.table1_stats PROPERTIES LABELS scripts TIMEOUT 120)
+
+# scripts/function_lengths.py against C++ whose function lengths are known; then the report on
+# the library and app code (warn-only: it lists the functions over 150 lines and passes).
+add_test(NAME scripts.function_lengths COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/scripts/function_lengths_test.py)
+set_tests_properties(scripts.function_lengths PROPERTIES LABELS scripts TIMEOUT 60)
+add_test(NAME structure.function_lengths COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/function_lengths.py --limit 150 --top 15)
+set_tests_properties(structure.function_lengths PROPERTIES LABELS structure TIMEOUT 60)
