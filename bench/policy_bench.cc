@@ -294,6 +294,43 @@ void BM_DefaultReadout(benchmark::State& state) {
   state.counters["ms_if_dedicated"] = 1e3 * clk.cpu_used() / state.iterations() / num_threads();
 }
 
+// One sparse 3x3x3 convolution of the encoder, forward and forward + backward, on the batch of
+// 8 synthetic scenes TrainSmall uses, at the tensor stride given (2 = the first block's level,
+// where RISE's 64-channel layers run). Args: tensor stride, channels (in = out). GFLOP/s from the
+// kernel map's pairs (2 · pairs · Cin · Cout per product; backward is two more).
+void BM_SparseConv(benchmark::State& state) {
+  const int levels = static_cast<int>(state.range(0)), C = static_cast<int>(state.range(1));
+  const bool backward = state.range(2) != 0;
+  std::vector<int32_t> co;
+  for (int b = 0; b < 8; ++b) {
+    Cloud cl = synthetic_scene(b % 4);
+    for (int64_t i = 0; i < cl.size(); ++i) co.insert(co.end(), {b, cl.coords[3 * i], cl.coords[3 * i + 1], cl.coords[3 * i + 2]});
+  }
+  CoordSetPtr cs = std::make_shared<CoordSet>(std::move(co), 1);
+  for (int l = 0; l < levels; ++l) cs = downsample(*cs);
+  KernelMapPtr map = make_kernel_map(*cs, *cs, 3);
+  Rng rng(5);
+  Tensor x(Shape{cs->size(), C}), w(Shape{27, C, C});
+  for (int64_t i = 0; i < x.numel(); ++i) x[i] = static_cast<float>(rng.normal());
+  for (int64_t i = 0; i < w.numel(); ++i) w[i] = static_cast<float>(rng.normal() * 0.05);
+  ag::Var vx(x, backward), vw(w, backward);
+  for (auto _ : state) {
+    ag::Var y = sparse_conv(vx, vw, map);
+    if (backward) {
+      ag::sum(y).backward();
+      vx.zero_grad();
+      vw.zero_grad();
+    }
+    benchmark::DoNotOptimize(y.value().data());
+  }
+  const double flops = 2.0 * map->pairs() * C * C * (backward ? 3 : 1);
+  state.counters["GFLOP/s"] = benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
+  state.counters["sites"] = static_cast<double>(cs->size());
+  state.counters["pairs_per_site"] = double(map->pairs()) / cs->size();
+}
+BENCHMARK(BM_SparseConv)->Args({2, 64, 0})->Args({2, 64, 1})->Args({3, 128, 0})->Args({3, 128, 1})
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+
 void BM_GemmPeak(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(gemm_peak_wall());
   state.counters["GFLOP/s"] = gemm_peak().wall;
