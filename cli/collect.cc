@@ -237,8 +237,9 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
     tc.scale = rig.vr->scale;
     if (rig.safety) tc.max_speed = rig.safety->max_speed;
     arm = hw::make_xr_arm_input(*xr, tc);
-    log::info("teleop page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open that URL", xr->url(),
-              xr->port(), xr->port());
+    log::info("teleop page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open the pairing URL "
+              "above (or that page, and enter the code)",
+              xr->url(), xr->port(), xr->port());
     log::info("controller: A starts an episode and ends it as a success, B as a failure, squeeze pauses");
   }
   TerminalKeys keys;

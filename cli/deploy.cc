@@ -195,12 +195,7 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
     break;
   }
   // What the run learnt to predict (run.json action_source; runs without it: the commands).
-  std::string action_source = "command";
-  try {
-    action_source = nlohmann::json::parse(fs::read_file(stdfs::path(o.ckpt) / "run.json")).value("action_source", "command");
-  } catch (const nlohmann::json::exception&) {
-    // PolicyRunner already read it; keep the default
-  }
+  const std::string& action_source = runner.action_source();  // from the sealed run.json it loaded
   if (action_source != "command" && action_source != "state")
     throw Error((stdfs::path(o.ckpt) / "run.json").string(), "unknown action_source '" + action_source + "' (command | state)");
   Progress prog("replay", predictions, "predictions");

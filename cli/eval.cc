@@ -21,6 +21,7 @@
 #include "core/process_pool.h"
 #include "core/progress.h"
 #include "core/provenance.h"
+#include "core/run_seal.h"
 #include "deploy/camera_check.h"
 #include "deploy/control_loop.h"
 #include "deploy/protocol.h"
@@ -405,8 +406,10 @@ int run_eval(const Opts& o) {
     if (!shard.all()) throw UsageError("--shard with mpirun: use one or the other");
     if (!writer) log::set_level(log::Level::kQuiet);
   }
-  for (const auto& pol : p.policies)
+  for (const auto& pol : p.policies) {
     if (!stdfs::exists(stdfs::path(pol.ckpt) / "run.json")) throw Error(pol.ckpt, "policy '" + pol.name + "': not a dq train run");
+    read_sealed_run(pol.ckpt);  // sealed and its weights intact (core/run_seal.h), before any trial
+  }
   const auto plans = plan_policies(p, o);
   std::vector<InputRecord> inputs = {{"protocol", o.protocol, sha256_file(o.protocol)}};
   for (const auto& pol : p.policies)

@@ -13,6 +13,7 @@
 #include "core/hash.h"
 #include "core/log.h"
 #include "core/provenance.h"
+#include "core/run_seal.h"
 #include "data_formats/safetensors.h"
 #include "deploy/policy_runner.h"
 #include "policy/policy.h"
@@ -41,8 +42,8 @@ int run_export(const Opts& o) {
   if (!stdfs::exists(rj)) throw Error(rj.string(), "not a dq train run or checkpoint (no run.json)");
   if (stdfs::exists(out) && !stdfs::is_empty(out) && !o.force)
     throw Error(out.string(), "output folder exists and is not empty (use --force to replace it)");
-  deploy::PolicyRunner check(src.string());  // the source loads (hashes, quantizer, config)
-  json run = json::parse(fs::read_file(rj));
+  deploy::PolicyRunner check(src.string());  // the source loads (seal, hashes, quantizer, config)
+  json run = read_sealed_run(src);
   const stdfs::path weights = src / run.value("weights", "policy.safetensors");
   if (o.force && stdfs::exists(out)) stdfs::remove_all(out);
   fs::make_dirs(out);
@@ -66,6 +67,7 @@ int run_export(const Opts& o) {
     fs::atomic_write(out / "quant" / "reindex.json", fs::read_file(q));
     run["quant_copy"] = "quant";
   }
+  seal_run(&run, (out / "run.json").string());  // the new weights' hash, sealed again
   fs::atomic_write(out / "run.json", run.dump(2) + "\n");
   // The training's record, where the run has it.
   for (const auto& [name, as] : std::vector<std::pair<std::string, std::string>>{
@@ -87,8 +89,9 @@ CommandSpec spec() {
           "Package a trained policy as a self-contained folder (optionally half-precision weights)",
           "Copies what dq deploy / dq eval need from a run folder or one of its checkpoints\n"
           "(RUN/checkpoints/epoch_N): the deploy weights and their config, run.json (normalisation,\n"
-          "cloud settings, trained cameras, run-time defaults) with the new weights' SHA-256, the\n"
-          "quantizer's re-index, and the training's config, loss curve and provenance. --half stores\n"
+          "cloud settings, trained cameras, run-time defaults) with the new weights' SHA-256, sealed\n"
+          "again (run_sha256), the quantizer's re-index, and the training's config, loss curve and\n"
+          "provenance. A source without a valid seal is refused (dq seal). --half stores\n"
           "the weights as IEEE half (F16), half the size; they are widened to float32 on load (the\n"
           "UNet already runs in half precision at inference). Both folders are loaded as a check.",
           {"dq export out/run -o policies/pick_place --half"},

@@ -39,8 +39,9 @@ DeadManEnable::DeadManEnable(const hw::Rig& rig) {
   xo.hosts = rig.vr->hosts;
   xr_ = std::make_unique<hw::XrServer>(xo);
   dm_ = std::make_unique<hw::XrDeadMan>(*xr_);
-  log::info("controller page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open that URL", xr_->url(),
-            xr_->port(), xr_->port());
+  log::info("controller page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open the pairing "
+            "URL above (or that page, and enter the code)",
+            xr_->url(), xr_->port(), xr_->port());
   log::info("hold-to-run: the arm moves only while the controller's trigger is held; letting go holds it, a controller "
             "stream lost for {:.1f} s stops the run",
             dm_->config().lost_s);

@@ -32,7 +32,8 @@ int run_xr(const XrOpts& o) {
   tc.scale = o.scale;
   const Eigen::Vector3d start(0.5, 0.0, 0.3);  // a nominal TCP: no arm is driven here
   hw::XrTeleop tele(tc, start, Eigen::Matrix3d::Identity());
-  std::printf("teleop page on %s (127.0.0.1 only). On the Quest: adb reverse tcp:%d tcp:%d, then open that URL.\n"
+  std::printf("teleop page on %s (127.0.0.1 only). On the Quest: adb reverse tcp:%d tcp:%d, then open the pairing\n"
+              "URL printed above (single use), or that page and enter the code.\n"
               "No arm is driven: the target below is what the controller would command from (0.5, 0, 0.3).\n",
               server.url().c_str(), server.port(), server.port());
   std::fflush(stdout);
@@ -66,7 +67,7 @@ int run_xr(const XrOpts& o) {
       last_print = hw::xr_clock_s();
       const auto st = server.stats();
       const auto& p = tele.target_position();
-      std::printf("%s, %lld frames, state %s, target %.3f %.3f %.3f; refused %lld origin / %lld token / %lld second, "
+      std::printf("%s, %lld frames, state %s, target %.3f %.3f %.3f; refused %lld origin / %lld unpaired / %lld second, "
                   "dropped %lld malformed / %lld flood\n",
                   server.connected() ? "connected" : "no controller", static_cast<long long>(st.frames),
                   hw::xr_state_name(tele.state()), p.x(), p.y(), p.z(), static_cast<long long>(st.refused_origin),
@@ -84,8 +85,12 @@ int run_xr(const XrOpts& o) {
 CommandSpec xr_spec() {
   return {"rig xr",
           "Serve the WebXR teleop page and show what the controller would command",
-          "Serves the teleop page and its WebSocket on 127.0.0.1:PORT (lib/hw/xr_server.h: origin and per-run\n"
-          "token checked, one controller at a time, size and rate limits) and runs the controller -> TCP\n"
+          "Serves the teleop page and its WebSocket on 127.0.0.1:PORT (lib/hw/xr_server.h) and prints a\n"
+          "one-time pairing URL, http://localhost:PORT/#pair=CODE, and the code: open it on the headset (or\n"
+          "the page, and type the code); the page exchanges it once for the session credential that alone\n"
+          "opens the controller stream (the code expires after 5 min, is replaced after 5 wrong tries, and a\n"
+          "new one is printed after each pairing). Origin and Host checked, one controller at a time, size\n"
+          "and rate limits. It runs the controller -> TCP\n"
           "mapping (lib/hw/xr_teleop.h: pause clutch on the squeeze button, rate and workspace limits) at\n"
           "10 Hz from a nominal TCP, printing the connection, frames, state and target every second. No arm\n"
           "is driven: this checks the headset, the page and the mapping before a recording.",

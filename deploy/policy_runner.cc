@@ -12,6 +12,7 @@
 #include "core/fs.h"
 #include "core/geometry.h"
 #include "core/hash.h"
+#include "core/run_seal.h"
 #include "perception/voxel.h"
 
 namespace dq::deploy {
@@ -21,23 +22,12 @@ using nlohmann::json;
 using policy::HandScheme;
 
 PolicyRunner::PolicyRunner(const std::string& run_dir) {
-  stdfs::path rj = stdfs::path(run_dir) / "run.json";
-  if (!stdfs::exists(rj)) throw Error(rj.string(), "not a dq train run (no run.json)");
-  json run;
-  try {
-    run = json::parse(fs::read_file(rj));
-  } catch (const json::exception&) {
-    throw Error(rj.string(), "invalid JSON");
-  }
+  const stdfs::path rj = stdfs::path(run_dir) / "run.json";
+  // run.json's seal and the weights' hash (core/run_seal.h): a changed run.json (its
+  // normalisation, crop, cameras, limits) or damaged / replaced weights are refused here.
+  const json run = read_sealed_run(run_dir);
   const stdfs::path weights = stdfs::path(run_dir) / run.value("weights", "policy.safetensors");
-  // The weights' hash, when the run recorded it, guards against a damaged or replaced file
-  // (a few flipped bytes load silently otherwise and give NaN or nonsense actions).
-  const std::string want = run.value("weights_sha256", "");
-  if (!want.empty()) {
-    if (!stdfs::exists(weights)) throw Error(weights.string(), "policy weights missing");
-    if (sha256_file(weights.string()) != want)
-      throw Error(weights.string(), "policy weights do not match the SHA-256 in run.json (damaged or replaced file)");
-  }
+  action_source_ = run.value("action_source", "command");
   policy_ = policy::Policy::load(weights.string());
   for (const auto& [name, p] : policy_->named_parameters())
     for (int64_t i = 0; i < p.numel(); ++i)

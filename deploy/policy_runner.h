@@ -30,10 +30,11 @@ using DeployDefaults = policy::DeploySettings;
 
 class PolicyRunner : public ActionSource {
  public:
-  // Loads <run>/run.json, <run>/policy.safetensors (checked against run.json's weights_sha256
-  // when recorded) and, for code/classify, the run's copy of the quantizer's codebook. `run`
-  // may also be a checkpoint folder of a run (checkpoints/epoch_N, which has its own run.json).
-  // Throws dq::Error naming the file on a missing, damaged or non-finite part.
+  // Loads <run>/run.json (its seal, run_sha256, required and checked: core/run_seal.h),
+  // <run>/policy.safetensors (checked against run.json's weights_sha256, required) and, for
+  // code/classify, the run's copy of the quantizer's codebook. `run` may also be a checkpoint
+  // folder of a run (checkpoints/epoch_N, which has its own run.json). Throws dq::Error naming
+  // the file on a missing, unsealed, changed, damaged or non-finite part.
   explicit PolicyRunner(const std::string& run_dir);
   const policy::PolicyConfig& config() const { return policy_->config(); }
   policy::HandScheme scheme() const { return policy_->config().hand; }
@@ -59,6 +60,9 @@ class PolicyRunner : public ActionSource {
   // SHA-256 of the run's quantizer re-index (reindex.json; code / classify, else empty): hand
   // code labels written by dq reindex record the same hash when they come from this quantizer.
   const std::string& reindex_sha256() const { return reindex_sha256_; }
+  // What the run learnt to predict (run.json action_source: "command", or "state"; runs without
+  // it: "command"), from the sealed run.json this runner loaded.
+  const std::string& action_source() const { return action_source_; }
 
   // Observation -> chunk. frames/infos as a backend delivers them.
   void predict(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
@@ -94,7 +98,7 @@ class PolicyRunner : public ActionSource {
   std::unique_ptr<quant::HandCodebook> codebook_;
   std::vector<episode::CameraInfo> cameras_;
   DeployDefaults deploy_;
-  std::string reindex_sha256_;
+  std::string reindex_sha256_, action_source_ = "command";
   int ensemble_dim_ = policy::kArmDim;
 };
 

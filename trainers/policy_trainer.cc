@@ -19,6 +19,7 @@
 #include "core/progress.h"
 #include "core/provenance.h"
 #include "core/rng.h"
+#include "core/run_seal.h"
 #include "data_formats/safetensors.h"
 #include "nn/checkpoint.h"
 #include "optim/optim.h"
@@ -277,9 +278,14 @@ std::string run_json_text(const RunFacts& f, const std::string& weights, const s
             {"quant_reindex_sha256", f.quant_hash},
             {"task", opt.task},
             {"weights", weights}};
-  if (!weights_sha.empty()) j["weights_sha256"] = weights_sha;
   if (!opt.quant.empty()) j["quant_copy"] = quant_copy;
   j["deploy"] = f.deploy;
+  // Sealed with the weights' hash (core/run_seal.h); before the first weights exist, unsealed
+  // (deploy refuses it: the weights are missing).
+  if (!weights_sha.empty()) {
+    j["weights_sha256"] = weights_sha;
+    seal_run(&j);
+  }
   return j.dump(2) + "\n";
 }
 

@@ -2,7 +2,8 @@
 //
 // A run folder holds: train_config.json (the resolved configuration), provenance.json,
 // run.json (what deploy needs: scheme, normalisation, cloud settings, the training data's
-// cameras, run-time defaults, the weights' SHA-256, the quantizer copy in quant/),
+// cameras, run-time defaults, the weights' SHA-256, the quantizer copy in quant/; sealed:
+// run_sha256 covers its content and the weights' hash, lib/core/run_seal.h),
 // policy.safetensors + policy.json (the latest weights; EMA weights when EMA is on), loss.csv,
 // loss.png and timing.csv, and checkpoints/epoch_NNNN/ with the full training state (weights,
 // AdamW moments, EMA, epoch, step, loss history) and deploy.safetensors + run.json, which make

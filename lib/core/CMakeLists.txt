@@ -1,6 +1,6 @@
 set_source_files_properties(${DQ_VERSION_CC} PROPERTIES GENERATED TRUE)
 add_library(dq_core
-  error.cc log.cc progress.cc parallel.cc process_pool.cc comm.cc hash.cc provenance.cc fs.cc geometry.cc config.cc
+  error.cc log.cc progress.cc parallel.cc process_pool.cc comm.cc hash.cc provenance.cc fs.cc geometry.cc config.cc run_seal.cc
   ${DQ_VERSION_CC})
 add_dependencies(dq_core dq_version_gen)
 target_include_directories(dq_core PUBLIC ${PROJECT_SOURCE_DIR}/lib)

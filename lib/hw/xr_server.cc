@@ -39,7 +39,31 @@ std::string random_token() {
   for (int i = 0; i < 4; ++i) t += fmt::format("{:08x}", rd());
   return t;
 }
-// Constant-time comparison (the token must not leak through timing).
+// A pairing code: 10 symbols of Crockford's base32 (no I, L, O, U), 50 bits, 5 bits of
+// random_device per symbol (32 divides 2^32: unbiased).
+constexpr const char* kCodeAlphabet = "0123456789ABCDEFGHJKMNPQRSTVWXYZ";
+constexpr size_t kCodeLength = 10;
+std::string random_code() {
+  std::random_device rd;
+  std::string c;
+  while (c.size() < kCodeLength) c += kCodeAlphabet[rd() & 31u];
+  return c;
+}
+std::string shown_code(const std::string& c) { return c.substr(0, 5) + "-" + c.substr(5); }
+// A code as typed: case, dashes and spaces ignored, O read as 0 and I / L as 1 (Crockford's
+// rule). At most 32 characters looked at.
+std::string normalised_code(const std::string& typed) {
+  std::string c;
+  for (size_t i = 0; i < typed.size() && i < 32; ++i) {
+    char ch = static_cast<char>(std::toupper(static_cast<unsigned char>(typed[i])));
+    if (ch == '-' || ch == ' ') continue;
+    if (ch == 'O') ch = '0';
+    if (ch == 'I' || ch == 'L') ch = '1';
+    c += ch;
+  }
+  return c;
+}
+// Constant-time comparison (a code or credential must not leak through timing).
 bool same(const std::string& a, const std::string& b) {
   if (a.size() != b.size()) return false;
   unsigned char d = 0;
@@ -94,9 +118,10 @@ struct XrServer::Impl {
   // Sockets of running handlers (shut down on stop) and the time (xr_clock_s()) by which each must
   // have made progress: the reaper shuts down those past it.
   std::map<int, double> open_fds;
+  int controller_fd = -1;  // the controller's socket while it is connected (closed on a new pairing)
 };
 
-XrServer::XrServer(const XrServerOptions& opt) : opt_(opt), impl_(std::make_unique<Impl>()), token_(random_token()) {
+XrServer::XrServer(const XrServerOptions& opt) : opt_(opt), impl_(std::make_unique<Impl>()) {
   try {
     const tcp::endpoint ep(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(opt.port));
     impl_->acceptor.open(ep.protocol());
@@ -107,6 +132,12 @@ XrServer::XrServer(const XrServerOptions& opt) : opt_(opt), impl_(std::make_uniq
   } catch (const std::exception& e) {
     throw Error(fmt::format("127.0.0.1:{}", opt.port), std::string("cannot serve the teleop page: ") + e.what());
   }
+  std::string line;
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    line = issue_code_locked(xr_clock_s());
+  }
+  announce(line);
   thread_ = std::thread([this] { serve(); });
   reaper_ = std::thread([this] { reap(); });
 }
@@ -138,7 +169,85 @@ bool XrServer::host_ok(const std::string& host_header) const {
   return false;
 }
 
+bool XrServer::origin_ok(const std::string& origin) const {
+  return origin == fmt::format("http://localhost:{}", port_) || origin == fmt::format("http://127.0.0.1:{}", port_);
+}
+
 std::string XrServer::url() const { return fmt::format("http://localhost:{}/", port_); }
+
+std::string XrServer::pairing_code() const {
+  std::lock_guard<std::mutex> lk(mu_);
+  return shown_code(code_);
+}
+
+std::string XrServer::pairing_url() const { return url() + "#pair=" + pairing_code(); }
+
+bool XrServer::paired() const {
+  std::lock_guard<std::mutex> lk(mu_);
+  return !session_.empty();
+}
+
+std::string XrServer::issue_code_locked(double now) {
+  code_ = random_code();
+  code_expires_ = now + opt_.pair_ttl_s;
+  code_failures_ = 0;
+  ++stats_.pair_codes;
+  return fmt::format("teleop pairing: on the headset open {}#pair={} (or open {} and enter the code {}); "
+                     "single use, valid {:.0f} min",
+                     url(), shown_code(code_), url(), shown_code(code_), opt_.pair_ttl_s / 60);
+}
+
+// The pairing line goes to the terminal whatever the verbosity (the operator needs it).
+void XrServer::announce(const std::string& line) const { log::write_info(line); }
+
+int XrServer::pair(const std::string& body, std::string* answer) {
+  std::string typed;
+  try {
+    const auto j = nlohmann::json::parse(body);
+    if (j.is_object() && j.contains("code") && j["code"].is_string()) typed = j["code"].get<std::string>();
+  } catch (const nlohmann::json::exception&) {
+  }
+  const std::string code = normalised_code(typed);
+  const double now = xr_clock_s();
+  std::string line, session;
+  int status = 403;
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    if (now < locked_until_) {
+      ++stats_.refused_pairing;
+      *answer = R"({"error": "too many wrong codes: wait a few seconds and enter the new code the dq terminal shows"})";
+      return 429;
+    }
+    const bool right = same(code, code_);  // constant time; the length is not secret
+    if (!(now <= code_expires_)) {
+      ++stats_.refused_pairing;
+      line = "teleop pairing: the code expired. " + issue_code_locked(now);
+      *answer = R"({"error": "the pairing code expired: enter the new one the dq terminal shows"})";
+    } else if (!right) {
+      ++stats_.refused_pairing;
+      if (++code_failures_ >= opt_.max_pair_failures) {
+        line = fmt::format("teleop pairing: {} wrong codes, pairing refused for {:.0f} s and the code replaced. ",
+                           code_failures_, opt_.pair_lockout_s) + issue_code_locked(now);
+        locked_until_ = now + opt_.pair_lockout_s;
+      }
+      *answer = R"({"error": "wrong pairing code: enter the code the dq terminal shows"})";
+    } else {
+      session_ = random_token();
+      session = session_;
+      ++stats_.pairings;
+      status = 200;
+      line = "teleop pairing: a headset page is paired (pairing again replaces it). " + issue_code_locked(now);
+      *answer = nlohmann::json{{"session", session_}}.dump();
+    }
+  }
+  if (status == 200) {  // the previous page's credential is revoked: its connection too
+    std::lock_guard<std::mutex> lk(impl_->mu);
+    if (impl_->controller_fd >= 0) ::shutdown(impl_->controller_fd, SHUT_RDWR);
+  }
+  if (!line.empty()) announce(line);
+  if (status != 200) log::warn("teleop: refused a pairing attempt (wrong, expired or locked out)");
+  return status;
+}
 
 bool XrServer::latest(XrFrame* f, double* received_s) const {
   std::lock_guard<std::mutex> lk(mu_);
@@ -277,7 +386,7 @@ void XrServer::handle(void* p) {
     http::request<http::string_body> req;
     http::request_parser<http::string_body> parser;
     parser.header_limit(8192);
-    parser.body_limit(0);
+    parser.body_limit(256);  // POST /pair's {"code": ...}; nothing else has a body
     http::read(sock, buf, parser);
     req = parser.release();
     auto reply = [&](http::status st, const std::string& body, const char* type) {
@@ -302,26 +411,41 @@ void XrServer::handle(void* p) {
       reply(http::status::forbidden, "wrong host\n", "text/plain");
       return;
     }
+    const std::string origin(req[http::field::origin]);
     if (!websocket::is_upgrade(req)) {
       if (req.method() == http::verb::get && (target == "/" || target == "/index.html")) {
         count(&XrServerStats::pages);
-        reply(http::status::ok, page_html(port_, token_), "text/html; charset=utf-8");
+        reply(http::status::ok, page_html(port_), "text/html; charset=utf-8");
+      } else if (req.method() == http::verb::post && target == "/pair") {
+        if (!origin_ok(origin)) {  // another site's page cannot spend the operator's attempts
+          count(&XrServerStats::refused_origin);
+          log::warn("teleop: refused a pairing attempt from origin '{}' (not this server's page)", printable(origin));
+          reply(http::status::forbidden, R"({"error": "wrong origin"})", "application/json");
+          return;
+        }
+        std::string answer;
+        const int st = pair(req.body(), &answer);
+        reply(static_cast<http::status>(st), answer, "application/json");
       } else {
         reply(http::status::not_found, "not found\n", "text/plain");
       }
       return;
     }
-    const std::string origin(req[http::field::origin]);
-    if (origin != fmt::format("http://localhost:{}", port_) && origin != fmt::format("http://127.0.0.1:{}", port_)) {
+    if (!origin_ok(origin)) {
       count(&XrServerStats::refused_origin);
       log::warn("teleop: refused a WebSocket from origin '{}' (not this server's page)", printable(origin));
       reply(http::status::forbidden, "wrong origin\n", "text/plain");
       return;
     }
-    if (target.rfind("/ws", 0) != 0 || !same(query_value(target, "token"), token_)) {
+    std::string session;
+    {
+      std::lock_guard<std::mutex> lk(mu_);
+      session = session_;
+    }
+    if (target.rfind("/ws", 0) != 0 || session.empty() || !same(query_value(target, "session"), session)) {
       count(&XrServerStats::refused_token);
-      log::warn("teleop: refused a WebSocket without this run's token");
-      reply(http::status::forbidden, "wrong token\n", "text/plain");
+      log::warn("teleop: refused a WebSocket without the paired page's credential (pair with the code on the terminal)");
+      reply(http::status::forbidden, "not paired\n", "text/plain");
       return;
     }
     bool expected = false;
@@ -331,17 +455,30 @@ void XrServer::handle(void* p) {
       reply(http::status::conflict, "a controller is already connected\n", "text/plain");
       return;
     }
+    const int fd = sock.native_handle();
     struct Release {
       std::atomic<bool>& a;
-      ~Release() { a = false; }
-    } release{active_};
+      Impl& impl;
+      ~Release() {
+        std::lock_guard<std::mutex> lk(impl.mu);
+        impl.controller_fd = -1;
+        a = false;
+      }
+    } release{active_, *impl_};
+    {
+      std::lock_guard<std::mutex> lk(impl_->mu);
+      impl_->controller_fd = fd;
+    }
+    {  // paired again since the check above: the new pairing's shutdown may have missed this socket
+      std::lock_guard<std::mutex> lk(mu_);
+      if (session_ != session) return;
+    }
     websocket::stream<tcp::socket&> ws(sock);
     // No limit inside Beast: over its limit Beast sends a close frame and then waits for the
     // peer's answer, which a hostile client never sends (holding the one controller slot). The
     // limit is applied below, and an oversized message drops the TCP connection at once.
     ws.read_message_max(0);
     ws.accept(req);
-    const int fd = sock.native_handle();
     set_deadline(fd, xr_clock_s() + opt_.idle_timeout_s);  // the first valid message is due by then
     count(&XrServerStats::connections);
     log::info("teleop: controller connected");
@@ -398,23 +535,77 @@ void XrServer::handle(void* p) {
   }
 }
 
-std::string XrServer::page_html(int port, const std::string& token) {
-  // The page: connects back with the token, streams the right controller's grip pose and gamepad
-  // each XR frame as dq.xr v1, and shows the connection, the rate and the pause state.
+std::string XrServer::page_html(int port) {
+  // The page: pairs (the code from its URL's fragment, #pair=CODE, or typed by the operator) for a
+  // session credential it keeps in sessionStorage (a reload reconnects without pairing again),
+  // connects back with it, streams the right controller's grip pose and gamepad each XR frame as
+  // dq.xr v1, and shows the connection, the rate and the pause state. No secret is in the page.
   return fmt::format(R"HTML(<!doctype html>
 <html><head><meta charset="utf-8"><title>dq teleop</title></head>
 <body style="font: 20px sans-serif; margin: 2em">
 <h1>dq teleop</h1>
-<p id="status">connecting to the robot on port {port}...</p>
+<p id="status">pairing with the robot on port {port}...</p>
+<form id="pairing" style="display: none">
+  <label>Pairing code (shown on the dq terminal): <input id="code" autocomplete="off" size="12"
+    style="font-size: 28px"></label> <button id="pair" style="font-size: 28px">Pair</button>
+</form>
 <button id="start" style="font-size: 28px">Start VR</button>
 <p>Squeeze (grip) pauses the arm; on release your hand's pose is the new reference.</p>
 <script>
-const token = "{token}";
-const ws = new WebSocket("ws://" + location.host + "/ws?token=" + token);
 const status = document.getElementById("status");
+const form = document.getElementById("pairing");
+let ws = {{readyState: 3, send: () => {{}}}};
 let sent = 0, paused = false, t0 = performance.now();
-ws.onopen = () => status.textContent = "connected";
-ws.onclose = () => status.textContent = "disconnected (reload to reconnect)";
+// The code from the pairing URL's fragment, which then leaves the address bar and the history.
+const fromUrl = (location.hash.match(/pair=([0-9A-Za-z-]+)/) || [])[1];
+if (location.hash) history.replaceState(null, "", location.pathname);
+async function pair(code) {{
+  const r = await fetch("/pair", {{method: "POST", headers: {{"Content-Type": "application/json"}},
+                                  body: JSON.stringify({{code: code}})}});
+  const j = await r.json().catch(() => ({{}}));
+  if (!r.ok || !j.session) throw new Error(j.error || ("pairing refused (" + r.status + ")"));
+  sessionStorage.setItem("dq-session", j.session);
+}}
+function askCode(why) {{
+  status.textContent = why;
+  form.style.display = "";
+  document.getElementById("code").focus();
+}}
+form.onsubmit = async (e) => {{
+  e.preventDefault();
+  try {{
+    await pair(document.getElementById("code").value);
+    form.style.display = "none";
+    connect(0);
+  }} catch (err) {{
+    askCode(err.message);
+  }}
+}};
+// Connects with the session; a connection refused before it opens is retried (a previous page's
+// connection may still be closing), then the session is dropped and the code asked for.
+function connect(tries) {{
+  const session = sessionStorage.getItem("dq-session");
+  if (!session) return askCode("not paired: enter the pairing code the dq terminal shows");
+  let opened = false;
+  ws = new WebSocket("ws://" + location.host + "/ws?session=" + encodeURIComponent(session));
+  ws.onopen = () => {{ opened = true; status.textContent = "connected"; }};
+  ws.onclose = () => {{
+    if (opened) return status.textContent = "disconnected (reload to reconnect)";
+    if (tries < 3) return setTimeout(() => connect(tries + 1), 1000);
+    sessionStorage.removeItem("dq-session");
+    askCode("refused by the robot (paired elsewhere, or dq restarted): enter the pairing code the dq terminal shows");
+  }};
+}}
+(async () => {{
+  if (fromUrl) {{
+    try {{
+      await pair(fromUrl);
+    }} catch (err) {{
+      return askCode(err.message);
+    }}
+  }}
+  connect(0);
+}})();
 setInterval(() => {{
   // A keep-alive while no frames flow (before Start VR, or the controller out of view): the server
   // closes a controller connection silent for longer than its idle timeout.
@@ -459,7 +650,7 @@ document.getElementById("start").onclick = async () => {{
 </script>
 </body></html>
 )HTML",
-                     fmt::arg("port", port), fmt::arg("token", token));
+                     fmt::arg("port", port));
 }
 
 }  // namespace dq::hw

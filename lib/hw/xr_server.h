@@ -1,15 +1,26 @@
 // dq/hw: the WebXR teleoperation server — a small web page and a WebSocket on 127.0.0.1 that the
-// operator's Quest Browser connects to (`adb reverse tcp:PORT tcp:PORT`, then open
-// http://localhost:PORT; WebXR is allowed on localhost without TLS). The page sends, each XR frame,
+// operator's Quest Browser connects to (`adb reverse tcp:PORT tcp:PORT`, then open the pairing URL
+// the server prints, http://localhost:PORT/#pair=CODE; WebXR is allowed on localhost without
+// TLS). The page sends, each XR frame,
 // the controller's grip pose and buttons as a dq.xr v1 message (hw/xr_teleop.h); the server keeps
 // the latest valid frame for the control loop (latest()).
 //
 // Nobody else drives the arm. A WebSocket on localhost is reachable from any page open in a
 // browser on the machine (WebSockets are not bound by the same-origin rule), so:
 //   - the server binds to 127.0.0.1 only;
+//   - pairing: the page anyone on the machine can fetch (GET /) carries no secret. The server
+//     prints on the terminal a one-time pairing URL, http://localhost:PORT/#pair=CODE, and the
+//     code alone (10 characters of Crockford base32, ~50 bits; shown as XXXXX-XXXXX), for the
+//     operator to open or type on the headset. The page exchanges the code once (POST /pair,
+//     {"code": "..."}, with the page's Origin) for a random 128-bit session credential; the code
+//     is compared in constant time, is single-use (a new one is printed after each pairing, for
+//     pairing again, which replaces the paired page and closes its connection), expires after
+//     pair_ttl_s (an attempt after that is refused and a new code printed), and after
+//     max_pair_failures wrong codes it is replaced by a new one and pairing refuses everything
+//     for pair_lockout_s (HTTP 429);
 //   - an upgrade must carry the Origin of the server's own page (http://localhost:PORT or
-//     http://127.0.0.1:PORT) and the random per-run token that only the served page carries
-//     (ws://localhost:PORT/ws?token=...); otherwise it is refused (HTTP 403) and logged;
+//     http://127.0.0.1:PORT) and the paired page's session credential
+//     (ws://localhost:PORT/ws?session=...); otherwise it is refused (HTTP 403) and logged;
 //   - every request's Host header must name this server: localhost or 127.0.0.1 (with this port or
 //     none) or a name the rig lists (vr: {hosts: [...]}); otherwise 403 — a DNS-rebinding page,
 //     whose Host is its own name, cannot read the page or open the socket;
@@ -53,11 +64,18 @@ struct XrServerOptions {
   double handshake_timeout_s = 5;   // from accept to a complete request / upgrade
   double idle_timeout_s = 5;        // the controller's connection: longest gap between valid messages
   int max_connections = 16;         // at once (page fetches, upgrades, the controller)
+  double pair_ttl_s = 300;          // a pairing code's life
+  int max_pair_failures = 5;        // wrong codes before the code is replaced
+  double pair_lockout_s = 2;        // after that, every pairing attempt refused for this long
 };
 
 struct XrServerStats {
   int64_t pages = 0, connections = 0, frames = 0;
-  int64_t refused_origin = 0, refused_token = 0, refused_second = 0, refused_host = 0, refused_busy = 0;
+  int64_t refused_origin = 0, refused_second = 0, refused_host = 0, refused_busy = 0;
+  int64_t refused_token = 0;     // WebSocket upgrades without the paired page's session credential
+  int64_t pairings = 0;          // codes exchanged for a session
+  int64_t refused_pairing = 0;   // wrong, expired or locked-out pairing attempts
+  int64_t pair_codes = 0;        // pairing codes issued (the first, after each pairing, expiry or lockout)
   int64_t dropped_malformed = 0, dropped_flood = 0, closed_oversized = 0;
   int64_t timed_out = 0;       // connections closed by the handshake or idle timeout
   int64_t accept_backoffs = 0; // accept failures (out of descriptors) waited out
@@ -77,15 +95,19 @@ class XrServer {
   XrServer& operator=(const XrServer&) = delete;
 
   int port() const { return port_; }
-  const std::string& token() const { return token_; }
-  std::string url() const;  // http://localhost:PORT/
+  std::string url() const;  // http://localhost:PORT/ (the page; it asks for the pairing code)
+  // The current one-time pairing code (as printed, XXXXX-XXXXX) and http://localhost:PORT/#pair=CODE.
+  std::string pairing_code() const;
+  std::string pairing_url() const;
+  bool paired() const;  // a page holds a session credential
   // The latest valid frame and the time (s, xr_clock_s()) it arrived; false before the first.
   bool latest(XrFrame* f, double* received_s) const;
   bool connected() const { return active_.load(); }
   XrServerStats stats() const;
 
-  // The page the server serves (the token filled in): documented, and tested for its contents.
-  static std::string page_html(int port, const std::string& token);
+  // The page the server serves (no secret in it: it pairs with the code in its URL's fragment or
+  // typed by the operator): documented, and tested for its contents.
+  static std::string page_html(int port);
 
  private:
   struct Impl;
@@ -94,10 +116,19 @@ class XrServer {
   void handle(void* socket);
   void set_deadline(int fd, double t);
   bool host_ok(const std::string& host) const;
+  bool origin_ok(const std::string& origin) const;
+  // POST /pair: the code in `body` exchanged for a session; the HTTP status and the JSON answer.
+  int pair(const std::string& body, std::string* answer);
+  std::string issue_code_locked(double now);  // a new code (mu_ held); returns the line to print
+  void announce(const std::string& line) const;
   XrServerOptions opt_;
   std::unique_ptr<Impl> impl_;
   int port_ = 0;
-  std::string token_;
+  // Pairing (under mu_): the current code (normalised, no dash), when it expires, the wrong tries
+  // against it, the end of a lockout, and the paired page's session credential (empty: none).
+  std::string code_, session_;
+  double code_expires_ = 0, locked_until_ = 0;
+  int code_failures_ = 0;
   std::atomic<bool> stop_{false}, active_{false};
   mutable std::mutex mu_;
   XrFrame latest_;

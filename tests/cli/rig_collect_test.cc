@@ -1,5 +1,5 @@
 // dq collect --rig on a real-backend rig, end to end against emulated peers on this machine: a
-// scripted controller (the served page's token and origin, WebSocket frames with poses and button
+// scripted controller (paired with the code dq prints, the page's origin, WebSocket frames with poses and button
 // presses), an emulated gForce glove and ROHand on pseudo-terminals, the emulated arm and playback
 // cameras. The episode it records validates, starts and ends on the controller's A button, has the
 // clutch at 0 while the squeeze is held (the arm holds, and does not jump on release), and carries
@@ -68,8 +68,10 @@ struct GloveRig {
 struct Rig : GloveRig {
   int port = testing::free_port();
   Rig() { write(fmt::format("vr: {{driver: webxr, port: {}}}", port)); }
-  // Connects as the page would: its token, its origin.
-  std::unique_ptr<testing::XrClient> connect() { return testing::connect_as_page(port); }
+  // Connects as the page would: paired with the code on dq's terminal (a reconnecting page keeps
+  // its session credential), its origin.
+  std::string session;
+  std::unique_ptr<testing::XrClient> connect() { return testing::connect_as_page(port, &session); }
 };
 
 // Sends `frame(x(t), ...)` at 50 Hz for `seconds`; stops quietly once the session has closed the
@@ -502,17 +504,9 @@ TEST(RigCollect, TheServedPageInChromiumRecordsAnEpisode) {
   });
   // The browser's part in a lambda: a failed ASSERT returns from it, and dq is still joined below.
   auto drive = [&] {
-    // The page is served once dq collect is up.
-    ASSERT_TRUE(testing::wait_for(
-        [&] {
-          try {
-            testing::xr_get_page(rig.port);
-            return true;
-          } catch (const std::exception&) {
-            return false;
-          }
-        },
-        20.0));
+    // The operator opens the pairing URL dq collect prints once it is up.
+    const std::string pairing_url = testing::pairing_url_on_terminal(rig.port);
+    ASSERT_FALSE(pairing_url.empty()) << "no pairing URL on dq's terminal";
     testing::Browser browser(exe);
     ASSERT_GT(browser.port, 0);
     const std::string path = testing::first_page_path(browser.port);
@@ -520,7 +514,7 @@ TEST(RigCollect, TheServedPageInChromiumRecordsAnEpisode) {
     testing::DevTools dt(browser.port, path);
     dt.call("Page.enable");
     dt.call("Page.addScriptToEvaluateOnNewDocument", {{"source", kHeadset}});
-    dt.call("Page.navigate", {{"url", fmt::format("http://localhost:{}/", rig.port)}});
+    dt.call("Page.navigate", {{"url", pairing_url}});
     ASSERT_TRUE(testing::wait_for(
         [&] {
           const auto v = dt.call("Runtime.evaluate", {{"expression", "document.getElementById('status').textContent"}});

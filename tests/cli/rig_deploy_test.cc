@@ -4,7 +4,7 @@
 // arm stopped and one line naming the port; collect on a rig without a VR controller is refused in
 // one line; on a terminal Enter enables the arm, Space pauses and resumes it, another key stops it.
 // With the rig's VR controller the arm runs only while the controller's trigger is held (a scripted
-// controller: the page's token and origin), and a controller stream that stops ends the run.
+// controller: paired with the code dq prints, the page's origin), and a controller stream that stops ends the run.
 #include <gtest/gtest.h>
 
 #include <fcntl.h>

@@ -7,3 +7,5 @@ dq_add_test(core geometry LIBS dq_core)
 dq_add_test(core process_pool LIBS dq_core)
 dq_add_test(core config LIBS dq_core)
 dq_add_test(core config_table LIBS dq_core)
+# run.json's seal: tampered, unsealed and intact runs, and sealing an old run folder.
+dq_add_test(core run_seal LIBS dq_core)

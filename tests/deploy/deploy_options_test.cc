@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/rng.h"
+#include "core/run_seal.h"
 #include "data_formats/episode.h"
 #include "deploy/camera_check.h"
 #include "deploy/policy_runner.h"
@@ -162,6 +163,7 @@ TEST_F(DeployOptions, ResolutionFollowsTheTrainingCamerasAndDifferencesAreWarned
     dq::testing::copy_run(d / "run", d / "run48");
     json j = run_json;
     for (auto& c : j["cameras"]) c["width"] = 48, c["height"] = 36;
+    seal_run(&j);  // a deliberate change, sealed again
     fs::atomic_write(d / "run48" / "run.json", j.dump(2));
     rep = deploy((d / "run48").string(), "cam_48", {}, &r);
     EXPECT_EQ(rep["cameras"]["resolution"], json::array({48, 36}));
@@ -171,6 +173,7 @@ TEST_F(DeployOptions, ResolutionFollowsTheTrainingCamerasAndDifferencesAreWarned
     dq::testing::copy_run(d / "run", d / "run_moved");
     json j = run_json;
     j["cameras"][1]["base_T_cam"][3] = j["cameras"][1]["base_T_cam"][3].get<double>() + 0.005;
+    seal_run(&j);  // a deliberate change, sealed again
     fs::atomic_write(d / "run_moved" / "run.json", j.dump(2));
     rep = deploy((d / "run_moved").string(), "cam_moved", {}, &r);
     EXPECT_EQ(count(r.err, "warning: the cameras differ"), 1u) << r.err;
@@ -182,6 +185,7 @@ TEST_F(DeployOptions, ResolutionFollowsTheTrainingCamerasAndDifferencesAreWarned
     dq::testing::copy_run(d / "run", d / "run_old");
     json j = run_json;
     j.erase("cameras");
+    seal_run(&j);  // a deliberate change, sealed again
     fs::atomic_write(d / "run_old" / "run.json", j.dump(2));
     rep = deploy((d / "run_old").string(), "cam_old", {}, &r, 1);
     EXPECT_EQ(rep["cameras"]["resolution"], json::array({320, 240}));

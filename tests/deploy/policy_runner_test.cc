@@ -21,6 +21,7 @@
 #include "core/fs.h"
 #include "core/geometry.h"
 #include "core/hash.h"
+#include "core/run_seal.h"
 #include "deploy/policy_runner.h"
 #include "optim/optim.h"
 #include "policy/policy.h"
@@ -175,7 +176,8 @@ json test_normalization() {
           {"num_codes", kCodes}};
 }
 
-// Writes a run folder as dq train does (run.json + weights + the run's quantizer copy).
+// Writes a run folder as dq train does (run.json + weights + the run's quantizer copy), sealed;
+// with_hash false: as dq wrote runs before it hashed them (no weights_sha256, no run_sha256).
 void write_run(const policy::Policy& p, const stdfs::path& dir, bool with_hash = true, json norm = test_normalization(),
                json cloud = perception::CloudConfig{}.to_json()) {
   fs::make_dirs(dir / "quant");
@@ -189,8 +191,29 @@ void write_run(const policy::Policy& p, const stdfs::path& dir, bool with_hash =
               {"weights", "policy.safetensors"},
               {"quant_copy", "quant"},
               {"quant_reindex_sha256", sha256_file((dir / "quant" / "reindex.json").string())}};
-  if (with_hash) run["weights_sha256"] = sha256_file((dir / "policy.safetensors").string());
+  if (with_hash) {
+    run["weights_sha256"] = sha256_file((dir / "policy.safetensors").string());
+    seal_run(&run);
+  }
   fs::atomic_write(dir / "run.json", run.dump(2));
+}
+
+// run.json edited on purpose and sealed again with the weights as they are (dq seal --reseal).
+void reseal(const stdfs::path& dir, json run) {
+  run["weights_sha256"] = sha256_file((dir / "policy.safetensors").string());
+  seal_run(&run);
+  fs::atomic_write(dir / "run.json", run.dump(2));
+}
+json read_run(const stdfs::path& dir) { return json::parse(fs::read_file(dir / "run.json")); }
+
+// The one-line refusal of PolicyRunner(dir), or "" if it loaded.
+std::string refusal(const stdfs::path& dir) {
+  try {
+    PolicyRunner r(dir.string());
+    return "";
+  } catch (const Error& e) {
+    return e.message();
+  }
 }
 
 struct Errors {
@@ -313,7 +336,7 @@ TEST(PolicyRunnerTest, RunTimeDefaultsComeFromTheRun) {
   }
   json run = json::parse(fs::read_file(dir.path() / "run.json"));
   run["deploy"] = {{"ensemble", "act"}, {"replan_every", 2}, {"inference_steps", 5}};
-  fs::atomic_write(dir.path() / "run.json", run.dump());
+  reseal(dir.path(), run);
   PolicyRunner r(dir.path().string());
   EXPECT_EQ(r.deploy_defaults().ensemble, "act");
   EXPECT_EQ(r.deploy_defaults().replan_every, 2);
@@ -323,7 +346,7 @@ TEST(PolicyRunnerTest, RunTimeDefaultsComeFromTheRun) {
   r.set_inference_steps(0);  // back to the run's
   EXPECT_EQ(r.inference_steps(), 5);
   run["deploy"]["replan_every"] = kH + 1;
-  fs::atomic_write(dir.path() / "run.json", run.dump());
+  reseal(dir.path(), run);
   EXPECT_THROW(PolicyRunner(dir.path().string()), Error);
 }
 
@@ -345,13 +368,75 @@ TEST(PolicyRunnerTest, DamagedWeightsAreRefused) {
     EXPECT_NE(std::string(e.what()).find("SHA-256"), std::string::npos) << e.what();
     EXPECT_NE(e.where().find("policy.safetensors"), std::string::npos) << e.where();
   }
-  // Without a recorded hash (a run from an older dq), non-finite weights are still refused.
-  write_run(p, dir.path(), false);
+  // Weights whose hash matches (sealed with them: a training that diverged) but that hold a
+  // NaN are still refused.
+  write_run(p, dir.path());
   bytes = fs::read_file(w);
   const size_t at = bytes.size() - 64;  // inside the last tensor's data
   for (size_t k = 0; k < 4; ++k) bytes[at + k] = static_cast<char>(0xFF);  // a NaN
   fs::atomic_write(w, bytes);
-  EXPECT_THROW(PolicyRunner(dir.path().string()), Error);
+  reseal(dir.path(), read_run(dir.path()));
+  const std::string why = refusal(dir.path());
+  EXPECT_NE(why.find("is not finite"), std::string::npos) << why;
+}
+
+// run.json is what deploy reads besides the weights (normalisation, crop, cameras, limits): a
+// run.json changed after training — one normalisation bound tripled — is refused in one line
+// naming run.json and the fix; the untouched run loads, and so does the same content laid out
+// otherwise (the seal is over the canonical form, not the bytes).
+TEST(PolicyRunnerTest, ARunJsonChangedAfterTrainingIsRefused) {
+  Rng init(1);
+  policy::Policy p(config(HandScheme::kCode), init);
+  dq::testing::TempDir dir("dq-runner");
+  write_run(p, dir.path());
+  EXPECT_EQ(refusal(dir.path()), "");
+  const json sealed = read_run(dir.path());
+  ASSERT_TRUE(sealed.contains("run_sha256"));
+  ASSERT_TRUE(run_seal_ok(sealed));
+  fs::atomic_write(dir.path() / "run.json", sealed.dump(8));  // re-indented, keys as they were
+  EXPECT_EQ(refusal(dir.path()), "");
+  json tampered = sealed;
+  tampered["normalization"]["xyz_max"][0] = 3 * tampered["normalization"]["xyz_max"][0].get<double>();
+  fs::atomic_write(dir.path() / "run.json", tampered.dump(2));
+  std::string why = refusal(dir.path());
+  EXPECT_NE(why.find((dir.path() / "run.json").string() + ": changed since it was sealed"), std::string::npos) << why;
+  EXPECT_NE(why.find("dq seal --reseal " + dir.path().string()), std::string::npos) << why;
+  EXPECT_EQ(why.find('\n'), std::string::npos) << why;
+  // The cloud crop and the weights' hash are covered too.
+  json crop = sealed;
+  crop["cloud"]["workspace_min"] = json::array({-9, -9, -9});
+  fs::atomic_write(dir.path() / "run.json", crop.dump(2));
+  EXPECT_NE(refusal(dir.path()).find("changed since it was sealed"), std::string::npos);
+  json other_weights = sealed;
+  other_weights["weights_sha256"] = std::string(64, '0');
+  fs::atomic_write(dir.path() / "run.json", other_weights.dump(2));
+  EXPECT_NE(refusal(dir.path()).find("changed since it was sealed"), std::string::npos);
+  fs::atomic_write(dir.path() / "run.json", sealed.dump(2));  // restored: loads again
+  EXPECT_EQ(refusal(dir.path()), "");
+}
+
+// The hashes are required: a run without run_sha256 (from before dq sealed its runs) is refused,
+// naming the command that seals it, and so is one sealed without the weights' hash.
+TEST(PolicyRunnerTest, ARunWithoutItsSealIsRefused) {
+  Rng init(1);
+  policy::Policy p(config(HandScheme::kRaw), init);
+  dq::testing::TempDir dir("dq-runner");
+  write_run(p, dir.path(), /*with_hash=*/false);
+  std::string why = refusal(dir.path());
+  EXPECT_NE(why.find((dir.path() / "run.json").string() + ": not sealed (no run_sha256"), std::string::npos) << why;
+  EXPECT_NE(why.find("dq seal " + dir.path().string()), std::string::npos) << why;
+  json run = read_run(dir.path());
+  run["weights_sha256"] = sha256_file((dir.path() / "policy.safetensors").string());
+  fs::atomic_write(dir.path() / "run.json", run.dump(2));  // the weights' hash but no seal
+  EXPECT_NE(refusal(dir.path()).find("not sealed"), std::string::npos);
+  run.erase("weights_sha256");
+  run["run_sha256"] = run_seal(run);  // a seal over content without the weights' hash
+  fs::atomic_write(dir.path() / "run.json", run.dump(2));
+  why = refusal(dir.path());
+  EXPECT_NE(why.find("no weights_sha256"), std::string::npos) << why;
+  EXPECT_THROW(seal_run(&run), Error);  // nor can one be made so
+  reseal(dir.path(), read_run(dir.path()));
+  EXPECT_EQ(refusal(dir.path()), "");
 }
 
 TEST(PolicyRunnerTest, RunFolderDeploysFromAnotherDirectory) {

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/fs.h"
+#include "core/run_seal.h"
 #include "tests/deploy/tiny_run.h"
 #include "tests/testing/testing.h"
 
@@ -86,6 +87,7 @@ TEST_F(ReplayDataset, ComparesWithWhatTheRunWasTrainedToPredict) {
   dq::testing::copy_run(d / "run", d / "run_state");
   json rj = json::parse(fs::read_file(d / "run" / "run.json"));
   rj["action_source"] = "state";
+  seal_run(&rj);  // a deliberate change, sealed again (as dq seal --reseal does)
   fs::atomic_write(d / "run_state" / "run.json", rj.dump(2));
   auto r = run_dq({"deploy", "--ckpt", (d / "run_state").string(), "--replan", "8", "--replay", ep, "--out",
                    (d / "src_state").string()});

@@ -45,7 +45,8 @@ TEST(DeadMan, ThroughTheServer) {
   XrDeadMan dm(server);
   EXPECT_EQ(dm.state(), DeadMan::kWaiting);
   {
-    testing::XrClient c(server.port(), fmt::format("http://localhost:{}", server.port()), "/ws?token=" + server.token());
+    const std::string session = testing::xr_pair(server.port(), server.pairing_code());
+    testing::XrClient c(server.port(), fmt::format("http://localhost:{}", server.port()), "/ws?session=" + session);
     c.send(msg(true));
     EXPECT_TRUE(testing::wait_for([&] { return dm.state() == DeadMan::kHeld; }));
     c.send(msg(false));

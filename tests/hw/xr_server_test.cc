@@ -1,7 +1,10 @@
 // The WebXR teleop server (hw/xr_server.h) against a scripted client on this machine: the page
-// carries the token; a connection with the page's origin and token streams frames; a wrong
-// origin, a missing token, a second controller, malformed, oversized and flooding messages are
-// refused or dropped and counted, and the latest frame (what would move the arm) is unaffected.
+// carries no secret; only a client that paired with the one-time code the server prints (single
+// use, constant-time compared, bounded wrong tries, expiring) gets the session credential that
+// opens the controller stream; a connection with the page's origin and that credential streams
+// frames; a wrong origin, no credential, a second controller, malformed, oversized and flooding
+// messages are refused or dropped and counted, and the latest frame (what would move the arm) is
+// unaffected.
 #include "hw/xr_server.h"
 
 #include <gtest/gtest.h>
@@ -10,6 +13,7 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -41,16 +45,72 @@ std::string get_page(int port) {
   return page;
 }
 
-TEST(XrServer, ThePageCarriesTheTokenAndItsOriginStreamsFrames) {
+// Pairs as the operator's page does (the code the server printed): the session credential.
+std::string pair(const XrServer& server) {
+  int status = 0;
+  const std::string session = testing::xr_pair(server.port(), server.pairing_code(), &status);
+  EXPECT_EQ(status, 200);
+  EXPECT_EQ(session.size(), 32u);
+  return session;
+}
+
+// Every run of 32 hex digits in `text` (what a token or credential looks like).
+std::vector<std::string> hex_runs(const std::string& text) {
+  std::vector<std::string> out;
+  size_t i = 0;
+  while (i < text.size()) {
+    size_t j = i;
+    while (j < text.size() && std::isxdigit(static_cast<unsigned char>(text[j]))) ++j;
+    if (j - i >= 32) out.push_back(text.substr(i, 32));
+    i = j + 1;
+  }
+  return out;
+}
+
+// A local process (any app, any script on the machine) fetches the page and uses whatever
+// secret-looking string it carries, as the old token or as a session credential: it never gets
+// the controller slot, so it can never hold the dead-man.
+TEST(XrServer, FetchingThePageGivesNothingThatTakesTheSlot) {
+  XrServer server;
+  const int port = server.port();
+  const std::string page = get_page(port);
+  EXPECT_NE(page.find("immersive-vr"), std::string::npos);
+  std::vector<std::string> found = hex_runs(page);
+  const std::string quoted = "const token = \"";  // where the page used to carry it
+  if (page.find(quoted) != std::string::npos) found.push_back(page.substr(page.find(quoted) + quoted.size(), 32));
+  const std::string origin = fmt::format("http://localhost:{}", port);
+  for (const auto& t : found) {
+    for (const std::string target : {"/ws?token=" + t, "/ws?session=" + t}) {
+      try {
+        Client c(port, origin, target);
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      } catch (const beast::system_error&) {
+      }
+      EXPECT_FALSE(server.connected()) << "the page's '" << t << "' opened the controller slot";
+    }
+  }
+  EXPECT_EQ(server.stats().connections, 0);
+  EXPECT_EQ(server.stats().frames, 0);
+}
+
+TEST(XrServer, ThePageCarriesNoSecretAndAPairedPageStreamsFrames) {
   XrServer server;
   ASSERT_GT(server.port(), 0);
-  EXPECT_EQ(server.token().size(), 32u);
   const std::string page = get_page(server.port());
-  EXPECT_NE(page.find(server.token()), std::string::npos);
-  EXPECT_NE(page.find("/ws?token="), std::string::npos);
+  const std::string code = server.pairing_code();
+  EXPECT_EQ(code.size(), 11u);  // XXXXX-XXXXX
+  EXPECT_EQ(page.find(code), std::string::npos);
+  EXPECT_EQ(page.find(code.substr(0, 5) + code.substr(6)), std::string::npos);
+  EXPECT_NE(page.find("\"/pair\""), std::string::npos);
+  EXPECT_NE(page.find("pair="), std::string::npos);  // it reads the code from its URL's fragment
   EXPECT_NE(page.find("immersive-vr"), std::string::npos);
+  EXPECT_EQ(server.pairing_url(), fmt::format("http://localhost:{}/#pair={}", server.port(), code));
+  EXPECT_FALSE(server.paired());
+  const std::string session = pair(server);
+  EXPECT_TRUE(server.paired());
+  EXPECT_EQ(get_page(server.port()).find(session), std::string::npos);  // nor once paired
   const std::string origin = fmt::format("http://localhost:{}", server.port());
-  Client c(server.port(), origin, "/ws?token=" + server.token());
+  Client c(server.port(), origin, "/ws?session=" + session);
   EXPECT_TRUE(wait_for([&] { return server.connected(); }));
   c.send(msg(0.25));
   XrFrame f;
@@ -58,16 +118,98 @@ TEST(XrServer, ThePageCarriesTheTokenAndItsOriginStreamsFrames) {
   ASSERT_TRUE(wait_for([&] { return server.latest(&f, &at); }));
   EXPECT_DOUBLE_EQ(f.p.x(), 0.25);
   EXPECT_EQ(server.stats().frames, 1);
+  EXPECT_EQ(server.stats().pairings, 1);
+}
+
+// Pairing: without it no client takes the slot; the code works once; a new pairing replaces the
+// paired page (its connection closed, its credential refused); wrong codes are bounded (after
+// max_pair_failures the code is replaced and pairing locked out for a while); codes expire; a
+// pairing attempt from another site's page does not count; the code may be typed loosely.
+TEST(XrServer, PairingIsRequiredSingleUseAndBounded) {
+  XrServerOptions o;
+  o.max_pair_failures = 3;
+  o.pair_lockout_s = 0.5;
+  XrServer server(o);
+  const int port = server.port();
+  const std::string origin = fmt::format("http://localhost:{}", port);
+  // Unpaired: no credential opens the slot.
+  EXPECT_THROW(Client(port, origin, "/ws"), beast::system_error);
+  EXPECT_THROW(Client(port, origin, "/ws?session="), beast::system_error);
+  EXPECT_THROW(Client(port, origin, "/ws?session=0123456789abcdef0123456789abcdef"), beast::system_error);
+  EXPECT_FALSE(server.connected());
+  EXPECT_EQ(server.stats().refused_token, 3);
+  // Another site's page cannot spend the attempts.
+  int status = 0;
+  EXPECT_EQ(testing::xr_pair(port, "00000-00000", &status, "https://evil.example"), "");
+  EXPECT_EQ(status, 403);
+  EXPECT_EQ(server.stats().refused_pairing, 0);
+  // The code, typed in lower case without its dash, pairs; used again, it is refused.
+  const std::string code = server.pairing_code();
+  std::string typed = code.substr(0, 5) + code.substr(6);
+  for (char& ch : typed) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  const std::string first = testing::xr_pair(port, typed, &status);
+  ASSERT_EQ(status, 200);
+  EXPECT_EQ(testing::xr_pair(port, code, &status), "");
+  EXPECT_EQ(status, 403);
+  EXPECT_NE(server.pairing_code(), code);  // a new one for pairing again
+  auto c = std::make_unique<Client>(port, origin, "/ws?session=" + first);
+  ASSERT_TRUE(wait_for([&] { return server.connected(); }));
+  // Pairing again replaces the first page: its connection closes, its credential is refused.
+  const std::string second = pair(server);
+  EXPECT_NE(second, first);
+  EXPECT_TRUE(wait_for([&] { return !server.connected(); }));
+  c.reset();
+  EXPECT_THROW(Client(port, origin, "/ws?session=" + first), beast::system_error);
+  Client ok(port, origin, "/ws?session=" + second);
+  EXPECT_TRUE(wait_for([&] { return server.connected(); }));
+  // Wrong codes: three refused, then the code is replaced and every attempt refused (429) for
+  // the lockout, even the code that was right; after it the new code pairs.
+  const std::string before = server.pairing_code();
+  const int64_t codes = server.stats().pair_codes;
+  for (const char* wrong : {"00000-00000", "ZZZZZ-ZZZZZ", "12345-6789A"}) {
+    EXPECT_EQ(testing::xr_pair(port, wrong, &status), "");
+    EXPECT_EQ(status, 403);
+  }
+  EXPECT_EQ(server.stats().pair_codes, codes + 1);
+  const std::string after = server.pairing_code();
+  EXPECT_NE(after, before);
+  EXPECT_EQ(testing::xr_pair(port, before, &status), "");
+  EXPECT_EQ(status, 429);
+  EXPECT_EQ(testing::xr_pair(port, after, &status), "");
+  EXPECT_EQ(status, 429);
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  EXPECT_EQ(testing::xr_pair(port, before, &status), "");
+  EXPECT_EQ(status, 403);
+  EXPECT_EQ(testing::xr_pair(port, after, &status).size(), 32u);
+  EXPECT_EQ(status, 200);
+  EXPECT_EQ(server.stats().refused_pairing, 7);
+  EXPECT_EQ(server.stats().pairings, 3);
+}
+
+TEST(XrServer, APairingCodeExpires) {
+  XrServerOptions o;
+  o.pair_ttl_s = 0.3;
+  XrServer server(o);
+  const std::string code = server.pairing_code();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  int status = 0;
+  EXPECT_EQ(testing::xr_pair(server.port(), code, &status), "");
+  EXPECT_EQ(status, 403);
+  EXPECT_FALSE(server.paired());
+  EXPECT_NE(server.pairing_code(), code);  // a new one, printed
+  EXPECT_EQ(testing::xr_pair(server.port(), server.pairing_code(), &status).size(), 32u);
+  EXPECT_EQ(status, 200);
 }
 
 TEST(XrServer, StrangersAreRefusedAndTheArmIsUnaffected) {
   XrServer server;
   const int port = server.port();
-  const std::string origin = fmt::format("http://localhost:{}", port), good = "/ws?token=" + server.token();
-  // A page elsewhere (any site open in the browser), no origin at all, a wrong or missing token.
+  const std::string session = pair(server);
+  const std::string origin = fmt::format("http://localhost:{}", port), good = "/ws?session=" + session;
+  // A page elsewhere (any site open in the browser), no origin at all, a wrong or missing credential.
   EXPECT_THROW(Client(port, "https://evil.example", good), beast::system_error);
   EXPECT_THROW(Client(port, "", good), beast::system_error);
-  EXPECT_THROW(Client(port, origin, "/ws?token=0123456789abcdef0123456789abcdef"), beast::system_error);
+  EXPECT_THROW(Client(port, origin, "/ws?session=0123456789abcdef0123456789abcdef"), beast::system_error);
   EXPECT_THROW(Client(port, origin, "/ws"), beast::system_error);
   auto st = server.stats();
   EXPECT_EQ(st.refused_origin, 2);
@@ -113,7 +255,7 @@ TEST(XrServer, StrangersAreRefusedAndTheArmIsUnaffected) {
 TEST(XrServer, TheRateLimitKeepsTheNewestFrameOfABurst) {
   XrServer server;
   const std::string origin = fmt::format("http://localhost:{}", server.port());
-  Client c(server.port(), origin, "/ws?token=" + server.token());
+  Client c(server.port(), origin, "/ws?session=" + pair(server));
   ASSERT_TRUE(wait_for([&] { return server.connected(); }));
   for (int i = 0; i < 300; ++i) c.send(msg(0.3, /*pause=*/true));
   c.send(msg(0.9, /*pause=*/false));
@@ -157,9 +299,9 @@ TEST(XrServer, TheHostHeaderIsCheckedAndThePageCannotBeFramed) {
                                  fmt::format("localhost:{}", port + 1), std::string(""), fmt::format("127.0.0.1.evil:{}", port)})
     EXPECT_NE(get_with_host(port, host).find("403"), std::string::npos) << "Host '" << host << "'";
   const std::string upgrade = fmt::format(
-      "GET /ws?token={} HTTP/1.1\r\nHost: evil.example:{}\r\nOrigin: http://localhost:{}\r\nUpgrade: websocket\r\n"
+      "GET /ws?session={} HTTP/1.1\r\nHost: evil.example:{}\r\nOrigin: http://localhost:{}\r\nUpgrade: websocket\r\n"
       "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n",
-      server.token(), port, port);
+      pair(server), port, port);
   EXPECT_NE(raw_http(port, upgrade).find("403"), std::string::npos);
   EXPECT_EQ(server.stats().refused_host, 6);
   EXPECT_FALSE(server.connected());
@@ -178,13 +320,14 @@ TEST(XrServer, TheHostHeaderIsCheckedAndThePageCannotBeFramed) {
 TEST(XrServer, ARefusedOriginIsLoggedTruncated) {
   XrServer server;
   const int port = server.port();
+  const std::string session = pair(server);
   char tmpl[] = "/tmp/dq-xr-log-XXXXXX";
   const int log_fd = mkstemp(tmpl);
   ASSERT_GE(log_fd, 0);
   std::fflush(stderr);
   const int saved = dup(STDERR_FILENO);
   dup2(log_fd, STDERR_FILENO);
-  EXPECT_THROW(Client(port, "http://" + std::string(7000, 'a') + ".example", "/ws?token=" + server.token()),
+  EXPECT_THROW(Client(port, "http://" + std::string(7000, 'a') + ".example", "/ws?session=" + session),
                beast::system_error);
   std::fflush(stderr);
   dup2(saved, STDERR_FILENO);
@@ -213,7 +356,7 @@ TEST(XrServer, HandshakeAndIdleTimeoutsFreeTheThreadAndTheSlot) {
   EXPECT_GE(waited, 0.25);
   EXPECT_LT(waited, 2.0);
   EXPECT_TRUE(wait_for([&] { return server.stats().timed_out == 1; }));
-  const std::string origin = fmt::format("http://localhost:{}", port), good = "/ws?token=" + server.token();
+  const std::string origin = fmt::format("http://localhost:{}", port), good = "/ws?session=" + pair(server);
   {
     Client c(port, origin, good);
     ASSERT_TRUE(wait_for([&] { return server.connected(); }));

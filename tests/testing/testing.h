@@ -45,6 +45,9 @@ struct CliResult {
 // Runs `dq args...` in-process (dq::cli::run), capturing stdout and stderr.
 // Only for test binaries that link the dq_cli object library.
 CliResult run_dq(const std::vector<std::string>& args);
+// What the dq command running in this process (run_dq, on another thread) has written to stderr
+// so far — its terminal, as the operator sees it; "" when none runs.
+std::string run_dq_stderr_so_far();
 
 // Polls f every 5 ms until it holds or `seconds` pass; returns its last value.
 template <class F>
