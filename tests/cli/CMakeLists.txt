@@ -15,3 +15,6 @@ target_link_libraries(test_cli_rig_collect PRIVATE Boost::headers)
 # dq eval --rig on a real-backend rig: operator-scored trials (scripted stdin), resume.
 dq_add_test(cli rig_eval LIBS dq_cli dq_hw)
 target_sources(test_cli_rig_eval PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+# dq seal on an older run folder; dq export refusing an unsealed or changed run.json.
+dq_add_test(cli seal LIBS dq_cli)
+target_sources(test_cli_seal PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
