@@ -192,9 +192,11 @@ std::string XrServer::issue_code_locked(double now) {
   code_expires_ = now + opt_.pair_ttl_s;
   code_failures_ = 0;
   ++stats_.pair_codes;
+  const std::string valid = opt_.pair_ttl_s >= 120 ? fmt::format("{:.0f} min", opt_.pair_ttl_s / 60)
+                                                   : fmt::format("{:.1f} s", opt_.pair_ttl_s);
   return fmt::format("teleop pairing: on the headset open {}#pair={} (or open {} and enter the code {}); "
-                     "single use, valid {:.0f} min",
-                     url(), shown_code(code_), url(), shown_code(code_), opt_.pair_ttl_s / 60);
+                     "single use, valid {}",
+                     url(), shown_code(code_), url(), shown_code(code_), valid);
 }
 
 // The pairing line goes to the terminal whatever the verbosity (the operator needs it).
@@ -209,7 +211,7 @@ int XrServer::pair(const std::string& body, std::string* answer) {
   }
   const std::string code = normalised_code(typed);
   const double now = xr_clock_s();
-  std::string line, session;
+  std::string line;
   int status = 403;
   {
     std::lock_guard<std::mutex> lk(mu_);
@@ -226,14 +228,13 @@ int XrServer::pair(const std::string& body, std::string* answer) {
     } else if (!right) {
       ++stats_.refused_pairing;
       if (++code_failures_ >= opt_.max_pair_failures) {
-        line = fmt::format("teleop pairing: {} wrong codes, pairing refused for {:.0f} s and the code replaced. ",
+        line = fmt::format("teleop pairing: {} wrong codes, pairing refused for {:.1f} s and the code replaced. ",
                            code_failures_, opt_.pair_lockout_s) + issue_code_locked(now);
         locked_until_ = now + opt_.pair_lockout_s;
       }
       *answer = R"({"error": "wrong pairing code: enter the code the dq terminal shows"})";
     } else {
       session_ = random_token();
-      session = session_;
       ++stats_.pairings;
       status = 200;
       line = "teleop pairing: a headset page is paired (pairing again replaces it). " + issue_code_locked(now);

@@ -154,5 +154,12 @@ TEST(RunSeal, SealingAnOldRunMakesItLoadable) {
   EXPECT_NE(refusal(tmp.path()), "");
 }
 
+// The policy scripts/demo.sh and the rig tests use is sealed (re-sealed when seals came in:
+// sample_data/policies/pick_place_dqrise/README.md) and its weights match.
+TEST(RunSeal, TheShippedPolicyIsSealed) {
+  const stdfs::path run = testing::source_path("sample_data/policies/pick_place_dqrise");
+  EXPECT_EQ(refusal(run), "");
+}
+
 }  // namespace
 }  // namespace dq

@@ -83,10 +83,10 @@ TEST(XrServer, FetchingThePageGivesNothingThatTakesTheSlot) {
     for (const std::string target : {"/ws?token=" + t, "/ws?session=" + t}) {
       try {
         Client c(port, origin, target);
-        std::this_thread::sleep_for(std::chrono::milliseconds(50));
-      } catch (const beast::system_error&) {
+        EXPECT_FALSE(wait_for([&] { return server.connected(); }, 0.2))
+            << "the page's '" << t << "' opened the controller slot (" << target << ")";
+      } catch (const beast::system_error&) {  // refused: what must happen
       }
-      EXPECT_FALSE(server.connected()) << "the page's '" << t << "' opened the controller slot";
     }
   }
   EXPECT_EQ(server.stats().connections, 0);
