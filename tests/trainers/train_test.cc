@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/hash.h"
+#include "core/run_seal.h"
 #include "policy/policy.h"
 #include "tests/testing/testing.h"
 #include "tests/trainers/train_fixture.h"
@@ -113,10 +114,13 @@ TEST(Train, BuiltInConfigsAndRunTimeSettings) {
   EXPECT_EQ(run["deploy"]["replan_every"], 2);
   EXPECT_FALSE(run.value("weights_sha256", "").empty());
   EXPECT_EQ(run["weights_sha256"], sha256_file((tmp / "run" / "policy.safetensors").string()));
+  EXPECT_TRUE(run_seal_ok(run));  // sealed: run_sha256 over its content and the weights' hash
+  EXPECT_NO_THROW(read_sealed_run(tmp / "run"));
   // Every checkpoint is a deployable run of its own.
   for (const auto& e : stdfs::directory_iterator(tmp / "run" / "checkpoints")) {
     json ck = json::parse(fs::read_file(e.path() / "run.json"));
     EXPECT_EQ(ck["weights_sha256"], sha256_file((e.path() / ck["weights"].get<std::string>()).string()));
+    EXPECT_NO_THROW(read_sealed_run(e.path())) << e.path();
   }
 }
 
