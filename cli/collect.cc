@@ -237,8 +237,9 @@ int run_collect_real(const Opts& o, const hw::Rig& rig) {
     tc.scale = rig.vr->scale;
     if (rig.safety) tc.max_speed = rig.safety->max_speed;
     arm = hw::make_xr_arm_input(*xr, tc);
-    log::info("teleop page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open that URL", xr->url(),
-              xr->port(), xr->port());
+    log::info("teleop page on {} (127.0.0.1 only): on the Quest, adb reverse tcp:{} tcp:{}, then open the pairing URL "
+              "above (or that page, and enter the code)",
+              xr->url(), xr->port(), xr->port());
     log::info("controller: A starts an episode and ends it as a success, B as a failure, squeeze pauses");
   }
   TerminalKeys keys;
@@ -357,7 +358,8 @@ CommandSpec spec() {
               "--task FILE.yaml records a task described in a task file (docs/TASKS.md).\n--jobs runs episodes in parallel processes; --video writes DIR/videos/<episode>.mp4\n"
               "(a PNG strip if no MP4 encoder is available).\n"
               "--rig rig.yaml with backend: real records teleoperated demonstrations on the rig's devices\n"
-              "(lib/hw/teleop_session.h): the Quest controller (vr: webxr; the page's URL is printed; squeeze\n"
+              "(lib/hw/teleop_session.h): the Quest controller (vr: webxr; a one-time pairing URL is printed, to\n"
+              "open on the headset; squeeze\n"
               "pauses the arm, as the paper's clutch) moves the arm, the glove (its operator calibration from\n"
               "dq rig calibrate-glove) or hand tracking moves the hand; A starts an episode and ends it as a\n"
               "success, B as a failure; keys s / y / n / d (discard: outcome aborted, never deleted) / q.\n"
