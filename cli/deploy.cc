@@ -13,6 +13,7 @@
 #include <fmt/format.h>
 
 #include "calib/check.h"
+#include "cli/cloud_dump.h"
 #include "cli/rig_args.h"
 #include "cli/terminal_keys.h"
 #include "cli/command.h"
@@ -36,6 +37,7 @@ namespace stdfs = std::filesystem;
 
 struct Opts {
   std::string backend = "sim", rig, task, ckpt, record, replay, out, split, part, oracle, calib;
+  std::string dump_clouds;  // --dump-clouds DIR
   std::optional<hw::SafetySpec> safety;  // the rig's (--rig)
   std::optional<hw::Rig> rig_file;       // --rig, read once
   bool seed_given = false, steps_given = false, inference_given = false;
@@ -343,8 +345,17 @@ int run_deploy(const Opts& o_in) {
     throw UsageError(std::string("--inference-steps: ") + e.what());
   }
   if (o.inference_steps > 0) log::info("{} DDIM steps per prediction (trained config: {})", runner.inference_steps(), trained_steps);
+  if (!o.replay.empty() && !o.dump_clouds.empty()) throw UsageError("--dump-clouds writes a run's observations: not with --replay");
   if (!o.replay.empty()) return replay(o, runner);
   if (!o.split.empty() || !o.part.empty()) throw UsageError("--split / --part go with --replay DATASET");
+  // --dump-clouds: every observation's cloud as PLY; the folder is made before any device is
+  // opened, so an unwritable DIR is refused before the arm moves.
+  std::optional<CloudDumper> dumper;
+  std::optional<CloudDumpSource> dumping;
+  if (!o.dump_clouds.empty()) {
+    dumper.emplace(o.dump_clouds, runner.cloud_config().workspace, "dq deploy observation (policy input)");
+    dumping.emplace(runner, *dumper);
+  }
   const bool real = o.backend == "real";
   if (o.backend != "sim" && !real) throw UsageError(fmt::format("--backend {}: sim, or real through --rig rig.yaml", o.backend));
   if (real && o.rig.empty()) throw UsageError("--backend real needs --rig rig.yaml (its devices)");
@@ -464,7 +475,8 @@ int run_deploy(const Opts& o_in) {
     }
   } stop_watch{loop_done, key_watch};
   deploy::install_signal_handlers();
-  auto rep = deploy::run_loop(*backend, runner, lc, rec.get());
+  auto rep = deploy::run_loop(*backend, dumping ? static_cast<deploy::ActionSource&>(*dumping) : runner, lc, rec.get());
+  if (dumper) log::info("wrote {} observation clouds to {}", dumper->count(), o.dump_clouds);
   std::printf("%s\n", rep.summary().c_str());
   if (rec) {
     deploy::close_rollout(*rec, rep, "dq deploy", "policy rollout (dq deploy)");
@@ -540,6 +552,9 @@ CommandSpec spec() {
             app.add_option("--split", o->split, "With --replay DATASET: the split (dq data split --name; default: default)");
             app.add_option("--part", o->part, "With --replay DATASET: the split's part, train or val (default: every episode)");
             app.add_option("--out", o->out, "Folder for the latency / replay report and provenance");
+            app.add_option("--dump-clouds", o->dump_clouds,
+                           "Write every observation's input cloud (cropped, voxelised, base frame, with colours) as "
+                           "DIR/obs_<tick>.ply, with DIR/workspace_box.ply and DIR/clouds.json");
             app.add_option("--width", o->width, "Simulated camera width (default: the policy's training resolution, else 320)");
             app.add_option("--height", o->height, "Simulated camera height (default: the policy's training resolution, else 240)");
             app.add_option("--inference-steps", o->inference_steps,

@@ -44,6 +44,8 @@ struct Opts {
   int width = 0, height = 0;  // 0: each policy's training resolution (320x240 for runs without it)
   int inference_steps = -1;   // -1: each policy's protocol option, else the trained value
   bool no_egl = false, video = false;
+  std::string video_format;
+  exports::VideoCodec video_codec = exports::VideoCodec::h264;  // --video-format
   std::function<bool()> arm_enabled;  // a real rig with a VR controller: its hold-to-run trigger
 };
 
@@ -180,7 +182,7 @@ deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEnt
   const stdfs::path base = media_base(o, pol.name, trial);
   if (o.video) {
     fs::make_dirs(base.parent_path());
-    video = std::make_unique<VideoSink>(base, live.control_rate_hz);
+    video = std::make_unique<VideoSink>(base, live.control_rate_hz, o.video_codec);
   }
   std::unique_ptr<episode::Writer> rec;
   stdfs::path ep_dir;
@@ -547,9 +549,10 @@ CommandSpec spec() {
           "speed and load. Each policy's cameras run at its training resolution unless --width/--height\n"
           "are given; a warning names cameras that differ from the training data's.\n"
           "--record DIR saves every trial as an episode, DIR/<policy>/ep_<trial> (one dataset per policy).\n"
-          "--video writes OUT/videos/<policy>/trial_<k>.mp4 (or .png strip) and trial_<k>_plot.png (top view\n"
-          "of the TCP path against the demonstrations, the task's objects, the hand code over time);\n"
-          "results.md links the failed trials' videos and plots.\n"
+          "--video writes OUT/videos/<policy>/trial_<k>.mp4 (H.264, plays in browsers; --video-format av1\n"
+          "or png for AV1 or a PNG strip) and trial_<k>_plot.png (top view of the TCP path against the\n"
+          "demonstrations, the task's objects, the hand code over time); results.md links the failed\n"
+          "trials' videos and plots.\n"
           "--rig rig.yaml with backend: real (or a protocol with backend: real) runs the trials on the rig:\n"
           "before each trial the operator sets the scene and presses Enter (q stops; the same command\n"
           "resumes), the policy runs for max_steps ticks (Ctrl-C ends the trial early, the arm stopped),\n"
@@ -588,10 +591,12 @@ CommandSpec spec() {
                            "writes results.md / results.csv")
                 ->expected(1, -1);
             app.add_flag("--video", o->video, "Write a video (MP4, or PNG strip) and a plot per trial under OUT/videos/<policy>/");
+            auto* vfmt = app.add_option("--video-format", o->video_format, "--video as h264 (MP4 avc1, default), av1 (MP4 av01) or png (strip)");
             auto* steps = app.add_option("--inference-steps", o->inference_steps,
                                          "DDIM steps per prediction for every policy (overrides the protocol's "
                                          "inference_steps; default: the protocol's, else the trained value)");
-            return [o, steps] {
+            return [o, steps, vfmt] {
+              if (vfmt->count()) o->video_codec = exports::parse_video_codec(o->video_format);
               if (steps->count() && o->inference_steps < 0) throw UsageError("--inference-steps must be >= 0 (0: the trained value)");
               if (!o->rig.empty()) {
                 const hw::Rig rig = load_drivable_rig(o->rig, "dq eval", /*real_ok=*/true);

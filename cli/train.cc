@@ -1,11 +1,14 @@
 // dq train: train the RISE policy with one of the paper's four hand-action schemes.
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 
 #include <fmt/format.h>
 
+#include "cli/cloud_dump.h"
 #include "cli/command.h"
 #include "core/error.h"
+#include "core/fs.h"
 #include "core/log.h"
 #include "trainers/data_parallel.h"
 #include "trainers/policy_trainer.h"
@@ -18,6 +21,7 @@ struct Opts {
   int epochs = 0, batch = 0;
   double lr = 0;
   bool print_config = false;
+  int dump_clouds = 0;  // --dump-clouds N
 };
 
 int run_train(Opts& o) {
@@ -29,6 +33,30 @@ int run_train(Opts& o) {
     return 0;
   }
   if (o.t.resume.empty() && o.t.data.empty()) throw UsageError("--data is required (or --resume RUN)");
+  // --dump-clouds N: the first N training samples of this process as the network gets them,
+  // into RUN/clouds/ (made at the first batch: the run folder must not exist before).
+  std::unique_ptr<CloudDumper> dumper;
+  if (o.dump_clouds > 0) {
+    const std::string run = o.t.resume.empty() ? o.t.out : o.t.resume;
+    if (run.empty()) throw UsageError("--dump-clouds needs --out RUN (the clouds go to RUN/clouds/)");
+    o.t.on_batch = [&o, &dumper, run](const policy::Batch& b, int epoch) {
+      if (!dumper) {
+        const std::filesystem::path tc = std::filesystem::path(run) / "train_config.json";
+        const auto d = nlohmann::json::parse(fs::read_file(tc)).at("config").at("data");
+        perception::Box box;
+        for (int k = 0; k < 3; ++k) box.min[k] = d.at("workspace_min")[k], box.max[k] = d.at("workspace_max")[k];
+        dumper = std::make_unique<CloudDumper>(std::filesystem::path(run) / "clouds", box,
+                                               "dq train sample (augmented policy input)");
+      }
+      for (const auto& c : b.clouds) {
+        if (dumper->count() >= o.dump_clouds) break;
+        dumper->dump(c, fmt::format("sample_{:04d}", dumper->count()), {{"epoch", epoch}});
+      }
+      if (dumper->count() < o.dump_clouds) return true;
+      log::info("wrote {} training clouds to {}", dumper->count(), dumper->dir().string());
+      return false;
+    };
+  }
   // Under mpirun an error on one rank would leave the others waiting in a collective call:
   // report it with the rank and end the whole job.
   const auto& comm = trainers::Comm::world();
@@ -80,11 +108,17 @@ CommandSpec spec() {
             app.add_option("--batch-size", o->batch, "Shortcut for --set train.batch_size=N");
             app.add_option("--lr", o->lr, "Shortcut for --set train.lr=X");
             app.add_flag("--print-config", o->print_config, "Print the resolved configuration and exit");
+            auto* dump = app.add_option("--dump-clouds", o->dump_clouds,
+                           "Write the first N training samples' clouds as the network gets them (augmented, voxelised, "
+                           "base frame, with colours) to RUN/clouds/sample_<k>.ply, with workspace_box.ply and clouds.json");
             app.add_option("--stop-after", o->t.stop_after_epochs, "Stop (checkpointed) after N epochs of this process; --resume continues");
             app.add_flag("--profile", o->t.profile,
                          "Time every op (forward, backward) and stage (data, forward, backward, optimiser) of every step; "
                          "writes RUN/profile.md");
-            return [o] { return run_train(*o); };
+            return [o, dump] {
+              if (dump->count() && o->dump_clouds <= 0) throw UsageError("--dump-clouds N: N must be >= 1 (the samples to write)");
+              return run_train(*o);
+            };
           }};
 }
 

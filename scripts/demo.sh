@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Quick start command 1: installs the dependencies, builds, and runs the main job on the bundled
 # sample data: check the recordings; evaluate the shipped trained DQ-RISE policy in simulation
-# with a video and a plot per trial; then a reduced pipeline from scratch
+# with a browser-playable video and a plot per trial; then a reduced pipeline from scratch
 # (quantize + reindex the hand states, train DQ-RISE and RISE with the tiny demo configuration
 # for 4 epochs, evaluate both, write the comparison table) — that shows the pipeline's stages,
 # not a working policy (expect 0%). Each evaluation prints its table once.
@@ -41,5 +41,5 @@ scripts/pipeline.sh --data "$data" --out out/demo --config trainers/configs/demo
 videos="$shipped/videos/DQ-RISE (shipped)"
 echo "== done"
 echo "the shipped policy's table:  $shipped/results.md"
-echo "its trial videos and top-view plots:  $videos/trial_*.mp4, trial_*_plot.png"
+echo "its trial videos (H.264, open in a browser) and top-view plots:  $videos/trial_*.mp4, trial_*_plot.png"
 echo "the pipeline's table:  out/demo/eval/results.md (its runs: out/demo/runs/)"

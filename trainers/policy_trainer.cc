@@ -655,6 +655,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   int64_t profiled_steps = 0;
   Progress prog("train", static_cast<int64_t>(epochs - start_epoch) * steps_per_epoch, "steps");
   bool warned_tokens = false, warned_range = false;
+  bool batch_hook = static_cast<bool>(opt.on_batch);
   auto t_start = std::chrono::steady_clock::now();
   auto epoch_start = t_start;
   int64_t samples_seen = 0;
@@ -694,6 +695,10 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
           SerialScope serial;
           return prepare(s + 1);
         });
+      if (writer && batch_hook) {
+        ag::ProfileStage st("cloud dump (--dump-clouds)");
+        batch_hook = opt.on_batch(cur.batch, epoch);
+      }
       const StepTerms t = distributed_step(model, cur.batch, cur.weight, cur.real, cur.out_of_range, comm, dp, adam,
                                            sched.at(step), clip, params, ema.get());
       if (writer && t.out_of_range > 0 && !warned_range) {

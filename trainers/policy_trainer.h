@@ -9,6 +9,7 @@
 // the checkpoint deployable on its own. Every random draw derives from (seed, epoch, step, sample), so
 // `--resume RUN` continues with exactly the loss curve of a run that never stopped.
 #pragma once
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -31,6 +32,9 @@ struct TrainOptions {
   // Time every op (forward and backward) and every stage of the steps on rank 0 and write
   // RUN/profile.md at the end (autograd/profile.h); costs a clock read per op.
   bool profile = false;
+  // Called on the writing rank with each training batch as the network gets it (augmented,
+  // voxelised) until it returns false (dq train --dump-clouds).
+  std::function<bool(const policy::Batch& batch, int epoch)> on_batch;
 };
 
 // The built-in configuration files ("small", "default", "sim") as YAML text.

@@ -13,6 +13,7 @@
 #include "data_formats/validate.h"
 #include "deploy/protocol.h"
 #include "deploy/trial_plot.h"
+#include "exports/video.h"
 #include "tests/deploy/tiny_run.h"
 #include "tests/testing/testing.h"
 
@@ -84,6 +85,10 @@ TEST_F(EvalOutputs, RecordAndVideoPerTrial) {
     EXPECT_EQ(stdfs::path(video).parent_path(), stdfs::path("videos") / t.policy);
     EXPECT_TRUE(stdfs::exists(out / video)) << video;
     EXPECT_GT(stdfs::file_size(out / video), 0u);
+    const auto mp4 = exports::probe_mp4(out / video);  // H.264 that browsers play, one frame per tick
+    EXPECT_EQ(mp4.codec, "avc1");
+    EXPECT_EQ(mp4.pix_fmt, "yuv420p");
+    EXPECT_EQ(mp4.frames, t.steps);
     cv::Mat img = cv::imread((out / plot).string());
     ASSERT_FALSE(img.empty()) << plot;
     EXPECT_GT(img.rows, 500);

@@ -15,3 +15,19 @@ dq_add_test(exports dataset_export LIBS dq_exports LABELS "python;npm" TIMEOUT 3
 target_compile_definitions(test_exports_dataset_export PRIVATE DQ_PYTHON="${Python3_EXECUTABLE}"
                            DQ_NODE_MODULES="${DQ_NPM_DIR}/node_modules")
 set_tests_properties(exports.dataset_export PROPERTIES FIXTURES_REQUIRED npm_readers)
+
+# PLY cloud dumps of dq deploy / dq train, read back by PCL's reader (its own unit, baseline ISA).
+find_package(PCL 1.12 QUIET COMPONENTS common io)
+dq_add_test(exports cloud_dump LIBS dq_cli TIMEOUT 600)
+target_sources(test_exports_cloud_dump PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc
+               ${PROJECT_SOURCE_DIR}/tests/deploy/tiny_run.cc ${CMAKE_CURRENT_SOURCE_DIR}/pcl_read.cc)
+target_link_libraries(test_exports_cloud_dump PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES})
+# As lib/perception does: target-level, so that CMake drops /usr/include (PCL lists it; as -isystem
+# it breaks libstdc++'s #include_next) and the -D of PCL_DEFINITIONS.
+target_include_directories(test_exports_cloud_dump SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(test_exports_cloud_dump PRIVATE ${PCL_DEFINITIONS})
+set_source_files_properties(pcl_read.cc PROPERTIES COMPILE_OPTIONS "-march=x86-64;-mtune=generic")
+
+# dq data export --format ... on the command line.
+dq_add_test(exports export_cli LIBS dq_cli TIMEOUT 120)
+target_sources(test_exports_export_cli PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
