@@ -2,7 +2,7 @@
 // (name, one-line summary, description, examples, options) and registers it with
 // DQ_REGISTER_COMMAND; `dq`, `dq help` and `dq <cmd> --help` are generated from these.
 //
-// Conventions every subcommand follows (see README "Conventions"):
+// Conventions every subcommand follows (see docs/commands.md, "Conventions shared by every command"):
 //   exit 0 success, 1 runtime failure, 2 bad usage (commands may document others, e.g.
 //   `dq data validate`); errors are thrown (dq::Error / dq::UsageError) and printed by the
 //   edge as one line: "dq <cmd>: error: <file>: <what is wrong>".

@@ -187,7 +187,7 @@ CommandSpec spec() {
           "from the split, both of its parts); mcap: one .mcap per episode (Foxglove, Rerun); lerobot: LeRobotDataset v2.1.\n"
           "--images adds colour images (zarr, robomimic; mcap and lerobot always have them), --clouds N\n"
           "each frame's cloud as N points x y z r g b (the sim training config's crop and voxels).\n"
-          "The layouts: README.md \"Exports\".",
+          "The layouts: docs/commands.md \"Exports for other tools\".",
           {"dq data export sample_data/pick_place -o lowdim.npz", "dq data export dataset/ --split default --part val -o val.csv",
            "dq data export sample_data/pick_place --format zarr --images --clouds 1024 -o out/pick_place.zarr",
            "dq data export sample_data/pick_place --format robomimic -o out/pick_place.hdf5"},

@@ -1,4 +1,4 @@
-// dq/exports: a dq dataset in the formats other labs' tools load (README "Exports"):
+// dq/exports: a dq dataset in the formats other labs' tools load (docs/commands.md "Exports for other tools"):
 //   zarr       Diffusion Policy / DP3 / UMI replay buffer (zarr v2 directory store, Blosc lz4)
 //   robomimic  robomimic's HDF5 (data/demo_N/{obs, actions, rewards, dones, states}, mask/)
 //   mcap       one MCAP file per episode (JSON channels; Foxglove, Rerun open it)
