@@ -11,5 +11,11 @@ else
 fi
 build_dir="${DQ_BUILD_DIR:-build}"
 jobs="${DQ_JOBS:-$(nproc)}"
-cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release "$@"
+# Ninja when it is there (scripts/install-deps.sh installs ninja-build): it schedules the whole
+# build as one graph and starts faster than make. A build folder keeps the generator it has.
+gen=()
+if [ ! -f "$build_dir/CMakeCache.txt" ] && command -v ninja > /dev/null; then
+  gen=(-G Ninja)
+fi
+cmake -S . -B "$build_dir" "${gen[@]}" -DCMAKE_BUILD_TYPE=Release "$@"
 cmake --build "$build_dir" -j "$jobs"

@@ -5,7 +5,7 @@ set -euo pipefail
 
 PACKAGES=(
   # toolchain
-  build-essential cmake pkg-config git
+  build-essential cmake ninja-build pkg-config git
   # numerics and geometry
   libeigen3-dev libceres-dev libnlopt-cxx-dev libsuitesparse-dev
   # perception

@@ -1,9 +1,26 @@
 # Tests mirror the source tree: tests/<module>/<unit>_test.cc, one binary per file,
 # each registered with CTest under "<module>.<unit>". Shared helpers in tests/testing/.
-add_library(dq_testing STATIC testing/testing.cc testing/episodes.cc)
+# The browser, XR-client and static-server helpers are compiled here once: Boost.Beast is the
+# heaviest header set in the suite and stays out of the tests that use them.
+add_library(dq_testing STATIC testing/testing.cc testing/episodes.cc testing/browser.cc testing/xr_client.cc
+                              testing/static_server.cc)
 target_include_directories(dq_testing PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/lib)
-target_link_libraries(dq_testing PUBLIC GTest::gtest dq_core dq_episode)
+target_link_libraries(dq_testing PUBLIC GTest::gtest dq_core dq_episode PRIVATE Boost::headers Threads::Threads)
 target_compile_definitions(dq_testing PUBLIC DQ_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Test code is compiled at -O1 (the libraries under test keep -O3): the suite's compile time is
+# mostly template instantiation and optimisation of test bodies, and tests run library code.
+# With the shared precompiled header below this halves the time to build the tests.
+option(DQ_TEST_PCH "Precompile the tests' common headers once (tests/testing/pch.h)" ON)
+target_compile_options(dq_testing PUBLIC $<$<CONFIG:Release>:-O1> -Winvalid-pch)
+if(DQ_TEST_PCH)
+  # The header is built by an executable target: tests are position-independent executables
+  # (-fPIE) and a PCH built for a library (-fPIC) would be refused by every test.
+  add_executable(dq_testing_pch testing/pch_main.cc)
+  target_link_libraries(dq_testing_pch PRIVATE dq_testing GTest::gtest_main)
+  target_precompile_headers(dq_testing_pch PRIVATE testing/pch.h)
+  add_test(NAME testing.pch COMMAND dq_testing_pch)
+  set_tests_properties(testing.pch PROPERTIES LABELS testing TIMEOUT 60)
+endif()
 
 # dq_add_test(<module> <unit> LIBS <targets...> [LABELS <labels...>] [TIMEOUT s])
 function(dq_add_test module unit)
@@ -11,6 +28,9 @@ function(dq_add_test module unit)
   set(target test_${module}_${unit})
   add_executable(${target} ${CMAKE_CURRENT_SOURCE_DIR}/${unit}_test.cc)
   target_link_libraries(${target} PRIVATE dq_testing GTest::gtest_main ${T_LIBS})
+  if(DQ_TEST_PCH)
+    target_precompile_headers(${target} REUSE_FROM dq_testing_pch)
+  endif()
   add_test(NAME ${module}.${unit} COMMAND ${target})
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 300)

@@ -9,7 +9,9 @@
 // that stalls and reconnects holds the arm and re-references without a jump. And with a
 // SpaceMouse for the arm (an emulated spacenavd, through the real libspnav): velocity mode, the
 // pause button, the daemon going away.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <signal.h>
 #include <unistd.h>

@@ -5,7 +5,9 @@
 // one line; on a terminal Enter enables the arm, Space pauses and resumes it, another key stops it.
 // With the rig's VR controller the arm runs only while the controller's trigger is held (a scripted
 // controller: paired with the code dq prints, the page's origin), and a controller stream that stops ends the run.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <fcntl.h>
 #include <unistd.h>
