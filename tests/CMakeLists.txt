@@ -22,9 +22,12 @@ if(DQ_TEST_PCH)
   set_tests_properties(testing.pch PROPERTIES LABELS testing TIMEOUT 60)
 endif()
 
-# dq_add_test(<module> <unit> LIBS <targets...> [LABELS <labels...>] [TIMEOUT s])
+# dq_add_test(<module> <unit> LIBS <targets...> [LABELS <labels...>] [TIMEOUT s] [COST s])
+# COST: the test's usual seconds on a 2-core machine, for the tests that take over ~20 s. CTest
+# starts the costliest first; a fresh build folder has no timing history of its own, and without
+# it the longest test (deploy.train_replay, ~4 min) would start late and end the run alone.
 function(dq_add_test module unit)
-  cmake_parse_arguments(T "" "TIMEOUT" "LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(T "" "TIMEOUT;COST" "LIBS;LABELS" ${ARGN})
   set(target test_${module}_${unit})
   add_executable(${target} ${CMAKE_CURRENT_SOURCE_DIR}/${unit}_test.cc)
   target_link_libraries(${target} PRIVATE dq_testing GTest::gtest_main ${T_LIBS})
@@ -37,6 +40,9 @@ function(dq_add_test module unit)
   endif()
   set_tests_properties(${module}.${unit} PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${module};${T_LABELS}"
                        ENVIRONMENT "DQ_PROGRESS_INTERVAL=0;DQ_THREADS=2")
+  if(T_COST)
+    set_tests_properties(${module}.${unit} PROPERTIES COST ${T_COST})
+  endif()
 endfunction()
 
 foreach(m core tensor autograd nn optim quant perception policy sim hw calib data_formats trainers deploy cli exports)

@@ -9,7 +9,7 @@ dq_add_test(cli rig_deploy LIBS dq_cli dq_hw)
 target_link_libraries(test_cli_rig_deploy PRIVATE Boost::headers)
 target_sources(test_cli_rig_deploy PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
 # dq collect --rig on a real-backend rig: a scripted controller, emulated glove, ROHand and arm.
-dq_add_test(cli rig_collect LIBS dq_cli dq_hw)
+dq_add_test(cli rig_collect LIBS dq_cli dq_hw COST 33)
 target_sources(test_cli_rig_collect PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
 target_link_libraries(test_cli_rig_collect PRIVATE Boost::headers)
 # dq eval --rig on a real-backend rig: operator-scored trials (scripted stdin), resume.

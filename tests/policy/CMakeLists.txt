@@ -1,5 +1,5 @@
 dq_add_test(policy diffusion LIBS dq_policy)
 dq_add_test(policy sparse_conv LIBS dq_policy)
 dq_add_test(policy layers LIBS dq_policy)
-dq_add_test(policy policy LIBS dq_policy TIMEOUT 600)
+dq_add_test(policy policy LIBS dq_policy TIMEOUT 600 COST 27)
 dq_add_test(policy codec LIBS dq_policy)
