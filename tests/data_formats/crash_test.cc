@@ -22,7 +22,10 @@ namespace {
 namespace stdfs = std::filesystem;
 
 // Starts the child, lets it run for `delay_us`, kills it; returns frames it reported committed.
-int64_t run_and_kill(const stdfs::path& dir, int64_t delay_us) {
+// With `after_first_frame` the delay starts once the child has committed its first frame, so the
+// kill lands mid-episode however slowly a loaded machine starts the child (under a parallel build
+// the episode's creation alone could take longer than the whole delay).
+int64_t run_and_kill(const stdfs::path& dir, int64_t delay_us, bool after_first_frame) {
   int pipefd[2];
   if (::pipe(pipefd) != 0) return -1;
   pid_t pid = ::fork();
@@ -52,6 +55,16 @@ int64_t run_and_kill(const stdfs::path& dir, int64_t delay_us) {
     drain(5000);
     if (buf.size() == before) break;  // child died or hung
   }
+  auto last_count = [&] {
+    const size_t end = buf.rfind('\n');
+    if (end == std::string::npos) return int64_t{0};
+    const size_t begin = buf.rfind('\n', end - 1);
+    return static_cast<int64_t>(std::stoll(buf.substr(begin == std::string::npos ? 0 : begin + 1, end)));
+  };
+  if (after_first_frame) {
+    const auto t0 = std::chrono::steady_clock::now();
+    while (last_count() < 1 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10)) drain(1);
+  }
   auto start = std::chrono::steady_clock::now();
   while (std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() - start).count() < delay_us)
     drain(0);
@@ -77,7 +90,7 @@ TEST(Crash, SigkillAtRandomPointsLosesAtMostOneFrame) {
     stdfs::path ep = tmp / ("ep_" + std::to_string(run));
     // Mostly short runs (tens of frames) with some kills during start-up.
     int64_t delay = run % 8 == 0 ? static_cast<int64_t>(rng.below(2000)) : 2000 + static_cast<int64_t>(rng.below(60000));
-    int64_t committed = run_and_kill(ep, delay);
+    int64_t committed = run_and_kill(ep, delay, /*after_first_frame=*/run % 8 != 0);
     ASSERT_GE(committed, 0);
     if (!stdfs::exists(ep / "meta.json")) {
       // Killed before the episode existed: nothing was recorded, nothing can be lost.
