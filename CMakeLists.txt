@@ -26,12 +26,17 @@ include(cmake/DqDependencies.cmake)
 # ---- version / build facts --------------------------------------------------
 include(cmake/DqVersion.cmake)
 
+# ---- one precompiled header for the libraries -------------------------------
+include(cmake/DqPch.cmake)
+
 # ---- the tree ---------------------------------------------------------------
 # Every module folder defines a library target dq_<module>; see lib/CMakeLists.txt.
 add_subdirectory(lib)
 add_subdirectory(trainers)
 add_subdirectory(deploy)
 add_subdirectory(cli)
+dq_use_pch(dq_core dq_episode dq_tensor dq_autograd dq_nn dq_optim dq_quant dq_policy dq_sim dq_exports
+           dq_trainers dq_deploy dq_cli)
 
 if(DQ_BUILD_TESTS)
   enable_testing()

@@ -1,0 +1,1 @@
+// Compiled only so that cmake/dq_pch.h has a target that builds it (cmake/DqPch.cmake).
