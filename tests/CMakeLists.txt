@@ -33,3 +33,4 @@ add_test(NAME scripts.function_lengths COMMAND ${Python3_EXECUTABLE} ${PROJECT_S
 set_tests_properties(scripts.function_lengths PROPERTIES LABELS scripts TIMEOUT 60)
 add_test(NAME structure.function_lengths COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/function_lengths.py --limit 150 --top 15)
 set_tests_properties(structure.function_lengths PROPERTIES LABELS structure TIMEOUT 60)
+add_subdirectory(fuzz)
