@@ -6,6 +6,8 @@ set -euo pipefail
 PACKAGES=(
   # toolchain
   build-essential cmake pkg-config git
+  # the fuzz harnesses (scripts/fuzz.sh): clang and its libFuzzer/ASan/UBSan runtimes
+  clang-14 libclang-rt-14-dev
   # numerics and geometry
   libeigen3-dev libceres-dev libnlopt-cxx-dev libsuitesparse-dev
   # perception
