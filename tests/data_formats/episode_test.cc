@@ -191,6 +191,49 @@ TEST(Episode, NewerSchemaRefusedWithClearMessage) {
   }
 }
 
+// Found by the episode fuzz harness (tests/fuzz/corpus/episode/crash_meta_field_type): a field of
+// the wrong type in meta.json or annotations.json let nlohmann's type_error escape the reader (and
+// `dq data validate`) instead of a dq::Error naming the file; an integer field took 2.5 as 2.
+TEST(Episode, AFieldOfTheWrongTypeIsADqErrorNamingTheFile) {
+  TempDir tmp;
+  dq::testing::write_synthetic_episode(tmp / "ep", 2);
+  const auto meta = nlohmann::json::parse(fs::read_file(tmp / "ep" / "meta.json"));
+  const auto ann = nlohmann::json::parse(fs::read_file(tmp / "ep" / "annotations.json"));
+  auto expect_refused = [&](const std::string& file, const nlohmann::json& j, const std::string& key) {
+    fs::atomic_write(tmp / "ep" / file, j.dump());
+    try {
+      Episode::open(tmp / "ep");
+      ADD_FAILURE() << file << " with a bad '" << key << "' accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(e.where().find(file), std::string::npos) << e.where();
+      EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << file << " with a bad '" << key << "': not a dq::Error: " << e.what();
+    }
+    fs::atomic_write(tmp / "ep" / "meta.json", meta.dump());
+    fs::atomic_write(tmp / "ep" / "annotations.json", ann.dump());
+  };
+  auto m = meta;
+  m["operator"] = 5;
+  expect_refused("meta.json", m, "operator");
+  m = meta;
+  m["cameras"][0]["has_color"] = "yes";
+  expect_refused("meta.json", m, "has_color");
+  m = meta;
+  m["cameras"][0]["width"] = 2.5;
+  expect_refused("meta.json", m, "width");
+  m = meta;
+  m["arm_dof"] = 1e300;
+  expect_refused("meta.json", m, "arm_dof");
+  auto a = ann;
+  a["notes"] = nlohmann::json::array({1});
+  expect_refused("annotations.json", a, "notes");
+  a = ann;
+  a["phases"] = nlohmann::json::array({{{"name", "grasp"}, {"success", 1}}});
+  expect_refused("annotations.json", a, "success");
+  EXPECT_EQ(Episode::open(tmp / "ep").num_frames(), 2);  // restored: reads again
+}
+
 TEST(Episode, DerivedDataRecordsItsSourceAndDetectsStaleness) {
   TempDir tmp;
   dq::testing::write_synthetic_episode(tmp / "ep", 4);
