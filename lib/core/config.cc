@@ -31,12 +31,43 @@ struct Budget {
   }
 };
 
+// YAML text is Unicode, but yaml-cpp hands on whatever bytes a scalar holds; JSON strings must be
+// UTF-8 (nlohmann throws on dumping anything else, e.g. when a protocol's policy name is written
+// into a trial file after the trials ran). Refused here, naming the line.
+bool valid_utf8(const std::string& s) {
+  for (size_t i = 0; i < s.size();) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    if (c < 0x80) {
+      ++i;
+      continue;
+    }
+    const size_t n = (c >> 5) == 0x6 ? 1 : (c >> 4) == 0xE ? 2 : (c >> 3) == 0x1E ? 3 : 0;
+    if (n == 0 || s.size() - i <= n) return false;
+    uint32_t cp = c & (0x3F >> n);
+    for (size_t k = 1; k <= n; ++k) {
+      const auto d = static_cast<unsigned char>(s[i + k]);
+      if ((d & 0xC0) != 0x80) return false;
+      cp = (cp << 6) | (d & 0x3F);
+    }
+    static constexpr uint32_t kMin[] = {0, 0x80, 0x800, 0x10000};
+    if (cp < kMin[n] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return false;  // overlong, beyond, surrogate
+    i += n + 1;
+  }
+  return true;
+}
+
+const std::string& text_of(const YAML::Node& n, const std::string& where) {
+  if (!valid_utf8(n.Scalar())) throw Error(fmt::format("{}:{}", where, n.Mark().line + 1), "invalid UTF-8 in a string");
+  return n.Scalar();
+}
+
 json to_json(const YAML::Node& n, Budget& budget, int depth) {
   budget.spend(n.IsScalar() ? static_cast<int64_t>(n.Scalar().size()) : 0, depth);
   if (n.IsMap()) {
     json j = json::object();
     for (const auto& kv : n) {
       budget.spend(kv.first.IsScalar() ? static_cast<int64_t>(kv.first.Scalar().size()) : 0, depth + 1);
+      if (kv.first.IsScalar()) text_of(kv.first, budget.where);
       j[kv.first.as<std::string>()] = to_json(kv.second, budget, depth + 1);
     }
     return j;
@@ -47,7 +78,7 @@ json to_json(const YAML::Node& n, Budget& budget, int depth) {
     return j;
   }
   if (n.IsScalar()) {
-    const std::string& s = n.Scalar();
+    const std::string& s = text_of(n, budget.where);
     if (n.Tag() == "!" || n.Tag() == "tag:yaml.org,2002:str") return s;  // quoted: a string
     if (s == "true" || s == "True") return true;
     if (s == "false" || s == "False") return false;

@@ -54,6 +54,25 @@ TEST(Config, AliasExpansionIsBounded) {
   EXPECT_THROW(parse_yaml(deep, "deep.yaml"), Error);
 }
 
+// Found by the protocol fuzz harness (tests/fuzz/corpus/protocol/crash_invalid_utf8): a string that
+// is not UTF-8 was read into the JSON, and writing that JSON out later threw nlohmann's type_error
+// (dq eval writes the policy name into every trial file).
+TEST(Config, AStringThatIsNotUtf8IsRefusedNamingTheLine) {
+  for (const std::string y : {std::string("task: t\npolicies:\n  - {name: A, ckpt: run\xf3/a}\n"),
+                              std::string("task: t\n\"k\xc0\xaf\": 1\n"), std::string("s: \xed\xa0\x80\n")}) {
+    try {
+      parse_yaml(y, "protocol.yaml");
+      ADD_FAILURE() << "accepted: " << y;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.where().rfind("protocol.yaml:", 0), 0u) << e.where();
+      EXPECT_NE(std::string(e.what()).find("invalid UTF-8"), std::string::npos) << e.what();
+    }
+  }
+  const json ok = parse_yaml("name: \"caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\xa4\x96\"\n", "ok.yaml");
+  EXPECT_EQ(ok["name"].get<std::string>(), "caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\xa4\x96");
+  EXPECT_NO_THROW((void)ok.dump());
+}
+
 TEST(Config, OverridesParseTheirValueAsYaml) {
   json j = parse_yaml("train:\n  lr: 0.1\n  epochs: 4\n  name: a\ndata:\n  axes: [1, 1, 1]\n", "t");
   apply_overrides(j, {"train.lr=0.5", "train.epochs=7", "train.name=b c", "data.axes=[0, 0, 1]"});
