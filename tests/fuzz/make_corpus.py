@@ -114,9 +114,12 @@ def seeds_yaml():
     put("yaml", "small_config", read("trainers/configs/small.yaml"))
     put("yaml", "anchors", "base: &b {lr: 0.001, betas: [0.9, 0.999]}\nrun:\n  <<: *b\n  lr: 0.01\nlist: [*b, *b]\n"
                            "opt.lr=0.5\nrun.betas=[1, 2]\n")
-    put("yaml", "laughs", "a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\n"
-                          "c: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b]\nd: &d [*c, *c, *c, *c, *c, *c, *c, *c, *c]\n"
-                          "e: &e [*d, *d, *d, *d, *d, *d, *d, *d, *d]\nf: [*e, *e, *e, *e, *e, *e, *e, *e, *e]\n")
+    # Aliases of aliases: 3^8 values (within the bounds), and nesting past the 128-level bound. (A
+    # seed at the 500,000-value bound takes 2.7 s to refuse in a release build, over 10 s under
+    # ASan: a libFuzzer timeout, so none is in the corpus; tests/core/config_test.cc has one.)
+    laughs = "a0: &a0 [x, x, x]\n" + "".join("a%d: &a%d [*a%d, *a%d, *a%d]\n" % (i, i, i - 1, i - 1, i - 1) for i in range(1, 8))
+    put("yaml", "laughs", laughs)
+    put("yaml", "deep", "x: " + "[" * 130 + "]" * 130 + "\n")
     put("yaml", "scalars", "i: 12\nf: -1.5e300\nh: 0x1F\no: 0o17\ninf: .inf\nnan: .nan\nb: yes\nn: ~\n"
                            "s: 'quoted'\nd: \"esc\\u00e9\\t\"\nbig: 123456789012345678901234567890\n"
                            "multi: |\n  line\n  two\ntags: !!str 5\nset: !!set {a, b}\n")
