@@ -33,13 +33,18 @@ std::string dict_value(const std::string& h, const std::string& key, const std::
   return h.substr(p);
 }
 
-}  // namespace
-
-int64_t Array::size() const {
+// A zero dimension makes an empty array whatever the others are, and parse_header() bounds only
+// the product of the nonzero ones: their product alone may overflow (found by tests/fuzz/npy).
+int64_t shape_size(const std::vector<int64_t>& shape) {
+  if (std::find(shape.begin(), shape.end(), 0) != shape.end()) return 0;
   int64_t n = 1;
   for (auto s : shape) n *= s;
   return n;
 }
+
+}  // namespace
+
+int64_t Array::size() const { return shape_size(shape); }
 size_t Array::item_size() const { return dtype_size(dtype); }
 
 Header parse_header(const char* data, size_t size, const std::string& name) {
@@ -101,11 +106,7 @@ Header parse_header(const char* data, size_t size, const std::string& name) {
   return a;
 }
 
-int64_t Header::size() const {
-  int64_t n = 1;
-  for (auto d : shape) n *= d;
-  return n;
-}
+int64_t Header::size() const { return shape_size(shape); }
 
 Array parse(const std::string& b, const std::string& name) {
   Header h = parse_header(b.data(), b.size(), name);

@@ -65,6 +65,13 @@ TEST(Npy, AShapeWhoseCountOverflowsIsRefused) {
   empty.replace(empty.find("(3,)"), 4, "(0, 4294967296, 4294967296)");
   empty.erase(127, 23);
   EXPECT_EQ(parse(empty, "ok.npy").size(), 0);
+  // The zero last: the other dimensions' product overflows int64 on the way (undefined behaviour,
+  // found by tests/fuzz/npy under UBSan: tests/fuzz/corpus/npy/crash_zero_dim_overflow).
+  std::string empty_last = b;
+  empty_last.replace(empty_last.find("(3,)"), 4, "(4294967296, 4294967296, 0)");
+  empty_last.erase(127, 23);
+  EXPECT_EQ(parse(empty_last, "ok.npy").size(), 0);
+  EXPECT_EQ(parse_header(empty_last.data(), empty_last.size(), "ok.npy").size(), 0);
 }
 
 TEST(Npz, IsAStoredZipOfNpyMembers) {
