@@ -447,6 +447,9 @@ ValuePtr load_npy_any(const std::string& path) {
   std::string b = fs::read_file(path);
   if (b.size() < 10 || std::memcmp(b.data(), "\x93NUMPY", 6) != 0) throw Error(path, "not a .npy file (bad magic)");
   int major = static_cast<uint8_t>(b[6]);
+  if (major < 1 || major > 3) throw Error(path, fmt::format("unsupported .npy format version {}", major));
+  // Versions 2 and 3 have a 4-byte header length: bytes 8..11 (a 10-byte file was read past its end).
+  if (major != 1 && b.size() < 12) throw Error(path, "truncated .npy header");
   size_t hlen = major == 1 ? (static_cast<uint8_t>(b[8]) | (static_cast<uint8_t>(b[9]) << 8))
                            : (static_cast<uint8_t>(b[8]) | (static_cast<uint8_t>(b[9]) << 8) |
                               (static_cast<uint8_t>(b[10]) << 16) | (static_cast<size_t>(static_cast<uint8_t>(b[11])) << 24));

@@ -9,6 +9,8 @@
 #include <string>
 
 #include "core/error.h"
+#include "core/fs.h"
+#include "tests/testing/testing.h"
 
 namespace dq::pickle {
 namespace {
@@ -84,6 +86,23 @@ TEST(Pickle, ASharedValueDoubledSixtyTimesIsRefused) {
     b += "t\x94";  // (prev, prev), memo i
   }
   EXPECT_NE(refused(b + "t.").find("expands to more than"), std::string::npos);
+}
+
+// A .npy of format version 2 or 3 has a 4-byte header length at bytes 8..11; a 10- or 11-byte file
+// was read past its end (seen by tests/fuzz/pickle under _GLIBCXX_ASSERTIONS; without them the
+// stray bytes happened to give a length that was then refused: this test passes either way).
+TEST(Pickle, ATruncatedVersion2NpyHeaderIsRefused) {
+  dq::testing::TempDir tmp;
+  for (const std::string b : {"\x93NUMPY\x02\x00\x00\x00"s, "\x93NUMPY\x03\x00\x00\x00\x00"s, "\x93NUMPY\x07\x00\x00\x00\x00\x00"s}) {
+    const std::string path = (tmp / "short.npy").string();
+    fs::atomic_write(path, b);
+    try {
+      load_npy_any(path);
+      ADD_FAILURE() << b.size() << " bytes accepted";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.where(), path);
+    }
+  }
 }
 
 }  // namespace
