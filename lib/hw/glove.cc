@@ -66,7 +66,9 @@ bool GloveParser::feed(uint8_t b, GloveFrame* out) {
         return false;
       }
       const int off = count_ & 1;
-      if ((count_ - off) / 2 != kGloveChannels) {
+      // Six channels, and a side byte (when sent) that is 0 or 1: the XOR check passes one corrupt
+      // frame in 256, and a side of 13 is one (found by tests/fuzz/glove).
+      if ((count_ - off) / 2 != kGloveChannels || (off && data_[0] > 1)) {
         ++malformed_;
         return false;
       }

@@ -37,15 +37,15 @@ struct GloveFrame {
 std::vector<uint8_t> encode_glove_frame(const GloveFrame& f);
 
 // Byte-stream decoder: feed() whatever arrived; complete, valid frames come out. Corrupt input
-// (bad LRC, a count beyond 64, a wrong channel count) is counted and skipped, resynchronising
-// on the next header.
+// (bad LRC, a count beyond 64, a wrong channel count, a side byte other than 0 or 1) is counted
+// and skipped, resynchronising on the next header.
 class GloveParser {
  public:
   // Consumes one byte; true when it completed a valid frame (then *out holds it).
   bool feed(uint8_t b, GloveFrame* out);
   int64_t frames() const { return frames_; }
   int64_t bad_lrc() const { return bad_lrc_; }
-  int64_t malformed() const { return malformed_; }  // oversized count or not 6 channels
+  int64_t malformed() const { return malformed_; }  // oversized count, not 6 channels, or a bad side byte
 
  private:
   enum State { kHeader0, kHeader1, kCount, kData, kLrc } state_ = kHeader0;

@@ -73,6 +73,26 @@ TEST(GloveParser, SkipsCorruptInputAndResynchronises) {
   EXPECT_EQ(p.malformed(), 2);
 }
 
+// Found by the glove fuzz harness (tests/fuzz/corpus/glove/crash_side_byte): a frame whose side
+// byte was neither 0 (left) nor 1 (right) but whose LRC matched came out as a valid frame.
+TEST(GloveParser, ASideByteOtherThanLeftOrRightIsMalformed) {
+  GloveFrame a;
+  a.side = 1;
+  a.raw = {100, 200, 300, 400, 500, 600};
+  auto bad = encode_glove_frame(a);
+  bad[3] = 13;    // the side byte
+  bad.back() ^= 1 ^ 13;  // the LRC still matches
+  const auto ok = encode_glove_frame(a);
+  std::vector<uint8_t> s(bad);
+  s.insert(s.end(), ok.begin(), ok.end());
+  GloveParser p;
+  const auto got = parse_all(p, s);
+  ASSERT_EQ(got.size(), 1u);
+  EXPECT_EQ(got[0].side, 1);
+  EXPECT_EQ(p.malformed(), 1);
+  EXPECT_EQ(p.bad_lrc(), 0);
+}
+
 TEST(GloveCalibration, MapsOpenAndFistOntoTheJointRanges) {
   std::vector<GloveFrame> open(5), fist(5);
   for (int i = 0; i < 5; ++i)
