@@ -12,6 +12,9 @@
 namespace dq::safetensors {
 
 int64_t Entry::numel() const {
+  // A zero dimension: no elements, however large the others (parse() bounds only the product of
+  // the nonzero dimensions, which alone may overflow; found by tests/fuzz/safetensors).
+  if (std::find(shape.begin(), shape.end(), 0) != shape.end()) return 0;
   int64_t n = 1;
   for (int64_t d : shape) n *= d;
   return n;
@@ -82,6 +85,12 @@ File parse(const std::string& bytes, const std::string& name) {
     try {
       Entry e;
       e.dtype = t.at("dtype").get<std::string>();
+      // Whole numbers only: nlohmann would truncate 2.5 to 2, and converting a float beyond the
+      // integer's range (a dimension written as 4.6e19) is undefined (found by tests/fuzz/safetensors).
+      for (const char* key : {"shape", "data_offsets"})
+        for (const auto& d : t.at(key))
+          if (!d.is_number_unsigned())
+            throw Error(name, fmt::format("tensor '{}': {} must list whole numbers >= 0, not {}", it.key(), key, d.dump()));
       e.shape = t.at("shape").get<std::vector<int64_t>>();
       auto off = t.at("data_offsets").get<std::vector<uint64_t>>();
       if (off.size() != 2 || off[0] > off[1] || off[1] > data_size)

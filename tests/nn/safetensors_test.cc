@@ -92,6 +92,34 @@ TEST(Safetensors, AShapeWhoseCountOverflowsIsRefused) {
   }
   const auto f = safetensors::parse(file("[0, 4294967296, 4294967296]"), "ok.safetensors");
   EXPECT_EQ(f.tensors.at("a").numel(), 0);
+  // The zero last: the other dimensions' product overflows int64 (undefined; tests/fuzz/safetensors).
+  EXPECT_EQ(safetensors::parse(file("[4611686018427387904, 4, 0]"), "ok.safetensors").tensors.at("a").numel(), 0);
+}
+
+// Found by the safetensors fuzz harness (tests/fuzz/corpus/safetensors/crash_float_dimension): a
+// dimension or offset written as a float was converted by nlohmann: 2.5 read as 2 (accepted), and
+// 4.6e19 (beyond int64) an undefined conversion. Both refused naming the tensor.
+TEST(Safetensors, ADimensionOrOffsetThatIsNotAWholeNumberIsRefused) {
+  const auto file = [](const std::string& entry, const std::string& data) {
+    const std::string h = R"({"a": )" + entry + "}";
+    std::string len(8, '\0');
+    for (int i = 0; i < 8; ++i) len[i] = static_cast<char>((h.size() >> (8 * i)) & 0xff);
+    return len + h + data;
+  };
+  const std::string eight(8, '\0');
+  for (const std::string entry : {R"({"dtype": "F32", "shape": [2.5], "data_offsets": [0, 8]})",
+                                  R"({"dtype": "F32", "shape": [46112686018427387904, 4], "data_offsets": [0, 0]})",
+                                  R"({"dtype": "F32", "shape": [2], "data_offsets": [0, 8.0]})",
+                                  R"({"dtype": "F32", "shape": [2], "data_offsets": [-0.5, 8]})"}) {
+    try {
+      safetensors::parse(file(entry, eight), "hostile.safetensors");
+      ADD_FAILURE() << entry << ": accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("whole numbers"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("'a'"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(safetensors::parse(file(R"({"dtype": "F32", "shape": [2], "data_offsets": [0, 8]})", eight), "ok").tensors.at("a").numel(), 2);
 }
 
 TEST(Checkpoint, SaveLoadRoundTripAndMismatchReport) {
