@@ -206,7 +206,7 @@ std::vector<float> to_floats(const Entry& e, const std::string& what) {
     return static_cast<uint16_t>(static_cast<uint8_t>(e.data[2 * i]) | (static_cast<uint8_t>(e.data[2 * i + 1]) << 8));
   };
   if (e.dtype == "F32") {
-    std::memcpy(v.data(), e.data.data(), v.size() * 4);
+    if (!v.empty()) std::memcpy(v.data(), e.data.data(), v.size() * 4);  // an empty vector's data() may be null
   } else if (e.dtype == "F16") {
     for (size_t i = 0; i < v.size(); ++i) v[i] = half_to_float(u16(i));
   } else if (e.dtype == "BF16") {

@@ -93,7 +93,9 @@ TEST(Safetensors, AShapeWhoseCountOverflowsIsRefused) {
   const auto f = safetensors::parse(file("[0, 4294967296, 4294967296]"), "ok.safetensors");
   EXPECT_EQ(f.tensors.at("a").numel(), 0);
   // The zero last: the other dimensions' product overflows int64 (undefined; tests/fuzz/safetensors).
-  EXPECT_EQ(safetensors::parse(file("[4611686018427387904, 4, 0]"), "ok.safetensors").tensors.at("a").numel(), 0);
+  const auto g = safetensors::parse(file("[4611686018427387904, 4, 0]"), "ok.safetensors");
+  EXPECT_EQ(g.tensors.at("a").numel(), 0);
+  EXPECT_TRUE(safetensors::to_floats(g.tensors.at("a"), "a").empty());  // memcpy from null was undefined
 }
 
 // Found by the safetensors fuzz harness (tests/fuzz/corpus/safetensors/crash_float_dimension): a
