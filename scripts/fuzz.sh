@@ -48,12 +48,13 @@ command -v "$cxx" > /dev/null || { echo "fuzz.sh: $cxx not found (scripts/instal
 san="-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
 flags="$san -g -O1 -D_GLIBCXX_ASSERTIONS"
 t0=$(date +%s)
+mkdir -p "$build"
 cmake -S . -B "$build" -G Ninja -DDQ_FUZZ=ON -DDQ_BUILD_TESTS=OFF -DDQ_BUILD_BENCH=OFF \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_C_COMPILER="$cc" \
   -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_C_FLAGS="$flags" \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="" -DCMAKE_C_FLAGS_RELWITHDEBINFO="" \
-  -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" > "$build.configure.log" 2>&1 \
-  || { cat "$build.configure.log" >&2; exit 1; }
+  -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" > "$build/configure.log" 2>&1 \
+  || { cat "$build/configure.log" >&2; exit 1; }
 targets=()
 for n in "${names[@]}"; do targets+=("fuzz_$n"); done
 nice -n 10 cmake --build "$build" --target "${targets[@]}" -j "$jobs"
