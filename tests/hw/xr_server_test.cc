@@ -404,7 +404,9 @@ TEST(XrServer, ConcurrentConnectionsAreCapped) {
   EXPECT_EQ(get_with_host(port, "localhost"), "closed");
   EXPECT_GE(server.stats().refused_busy, 1);
   EXPECT_TRUE(wait_for([&] { return get_with_host(port, "localhost").find("200 OK") != std::string::npos; }, 3.0));
-  EXPECT_GE(server.stats().timed_out, 3);
+  // The three idle ones time out at about the same moment, not at once: served again means one
+  // slot is free, the other two may take a few milliseconds more.
+  EXPECT_TRUE(wait_for([&] { return server.stats().timed_out >= 3; }, 2.0)) << server.stats().timed_out;
 }
 
 // Out of file descriptors (EMFILE) with a connection waiting: the accept loop backs off instead of
