@@ -19,7 +19,7 @@ function(dq_add_test module unit)
                        ENVIRONMENT "DQ_PROGRESS_INTERVAL=0;DQ_THREADS=2")
 endfunction()
 
-foreach(m core tensor autograd nn optim quant perception policy sim hw calib data_formats trainers deploy cli exports)
+foreach(m core tensor autograd nn optim quant perception policy sim hw calib data_formats trainers deploy cli exports view)
   add_subdirectory(${m})
 endforeach()
 

@@ -1,0 +1,7 @@
+# dq view's server rules and content over HTTP (sample_data, the shipped policy, small folders).
+dq_add_test(view server LIBS dq_view)
+target_link_libraries(test_view_server PRIVATE Boost::headers)
+# The page in headless Chromium: the three views (sample_data, folders laid out as dq eval and
+# dq train write them, the shipped policy); view_browser.h holds the shared checks.
+dq_add_test(view page LIBS dq_view)
+target_link_libraries(test_view_page PRIVATE Boost::headers)
