@@ -6,7 +6,7 @@ list(REMOVE_ITEM DQ_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.cc)
 add_library(dq_cli OBJECT ${DQ_CLI_SOURCES})
 target_include_directories(dq_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dq_cli PUBLIC dq_core dq_episode dq_tensor dq_autograd dq_nn dq_optim dq_quant dq_perception
-                      dq_policy dq_sim dq_hw dq_calib dq_trainers dq_deploy dq_exports CLI11::CLI11)
+                      dq_policy dq_sim dq_hw dq_calib dq_trainers dq_deploy dq_exports dq_view CLI11::CLI11)
 
 add_executable(dq main.cc)
 target_link_libraries(dq PRIVATE dq_cli)
