@@ -45,7 +45,7 @@ function(dq_add_test module unit)
   endif()
 endfunction()
 
-foreach(m core tensor autograd nn optim quant perception policy sim hw calib data_formats trainers deploy cli exports)
+foreach(m core tensor autograd nn optim quant perception policy sim hw calib data_formats trainers deploy cli exports view)
   add_subdirectory(${m})
 endforeach()
 
