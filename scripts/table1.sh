@@ -14,10 +14,16 @@
 # docs/results/sim-table1.md from whatever cells are there, so the table grows a part at a time.
 #
 # Usage: scripts/table1.sh --task T --scheme S [options]     one cell
-#        scripts/table1.sh --all [options]                   every missing cell, in order
+#        scripts/table1.sh --all [options]                   the test protocol (below): every missing cell
 #        scripts/table1.sh --assemble                        the table from the committed cells
+# --all runs issue 28's protocol: test placements (50 trials from seed 300000), training seeds
+# 233, 234, 235 for pick_place and open_jar (code, raw, separate, classify, code_vq) and 233 for
+# open_oven, pour and toast_bread (code, raw, separate), seed by seed so that the table fills evenly.
+# Every cell of it must come from one clean binary (set DQ to a copy kept aside; a binary whose
+# describe string ends in -dirty is refused unless --allow-dirty). Interrupted, it resumes: a
+# training run continues from its last checkpoint, an evaluation from its last trial file.
 # Options:
-#   --task T        pick_place | open_jar | open_oven | pour
+#   --task T        pick_place | open_jar | open_oven | pour | toast_bread
 #   --scheme S      code (DQ-RISE) | raw (RISE) | separate (RISE-S) | classify (DQ-RISE-C)
 #                   | code_vq (DQ-RISE without re-indexing: dq reindex --order vq)
 #   --work DIR      data and runs                            [out/table1]
@@ -30,12 +36,16 @@
 #                   | gesture (the hand through five keyed gestures chosen at collection time,
 #                   the paper's Q4). A human-hand or gesture cell is the task "<task>-human" /
 #                   "<task>-gesture" (its own data and results).
+#   --train-seed S  training seed (train.seed); the cell goes to <task>/<scheme>/seed_S/ and its
+#                   run to <work>/<task>/runs/<scheme>-seed_S   [the recipe's 233, in <task>/<scheme>/]
+#   --allow-dirty   accept a binary built from a modified tree (never for the table's cells)
 #   --set K=V       extra dq train override (repeatable; recorded in the cell)
 # Env DQ (default build/cli/dq).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DQ="${DQ:-build/cli/dq}"
 task="" scheme="" work=out/table1 results=docs/results/table1 jobs=2 trials=20 seed_start=100000 all=0 assemble=0 operator=scripted
+train_seed="" allow_dirty=0
 sets=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -48,9 +58,11 @@ while [ $# -gt 0 ]; do
     --seed-start) seed_start="$2"; shift 2 ;;
     --set) sets+=(--set "$2"); shift 2 ;;
     --operator) operator="$2"; shift 2 ;;
+    --train-seed) train_seed="$2"; shift 2 ;;
+    --allow-dirty) allow_dirty=1; shift ;;
     --all) all=1; shift ;;
     --assemble) assemble=1; shift ;;
-    -h|--help) sed -n '2,34p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,43p' "$0"; exit 0 ;;
     *) echo "table1: error: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -60,8 +72,15 @@ if [ "$assemble" = 1 ]; then
 fi
 [ -x "$DQ" ] || { echo "table1: error: $DQ: not built (run scripts/build.sh)" >&2; exit 1; }
 
-case "$seed_start$trials" in *[!0-9]*) echo "table1: error: --seed-start and --trials take whole numbers" >&2; exit 2 ;; esac
+case "$seed_start$trials$train_seed" in *[!0-9]*) echo "table1: error: --seed-start, --trials and --train-seed take whole numbers" >&2; exit 2 ;; esac
 case "$operator" in scripted|human|gesture) ;; *) echo "table1: error: --operator $operator: scripted, human or gesture" >&2; exit 2 ;; esac
+# The binary: its describe string is recorded in every cell; a modified tree's is refused.
+dq_version=$("$DQ" --version | head -1)
+case "$dq_version" in
+  *-dirty\)) if [ "$allow_dirty" = 0 ]; then
+      echo "table1: error: $DQ: '$dq_version' was built from a modified tree (commit and build, or --allow-dirty)" >&2; exit 2
+    fi ;;
+esac
 # The cell's task key: the task, or <task>-human / <task>-gesture for another operator.
 key_of() { if [ "$operator" = scripted ]; then echo "$1"; else echo "$1-$operator"; fi; }
 
@@ -106,8 +125,9 @@ prepare_task() {
 }
 
 run_cell() {
-  local t="$1" s="$2" k; k=$(key_of "$1")
-  local d="$work/$k" cell="$results/$k/$2"
+  local t="$1" s="$2" ts="${3:-$train_seed}" k; k=$(key_of "$1")
+  local d="$work/$k" cell="$results/$k/$2" seed_sets=() run_suffix=""
+  if [ -n "$ts" ]; then cell="$cell/seed_$ts"; seed_sets=(--set "train.seed=$ts"); run_suffix="-seed_$ts"; fi
   if [ -f "$cell/results.md" ]; then echo "== [$t/$s] done already ($cell)"; return 0; fi
   prepare_task "$t"
   local data="$d/data" quant="$d/quant" hand="$s" name
@@ -119,7 +139,7 @@ run_cell() {
     code_vq) name="DQ-RISE-VQ-order"; data="$d/data_vq"; quant="$d/quant_vq"; hand=code ;;  # the table says "w/o re-index"
     *) echo "table1: error: unknown scheme '$s'" >&2; exit 2 ;;
   esac
-  local run="$d/runs/$s" quant_args=()
+  local run="$d/runs/$s$run_suffix" quant_args=()
   case "$hand" in code|classify) quant_args=(--quant "$quant") ;; esac
   local t0; t0=$(now)
   if [ -d "$run/checkpoints" ] && [ -n "$(ls "$run/checkpoints" 2>/dev/null)" ] && [ ! -f "$run/done" ]; then
@@ -128,7 +148,7 @@ run_cell() {
   elif [ ! -f "$run/done" ]; then
     echo "== [$t/$s] train ($name, --config sim)"
     rm -rf "$run"
-    "$DQ" train --data "$data" "${quant_args[@]}" --hand "$hand" --config sim --out "$run" "${sets[@]}"
+    "$DQ" train --data "$data" "${quant_args[@]}" --hand "$hand" --config sim --out "$run" "${seed_sets[@]}" "${sets[@]}"
   fi
   touch "$run/done"
   local t1; t1=$(now)
@@ -173,21 +193,32 @@ dirty = describe.endswith("-dirty")
 rev = describe[:-len("-dirty")] if dirty else describe
 commit = subprocess.run(["git", "rev-parse", "--verify", "-q", rev + "^{commit}"], capture_output=True, text=True).stdout.strip() or rev or None
 cell = {"task": "$t", "scheme": "$s", "operator": "$operator", "name": "$name", "trials": $trials, "eval_seed_start": $seed_start,
-        "demo_seeds": "0-49", "quantizer_seed": 0, "train_seed": 233, "config": "sim",
-        "overrides": "${sets[*]:-}".split(), "commit": commit, "tree_dirty": dirty, "dq_version": binary[0] if binary else None,
+        "demo_seeds": "0-49", "quantizer_seed": 0, "train_seed": json.load(open("$run/train_config.json"))["config"]["train"]["seed"], "config": "sim",
+        "overrides": "${seed_sets[*]:-} ${sets[*]:-}".split(), "commit": commit,
+        "binary_sha256": __import__("hashlib").sha256(open(__import__("shutil").which("$DQ") or "$DQ", "rb").read()).hexdigest(), "tree_dirty": dirty, "dq_version": binary[0] if binary else None,
         "seconds": {"collect": sec("$d/collect_seconds"), "quantize": sec("$d/quantize_seconds"),
                     "train": $((t1 - t0)), "evaluate": $((t2 - t1))},
         "machine": {"host": platform.node(), "cpus": os.cpu_count(), "cpu": cpu_model(), "avx512": "avx512f" in cpu_flags(),
                     "threads": os.environ.get("DQ_THREADS") or "all cores"},
-        "command": "scripts/table1.sh --task $t --scheme $s" + (" --operator $operator" if "$operator" != "scripted" else "")}
+        "command": "scripts/table1.sh --task $t --scheme $s" + (" --operator $operator" if "$operator" != "scripted" else "")
+                   + (" --train-seed $ts" if "$ts" else "") + (" --seed-start $seed_start --trials $trials" if $seed_start != 100000 or $trials != 20 else "")}
 json.dump(cell, open(sys.argv[1], "w"), indent=2)
 PY
   echo "== [$t/$s] $(sed -n 5p "$cell/results.md")"
 }
 
 if [ "$all" = 1 ]; then
-  for t in pick_place open_jar; do
-    for s in code raw classify separate code_vq; do run_cell "$t" "$s"; done
+  # Issue 28's protocol: test placements only, seed by seed.
+  seed_start=300000 trials=50
+  for ts in 233 234 235; do
+    for t in pick_place open_jar; do
+      for s in code raw separate classify code_vq; do run_cell "$t" "$s" "$ts"; done
+    done
+    if [ "$ts" = 233 ]; then
+      for t in open_oven pour toast_bread; do
+        for s in code raw separate; do run_cell "$t" "$s" "$ts"; done
+      done
+    fi
   done
 else
   [ -n "$task" ] && [ -n "$scheme" ] || { echo "table1: error: --task and --scheme (or --all / --assemble) are required" >&2; exit 2; }
