@@ -51,7 +51,7 @@ struct Opts {
   // reproducible rollouts. --realtime / --no-realtime override the pacing (default: on iff async).
   std::string inference = "async";
   bool realtime = false, no_realtime = false;
-  double act_k = 0.01, hato_tau = 0.5, watchdog = 10;
+  double act_k = 0.01, hato_tau = 0.5, watchdog = 10, heartbeat = hw::kDefaultHeartbeatS;
   bool no_egl = false;
 };
 
@@ -403,6 +403,7 @@ int run_deploy(const Opts& o_in) {
   lc.hato_tau = o.hato_tau;
   lc.max_steps = o.steps;
   lc.watchdog_s = o.watchdog;
+  lc.heartbeat_s = o.heartbeat;
   apply_safety(o.safety, &lc.safety);
   lc.seed = o.seed;
   if (mode == deploy::InferenceMode::kSync && realtime && !real)
@@ -499,7 +500,8 @@ CommandSpec spec() {
           "rotation sub-steps of at most pi/16) -> arm TCP + hand command (code: nearest code's hand state;\n"
           "classify: argmax code; raw/separate: joints). Prints per-stage latency (median/p99/max) and\n"
           "every missed deadline. Ctrl-C / SIGTERM stop the arm safely; a watchdog stops it if inference\n"
-          "stalls. --record DATASET saves the rollout as an episode. --replay EPISODE feeds a recorded\n"
+          "stalls, the heartbeat if a tick blocks (--heartbeat). --record DATASET saves the rollout as an\n"
+          "episode. --replay EPISODE feeds a recorded\n"
           "episode's observations to the policy and reports the error against its recorded actions;\n"
           "--replay DATASET does so for every episode (or a split's part: --split NAME --part train|val)\n"
           "and prints a table per episode with the mean over all actions. --oracle EPISODE sends a simulated\n"
@@ -542,6 +544,10 @@ CommandSpec spec() {
             app.add_option("--act-k", o->act_k, "act mode weight decay k")->capture_default_str();
             app.add_option("--hato-tau", o->hato_tau, "hato mode decay tau")->capture_default_str();
             app.add_option("--watchdog", o->watchdog, "Seconds of stalled inference before a safe stop")->capture_default_str();
+            app.add_option("--heartbeat", o->heartbeat,
+                           "Seconds without a control tick (outside inference) before a safe stop; 0: off")
+                ->capture_default_str()
+                ->check(CLI::Range(0.0, 60.0));
             app.add_option("--record", o->record, "Dataset directory to record the rollout into");
             app.add_option("--replay", o->replay, "Episode or dataset to replay offline instead of running a backend");
             app.add_option("--split", o->split, "With --replay DATASET: the split (dq data split --name; default: default)");

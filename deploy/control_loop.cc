@@ -347,6 +347,9 @@ std::string LoopReport::stop_reason() const {
     case StopReason::kTaskOver: return "task over";
     case StopReason::kSignal: return "stop requested (signal)";
     case StopReason::kWatchdog: return fmt::format("watchdog: inference stalled > {:.1f} s", watchdog_s);
+    case StopReason::kHeartbeat:
+      return fmt::format("heartbeat: no control tick for {:.1f} s (limit {:.1f} s); the arm was stopped", stalled_s,
+                         heartbeat_s);
   }
   return "?";
 }
@@ -418,11 +421,13 @@ class Loop {
       : backend_(backend), policy_(policy), cfg_(cfg), recorder_(recorder), async_(cfg.inference == InferenceMode::kAsync),
         meta_(backend.describe()), dim_(policy.ensemble_dim()), H_(policy.horizon()),
         ens_(cfg.ensemble, dim_, H_, (H_ + cfg.replan_every - 1) / cfg.replan_every + 1, cfg.act_k, cfg.hato_tau),
-        safety_(cfg.safety, meta_.control_rate_hz), rng_(cfg.seed), dog_(backend, cfg.watchdog_s) {
+        safety_(cfg.safety, meta_.control_rate_hz), rng_(cfg.seed), dog_(backend, cfg.watchdog_s),
+        beat_(backend, cfg.heartbeat_s) {
     check_ages_ = backend.image_age_limits(&age_limits_);
     rep_.period_ms = 1000.0 / meta_.control_rate_hz;
     rep_.inference_mode = cfg.inference;
     rep_.watchdog_s = cfg.watchdog_s;
+    rep_.heartbeat_s = cfg.heartbeat_s;
     const size_t max_steps = static_cast<size_t>(std::max(0, cfg.max_steps));
     for (auto* v : {&t_cap_, &t_cloud_, &t_inf_, &t_cmd_, &t_rec_, &t_tick_, &delays_}) v->reserve(max_steps + 1);
     n_points_.reserve(max_steps + 1);
@@ -450,6 +455,7 @@ class Loop {
   LoopReport run() {
     try {
       for (int t = 0; t < cfg_.max_steps; ++t) {
+        beat_.beat();
         if (cfg_.on_tick) cfg_.on_tick(t);
         if (should_stop()) break;
         const auto a = Clock::now();
@@ -510,6 +516,11 @@ class Loop {
       rep_.stop = StopReason::kWatchdog;
       return true;
     }
+    if (beat_.fired()) {  // the heartbeat's thread has stopped the arm
+      rep_.stop = StopReason::kHeartbeat;
+      rep_.stalled_s = beat_.stalled_s();
+      return true;
+    }
     if (async_ && worker_->failed(&failure_)) {
       backend_.safe_stop();
       return true;
@@ -565,10 +576,12 @@ class Loop {
       worker_->post(obs_.cloud, t);
       return;
     }
+    beat_.hold();  // the inference watchdog bounds this call
     dog_.begin();
     if (cfg_.before_inference) cfg_.before_inference();
     policy_.predict_chunk(obs_.cloud, t, rng_, &chunk_, &times);
     dog_.end();
+    beat_.beat();
     require_finite(chunk_, t);
     ens_.add(chunk_.values.data(), t);
     t_inf_.push_back(times.inference_ms);
@@ -650,6 +663,10 @@ class Loop {
       }
     }
     if (dog_.fired()) rep_.stop = StopReason::kWatchdog;
+    if (beat_.fired() && rep_.stop != StopReason::kHeartbeat) {  // fired during the last tick
+      rep_.stop = StopReason::kHeartbeat;
+      rep_.stalled_s = beat_.stalled_s();
+    }
     rep_.capture = stats(t_cap_);
     rep_.cloud = stats(t_cloud_);
     rep_.inference = stats(t_inf_);
@@ -691,6 +708,7 @@ class Loop {
   bool check_ages_ = false;
   int resume_t_ = 0;      // the tick the loop last resumed at: replans count from it
   Watchdog dog_;
+  hw::Heartbeat beat_;
   std::unique_ptr<InferenceWorker> worker_;     // after dog_: it uses the watchdog
   std::unique_ptr<RecorderThread> rec_thread_;
 };

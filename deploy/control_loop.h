@@ -9,8 +9,9 @@
 // limits at the backend's control rate, π/16 rotation sub-steps); send the
 // arm path and the hand command; advance the backend one period. Each stage's latency is logged
 // per tick; a tick longer than the control period is a missed deadline and is counted. SIGINT /
-// SIGTERM (request_stop()) and a watchdog (inference longer than watchdog_s) bring the arm to a
-// safe stop.
+// SIGTERM (request_stop()), a watchdog (inference longer than watchdog_s) and the control thread's
+// heartbeat (hw/heartbeat.h: no tick for heartbeat_s — the thread blocked elsewhere, e.g. on a
+// full recorder ring over a stalled disk) bring the arm to a safe stop.
 //
 // Inference modes (LoopConfig::inference):
 //   sync   the policy runs on the control thread at its replan ticks; the tick waits for it.
@@ -47,6 +48,7 @@
 #include "deploy/policy_runner.h"
 #include "deploy/safety.h"
 #include "hw/backend.h"
+#include "hw/heartbeat.h"
 
 namespace dq::deploy {
 
@@ -62,6 +64,9 @@ struct LoopConfig {
   SafetyConfig safety;
   int max_steps = 300;
   double watchdog_s = 10.0;  // inference stall that triggers a safe stop
+  // A tick that takes longer than this (outside sync inference, which watchdog_s bounds) stops the
+  // arm from the heartbeat's thread; the loop ends when the control thread runs again. <= 0: off.
+  double heartbeat_s = hw::kDefaultHeartbeatS;
   bool stop_when_task_over = true;
   uint64_t seed = 233;       // diffusion sampling
   // Observer: called on the control thread at the start of every tick (before the stop checks
@@ -89,7 +94,7 @@ struct CountStats {
 };
 
 // Why a loop ended (a failure throws instead).
-enum class StopReason { kMaxSteps, kTaskOver, kSignal, kWatchdog };
+enum class StopReason { kMaxSteps, kTaskOver, kSignal, kWatchdog, kHeartbeat };
 
 struct LoopReport {
   int steps = 0;
@@ -112,7 +117,8 @@ struct LoopReport {
   CountStats points, voxels;
   StopReason stop = StopReason::kMaxSteps;
   double watchdog_s = 0;          // the watchdog's limit (for the stop reason's text)
-  std::string stop_reason() const;  // "max steps", "task over", "stop requested (signal)", "watchdog: ..."
+  double heartbeat_s = 0, stalled_s = 0;  // the heartbeat's limit, and how long the control thread was silent
+  std::string stop_reason() const;  // "max steps", "task over", "stop requested (signal)", "watchdog: ...", "heartbeat: ..."
   std::vector<episode::Phase> phases;
   std::vector<int> codes;  // executed hand code per tick (code / classify schemes; -1 otherwise)
   nlohmann::json to_json() const;
@@ -126,7 +132,7 @@ bool stop_requested();  // whether request_stop() (or a signal) asked since the 
 // Installs SIGINT/SIGTERM handlers that call request_stop().
 void install_signal_handlers();
 
-// Runs until max_steps, task over (sim), a stop request or the watchdog. If `recorder` is set,
+// Runs until max_steps, task over (sim), a stop request, the watchdog or the heartbeat. If `recorder` is set,
 // every tick is appended to it as a frame (images, measured state, sent commands).
 LoopReport run_loop(hw::Backend& backend, ActionSource& policy, const LoopConfig& cfg, episode::Writer* recorder = nullptr);
 

@@ -1,5 +1,8 @@
 #include "core/config.h"
 
+#include <cerrno>
+#include <cstdlib>
+
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
@@ -83,14 +86,19 @@ json to_json(const YAML::Node& n, Budget& budget, int depth) {
     if (s == "true" || s == "True") return true;
     if (s == "false" || s == "False") return false;
     if (s == "null" || s == "~") return nullptr;
-    try {
-      size_t pos = 0;
-      long long i = std::stoll(s, &pos);
-      if (pos == s.size()) return i;
-      double d = std::stod(s, &pos);
-      if (pos == s.size()) return d;
-    } catch (...) {
-    }
+    // std::stoll then std::stod, without their exceptions (a thrown invalid_argument per word made
+    // a document at the alias bound take seconds): no digits or out of range -> the text itself.
+    const char* c = s.c_str();
+    const char* const end = c + s.size();
+    char* stop = nullptr;
+    errno = 0;
+    const long long i = std::strtoll(c, &stop, 10);
+    if (stop == c || errno == ERANGE) return s;
+    if (stop == end) return i;
+    errno = 0;
+    const double d = std::strtod(c, &stop);
+    if (stop == c || errno == ERANGE) return s;
+    if (stop == end) return d;
     return s;
   }
   return nullptr;

@@ -2,14 +2,15 @@
 # MuJoCo cell (lib/sim); real drivers plug in behind the same interface. The ROHand driver
 # (rohand.h, libmodbus), the gForce glove (glove.h), their pseudo-terminal emulators and the rig file
 # with its device check (rig.h), VR teleop (xr_teleop.h, xr_server.h, dead_man.h), the SpaceMouse
-# (spacemouse.h, libspnav; arm_input.h puts both behind one input) and hand-tracking retargeting
+# (spacemouse.h, libspnav; arm_input.h puts both behind one input), the control thread's heartbeat
+# (heartbeat.h) and hand-tracking retargeting
 # (hand_retarget.h, NLopt), the arm (arm.h: an emulated arm) and cameras (camera.h: episode
 # playback; RealSense through librealsense2 when CMake finds it — realsense_camera.cc, compiled
 # only then), the Flexiv arm through the Flexiv RDK 1.x when CMake finds it (flexiv_arm.cc), and
 # the real backend composing them (backend.h) are here.
 add_library(dq_hw backend.cc sim_backend.cc rohand.cc rohand_emulator.cc modbus_rtu.cc glove.cc glove_emulator.cc rig.cc xr_teleop.cc xr_server.cc hand_retarget.cc dead_man.cc arm_input.cc
   spacemouse.cc spacemouse_emulator.cc
-  arm.cc camera.cc real_backend.cc teleop_session.cc)
+  arm.cc camera.cc real_backend.cc teleop_session.cc heartbeat.cc)
 target_include_directories(dq_hw PUBLIC ${PROJECT_SOURCE_DIR}/lib ${PROJECT_SOURCE_DIR})
 target_link_libraries(dq_hw PUBLIC dq_core dq_episode dq_sim PRIVATE dq::modbus dq::spnav Threads::Threads Boost::headers NLopt::nlopt)
 if(realsense2_FOUND)

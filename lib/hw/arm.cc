@@ -2,9 +2,12 @@
 #include "hw/arm.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "core/error.h"
 #if DQ_HAVE_FLEXIV_RDK
@@ -31,6 +34,21 @@ EmulatedArm::EmulatedArm(const EmulatedArmOptions& opt) : opt_(opt) {
   target_p_ = p_;
   target_q_ = q_;
   last_ = clock::now();
+  if (!opt.log.empty()) {
+    log_ = std::fopen(opt.log.c_str(), "a");
+    if (!log_) throw Error(opt.log, fmt::format("the emulated arm cannot open its log: {}", std::strerror(errno)));
+  }
+}
+
+EmulatedArm::~EmulatedArm() {
+  if (log_) std::fclose(log_);
+}
+
+void EmulatedArm::log(const std::string& line) {
+  if (!log_) return;
+  const double t = std::chrono::duration<double>(clock::now().time_since_epoch()).count();
+  std::fprintf(log_, "{\"t\": %.6f, %s}\n", t, line.c_str());
+  std::fflush(log_);
 }
 
 void EmulatedArm::check_fault() const {
@@ -79,9 +97,18 @@ void EmulatedArm::move_to(const std::array<double, 7>& tcp) {
   std::lock_guard<std::mutex> l(mu_);
   check_fault();
   integrate();
+  const bool finite = std::all_of(tcp.begin(), tcp.end(), [](double v) { return std::isfinite(v); });
+  if (log_ && finite) {
+    const Eigen::Vector3d p(tcp[0], tcp[1], tcp[2]);
+    const bool out = p != p.cwiseMax(opt_.box_min).cwiseMin(opt_.box_max);
+    log(fmt::format("\"move\": [{:.9g}]{}{}", fmt::join(tcp, ", "), out ? ", \"clamped\": true" : "",
+                    stopped_ ? ", \"ignored\": true" : ""));
+  }
   if (stopped_) return;
-  for (double v : tcp)
-    if (!std::isfinite(v)) throw Error("arm", "a non-finite TCP target was refused");
+  if (!finite) {
+    log("\"refused\": \"non-finite\"");
+    throw Error("arm", "a non-finite TCP target was refused");
+  }
   Eigen::Vector3d p(tcp[0], tcp[1], tcp[2]);
   const Eigen::Vector3d c = p.cwiseMax(opt_.box_min).cwiseMin(opt_.box_max);
   if (c != p) ++clamped_;
@@ -96,11 +123,13 @@ void EmulatedArm::stop() {
   target_p_ = p_;
   target_q_ = q_;
   stopped_ = true;
+  log("\"stop\": true");
 }
 
 void EmulatedArm::resume() {
   std::lock_guard<std::mutex> l(mu_);
   stopped_ = false;
+  log("\"resume\": true");
 }
 
 void EmulatedArm::inject_fault(const std::string& what) {
@@ -115,7 +144,11 @@ std::array<double, 7> EmulatedArm::target() const {
 }
 
 std::unique_ptr<Arm> make_arm(const DeviceSpec& spec, const std::string& rig_path) {
-  if (spec.driver == "emulated") return std::make_unique<EmulatedArm>();
+  if (spec.driver == "emulated") {
+    EmulatedArmOptions o;
+    o.log = spec.log;
+    return std::make_unique<EmulatedArm>(o);
+  }
   if (spec.driver == "flexiv") {
 #if DQ_HAVE_FLEXIV_RDK
     return internal::make_flexiv_arm(spec, rig_path);

@@ -15,6 +15,11 @@
 // real arm does, without a thread. stop() holds the current pose and ignores later targets until
 // resume(). inject_fault() makes every later call throw, as a driver does when the robot reports
 // a fault or the link drops. It has no joint kinematics (joints() is empty; Meta::arm_dof 0).
+// With a log file (rig.yaml `arm: {driver: emulated, log: arm.jsonl}`) it appends one JSON line per
+// command as it receives it — {"t": s, "move": [x y z qw qx qy qz]} (with "clamped": true when it
+// fell outside the workspace box, "ignored": true after a stop), {"t": s, "refused": "..."},
+// {"t": s, "stop": true}, {"t": s, "resume": true} — flushed per line, t on the steady clock
+// (as xr_clock_s()): what a real arm would have been told, read by the fault-injection tests.
 //
 // Threading: one thread drives an Arm, except stop(), which any thread may call.
 // Allocation: read() into a caller's state and move_to() allocate nothing.
@@ -22,6 +27,7 @@
 #include <array>
 #include <atomic>
 #include <chrono>
+#include <cstdio>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -60,11 +66,15 @@ struct EmulatedArmOptions {
   double max_speed = 0.5;             // m/s
   double max_angular_speed = 2.0;     // rad/s
   Eigen::Vector3d box_min{0.2, -0.5, 0.0}, box_max{0.9, 0.5, 0.7};  // workspace (base frame, m)
+  std::string log;  // append every command here, one JSON line each (empty: none)
 };
 
 class EmulatedArm : public Arm {
  public:
   explicit EmulatedArm(const EmulatedArmOptions& opt = {});
+  ~EmulatedArm() override;
+  EmulatedArm(const EmulatedArm&) = delete;
+  EmulatedArm& operator=(const EmulatedArm&) = delete;
   std::string driver() const override { return "emulated"; }
   std::string model() const override { return "emulated_arm"; }
   int dof() const override { return 0; }
@@ -83,7 +93,9 @@ class EmulatedArm : public Arm {
   using clock = std::chrono::steady_clock;
   void integrate();  // up to now, in 1 ms steps (mu_ held)
   void check_fault() const;
+  void log(const std::string& line);  // mu_ held
   EmulatedArmOptions opt_;
+  std::FILE* log_ = nullptr;
   mutable std::mutex mu_;
   Eigen::Vector3d p_, target_p_;
   Eigen::Quaterniond q_, target_q_;

@@ -52,6 +52,8 @@ void check_input_frame(const std::string& where, const std::string& what, const 
   if (!d.base_R.empty() && !input) throw Error(where, fmt::format("{}: 'base_R' is for the arm inputs (vr, spacemouse)", what));
   if (d.scale != 1 && what != "vr") throw Error(where, fmt::format("{}: 'scale' is for vr", what));
   if (!d.hosts.empty() && what != "vr") throw Error(where, fmt::format("{}: 'hosts' is for vr", what));
+  if (!d.log.empty() && !(what == "arm" && d.driver == "emulated"))
+    throw Error(where, fmt::format("{}: 'log' is for the emulated arm", what));
   for (const auto& h : d.hosts)
     if (h.empty() || h.size() > 253 ||
         !std::all_of(h.begin(), h.end(), [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-'; }))

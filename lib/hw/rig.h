@@ -6,7 +6,8 @@
 //   control_hz: 10
 //   sim: {width: 640, height: 480, wrist: true}          # sim backend's cameras (all optional)
 //   arm: {driver: flexiv, serial: Rizon4-062077}          # real devices: any of these may be absent
-//                                                         # (driver: emulated — arm.h — without an arm)
+//                                                         # (driver: emulated — arm.h — without an arm;
+//                                                         #  log: FILE, every command it gets as JSON lines)
 //   hand: {driver: rohand, port: /dev/ttyUSB0, node: 2}
 //   glove: {driver: gforce, port: /dev/ttyACM0}
 //   vr: {driver: webxr, port: 8443}  # optional: base_R (the controller's frame in the base, 9
@@ -59,6 +60,9 @@ struct DeviceSpec {
   // vr: host names the page may be reached by besides localhost and 127.0.0.1 (the Host header
   // of every request is checked against them: a DNS-rebinding page is refused).
   std::vector<std::string> hosts;
+  // arm (emulated): a file the arm appends every target, refusal and stop to, one JSON line each,
+  // as it receives them (what a real arm would have been told; the fault-injection tests read it).
+  std::string log;
 };
 template <class F>
 void fields(DeviceSpec& d, F&& f) {
@@ -71,6 +75,7 @@ void fields(DeviceSpec& d, F&& f) {
   f("base_R", d.base_R);
   f("scale", d.scale);
   f("hosts", d.hosts);
+  f("log", d.log);
 }
 
 struct CameraSpec {

@@ -2,6 +2,11 @@
 #include "hw/spacemouse.h"
 
 #include <spnav.h>
+// spnav.h includes Xlib, whose `#define Success 0` breaks Eigen::ComputationInfo's Success in the
+// Eigen headers below (clang refuses it: scripts/fuzz.sh rig); nothing here uses Xlib's.
+#ifdef Success
+#undef Success
+#endif
 #include <sys/socket.h>
 
 #include <algorithm>

@@ -27,7 +27,7 @@ Eigen::Matrix3d rotation_of(const std::array<double, 7>& tcp) {
 class Session {
  public:
   Session(Backend& b, ArmInput& arm, const HandInput& hand, const TeleopOptions& o)
-      : b_(b), arm_(arm), hand_(hand), o_(o), meta_(b.describe()) {
+      : b_(b), arm_(arm), hand_(hand), o_(o), meta_(b.describe()), beat_(b, o.heartbeat_s) {
     if (o.task.empty()) throw Error("dq collect", "a teleoperated recording needs a task name");
     meta_.task = o.task;
     meta_.operator_name = o.operator_name;
@@ -51,6 +51,12 @@ class Session {
       b_.images_received(&seen_received_);
       for (;;) {
         const auto tick0 = std::chrono::steady_clock::now();
+        if (beat_.fired())  // the heartbeat's thread has stopped the arm
+          throw Error("control loop", fmt::format("no control tick for {:.1f} s (more than the {:.1f} s allowed: a "
+                                                  "stalled disk under the recorder, or a device call that blocked); "
+                                                  "the arm was stopped",
+                                                  beat_.stalled_s(), beat_.limit_s()));
+        beat_.beat();
         if (o_.stop_requested && o_.stop_requested()) {
           stop_on_request();
           break;
@@ -270,6 +276,7 @@ class Session {
   std::vector<double> ages_ms_;
   bool a_was_ = false, b_was_ = false;
   TeleopReport rep_;
+  Heartbeat beat_;  // last: its thread may stop the arm while the members above are in use
 };
 
 }  // namespace

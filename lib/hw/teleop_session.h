@@ -22,7 +22,9 @@
 // Each camera's rate during the episode (frames delivered per second) is extra.camera_hz, and the
 // status line shows the rates live.
 //
-// Faults: a VR stream lost for XrTeleopConfig::lost_s, a SpaceMouse unplugged or its daemon gone,
+// Faults: a control tick that does not come within TeleopOptions::heartbeat_s (the loop blocked,
+// e.g. in a frame's write to a stalled disk: the heartbeat's thread stops the arm at once, hw/heartbeat.h),
+// a VR stream lost for XrTeleopConfig::lost_s, a SpaceMouse unplugged or its daemon gone,
 // a glove that vanishes, a camera whose image nearest a state is older than its limit
 // (Backend::image_age_limits: a camera that stopped streaming), or a device error
 // from the backend stop the arm (Backend::safe_stop), close the episode being recorded as
@@ -38,6 +40,7 @@
 
 #include "hw/arm_input.h"
 #include "hw/backend.h"
+#include "hw/heartbeat.h"
 
 namespace dq::hw {
 
@@ -61,6 +64,7 @@ struct TeleopOptions {
   // "stop requested (signal)" — not an error.
   std::function<bool()> stop_requested;
   std::function<void(const std::string&)> status;   // a status line about once a second (may be empty)
+  double heartbeat_s = kDefaultHeartbeatS;  // longest tick before the arm is stopped (<= 0: off)
   nlohmann::json extra;    // added to each episode's meta.json extra (rig, calibration, ...)
 };
 

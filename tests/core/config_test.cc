@@ -54,6 +54,23 @@ TEST(Config, AliasExpansionIsBounded) {
   EXPECT_THROW(parse_yaml(deep, "deep.yaml"), Error);
 }
 
+// Scalars are typed as std::stoll then std::stod typed them (the parser no longer throws and
+// catches per word): whole numbers, then numbers strtod reads to the end (hex floats too), else
+// the text — including what overflows, underflows or has no leading digits.
+TEST(Config, ScalarsAreTypedAsBefore) {
+  const json j = parse_yaml(
+      "i: 12\nn: -7\nf: -1.5e300\ne: 1e5\nh: 0x1F\nbig: 123456789012345678901234567890\ntiny: 1e-400\n"
+      "dot: .5\nword: lol\nmixed: 12abc\ninf: inf\nhuge: 1e999\n",
+      "scalars.yaml");
+  EXPECT_TRUE(j["i"].is_number_integer() && j["i"].get<int64_t>() == 12);
+  EXPECT_EQ(j["n"].get<int64_t>(), -7);
+  EXPECT_TRUE(j["f"].is_number_float() && j["f"].get<double>() == -1.5e300);
+  EXPECT_TRUE(j["e"].is_number_float() && j["e"].get<double>() == 1e5);
+  EXPECT_TRUE(j["h"].is_number_float() && j["h"].get<double>() == 31.0);
+  for (const char* k : {"big", "tiny", "dot", "word", "mixed", "inf", "huge"}) EXPECT_TRUE(j[k].is_string()) << k;
+  EXPECT_EQ(j["big"].get<std::string>(), "123456789012345678901234567890");
+}
+
 // Found by the protocol fuzz harness (tests/fuzz/corpus/protocol/crash_invalid_utf8): a string that
 // is not UTF-8 was read into the JSON, and writing that JSON out later threw nlohmann's type_error
 // (dq eval writes the policy name into every trial file).

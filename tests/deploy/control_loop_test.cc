@@ -2,17 +2,21 @@
 // ROHand on a pseudo-terminal, playback cameras): every tick each camera's image age is checked
 // against the rig's limit, so a camera that goes silent stops the arm within the limit, in one
 // line naming it; the limit is the rig's max_image_age, by default three of the camera's frame
-// periods; a camera that keeps streaming never trips it.
+// periods; a camera that keeps streaming never trips it. A control thread that blocks between
+// ticks is stopped by the heartbeat; slow sync inference is not (the inference watchdog judges it).
 #include "deploy/control_loop.h"
 
 #include <gtest/gtest.h>
 
 #include <chrono>
 #include <cmath>
+#include <fstream>
 #include <string>
+#include <thread>
 
 #include <Eigen/Geometry>
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "core/error.h"
 #include "hw/backend.h"
@@ -53,13 +57,24 @@ struct SilentRig {
   testing::TempDir tmp{"loop"};
   std::filesystem::path ep = tmp / "ep_000000";
   hw::RoHandEmulator hand;
+  std::string arm_log = (tmp / "arm.jsonl").string();  // every command the emulated arm got
   std::string rig_yaml(bool loop, double max_age) {
-    return fmt::format("backend: real\ncontrol_hz: 20\narm: {{driver: emulated}}\nhand: {{driver: rohand, port: {}}}\n"
+    return fmt::format("backend: real\ncontrol_hz: 20\narm: {{driver: emulated, log: {}}}\nhand: {{driver: rohand, port: {}}}\n"
                        "cameras:\n  - {{name: cam0, driver: playback, source: {}, loop: {}{}}}\n",
-                       hand.port(), ep.string(), loop ? "true" : "false",
+                       arm_log, hand.port(), ep.string(), loop ? "true" : "false",
                        max_age > 0 ? fmt::format(", max_image_age: {}", max_age) : "");
   }
   SilentRig() { testing::write_synthetic_episode(ep, 6, 1); }
+  // The steady-clock times of the emulated arm's stops, from its log.
+  std::vector<double> stops() const {
+    std::vector<double> t;
+    std::ifstream in(arm_log);
+    for (std::string line; std::getline(in, line);) {
+      const auto j = nlohmann::json::parse(line);
+      if (j.contains("stop")) t.push_back(j["t"].get<double>());
+    }
+    return t;
+  }
   std::unique_ptr<hw::Backend> backend(bool loop, double max_age = 0) {
     hw::RealBackendOptions o;
     o.rig = hw::parse_rig(rig_yaml(loop, max_age), (tmp / "rig.yaml").string());
@@ -132,6 +147,73 @@ TEST(ControlLoop, AStreamingCameraRunsToTheEnd) {
   EXPECT_EQ(rep.steps, 24);
   EXPECT_FALSE(b->stopped());
   EXPECT_GT(src.calls, 0);
+}
+
+double steady_now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+// The control thread blocked outside inference (here in the tick observer; on a rig, a full
+// recorder ring over a stalled disk or a driver call that never returns) for 1.5 s against a 0.4 s
+// heartbeat: the heartbeat's thread stops the arm while the thread is still blocked — ~0.4 s into
+// the stall, as the arm's own log shows — and the loop ends saying so when it runs again. (Before
+// the heartbeat only inference was watched: the arm kept its last target unwatched.)
+TEST(ControlLoop, AControlThreadThatBlocksIsStoppedByTheHeartbeat) {
+  SilentRig rig;
+  auto b = rig.backend(/*loop=*/true);
+  HoldSource src;
+  LoopConfig lc;
+  lc.max_steps = 40;
+  lc.heartbeat_s = 0.4;
+  double stall_from = 0, stall_to = 0;
+  lc.on_tick = [&](int t) {
+    if (t != 8) return;
+    stall_from = steady_now();
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    stall_to = steady_now();
+  };
+  const LoopReport rep = run_loop(*b, src, lc);
+  EXPECT_EQ(rep.stop, StopReason::kHeartbeat) << rep.stop_reason();
+  EXPECT_EQ(rep.steps, 8);
+  EXPECT_NE(rep.stop_reason().find("heartbeat: no control tick for"), std::string::npos) << rep.stop_reason();
+  EXPECT_GT(rep.stalled_s, 0.4);
+  EXPECT_TRUE(b->stopped());
+  const auto stops = rig.stops();
+  ASSERT_FALSE(stops.empty());
+  EXPECT_GT(stops.front(), stall_from + 0.4);
+  EXPECT_LT(stops.front(), stall_from + 1.0);  // 0.4 s and the 50 ms check, with a loaded machine's slack
+  EXPECT_LT(stops.front(), stall_to);          // while the control thread was still blocked
+}
+
+// Sync inference longer than the heartbeat's limit is the inference watchdog's to judge (it allows
+// 10 s here): the loop runs to its end; and with the heartbeat off (0) so does a blocked tick.
+TEST(ControlLoop, SlowSyncInferenceAndAnOffHeartbeatDoNotStopTheArm) {
+  SilentRig rig;
+  {
+    auto b = rig.backend(/*loop=*/true);
+    HoldSource src;
+    LoopConfig lc;
+    lc.max_steps = 8;
+    lc.heartbeat_s = 0.3;
+    lc.before_inference = [] { std::this_thread::sleep_for(std::chrono::milliseconds(600)); };
+    lc.replan_every = 4;  // two policy calls
+    const LoopReport rep = run_loop(*b, src, lc);
+    EXPECT_EQ(rep.steps, 8) << rep.stop_reason();
+    EXPECT_EQ(src.calls, 2);
+    EXPECT_EQ(rep.stop, StopReason::kMaxSteps);
+    EXPECT_FALSE(b->stopped());
+  }
+  {
+    auto b = rig.backend(/*loop=*/true);
+    HoldSource src;
+    LoopConfig lc;
+    lc.max_steps = 6;
+    lc.heartbeat_s = 0;
+    lc.on_tick = [](int t) {
+      if (t == 2) std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    };
+    const LoopReport rep = run_loop(*b, src, lc);
+    EXPECT_EQ(rep.steps, 6) << rep.stop_reason();
+    EXPECT_FALSE(b->stopped());
+  }
 }
 
 // A backend without cameras at a given control rate that keeps each tick's last commanded pose.
