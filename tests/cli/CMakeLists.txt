@@ -18,3 +18,7 @@ target_sources(test_cli_rig_eval PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run
 # dq seal on an older run folder; dq export refusing an unsealed or changed run.json.
 dq_add_test(cli seal LIBS dq_cli)
 target_sources(test_cli_seal PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+# The rig's fault-injection suite (issue 29): prints the outcome table ($DQ_FAULT_TABLE: also a file).
+dq_add_test(cli rig_faults LIBS dq_cli dq_hw COST 60)
+target_sources(test_cli_rig_faults PRIVATE ${PROJECT_SOURCE_DIR}/tests/testing/run_dq.cc)
+target_link_libraries(test_cli_rig_faults PRIVATE Boost::headers ${CMAKE_DL_LIBS})
