@@ -14,6 +14,7 @@
 #include "core/log.h"
 #include "core/provenance.h"
 #include "core/run_seal.h"
+#include "policy/run_manifest.h"
 #include "data_formats/safetensors.h"
 #include "deploy/policy_runner.h"
 #include "policy/policy.h"
@@ -43,8 +44,8 @@ int run_export(const Opts& o) {
   if (stdfs::exists(out) && !stdfs::is_empty(out) && !o.force)
     throw Error(out.string(), "output folder exists and is not empty (use --force to replace it)");
   deploy::PolicyRunner check(src.string());  // the source loads (seal, hashes, quantizer, config)
-  json run = read_sealed_run(src);
-  const stdfs::path weights = src / run.value("weights", "policy.safetensors");
+  policy::RunManifest run = policy::read_run_manifest(src.string());
+  const stdfs::path weights = src / run.weights;
   if (o.force && stdfs::exists(out)) stdfs::remove_all(out);
   fs::make_dirs(out);
   // Weights: copied, or every F32 tensor rounded to F16 (the loader widens it back).
@@ -58,17 +59,16 @@ int run_export(const Opts& o) {
   const stdfs::path w = out / "policy.safetensors";
   safetensors::save(w.string(), f);
   fs::atomic_write(out / "policy.json", fs::read_file(policy::config_path_for(weights.string())));
-  run["weights"] = "policy.safetensors";
-  run["weights_sha256"] = sha256_file(w.string());
-  run["weights_dtype"] = o.half ? "F16" : "F32";
-  if (run.contains("quant_copy")) {
-    const stdfs::path q = src / run["quant_copy"].get<std::string>() / "reindex.json";
+  run.weights = "policy.safetensors";
+  run.weights_sha256 = sha256_file(w.string());
+  run.weights_dtype = o.half ? "F16" : "F32";
+  if (run.quant_copy) {
+    const stdfs::path q = src / *run.quant_copy / "reindex.json";
     fs::make_dirs(out / "quant");
     fs::atomic_write(out / "quant" / "reindex.json", fs::read_file(q));
-    run["quant_copy"] = "quant";
+    run.quant_copy = "quant";
   }
-  seal_run(&run, (out / "run.json").string());  // the new weights' hash, sealed again
-  fs::atomic_write(out / "run.json", run.dump(2) + "\n");
+  policy::write_run_manifest(out.string(), run);  // the new weights' hash, sealed again
   // The training's record, where the run has it.
   for (const auto& [name, as] : std::vector<std::pair<std::string, std::string>>{
            {"train_config.json", "train_config.json"}, {"loss.csv", "loss.csv"}, {"timing.csv", "timing.csv"},

@@ -13,6 +13,7 @@
 #include "core/geometry.h"
 #include "core/hash.h"
 #include "core/run_seal.h"
+#include "policy/run_manifest.h"
 #include "perception/voxel.h"
 
 namespace dq::deploy {
@@ -23,27 +24,22 @@ using policy::HandScheme;
 
 PolicyRunner::PolicyRunner(const std::string& run_dir) {
   const stdfs::path rj = stdfs::path(run_dir) / "run.json";
-  // run.json's seal and the weights' hash (core/run_seal.h): a changed run.json (its
-  // normalisation, crop, cameras, limits) or damaged / replaced weights are refused here.
-  const json run = read_sealed_run(run_dir);
-  const stdfs::path weights = stdfs::path(run_dir) / run.value("weights", "policy.safetensors");
-  action_source_ = run.value("action_source", "command");
+  // run.json's seal and the weights' hash (core/run_seal.h), then its fields (policy/run_manifest.h):
+  // a changed run.json (its normalisation, crop, cameras, limits), damaged or replaced weights, an
+  // unknown field or value are refused here.
+  const policy::RunManifest run = policy::read_run_manifest(run_dir);
+  const stdfs::path weights = stdfs::path(run_dir) / run.weights;
+  action_target_ = run.action_source;
   policy_ = policy::Policy::load(weights.string());
   for (const auto& [name, p] : policy_->named_parameters())
     for (int64_t i = 0; i < p.numel(); ++i)
       if (!std::isfinite(p.value()[i])) throw Error(weights.string(), "policy weight '" + name + "' is not finite");
   policy_->eval();
   policy_->prepare_inference();  // half-precision UNet weights for batch-1 inference
-  try {
-    norm_ = policy::Normalization::from_json(run.at("normalization"), rj.string());
-    cloud_ = perception::CloudConfig::from_json(run.at("cloud"), rj.string());
-    if (run.contains("deploy")) config_table::from_json(run["deploy"], deploy_, rj.string(), "deploy.");
-    if (run.contains("cameras"))
-      for (size_t i = 0; i < run["cameras"].size(); ++i)
-        cameras_.push_back(episode::camera_from_json(run["cameras"][i], rj.string() + fmt::format(": cameras[{}]", i)));
-  } catch (const json::exception& e) {
-    throw Error(rj.string(), e.what());
-  }
+  norm_ = run.normalization;
+  cloud_ = run.cloud;
+  deploy_ = run.deploy;
+  cameras_ = run.cameras;
   if (deploy_.replan_every < 1 || deploy_.replan_every > horizon())
     throw Error(rj.string(), fmt::format("deploy.replan_every {} outside [1, {}]", deploy_.replan_every, horizon()));
   try {
@@ -51,8 +47,7 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
   } catch (const UsageError& e) {
     throw Error(rj.string(), std::string("deploy.inference_steps: ") + e.what());
   }
-  if (policy::hand_scheme_name(scheme()) != run.value("hand", std::string()))
-    throw Error(rj.string(), "run.json's hand scheme does not match the policy's config");
+  if (scheme() != run.hand) throw Error(rj.string(), "run.json's hand scheme does not match the policy's config");
   if (!policy::uses_codes(scheme()) && norm_.hand_dim() != config().hand_dim)
     throw Error(rj.string(), fmt::format("normalisation has {} hand values, the policy {}", norm_.hand_dim(),
                                          config().hand_dim));
@@ -62,13 +57,11 @@ PolicyRunner::PolicyRunner(const std::string& run_dir) {
   if (policy::uses_codes(scheme())) {
     // A run keeps its own copy of the quantizer's re-index (quant_copy, relative to the run
     // folder), so it deploys from anywhere; older runs name the quantizer folder as typed.
-    stdfs::path q;
-    if (run.contains("quant_copy")) q = stdfs::path(run_dir) / run["quant_copy"].get<std::string>();
-    else q = run.value("quant", "");
+    const stdfs::path q = run.quant_copy ? stdfs::path(run_dir) / *run.quant_copy : stdfs::path(run.quant);
     if (q.empty()) throw Error(rj.string(), "code schemes need the quantizer folder recorded in run.json");
     stdfs::path reindex = q / "reindex.json";
     if (!stdfs::exists(reindex)) throw Error(reindex.string(), "quantizer of this run not found (moved?)");
-    const std::string qwant = run.value("quant_reindex_sha256", "");
+    const std::string& qwant = run.quant_reindex_sha256;
     reindex_sha256_ = sha256_file(reindex.string());
     if (!qwant.empty() && reindex_sha256_ != qwant)
       throw Error(reindex.string(), "quantizer changed since the policy was trained (hash differs)");

@@ -60,9 +60,9 @@ class PolicyRunner : public ActionSource {
   // SHA-256 of the run's quantizer re-index (reindex.json; code / classify, else empty): hand
   // code labels written by dq reindex record the same hash when they come from this quantizer.
   const std::string& reindex_sha256() const { return reindex_sha256_; }
-  // What the run learnt to predict (run.json action_source: "command", or "state"; runs without
-  // it: "command"), from the sealed run.json this runner loaded.
-  const std::string& action_source() const { return action_source_; }
+  // What the run learnt to predict (run.json action_source, policy/codec.h's action target; runs
+  // without it: the commands), from the sealed run.json this runner loaded.
+  policy::ActionTarget action_target() const { return action_target_; }
 
   // Observation -> chunk. frames/infos as a backend delivers them.
   void predict(const std::vector<episode::CameraFrame>& frames, const std::vector<episode::CameraInfo>& infos,
@@ -98,7 +98,8 @@ class PolicyRunner : public ActionSource {
   std::unique_ptr<quant::HandCodebook> codebook_;
   std::vector<episode::CameraInfo> cameras_;
   DeployDefaults deploy_;
-  std::string reindex_sha256_, action_source_ = "command";
+  std::string reindex_sha256_;
+  policy::ActionTarget action_target_ = policy::ActionTarget::kCommand;
   int ensemble_dim_ = policy::kArmDim;
 };
 

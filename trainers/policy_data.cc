@@ -33,6 +33,7 @@ PolicyDataset PolicyDataset::open(const PolicyDataConfig& cfg) {
     for (const auto& e : ds.episodes()) names.push_back(e.name);
   PolicyDataset out;
   out.cfg_ = cfg;
+  out.target_ = cfg.action_source == "command" ? policy::ActionTarget::kCommand : policy::ActionTarget::kState;
   Sha256 fp;
   Progress prog("clouds", static_cast<int64_t>(names.size()), "episodes");
   int64_t built = 0;
@@ -110,10 +111,10 @@ Sample PolicyDataset::sample(size_t i) const {
   s.rot.resize(H);
   s.hand.resize(H, hand_dim_);
   for (int h = 0; h < H; ++h) {
-    // command: the actions commanded at f, f+1, ...; state: the poses reached at f+1, f+2, ...
-    int k = cfg_.action_source == "command" ? std::min(f + h, nf - 1) : std::min(f + 1 + h, nf - 1);
+    // The target rule (policy/codec.h): command, the actions commanded at f, f+1, ...; state, the poses reached at f+1, f+2, ...
+    const int k = static_cast<int>(policy::action_target_frame(target_, f, h, nf));
     const auto& fr = e.frames[k];
-    const auto& pose = cfg_.action_source == "command" ? fr.action_tcp : fr.tcp;
+    const auto& pose = policy::action_target_pose(target_, fr);
     s.pos.row(h) << pose[0], pose[1], pose[2];
     s.rot[h] = geom::quat_to_matrix({pose[3], pose[4], pose[5], pose[6]});
     const double* ha = e.hand_action(k);
@@ -132,7 +133,7 @@ Normalization PolicyDataset::compute_normalization(double margin) const {
   for (const auto& e : episodes_)
     for (size_t f = 0; f < e.frames.size(); ++f) {
       const auto& fr = e.frames[f];
-      const auto& pose = cfg_.action_source == "command" ? fr.action_tcp : fr.tcp;
+      const auto& pose = policy::action_target_pose(target_, fr);
       for (int k = 0; k < 3; ++k) {
         n.xyz_min[k] = std::min(n.xyz_min[k], pose[k]);
         n.xyz_max[k] = std::max(n.xyz_max[k], pose[k]);

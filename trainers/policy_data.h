@@ -100,6 +100,7 @@ class PolicyDataset {
     const double* hand_action(int k) const { return gripper.empty() ? frames[k].action_hand.data() : &gripper[k]; }
   };
   PolicyDataConfig cfg_;
+  policy::ActionTarget target_ = policy::ActionTarget::kCommand;  // cfg_.action_source, parsed once
   std::vector<Ep> episodes_;
   std::vector<std::pair<int, int>> index_;  // (episode, frame)
   int num_codes_ = 0;

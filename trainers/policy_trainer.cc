@@ -24,6 +24,7 @@
 #include "nn/checkpoint.h"
 #include "optim/optim.h"
 #include "policy/policy.h"
+#include "policy/run_manifest.h"
 #include "quant/reindex.h"
 #include "trainers/data_parallel.h"
 #include "trainers/plots.h"
@@ -253,46 +254,25 @@ void restore_checkpoint(const std::string& resume_ckpt, policy::Policy& model, c
     }
 }
 
-// What run.json records besides the weights: the contract deploy reads (policy/codec.h's
-// normalisation, the cloud, the cameras, the quantizer copy) and the deploy defaults.
-struct RunFacts {
-  const TrainOptions& opt;
-  const Normalization& norm;
-  const PolicyDataConfig& dc;
-  const json& cameras;
-  const std::string& quant_hash;
-  json deploy;
-};
-
-std::string run_json_text(const RunFacts& f, const std::string& weights, const std::string& weights_sha,
-                          const std::string& quant_copy) {
-  const TrainOptions& opt = f.opt;
-  json j = {{"schema", "dq.policy_run"},
-            {"hand", opt.hand},
-            {"normalization", f.norm.to_json()},
-            {"cloud", f.dc.cloud.to_json()},
-            {"cameras", f.cameras},
-            {"horizon", f.dc.horizon},
-            {"action_source", f.dc.action_source},
-            {"quant", opt.quant.empty() ? "" : stdfs::absolute(opt.quant).lexically_normal().string()},
-            {"quant_reindex_sha256", f.quant_hash},
-            {"task", opt.task},
-            {"weights", weights}};
-  if (!opt.quant.empty()) j["quant_copy"] = quant_copy;
-  j["deploy"] = f.deploy;
-  // Sealed with the weights' hash (core/run_seal.h); before the first weights exist, unsealed
-  // (deploy refuses it: the weights are missing).
-  if (!weights_sha.empty()) {
-    j["weights_sha256"] = weights_sha;
-    seal_run(&j);
+// run.json (policy/run_manifest.h) as this run writes it: the contract deploy reads (policy/codec.h's
+// normalisation, the cloud, the cameras, the quantizer), the deploy defaults, and the weights named
+// `weights` with their hash (sealed; before the first weights exist, unsealed: deploy refuses it).
+void write_run_json(const stdfs::path& dir, policy::RunManifest m, const std::string& weights, const std::string& weights_sha,
+                    const std::string& quant_copy) {
+  m.weights = weights;
+  if (!m.quant.empty()) m.quant_copy = quant_copy;
+  if (weights_sha.empty()) {
+    fs::atomic_write(dir / "run.json", policy::to_json(m).dump(2) + "\n");
+    return;
   }
-  return j.dump(2) + "\n";
+  m.weights_sha256 = weights_sha;
+  policy::write_run_manifest(dir.string(), std::move(m));
 }
 
 // Writes the deploy weights (the EMA when on; training continues from the raw weights) to
 // dir/<name>.safetensors and a run.json in dir that names them with their hash.
 void save_deploy(const stdfs::path& dir, const std::string& name, const std::string& quant_copy, policy::Policy& model,
-                 std::vector<ag::Var>& params, const optim::Ema* ema, const RunFacts& facts) {
+                 std::vector<ag::Var>& params, const optim::Ema* ema, const policy::RunManifest& manifest) {
   const stdfs::path path = dir / (name + ".safetensors");
   if (ema) {
     std::vector<Tensor> raw;
@@ -304,7 +284,7 @@ void save_deploy(const stdfs::path& dir, const std::string& name, const std::str
   } else {
     model.save(path.string());
   }
-  fs::atomic_write(dir / "run.json", run_json_text(facts, name + ".safetensors", sha256_file(path.string()), quant_copy));
+  write_run_json(dir, manifest, name + ".safetensors", sha256_file(path.string()), quant_copy);
 }
 
 // A checkpoint (weights, optimiser + EMA state, history) that --resume continues from and that
@@ -312,14 +292,14 @@ void save_deploy(const stdfs::path& dir, const std::string& name, const std::str
 // the run folder's own weights become the latest.
 void save_checkpoint(const stdfs::path& run, int epoch, int64_t step, const json& history, policy::Policy& model,
                      std::vector<ag::Var>& params, const optim::AdamW& adam, const optim::Ema* ema,
-                     const RunFacts& facts) {
+                     const policy::RunManifest& manifest) {
   stdfs::path ck = run / "checkpoints" / fmt::format("epoch_{:04d}", epoch);
   fs::make_dirs(ck);
   model.save((ck / "policy.safetensors").string());
   json meta = {{"epoch", epoch}, {"step", step}, {"history", history}, {"ema_updates", ema ? ema->updates() : 0}};
   save_state((ck / "state.safetensors").string(), adam, ema ? &ema->shadow() : nullptr, meta);
-  save_deploy(ck, "deploy", "../../quant", model, params, ema, facts);
-  save_deploy(run, "policy", "quant", model, params, ema, facts);
+  save_deploy(ck, "deploy", "../../quant", model, params, ema, manifest);
+  save_deploy(run, "policy", "quant", model, params, ema, manifest);
 }
 
 // Data parallelism across processes (trainers/data_parallel.h): each rank's share of a batch,
@@ -415,15 +395,14 @@ void write_new_run(const stdfs::path& run, const json& cfg, const TrainOptions& 
 
 // The cameras of the training data (those of its first episode that is trained on), recorded in
 // run.json so deployment renders at the training resolution.
-json training_cameras(const episode::Dataset& ds, const std::vector<std::string>& train_eps, bool successful_only) {
-  json cameras = json::array();
+std::vector<episode::CameraInfo> training_cameras(const episode::Dataset& ds, const std::vector<std::string>& train_eps,
+                                                  bool successful_only) {
   for (const auto& name : train_eps) {
     auto ep = episode::Episode::open(ds.dir() / name);
     if (ep.annotations().outcome != "success" && successful_only) continue;
-    for (const auto& c : ep.meta().cameras) cameras.push_back(episode::to_json(c));
-    break;
+    return ep.meta().cameras;
   }
-  return cameras;
+  return {};
 }
 
 // ---- one step, validation ----------------------------------------------------------------------
@@ -624,16 +603,24 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   // The run is self-contained for deployment: it keeps a copy of the quantizer's re-index
   // (quant/reindex.json) and the cameras of its training data; run.json is rewritten with the
   // weights' SHA-256 whenever the deploy weights are saved.
-  const json cameras = training_cameras(ds, train_eps, dc.successful_only);
+  policy::RunManifest manifest;  // its weights are added by each save
+  manifest.hand = scheme;
+  manifest.normalization = norm;
+  manifest.cloud = dc.cloud;
+  manifest.cameras = training_cameras(ds, train_eps, dc.successful_only);
+  manifest.horizon = dc.horizon;
+  manifest.action_source = policy::parse_action_target(dc.action_source, "data.action_source");
+  manifest.quant = opt.quant.empty() ? "" : stdfs::absolute(opt.quant).lexically_normal().string();
+  manifest.quant_reindex_sha256 = quant_hash;
+  manifest.task = opt.task;
+  manifest.deploy = tc.deploy;
   if (writer && !opt.quant.empty()) {
     fs::make_dirs(run / "quant");
     fs::atomic_write(run / "quant" / "reindex.json", fs::read_file(stdfs::path(opt.quant) / "reindex.json"));
   }
-  const RunFacts facts{opt, norm, dc, cameras, quant_hash, cfg.value("deploy", json::object())};
   if (writer) {
     const stdfs::path w = run / "policy.safetensors";
-    fs::atomic_write(run / "run.json",
-                     run_json_text(facts, "policy.safetensors", stdfs::exists(w) ? sha256_file(w.string()) : "", "quant"));
+    write_run_json(run, manifest, "policy.safetensors", stdfs::exists(w) ? sha256_file(w.string()) : "", "quant");
   }
 
   // Range checks: held-out actions outside the training range, clouds beyond the token cap.
@@ -749,7 +736,7 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     const bool stopping = opt.stop_after_epochs > 0 && summary.epochs_run >= opt.stop_after_epochs;
     if ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping) dp.check_ranks_agree(run, epoch);
     if (writer && ((epoch + 1) % save_every == 0 || epoch + 1 == epochs || stopping))
-      save_checkpoint(run, epoch, step, history, model, params, adam, ema.get(), facts);
+      save_checkpoint(run, epoch, step, history, model, params, adam, ema.get(), manifest);
     if (stopping) {
       if (epoch + 1 < epochs) log::info("stopping after {} epochs as asked; continue with --resume {}", summary.epochs_run, run.string());
       break;

@@ -5,7 +5,11 @@
 //   template <class F> void fields(T& t, F&& f) { f("lr", t.lr); f("betas", t.betas); ... }
 // A field whose type has its own table becomes a nested JSON object, a std::vector of such
 // types an array of objects, and a std::optional field is left out while unset (absent keys
-// leave it unset). Then
+// leave it unset). A type with its own JSON reader and writer joins a table through two functions
+// found by argument-dependent lookup (enums and types whose format predates the tables):
+//   nlohmann::json table_to_json(const V&);
+//   void table_from_json(const nlohmann::json&, V&, const std::string& where);  // throws dq::Error
+// and so does a std::vector of such types. Then
 //   config_table::to_json(t)               -> a JSON object of every field
 //   config_table::from_json(j, t, where)   -> reads the fields present in j (others keep their
 //                                         defaults); unknown keys and values of the wrong type
@@ -37,6 +41,15 @@ struct has_fields : std::false_type {};
 template <class T>
 struct has_fields<T, std::void_t<decltype(fields(std::declval<T&>(), std::declval<detail::Probe&>()))>> : std::true_type {};
 
+template <class V, class = void>
+struct has_codec : std::false_type {};
+template <class V>
+struct has_codec<V, std::void_t<decltype(table_to_json(std::declval<const V&>()))>> : std::true_type {};
+template <class V>
+struct is_codec_vector : std::false_type {};
+template <class V>
+struct is_codec_vector<std::vector<V>> : has_codec<V> {};
+
 template <class V>
 struct is_optional : std::false_type {};
 template <class V>
@@ -52,7 +65,13 @@ nlohmann::json to_json(const T& t);
 namespace detail {
 template <class V>
 nlohmann::json value_to_json(const V& v) {
-  if constexpr (has_fields<V>::value) {
+  if constexpr (has_codec<V>::value) {
+    return table_to_json(v);
+  } else if constexpr (is_codec_vector<V>::value) {
+    nlohmann::json a = nlohmann::json::array();
+    for (const auto& e : v) a.push_back(table_to_json(e));
+    return a;
+  } else if constexpr (has_fields<V>::value) {
     return to_json(v);
   } else if constexpr (is_table_vector<V>::value) {
     nlohmann::json a = nlohmann::json::array();
@@ -108,7 +127,16 @@ void from_json(const nlohmann::json& j, T& t, const std::string& where, const st
 namespace detail {
 template <class V>
 void value_from_json(const nlohmann::json& j, V& v, const std::string& where, const std::string& key) {
-  if constexpr (has_fields<V>::value) {
+  if constexpr (has_codec<V>::value) {
+    table_from_json(j, v, where);
+  } else if constexpr (is_codec_vector<V>::value) {
+    if (!j.is_array()) throw Error(where, fmt::format("'{}' must be a list", key));
+    v.clear();
+    for (size_t i = 0; i < j.size(); ++i) {
+      v.emplace_back();
+      table_from_json(j[i], v.back(), fmt::format("{}: {}[{}]", where, key, i));
+    }
+  } else if constexpr (has_fields<V>::value) {
     from_json(j, v, where, key + ".");
   } else if constexpr (is_table_vector<V>::value) {
     if (!j.is_array()) throw Error(where, fmt::format("'{}' must be a list", key));

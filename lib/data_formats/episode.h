@@ -261,6 +261,11 @@ class Dataset {
 // ---- JSON (the meta/annotation encodings, shared with the Python reader's view) ---------
 nlohmann::json to_json(const CameraInfo& c);
 CameraInfo camera_from_json(const nlohmann::json& j, const std::string& where);
+// CameraInfo inside a field table (core/config_table.h).
+inline nlohmann::json table_to_json(const CameraInfo& c) { return to_json(c); }
+inline void table_from_json(const nlohmann::json& j, CameraInfo& c, const std::string& where) {
+  c = camera_from_json(j, where);
+}
 nlohmann::json to_json(const Meta& m);
 Meta meta_from_json(const nlohmann::json& j, const std::string& where);
 nlohmann::json to_json(const Annotations& a);

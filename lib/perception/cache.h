@@ -24,6 +24,11 @@ struct CloudConfig {
   static CloudConfig from_json(const nlohmann::json& j, const std::string& where);
   std::string key() const;          // 12 hex digits of SHA-256 over to_json()
 };
+// CloudConfig inside a field table (core/config_table.h): its own reader and writer.
+inline nlohmann::json table_to_json(const CloudConfig& c) { return c.to_json(); }
+inline void table_from_json(const nlohmann::json& j, CloudConfig& c, const std::string& where) {
+  c = CloudConfig::from_json(j, where);
+}
 
 // The voxel-down-sampled cloud of every frame of one episode (points at voxel means).
 // The points stay in the cache's layout, rows of 7 floats (frame, x, y, z, r, g, b): a cache

@@ -117,4 +117,34 @@ void decode_prediction(const Prediction& p, const Normalization& n, HandScheme s
   }
 }
 
+ActionTarget parse_action_target(const std::string& s, const std::string& where) {
+  if (s == "command") return ActionTarget::kCommand;
+  if (s == "state") return ActionTarget::kState;
+  throw Error(where, "unknown action_source '" + s + "' (command | state)");
+}
+
+const char* action_target_name(ActionTarget t) { return t == ActionTarget::kCommand ? "command" : "state"; }
+
+namespace {
+std::string string_of(const json& j, const char* what, const std::string& where) {
+  if (!j.is_string()) throw Error(where, fmt::format("'{}' must be a string", what));
+  return j.get<std::string>();
+}
+}  // namespace
+
+json table_to_json(const HandScheme& h) { return hand_scheme_name(h); }
+void table_from_json(const json& j, HandScheme& h, const std::string& where) {
+  try {
+    h = parse_hand_scheme(string_of(j, "hand", where));
+  } catch (const UsageError& e) {
+    throw Error(where, e.what());
+  }
+}
+json table_to_json(const ActionTarget& t) { return action_target_name(t); }
+void table_from_json(const json& j, ActionTarget& t, const std::string& where) {
+  t = parse_action_target(string_of(j, "action_source", where), where);
+}
+json table_to_json(const Normalization& n) { return n.to_json(); }
+void table_from_json(const json& j, Normalization& n, const std::string& where) { n = Normalization::from_json(j, where); }
+
 }  // namespace dq::policy

@@ -17,13 +17,21 @@
 // probabilities (classify). Rounding a code to the nearest codebook entry happens at execution.
 // Normalization is computed by the trainer from its data, stored in run.json and read back by
 // deploy, so both ends scale with the same numbers.
+//
+// Action target (run.json action_source): what step h of the chunk observed at frame f is
+// trained to be — `command`, the TCP commanded at frame f + h (action_tcp); `state`, the TCP
+// measured at frame f + 1 + h (tcp: where the command of f + h took the arm) — clamped to the
+// episode's last frame. The hand target is that frame's hand action in both. Training
+// (trainers/policy_data.cc) and the replay evaluation (dq deploy --replay) read targets here.
 #pragma once
+#include <array>
 #include <cstdint>
 #include <string>
 
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
+#include "data_formats/episode.h"
 #include "policy/policy.h"
 
 namespace dq::policy {
@@ -44,6 +52,20 @@ int action_dim(HandScheme s, int hand_dim);
 // Deploy's decoded (ensembled) vector per step: kArmDim + hand_dim / 1 / num_codes.
 int decoded_dim(HandScheme s, int num_codes, int hand_dim);
 
+enum class ActionTarget { kCommand, kState };
+// "command" | "state"; anything else throws dq::Error(where, ...).
+ActionTarget parse_action_target(const std::string& s, const std::string& where);
+const char* action_target_name(ActionTarget t);
+// The frame whose pose is step h's target for the observation of frame f (of nf frames).
+inline int64_t action_target_frame(ActionTarget t, int64_t f, int64_t h, int64_t nf) {
+  const int64_t k = t == ActionTarget::kCommand ? f + h : f + 1 + h;
+  return k < nf - 1 ? k : nf - 1;
+}
+// That frame's target pose (x y z qw qx qy qz, base frame).
+inline const std::array<double, 7>& action_target_pose(ActionTarget t, const episode::Frame& fr) {
+  return t == ActionTarget::kCommand ? fr.action_tcp : fr.tcp;
+}
+
 // Normalisation statistics, computed from the training data and stored with the run.
 struct Normalization {
   Eigen::Vector3d xyz_min, xyz_max;
@@ -58,6 +80,15 @@ struct Normalization {
 // Features of n voxels: out[6·i ..] = xyz, (rgb - kImageNetMean) / kImageNetStd. xyz / rgb
 // are row-major, 3 floats per voxel; out holds 6·n floats. Allocates nothing.
 void point_features(const float* xyz, const float* rgb, int64_t n, float* out);
+
+// Inside field tables (core/config_table.h: run.json's RunManifest): the scheme and the target as
+// their names, the normalisation in its own format.
+nlohmann::json table_to_json(const HandScheme& h);
+void table_from_json(const nlohmann::json& j, HandScheme& h, const std::string& where);
+nlohmann::json table_to_json(const ActionTarget& t);
+void table_from_json(const nlohmann::json& j, ActionTarget& t, const std::string& where);
+nlohmann::json table_to_json(const Normalization& n);
+void table_from_json(const nlohmann::json& j, Normalization& n, const std::string& where);
 
 // One action step -> its normalised target (action_dim(scheme, n.hand_dim()) floats at *out).
 // `hand` holds n.hand_dim() values (raw, separate; ignored otherwise); `code` the re-indexed code (code; ignored
