@@ -28,6 +28,7 @@
 #include "data_formats/npy.h"
 #include "deploy/camera_check.h"
 #include "deploy/control_loop.h"
+#include "deploy/replay.h"
 #include "deploy/rollout_record.h"
 
 namespace dq::cli {
@@ -54,107 +55,6 @@ struct Opts {
   double act_k = 0.01, hato_tau = 0.5, watchdog = 10, heartbeat = hw::kDefaultHeartbeatS;
   bool no_egl = false;
 };
-
-// One episode replayed through the policy: sums over the compared actions.
-struct ReplayStats {
-  std::string episode;
-  int64_t n = 0, n_code = 0, code_ok = 0, n_hand = 0, n_grip = 0;
-  double pos = 0, rot = 0, hand = 0, grip = 0;  // metres, radians, radians, metres (sums)
-  int64_t other_labels = 0;           // episodes whose code labels come from another quantizer
-  void add(const ReplayStats& o) {
-    n += o.n, n_code += o.n_code, code_ok += o.code_ok, other_labels += o.other_labels;
-    n_hand += o.n_hand, n_grip += o.n_grip;
-    pos += o.pos, rot += o.rot, hand += o.hand, grip += o.grip;
-  }
-  double pos_mm() const { return n ? 1000 * pos / n : 0; }
-  double rot_deg() const { return n ? rot / n * 180 / M_PI : 0; }
-  double hand_rad() const { return n_hand ? hand / n_hand : 0; }
-  double grip_mm() const { return n_grip ? 1000 * grip / n_grip : 0; }
-  double code_acc() const { return n_code ? static_cast<double>(code_ok) / n_code : 0; }
-  // The report's fields (the names scripts and tests read): means over the compared actions.
-  void fill(nlohmann::json& j) const {
-    j["actions_compared"] = n;
-    j["tcp_position_error_mm"] = pos_mm();
-    j["tcp_rotation_error_deg"] = rot_deg();
-    if (n_hand) j["hand_joint_error_rad"] = hand_rad();
-    if (n_grip) {
-      j["gripper_error_mm"] = grip_mm();
-      j["gripper_steps"] = n_grip;
-    }
-    if (n_code) {
-      j["hand_code_accuracy"] = code_acc();
-      j["hand_code_steps"] = n_code;
-    }
-  }
-};
-
-// Feeds the episode's observations to the policy every --replan frames and compares the
-// chunk's first --replan actions with the targets the run was trained on: with action_source
-// "command" step h of frame f is frame f+h's commanded TCP, with "state" the TCP measured at
-// frame f+1+h (the hand target and code label are those of the same frame in both). Each
-// episode starts from the same sampling seed, so its numbers do not depend on the other
-// episodes replayed with it.
-ReplayStats replay_episode(const episode::Episode& ep, const Opts& o, deploy::PolicyRunner& runner, bool state_targets,
-                           Progress& prog) {
-  ReplayStats s;
-  s.episode = ep.dir().string();
-  Rng rng(o.seed);
-  const int H = runner.horizon();
-  // Recorded hand codes (dq reindex labels), to score the executed code of code schemes.
-  // Labels of another quantizer (another dq reindex) number other hand states: not scored.
-  std::vector<double> labels;
-  if (episode::has_derived(ep, "hand_index") && !runner.reindex_sha256().empty()) {
-    std::string made_by;
-    try {
-      made_by = nlohmann::json::parse(fs::read_file(ep.dir() / "derived" / "hand_index.json"))
-                    .value("provenance", nlohmann::json::object())
-                    .value("reindex_sha256", "");
-    } catch (const nlohmann::json::exception&) {
-    }
-    if (made_by == runner.reindex_sha256())
-      labels = npy::to_doubles(npy::parse(episode::read_derived(ep, "hand_index"), "hand_index"), "hand_index");
-    else
-      s.other_labels = 1;
-  }
-  // A gripper policy's target: the episode's gripper action (derived/action_gripper, metres).
-  std::vector<double> gripper;
-  if (!runner.predicts_hand_joints() && episode::has_derived(ep, "action_gripper"))
-    gripper = npy::to_doubles(npy::parse(episode::read_derived(ep, "action_gripper"), "action_gripper"), "action_gripper");
-  for (int64_t i = 0; i < ep.num_frames(); i += o.replan) {
-    std::vector<episode::CameraFrame> frames(ep.meta().cameras.size());
-    for (size_t c = 0; c < frames.size(); ++c) frames[c] = ep.images(i, static_cast<int>(c));
-    deploy::DecodedChunk chunk;
-    runner.predict(frames, ep.meta().cameras, rng, &chunk);
-    for (int h = 0; h < o.replan && h < H && i + h < ep.num_frames(); ++h) {
-      const int64_t k = state_targets ? std::min(i + 1 + h, ep.num_frames() - 1) : i + h;
-      const auto& rec = ep.frame(k);
-      const auto& target = state_targets ? rec.tcp : rec.action_tcp;
-      deploy::TcpPose tcp;
-      std::array<double, 6> hand;
-      int code;
-      runner.to_command(&chunk.values[static_cast<size_t>(h) * runner.ensemble_dim()], &tcp, &hand, &code);
-      const deploy::TcpPose want = deploy::tcp_from_array(target);
-      s.pos += (tcp.p - want.p).norm();
-      s.rot += geom::rotation_angle(tcp.R, want.R);
-      if (runner.predicts_hand_joints()) {
-        double he = 0;
-        for (int j = 0; j < 6; ++j) he += std::abs(hand[j] - rec.action_hand[j]);
-        s.hand += he / 6;
-        ++s.n_hand;
-      } else if (static_cast<size_t>(k) < gripper.size()) {
-        s.grip += std::abs(hand[0] - gripper[static_cast<size_t>(k)]);
-        ++s.n_grip;
-      }
-      ++s.n;
-      if (code >= 0 && static_cast<size_t>(k) < labels.size()) {
-        ++s.n_code;
-        s.code_ok += static_cast<int>(labels[static_cast<size_t>(k)]) == code;
-      }
-    }
-    prog.advance();
-  }
-  return s;
-}
 
 // --replay EPISODE or --replay DATASET [--split NAME --part train|val].
 int replay(const Opts& o, deploy::PolicyRunner& runner) {
@@ -197,19 +97,17 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
     break;
   }
   // What the run learnt to predict (run.json action_source; runs without it: the commands).
-  const std::string& action_source = runner.action_source();  // from the sealed run.json it loaded
-  if (action_source != "command" && action_source != "state")
-    throw Error((stdfs::path(o.ckpt) / "run.json").string(), "unknown action_source '" + action_source + "' (command | state)");
+  const std::string action_source = policy::action_target_name(runner.action_target());
   Progress prog("replay", predictions, "predictions");
-  std::vector<ReplayStats> per;
-  ReplayStats all;
+  std::vector<deploy::ReplayStats> per;
+  deploy::ReplayStats all;
   for (const auto& ep : eps) {
     if (ep.num_frames() == 0) {
       if (single) throw Error(o.replay, "episode has no frames");
       log::warn("{}: no frames; skipped", ep.dir().string());
       continue;
     }
-    per.push_back(replay_episode(ep, o, runner, action_source == "state", prog));
+    per.push_back(deploy::replay_episode(ep, o.replan, o.seed, runner, [&] { prog.advance(); }));
     all.add(per.back());
   }
   prog.finish();
@@ -251,7 +149,7 @@ int replay(const Opts& o, deploy::PolicyRunner& runner) {
       shown.resize(kRows);
       std::sort(shown.begin(), shown.end());
     }
-    auto row = [](const std::string& name, const ReplayStats& r) {
+    auto row = [](const std::string& name, const deploy::ReplayStats& r) {
       return fmt::format("{:<16} {:>8} {:>12.1f} {:>13.2f} {:>14.3f} {:>10}\n", name, r.n, r.pos_mm(), r.rot_deg(), r.hand_rad(),
                          r.n_code ? fmt::format("{:.1f}%", 100 * r.code_acc()) : "-");
     };
