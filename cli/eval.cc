@@ -600,6 +600,7 @@ CommandSpec spec() {
                                          "inference_steps; default: the protocol's, else the trained value)");
             return [o, steps, vfmt] {
               if (vfmt->count()) o->video_codec = exports::parse_video_codec(o->video_format);
+              if (vfmt->count() && !o->video) throw UsageError("--video-format applies to --video (add --video, or drop it)");
               if (steps->count() && o->inference_steps < 0) throw UsageError("--inference-steps must be >= 0 (0: the trained value)");
               if (!o->rig.empty()) {
                 const hw::Rig rig = load_drivable_rig(o->rig, "dq eval", /*real_ok=*/true);

@@ -135,6 +135,11 @@ TEST_F(DeployOptions, ProtocolInferenceStepsPerPolicy) {
   r = run_dq({"eval", (d / "steps.yaml").string(), "--out", (d / "eval_bad2").string(), "--inference-steps", "5000"});
   EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_EQ(count(r.err, "\n"), 1u) << r.err;
+  // --video-format without --video was ignored without a word.
+  r = run_dq({"eval", (d / "steps.yaml").string(), "--out", (d / "eval_bad3").string(), "--video-format", "av1"});
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("--video-format applies to --video"), std::string::npos) << r.err;
+  EXPECT_FALSE(stdfs::exists(d / "eval_bad3" / "trials"));
   // The protocol refuses what is not a step count.
   EXPECT_THROW(deploy::parse_protocol(head + "  - {name: a, ckpt: b, inference_steps: -1}\n", "p.yaml"), Error);
   EXPECT_THROW(deploy::parse_protocol(head + "  - {name: a, ckpt: b, inference_steps: fast}\n", "p.yaml"), Error);
