@@ -20,7 +20,7 @@
 #include "cli/rig_args.h"
 #include "cli/terminal_keys.h"
 #include "cli/command.h"
-#include "cli/video.h"
+#include "exports/video.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
@@ -95,10 +95,10 @@ Outcome record_one(const Opts& o, const EpisodeJob& job, bool parallel_encode) {
   wo.png_compression = o.png_level;
   wo.encode_in_parallel = parallel_encode;
   episode::Writer writer(stdfs::path(o.out) / job.name, meta, wo);
-  std::unique_ptr<VideoSink> video;
+  std::unique_ptr<exports::VideoSink> video;
   if (o.video && cfg.render) {
     fs::make_dirs(stdfs::path(o.out) / "videos");
-    video = std::make_unique<VideoSink>(stdfs::path(o.out) / "videos" / job.name, o.control_hz);
+    video = std::make_unique<exports::VideoSink>(stdfs::path(o.out) / "videos" / job.name, o.control_hz);
   }
   auto res = runner.run([&](const episode::Frame& f, const std::vector<episode::CameraFrame>& images) {
     writer.append(f, images);

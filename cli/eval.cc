@@ -12,7 +12,7 @@
 #include "calib/check.h"
 #include "cli/rig_args.h"
 #include "cli/command.h"
-#include "cli/video.h"
+#include "exports/video.h"
 #include "core/comm.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -25,8 +25,7 @@
 #include "deploy/camera_check.h"
 #include "deploy/control_loop.h"
 #include "deploy/protocol.h"
-#include "deploy/rollout_record.h"
-#include "deploy/trial_plot.h"
+#include "deploy/trial_runner.h"
 #include "deploy/trial_split.h"
 
 namespace dq::cli {
@@ -47,69 +46,8 @@ struct Opts {
   bool no_egl = false, video = false;
   std::string video_format;
   exports::VideoCodec video_codec = exports::VideoCodec::h264;  // --video-format
-  std::function<bool()> arm_enabled;  // a real rig with a VR controller: its hold-to-run trigger
 };
 
-// What the parent settles per policy before any trial runs (checked once, not per trial).
-struct PolicyPlan {
-  deploy::Resolution res;
-  int inference_steps = 0;  // 0: the trained config's
-  int steps_used = 0;       // the DDIM steps that gives (as the trial JSONs record them)
-  int num_codes = 0;        // code / classify schemes: the codes (for the plot); 0 for raw joints
-  deploy::Demonstrations demos;  // --video: the training episodes' TCP paths, for the plot
-};
-
-// The backend as the control loop sees it, with two taps: every captured frame goes to the
-// trial's video and every state read (one per tick, after the capture) adds the measured TCP
-// to the executed path. Everything else is forwarded.
-class TapBackend : public hw::Backend {
- public:
-  TapBackend(hw::Backend& inner, VideoSink* video, int max_steps) : in_(inner), video_(video) {
-    tcp_.reserve(static_cast<size_t>(std::max(0, max_steps)) + 1);
-  }
-  std::string name() const override { return in_.name(); }
-  episode::Meta describe() const override { return in_.describe(); }
-  void capture(std::vector<episode::CameraFrame>& frames, double* stamp) override {
-    in_.capture(frames, stamp);
-    if (video_) video_->add(frames);
-  }
-  bool image_stamps(std::array<double, episode::kMaxCameras>* s) const override { return in_.image_stamps(s); }
-  bool capture_nearest(double stamp, std::vector<episode::CameraFrame>& frames) override {
-    if (!in_.capture_nearest(stamp, frames)) return false;
-    if (video_) video_->add(frames);
-    return true;
-  }
-  bool images_received(std::array<int64_t, episode::kMaxCameras>* n) const override { return in_.images_received(n); }
-  bool image_age_limits(std::array<double, episode::kMaxCameras>* l) const override { return in_.image_age_limits(l); }
-  hw::RobotState state() override { return in_.state(); }
-  void read_state(hw::RobotState& s) override {
-    in_.read_state(s);
-    tcp_.push_back({s.tcp[0], s.tcp[1]});
-  }
-  void command(const std::vector<std::array<double, 7>>& path, const std::array<double, 6>& hand) override {
-    in_.command(path, hand);
-  }
-  void advance() override { in_.advance(); }
-  void safe_stop() override { in_.safe_stop(); }
-  bool stopped() const override { return in_.stopped(); }
-  std::vector<episode::Phase> phases() const override { return in_.phases(); }
-  bool task_over() const override { return in_.task_over(); }
-  const deploy::PathXY& tcp_xy() const { return tcp_; }
-
- private:
-  hw::Backend& in_;
-  VideoSink* video_;
-  deploy::PathXY tcp_;
-};
-
-stdfs::path media_base(const Opts& o, const std::string& policy, int trial) {
-  return stdfs::path(o.out) / "videos" / policy / fmt::format("trial_{:03d}", trial);
-}
-
-// `path` relative to the eval folder (the links in results.md and the trial JSON's paths).
-std::string rel_to_out(const Opts& o, const stdfs::path& path) {
-  return stdfs::absolute(path).lexically_normal().lexically_relative(stdfs::absolute(o.out).lexically_normal()).generic_string();
-}
 
 // The operator's answers on a real rig: lines from stdin (a terminal, or a pipe for scripted runs).
 // Returns false at the end of the input.
@@ -134,134 +72,23 @@ bool operator_scores(const std::string& question) {
   }
 }
 
-deploy::TrialResult run_trial(const deploy::Protocol& p, const deploy::PolicyEntry& pol, const PolicyPlan& plan, int trial,
-                              const Opts& o, bool warn_cameras) {
-  deploy::PolicyRunner runner(pol.ckpt);
-  runner.set_inference_steps(plan.inference_steps);  // checked by the parent
+// What every trial of this run shares (deploy/trial_runner.h): the folders, the video, the rig, the
+// calibration in use, the rig's safety limits, the operator's scoring.
+deploy::TrialSetup trial_setup(const Opts& o) {
+  deploy::TrialSetup s;
+  s.protocol_path = o.protocol;
+  s.out = o.out;
+  s.record = o.record;
+  s.video = o.video;
+  s.video_codec = o.video_codec;
+  s.no_egl = o.no_egl;
+  s.real_rig = o.real_rig;
   const CalibrationInUse cal = calibration_in_use(o.calib);
-  // Inference: sync by default (deterministic trials; the simulated clock pauses during
-  // inference); a policy entry may ask for {inference: async}, which paces the cell in real
-  // time (and makes the outcome depend on the machine's speed and load, e.g. --jobs). A real rig
-  // always runs in real time.
-  deploy::LoopConfig lc;
-  if (pol.inference) lc.inference = deploy::parse_inference_mode(*pol.inference);
-  bool realtime = lc.inference == deploy::InferenceMode::kAsync;
-  if (pol.realtime) realtime = *pol.realtime;
-  std::unique_ptr<hw::Backend> backend;
-  if (o.real_rig) {
-    hw::RealBackendOptions ro;
-    ro.rig = *o.real_rig;
-    ro.base_T_cam = cal.base_T_cam;
-    ro.calibration = cal.citation;
-    backend = hw::make_real_backend(ro);
-    realtime = true;
-  } else {
-    hw::SimBackendOptions so;
-    so.task = p.task;
-    so.seed = p.seeds[trial];
-    so.width = plan.res.width;
-    so.height = plan.res.height;
-    so.allow_egl = !o.no_egl;
-    so.base_T_cam = cal.base_T_cam;
-    so.calibration = cal.citation;
-    so.realtime = realtime;
-    backend = hw::make_sim_backend(so);
-  }
-  const episode::Meta live = backend->describe();
-  const auto cam_diff = deploy::camera_differences(runner.trained_cameras(), live.cameras);
-  if (warn_cameras && !cam_diff.empty()) log::warn("policy '{}': {}", pol.name, deploy::camera_warning(cam_diff, pol.ckpt));
-  lc.max_steps = p.max_steps;
-  lc.enabled = o.arm_enabled;
-  apply_safety(o.safety, &lc.safety);
-  lc.seed = p.seeds[trial];
-  // Unset options take the run's recommended settings (its training config's deploy: section).
-  const std::string ensemble = pol.ensemble.value_or(runner.deploy_defaults().ensemble);
-  lc.ensemble = deploy::parse_ensemble_mode(ensemble);
-  lc.replan_every = pol.replan_every.value_or(runner.deploy_defaults().replan_every);
-
-  std::unique_ptr<VideoSink> video;
-  const stdfs::path base = media_base(o, pol.name, trial);
-  if (o.video) {
-    fs::make_dirs(base.parent_path());
-    video = std::make_unique<VideoSink>(base, live.control_rate_hz, o.video_codec);
-  }
-  std::unique_ptr<episode::Writer> rec;
-  stdfs::path ep_dir;
-  if (!o.record.empty()) {
-    // One dataset per policy; trial k is episode ep_<k>, so a resumed protocol (or parallel
-    // workers) never collide. A half-written episode of an interrupted trial is replaced.
-    const stdfs::path ds = stdfs::path(o.record) / pol.name;
-    fs::make_dirs(ds);
-    ep_dir = ds / fmt::format("ep_{:06d}", trial);
-    if (stdfs::exists(ep_dir)) stdfs::remove_all(ep_dir);
-    episode::Meta m = live;
-    m.extra["policy"] = {{"name", pol.name},
-                         {"ckpt", pol.ckpt},
-                         {"hand", policy::hand_scheme_name(runner.scheme())},
-                         {"ensemble", ensemble},
-                         {"replan_every", lc.replan_every},
-                         {"inference", deploy::to_string(lc.inference)},
-                         {"realtime", realtime},
-                         {"inference_steps", runner.inference_steps()}};
-    if (o.real_rig) m.task = p.task;
-    m.extra["eval"] = {{"protocol", o.protocol}, {"trial", trial}, {"seed", p.seeds[trial]}};
-    rec = std::make_unique<episode::Writer>(ep_dir, m);
-  }
-  TapBackend tap(*backend, video.get(), lc.max_steps);
-  auto rep = deploy::run_loop(tap, runner, lc, rec.get());
-  deploy::TrialResult r;
-  r.policy = pol.name;
-  r.trial = trial;
-  r.seed = p.seeds[trial];
-  r.steps = rep.steps;
-  for (const auto& name : p.phases) {
-    bool ok = false, known = false;
-    if (o.real_rig) {  // on the rig, the operator judges each phase
-      ok = operator_scores(fmt::format("trial {} ({}): phase '{}' reached?", trial, pol.name, name));
-      known = true;
-    }
-    for (const auto& ph : rep.phases)
-      if (ph.name == name) {
-        ok = ph.success;
-        known = true;
-      }
-    if (!known) throw Error(o.protocol, "task '" + p.task + "' has no phase '" + name + "'");
-    r.phases.push_back({name, ok});
-  }
-  r.extra = rep.to_json();
-  if (o.real_rig) r.extra["scored_by"] = "operator";
-  r.extra["realtime"] = realtime;
-  r.extra["inference_steps"] = runner.inference_steps();
-  r.extra["ensemble"] = ensemble;
-  r.extra["replan_every"] = lc.replan_every;
-  r.extra["cameras"] = {{"resolution", {plan.res.width, plan.res.height}}, {"training_resolution", plan.res.trained},
-                        {"differences", cam_diff}};
-  if (rec) {
-    deploy::close_rollout(*rec, rep, "dq eval", fmt::format("dq eval {}: policy {} trial {} (seed {})", o.protocol, pol.name, trial, p.seeds[trial]));
-    r.extra["episode"] = ep_dir.string();
-  }
-  if (video) {
-    const stdfs::path v = video->finish();
-    if (!v.empty()) r.extra["video"] = rel_to_out(o, v);
-    deploy::TrialPlot tp;
-    std::string outcome;
-    for (const auto& [name, ok] : r.phases) outcome += fmt::format("{}{} {}", outcome.empty() ? "" : ", ", name, ok ? "ok" : "failed");
-    tp.title = fmt::format("{} trial {} (seed {}): {}; {} ticks, stopped: {}", pol.name, trial, p.seeds[trial], outcome, rep.steps,
-                           rep.stop_reason());
-    tp.executed = tap.tcp_xy();
-    const auto end = backend->state().tcp;  // where the last tick left it
-    tp.executed.push_back({end[0], end[1]});
-    tp.demos = plan.demos.tcp_xy;
-    tp.demos_note = plan.demos.note;
-    if (live.extra.contains("layout")) tp.layout = live.extra["layout"];
-    tp.codes = rep.codes;
-    tp.num_codes = plan.num_codes;
-    tp.phases = rep.phases;
-    const stdfs::path plot = base.string() + "_plot.png";
-    deploy::save_trial_plot(plot, tp);
-    r.extra["plot"] = rel_to_out(o, plot);
-  }
-  return r;
+  s.base_T_cam = cal.base_T_cam;
+  s.calibration = cal.citation;
+  apply_safety(o.safety, &s.safety);
+  s.operator_scores = operator_scores;
+  return s;
 }
 
 // Percent-encodes what would break a Markdown link target.
@@ -287,55 +114,10 @@ std::string failed_trials_markdown(const std::vector<deploy::TrialResult>& resul
       if (r.extra.contains(key) && r.extra[key].is_string())
         links += fmt::format(" [{}]({})", key, link_target(r.extra[key].get<std::string>()));
     if (r.extra.contains("episode") && r.extra["episode"].is_string())
-      links += fmt::format(" [episode]({})", link_target(rel_to_out(o, r.extra["episode"].get<std::string>())));
+      links += fmt::format(" [episode]({})", link_target(deploy::relative_to_eval(o.out, r.extra["episode"].get<std::string>())));
     s += fmt::format("- {} trial {} (seed {}): {} —{}\n", r.policy, r.trial, r.seed, phases, links);
   }
   return s.empty() ? "" : "\n## Failed trials\n\n" + s;
-}
-
-// Settles each policy's resolution, DDIM steps and plot inputs, refusing bad values before
-// any trial runs (one line naming the protocol or the option).
-std::vector<PolicyPlan> plan_policies(const deploy::Protocol& p, const Opts& o) {
-  std::vector<PolicyPlan> plans;
-  for (const auto& pol : p.policies) {
-    PolicyPlan plan;
-    deploy::PolicyRunner runner(pol.ckpt);
-    if (!runner.predicts_hand_joints())
-      throw Error(pol.ckpt, fmt::format("policy '{}' predicts a 1-D gripper action (trained on a gripper dataset); the sim "
-                                        "backend's hand has 6 joints", pol.name));
-    plan.res = deploy::camera_resolution(runner.trained_cameras(), o.width, o.height);
-    if (o.inference_steps >= 0) {
-      plan.inference_steps = o.inference_steps;
-      try {
-        runner.set_inference_steps(plan.inference_steps);
-      } catch (const UsageError& e) {
-        throw UsageError(fmt::format("--inference-steps: policy '{}': {}", pol.name, e.what()));
-      }
-    } else if (pol.inference_steps) {
-      plan.inference_steps = *pol.inference_steps;
-      try {
-        runner.set_inference_steps(plan.inference_steps);
-      } catch (const UsageError& e) {
-        throw Error(o.protocol, fmt::format("policy '{}': inference_steps: {}", pol.name, e.what()));
-      }
-    }
-    plan.steps_used = runner.inference_steps();
-    // Options a trial would refuse, refused here once (not by every worker process).
-    if (pol.replan_every) {
-      if (*pol.replan_every < 1 || *pol.replan_every > runner.horizon())
-        throw Error(o.protocol, fmt::format("policy '{}': replan_every must be 1..{} (its horizon)", pol.name, runner.horizon()));
-    }
-    if (runner.scheme() == policy::HandScheme::kCode || runner.scheme() == policy::HandScheme::kClassify)
-      plan.num_codes = runner.normalization().num_codes;
-    if (o.video) {
-      plan.demos = deploy::load_demonstrations(pol.ckpt);
-      if (plan.demos.tcp_xy.empty()) log::info("policy '{}': plots without the demonstrations ({})", pol.name, plan.demos.note);
-    }
-    log::verbose("policy '{}': cameras {}x{}{}, {} DDIM steps", pol.name, plan.res.width, plan.res.height,
-                 plan.res.trained ? " (training resolution)" : "", runner.inference_steps());
-    plans.push_back(std::move(plan));
-  }
-  return plans;
 }
 
 // results.md / results.csv from the trial files in OUT (with a line per missing trial count).
@@ -412,7 +194,8 @@ int run_eval(const Opts& o) {
     if (!stdfs::exists(stdfs::path(pol.ckpt) / "run.json")) throw Error(pol.ckpt, "policy '" + pol.name + "': not a dq train run");
     read_sealed_run(pol.ckpt);  // sealed and its weights intact (core/run_seal.h), before any trial
   }
-  const auto plans = plan_policies(p, o);
+  const auto plans = deploy::plan_trials(p, o.protocol, o.width, o.height, o.inference_steps, o.video);
+  deploy::TrialSetup setup = trial_setup(o);
   std::vector<InputRecord> inputs = {{"protocol", o.protocol, sha256_file(o.protocol)}};
   for (const auto& pol : p.policies)
     inputs.push_back({"checkpoint", pol.ckpt, sha256_file((stdfs::path(pol.ckpt) / "policy.safetensors").string()), {{"name", pol.name}}});
@@ -471,17 +254,15 @@ int run_eval(const Opts& o) {
     // The devices are connected once first, with the calibration the trials use, so a rig that
     // does not answer, or a calibration that lacks one of its cameras, fails before any prompt.
     {
-      const CalibrationInUse cal = calibration_in_use(o.calib);
       hw::RealBackendOptions ro;
       ro.rig = *o.real_rig;
-      ro.base_T_cam = cal.base_T_cam;
-      ro.calibration = cal.citation;
+      ro.base_T_cam = setup.base_T_cam;
+      ro.calibration = setup.calibration;
       hw::make_real_backend(ro);
     }
     // With a VR controller the arm runs only while its trigger is held, in every trial.
-    Opts rig_o = o;
     const std::unique_ptr<DeadManEnable> dead_man = dead_man_of(*o.real_rig);
-    if (dead_man) rig_o.arm_enabled = [&dead_man] { return dead_man->enabled(); };
+    if (dead_man) setup.arm_enabled = [&dead_man] { return dead_man->enabled(); };
     deploy::install_signal_handlers();
     for (size_t i = 0; i < todo.size(); ++i) {
       auto [k, t] = todo[i];
@@ -495,14 +276,14 @@ int run_eval(const Opts& o) {
         break;
       }
       deploy::reset_stop_request();  // Ctrl-C ends a trial (the arm stops); the next one starts afresh
-      deploy::write_trial(o.out, run_trial(p, p.policies[k], plans[k], t, rig_o, first[i]));
+      deploy::write_trial(o.out, deploy::run_trial(setup, p, p.policies[k], plans[k], t, first[i]));
       prog.advance();
     }
   } else if (o.jobs == 1 || todo.size() <= 1) {
     deploy::install_signal_handlers();
     for (size_t i = 0; i < todo.size(); ++i) {
       auto [k, t] = todo[i];
-      deploy::write_trial(o.out, run_trial(p, p.policies[k], plans[k], t, o, first[i]));
+      deploy::write_trial(o.out, deploy::run_trial(setup, p, p.policies[k], plans[k], t, first[i]));
       mine_written.push_back({p.policies[k].name, t});
       prog.advance();
     }
@@ -511,7 +292,8 @@ int run_eval(const Opts& o) {
     const int failed = run_in_processes(
         std::min<int>(o.jobs, static_cast<int>(todo.size())), todo.size(),
         [&](size_t i) {
-          deploy::write_trial(o.out, run_trial(p, p.policies[todo[i].first], plans[todo[i].first], todo[i].second, o, first[i]));
+          deploy::write_trial(o.out, deploy::run_trial(setup, p, p.policies[todo[i].first], plans[todo[i].first],
+                                                       todo[i].second, first[i]));
           return std::string();
         },
         [&](size_t, const std::string&) { prog.advance(); });

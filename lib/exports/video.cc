@@ -311,4 +311,12 @@ void mp4_faststart(const stdfs::path& path) {
   fs::atomic_write(path, out, false);
 }
 
+void VideoSink::add(const std::vector<episode::CameraFrame>& images) {
+  if (images.empty()) return;
+  std::vector<cv::Mat> colors;
+  for (auto& im : images) colors.push_back(im.color);
+  cv::hconcat(colors, row_);
+  writer_.write(row_);
+}
+
 }  // namespace dq::exports

@@ -11,6 +11,8 @@
 #include <opencv2/core.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "data_formats/episode.h"
+
 namespace dq::exports {
 
 enum class VideoCodec { h264, av1, png };
@@ -46,6 +48,22 @@ class VideoWriter {
   int64_t count_ = 0;
   std::vector<cv::Mat> strip_;
   cv::Mat padded_;
+};
+
+// A recording's video (`dq collect --video`, `dq eval --video`): every camera's colour image side
+// by side, one video frame per control tick, through a VideoWriter.
+class VideoSink {
+ public:
+  // Writes <base>.mp4 (or <base>.png) at `fps` frames per second.
+  VideoSink(const std::filesystem::path& base, double fps, VideoCodec codec = VideoCodec::h264)
+      : writer_(base, fps, codec) {}
+  void add(const std::vector<episode::CameraFrame>& images);
+  // Closes the file and returns its path (empty if no frame was added).
+  std::filesystem::path finish() { return writer_.finish(); }
+
+ private:
+  VideoWriter writer_;
+  cv::Mat row_;
 };
 
 // What an MP4 file's first video track says about itself (read from its boxes, no decoder).
