@@ -221,6 +221,64 @@ int run_oracle(const Opts& o) {
   return 0;
 }
 
+// On a real rig the arm's enable input. With a VR controller (dead_man) the arm runs only while
+// its trigger is held. With a terminal: without a controller the arm is enabled by Enter (the
+// constructor waits for it); while it runs Space pauses it (the arm holds, the policy waits) and
+// resumes it, and any other key stops it — a key-watcher thread, joined when this is destroyed,
+// however the loop ended. Sets lc->enabled accordingly (it refers to this object: keep it alive
+// for the loop).
+class DeployKeys {
+ public:
+  DeployKeys(bool real, DeadManEnable* dead_man, deploy::LoopConfig* lc) {
+    if (dead_man) lc->enabled = [dead_man] { return dead_man->enabled(); };
+    if (!real) return;
+    keys_ = std::make_unique<TerminalKeys>();
+    if (!keys_->active()) {
+      if (!dead_man) log::warn("stdin is not a terminal: the arm runs without an enable key (stop it with Ctrl-C or SIGTERM)");
+      return;
+    }
+    if (dead_man) {
+      std::fprintf(stderr, "dq deploy: hold the controller's trigger to run the arm; Space pauses / resumes it, any "
+                           "other key stops it (Ctrl-C too)\n");
+      lc->enabled = [dead_man, this] { return dead_man->enabled() && !paused_.load(); };
+    } else {
+      std::fprintf(stderr, "dq deploy: press Enter to enable the arm; while it runs Space pauses / resumes it, any "
+                           "other key stops it (Ctrl-C too)\n");
+      while (keys_->poll() != '\n') std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      lc->enabled = [this] { return !paused_.load(); };
+    }
+    watch_ = std::thread([this] { watch(); });
+  }
+  ~DeployKeys() {
+    done_ = true;
+    if (watch_.joinable()) watch_.join();
+  }
+  DeployKeys(const DeployKeys&) = delete;
+  DeployKeys& operator=(const DeployKeys&) = delete;
+
+ private:
+  void watch() {
+    while (!done_.load()) {
+      const int k = keys_->poll();
+      if (k == ' ') {
+        paused_ = !paused_.load();
+        if (paused_)
+          log::info("paused: the arm holds (Space resumes)");
+        else
+          log::info("resumed: the policy replans from here");
+      } else if (k != 0) {
+        log::warn("stop key pressed: stopping the arm");
+        deploy::request_stop();
+        return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  }
+  std::unique_ptr<TerminalKeys> keys_;
+  std::atomic<bool> done_{false}, paused_{false};
+  std::thread watch_;  // last: started once the members exist
+};
+
 int run_deploy(const Opts& o_in) {
   if (!o_in.oracle.empty()) return run_oracle(o_in);
   if (o_in.ckpt.empty()) throw UsageError("--ckpt RUN is required");
@@ -318,56 +376,8 @@ int run_deploy(const Opts& o_in) {
                          {"inference_steps", runner.inference_steps()}};
     rec = std::make_unique<episode::Writer>(ep_dir, m);
   }
-  // On a real rig with a VR controller the arm runs only while its trigger is held (dead_man). With
-  // a terminal: without a controller the arm is enabled by Enter; while it runs Space pauses it (the
-  // arm holds, the policy waits) and resumes it, and any other key stops it.
   deploy::reset_stop_request();  // a stop asked of an earlier loop in this process does not carry over
-  std::unique_ptr<TerminalKeys> keys;
-  std::atomic<bool> loop_done{false}, paused{false};
-  std::thread key_watch;
-  if (dead_man) lc.enabled = [&dead_man] { return dead_man->enabled(); };
-  if (real) {
-    keys = std::make_unique<TerminalKeys>();
-    if (keys->active()) {
-      if (dead_man) {
-        std::fprintf(stderr, "dq deploy: hold the controller's trigger to run the arm; Space pauses / resumes it, any "
-                             "other key stops it (Ctrl-C too)\n");
-        lc.enabled = [&dead_man, &paused] { return dead_man->enabled() && !paused.load(); };
-      } else {
-        std::fprintf(stderr, "dq deploy: press Enter to enable the arm; while it runs Space pauses / resumes it, any "
-                             "other key stops it (Ctrl-C too)\n");
-        while (keys->poll() != '\n') std::this_thread::sleep_for(std::chrono::milliseconds(20));
-        lc.enabled = [&paused] { return !paused.load(); };
-      }
-      key_watch = std::thread([&] {
-        while (!loop_done.load()) {
-          const int k = keys->poll();
-          if (k == ' ') {
-            paused = !paused.load();
-            if (paused)
-              log::info("paused: the arm holds (Space resumes)");
-            else
-              log::info("resumed: the policy replans from here");
-          } else if (k != 0) {
-            log::warn("stop key pressed: stopping the arm");
-            deploy::request_stop();
-            return;
-          }
-          std::this_thread::sleep_for(std::chrono::milliseconds(10));
-        }
-      });
-    } else if (!dead_man) {
-      log::warn("stdin is not a terminal: the arm runs without an enable key (stop it with Ctrl-C or SIGTERM)");
-    }
-  }
-  struct StopWatchOnExit {  // however the loop ends, the key watcher ends with it
-    std::atomic<bool>& done;
-    std::thread& t;
-    ~StopWatchOnExit() {
-      done = true;
-      if (t.joinable()) t.join();
-    }
-  } stop_watch{loop_done, key_watch};
+  const DeployKeys keys(real, dead_man.get(), &lc);
   deploy::install_signal_handlers();
   auto rep = deploy::run_loop(*backend, dumping ? static_cast<deploy::ActionSource&>(*dumping) : runner, lc, rec.get());
   if (dumper) log::info("wrote {} observation clouds to {}", dumper->count(), o.dump_clouds);

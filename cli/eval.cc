@@ -167,6 +167,60 @@ int run_merge(const deploy::Protocol& p, const Opts& o) {
   return 0;
 }
 
+// Trials already in OUT recorded with other DDIM steps or cameras than this run's would be mixed
+// into one table row: one warning per policy.
+void warn_if_mixed(const deploy::Protocol& p, const std::vector<deploy::TrialPlan>& plans, const std::string& out) {
+  const auto done = deploy::read_trials(out, p);
+  for (size_t k = 0; k < p.policies.size(); ++k)
+    for (const auto& r : done) {
+      if (r.policy != p.policies[k].name) continue;
+      const json want_res = {plans[k].res.width, plans[k].res.height};
+      const bool steps_differ = r.extra.contains("inference_steps") && r.extra["inference_steps"] != plans[k].steps_used;
+      const bool res_differ = r.extra.contains("cameras") && r.extra["cameras"].value("resolution", want_res) != want_res;
+      if (!steps_differ && !res_differ) continue;
+      log::warn("{}: recorded with {} DDIM steps at {}, this run uses {} at {}x{}; results.md mixes them (use another --out "
+                "to keep them apart)",
+                deploy::trial_path(out, r.policy, r.trial).string(), r.extra.value("inference_steps", json(0)).dump(),
+                r.extra.contains("cameras") ? r.extra["cameras"].value("resolution", json()).dump() : "?", plans[k].steps_used,
+                plans[k].res.width, plans[k].res.height);
+      break;  // one warning per policy
+    }
+}
+
+// A real rig: one trial at a time; the operator sets the scene, starts the trial, and scores its
+// phases. The devices are connected once first, with the calibration the trials use, so a rig that
+// does not answer, or a calibration that lacks one of its cameras, fails before any prompt.
+void run_on_rig(const deploy::Protocol& p, const Opts& o, const std::vector<deploy::TrialPlan>& plans,
+                deploy::TrialSetup setup, const std::vector<std::pair<int, int>>& todo, const std::vector<bool>& first,
+                Progress& prog) {
+  {
+    hw::RealBackendOptions ro;
+    ro.rig = *o.real_rig;
+    ro.base_T_cam = setup.base_T_cam;
+    ro.calibration = setup.calibration;
+    hw::make_real_backend(ro);
+  }
+  // With a VR controller the arm runs only while its trigger is held, in every trial.
+  const std::unique_ptr<DeadManEnable> dead_man = dead_man_of(*o.real_rig);
+  if (dead_man) setup.arm_enabled = [&dead_man] { return dead_man->enabled(); };
+  deploy::install_signal_handlers();
+  for (size_t i = 0; i < todo.size(); ++i) {
+    auto [k, t] = todo[i];
+    std::string line;
+    const bool more = operator_line(fmt::format("trial {} of {} ({}): set the scene for placement {} and press Enter "
+                                                "to start (q: stop here; rerun to resume)",
+                                                t + 1, p.trials, p.policies[k].name, p.seeds[t]),
+                                    &line);
+    if (!more || line == "q") {
+      log::info("stopped with {} of {} trials to run; the same command resumes", todo.size() - i, todo.size());
+      break;
+    }
+    deploy::reset_stop_request();  // Ctrl-C ends a trial (the arm stops); the next one starts afresh
+    deploy::write_trial(o.out, deploy::run_trial(setup, p, p.policies[k], plans[k], t, first[i]));
+    prog.advance();
+  }
+}
+
 int run_eval(const Opts& o) {
   auto p = deploy::load_protocol(o.protocol);
   if (p.backend != "sim" && p.backend != "real")
@@ -225,22 +279,7 @@ int run_eval(const Opts& o) {
     log::info("{} ranks: rank 0 runs {} trials (progress below), the others theirs", comm.size(), todo.size());
   }
   std::vector<std::pair<std::string, int>> mine_written;  // (policy, trial) this process wrote
-  const auto done = writer ? deploy::read_trials(o.out, p) : std::vector<deploy::TrialResult>{};
-  // Trials recorded with other DDIM steps or cameras would be mixed into one table row.
-  for (size_t k = 0; k < p.policies.size() && !todo.empty(); ++k)
-    for (const auto& r : done) {
-      if (r.policy != p.policies[k].name) continue;
-      const json want_res = {plans[k].res.width, plans[k].res.height};
-      const bool steps_differ = r.extra.contains("inference_steps") && r.extra["inference_steps"] != plans[k].steps_used;
-      const bool res_differ = r.extra.contains("cameras") && r.extra["cameras"].value("resolution", want_res) != want_res;
-      if (!steps_differ && !res_differ) continue;
-      log::warn("{}: recorded with {} DDIM steps at {}, this run uses {} at {}x{}; results.md mixes them (use another --out "
-                "to keep them apart)",
-                deploy::trial_path(o.out, r.policy, r.trial).string(), r.extra.value("inference_steps", json(0)).dump(),
-                r.extra.contains("cameras") ? r.extra["cameras"].value("resolution", json()).dump() : "?", plans[k].steps_used,
-                plans[k].res.width, plans[k].res.height);
-      break;  // one warning per policy
-    }
+  if (writer && !todo.empty()) warn_if_mixed(p, plans, o.out);
   // The camera warning once per policy: by the trial that runs first for it.
   std::vector<bool> first(todo.size(), false);
   {
@@ -250,35 +289,7 @@ int run_eval(const Opts& o) {
   }
   Progress prog("eval", static_cast<int64_t>(todo.size()), "trials");
   if (o.real_rig) {
-    // One trial at a time: the operator sets the scene, starts the trial, and scores its phases.
-    // The devices are connected once first, with the calibration the trials use, so a rig that
-    // does not answer, or a calibration that lacks one of its cameras, fails before any prompt.
-    {
-      hw::RealBackendOptions ro;
-      ro.rig = *o.real_rig;
-      ro.base_T_cam = setup.base_T_cam;
-      ro.calibration = setup.calibration;
-      hw::make_real_backend(ro);
-    }
-    // With a VR controller the arm runs only while its trigger is held, in every trial.
-    const std::unique_ptr<DeadManEnable> dead_man = dead_man_of(*o.real_rig);
-    if (dead_man) setup.arm_enabled = [&dead_man] { return dead_man->enabled(); };
-    deploy::install_signal_handlers();
-    for (size_t i = 0; i < todo.size(); ++i) {
-      auto [k, t] = todo[i];
-      std::string line;
-      const bool more = operator_line(fmt::format("trial {} of {} ({}): set the scene for placement {} and press Enter "
-                                                  "to start (q: stop here; rerun to resume)",
-                                                  t + 1, p.trials, p.policies[k].name, p.seeds[t]),
-                                      &line);
-      if (!more || line == "q") {
-        log::info("stopped with {} of {} trials to run; the same command resumes", todo.size() - i, todo.size());
-        break;
-      }
-      deploy::reset_stop_request();  // Ctrl-C ends a trial (the arm stops); the next one starts afresh
-      deploy::write_trial(o.out, deploy::run_trial(setup, p, p.policies[k], plans[k], t, first[i]));
-      prog.advance();
-    }
+    run_on_rig(p, o, plans, setup, todo, first, prog);
   } else if (o.jobs == 1 || todo.size() <= 1) {
     deploy::install_signal_handlers();
     for (size_t i = 0; i < todo.size(); ++i) {
