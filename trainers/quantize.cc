@@ -30,6 +30,113 @@ std::vector<double> row_vec(const Eigen::MatrixXd& m, int64_t r) {
   return v;
 }
 
+// model.json: the model's configuration and normalisation, the joint names, how it was trained
+// and on what.
+void write_model_json(const stdfs::path& out, const QuantizeOptions& o, const quant::ResidualVQVAE& model,
+                      const quant::Normalizer& norm, const HandStates& hs, const QuantizerTrainStats& stats, int64_t n) {
+  nlohmann::json input = {{"kind", hs.kind},   {"path", o.input},       {"sha256", hs.hash},   {"frames", n},
+                          {"field", o.sel.field}, {"task", o.sel.task}, {"split", o.sel.split}, {"part", o.sel.part}};
+  nlohmann::json training = {{"lr", o.train.lr},
+                             {"batch", o.train.batch},
+                             {"epochs", o.train.epochs},
+                             {"seed", o.seed},
+                             {"init", o.train.init},
+                             {"warm_steps", o.train.warm_steps},
+                             {"reseed_dead", o.train.reseed_dead},
+                             {"optimizer", "adam"},
+                             {"steps", stats.steps},
+                             {"reseeded_codes", stats.reseeded},
+                             {"combined_reseeds", stats.combined_reseeds},
+                             {"repair_epochs", stats.repair_epochs},
+                             {"best_epoch", stats.best_epoch},
+                             {"eval_every", o.train.eval_every},
+                             {"seconds", stats.seconds},
+                             {"final_loss", stats.epoch_loss.empty() ? 0.0 : stats.epoch_loss.back()},
+                             {"final_recon_loss", stats.epoch_recon.empty() ? 0.0 : stats.epoch_recon.back()}};
+  nlohmann::json meta = {{"format", "dq.quantizer"},
+                         {"version", 1},
+                         {"config", model.config().to_json()},
+                         {"normalization", norm.to_json()},
+                         {"joint_names", hs.joint_names},
+                         {"code_layout", "k = sum_l c_l * codes^(layers-1-l), layer 0 most significant"},
+                         {"training", training},
+                         {"input", input},
+                         {"files", {{"weights", "model.safetensors"}, {"codebook", "codebook.npy"}, {"codes", "codes.npy"}}}};
+  fs::atomic_write(out / "model.json", meta.dump(2) + "\n");
+}
+
+// codebook.npy (K x D raw hand states) and codebook.json (per code: its layer codes, its hand
+// state and how many frames it encodes).
+void write_codebook(const stdfs::path& out, const quant::ResidualVQVAE& model, const Eigen::MatrixXd& codebook,
+                    const std::vector<int64_t>& usage, const HandStates& hs, int K, int64_t n, int64_t d) {
+  std::vector<double> cbv(codebook.size());
+  for (int k = 0; k < K; ++k)
+    for (int64_t j = 0; j < d; ++j) cbv[k * d + j] = codebook(k, j);
+  npy::save((out / "codebook.npy").string(), npy::from_doubles(cbv, {K, d}));
+  nlohmann::json cbj = {{"format", "dq.codebook"}, {"joint_names", hs.joint_names}, {"num_states", K}, {"codes", nlohmann::json::array()}};
+  for (int k = 0; k < K; ++k)
+    cbj["codes"].push_back({{"code", k},
+                            {"layer_codes", model.split(k)},
+                            {"hand_state", row_vec(codebook, k)},
+                            {"frames", usage[k]},
+                            {"fraction", static_cast<double>(usage[k]) / n}});
+  fs::atomic_write(out / "codebook.json", cbj.dump(2) + "\n");
+}
+
+// codes.npy (each frame's code) and, for a dataset input, codes_episodes.json (each episode's rows).
+void write_codes(const stdfs::path& out, const std::vector<int64_t>& codes, const HandStates& hs, int64_t n) {
+  std::vector<int32_t> c32(codes.begin(), codes.end());
+  npy::save((out / "codes.npy").string(), npy::from_int32(c32, {n}));
+  if (!hs.episode_dirs.empty()) {
+    nlohmann::json eps = nlohmann::json::array();
+    for (size_t e = 0; e < hs.episode_dirs.size(); ++e)
+      eps.push_back({{"episode", stdfs::path(hs.episode_dirs[e]).filename().string()},
+                     {"start", hs.episode_start[e]},
+                     {"end", hs.episode_start[e + 1]}});
+    fs::atomic_write(out / "codes_episodes.json", eps.dump(2) + "\n");
+  }
+}
+
+// report.json and report.txt: codes used, reconstruction MSE (overall and per joint) against the
+// k-means bound, the training's losses.
+void write_report(const stdfs::path& out, const QuantizeOptions& o, const HandStates& hs, const QuantizerTrainStats& stats,
+                  const std::vector<int64_t>& usage, int used, double mse, const Eigen::VectorXd& mse_joint,
+                  const quant::KMeansResult& km, double ratio, int K, int64_t n, int64_t d) {
+  nlohmann::json report = {
+      {"frames", n},
+      {"num_states", K},
+      {"codes_used", used},
+      {"usage", usage},
+      {"recon_mse", mse},
+      {"recon_mse_per_joint", std::vector<double>(mse_joint.data(), mse_joint.data() + d)},
+      {"joint_names", hs.joint_names},
+      {"kmeans_bound_mse", km.mse},
+      {"kmeans_restarts", o.kmeans_restarts},
+      {"recon_over_kmeans", std::isfinite(ratio) ? nlohmann::json(ratio) : nlohmann::json("inf")},
+      {"train_seconds", stats.seconds},
+      {"epoch_loss", stats.epoch_loss},
+      {"epoch_recon_loss", stats.epoch_recon}};
+  fs::atomic_write(out / "report.json", report.dump(2) + "\n");
+  std::string txt = fmt::format(
+      "dq quantize report\n"
+      "input            {} ({}, {} frames, {} joints)\n"
+      "model            {} layers x {} codes = K {} hand states, latent {}, hidden {} x {}, {}\n"
+      "training         {} epochs (+{} repair, kept epoch {}), batch {}, Adam lr {}, beta {}, gamma {}, {:.1f} s ({} steps), {} dead codes re-seeded\n"
+      "codes used       {} of {}\n"
+      "recon MSE        {:.6g} (through the codes, raw units squared)\n"
+      "k-means bound    {:.6g} (best of {} k-means++ runs, K = {})\n"
+      "ratio            {:.3f}\n"
+      "per joint MSE   ",
+      o.input, hs.kind, n, d, o.model.layers, o.model.codes, K, o.model.latent_dim, o.model.depth, o.model.hidden,
+      o.model.activation, o.train.epochs, stats.repair_epochs, stats.best_epoch, o.train.batch, o.train.lr, o.model.beta, o.model.gamma, stats.seconds,
+      stats.steps, stats.reseeded, used, K, mse, km.mse, o.kmeans_restarts, K, ratio);
+  for (int64_t j = 0; j < d; ++j) txt += fmt::format(" {}={:.4g}", hs.joint_names[j], mse_joint[j]);
+  txt += "\nusage            ";
+  for (int k = 0; k < K; ++k) txt += fmt::format(" {}", usage[k]);
+  txt += "\n";
+  fs::atomic_write(out / "report.txt", txt);
+}
+
 }  // namespace
 
 QuantizeResult quantize_hand_states(QuantizeOptions o) {
@@ -83,94 +190,11 @@ QuantizeResult quantize_hand_states(QuantizeOptions o) {
 
   // ---- write ---------------------------------------------------------------------------
   nn::save_safetensors(model, (out / "model.safetensors").string(), {{"format", "dq.quantizer"}});
-  nlohmann::json input = {{"kind", hs.kind},   {"path", o.input},       {"sha256", hs.hash},   {"frames", n},
-                          {"field", o.sel.field}, {"task", o.sel.task}, {"split", o.sel.split}, {"part", o.sel.part}};
-  nlohmann::json training = {{"lr", o.train.lr},
-                             {"batch", o.train.batch},
-                             {"epochs", o.train.epochs},
-                             {"seed", o.seed},
-                             {"init", o.train.init},
-                             {"warm_steps", o.train.warm_steps},
-                             {"reseed_dead", o.train.reseed_dead},
-                             {"optimizer", "adam"},
-                             {"steps", stats.steps},
-                             {"reseeded_codes", stats.reseeded},
-                             {"combined_reseeds", stats.combined_reseeds},
-                             {"repair_epochs", stats.repair_epochs},
-                             {"best_epoch", stats.best_epoch},
-                             {"eval_every", o.train.eval_every},
-                             {"seconds", stats.seconds},
-                             {"final_loss", stats.epoch_loss.empty() ? 0.0 : stats.epoch_loss.back()},
-                             {"final_recon_loss", stats.epoch_recon.empty() ? 0.0 : stats.epoch_recon.back()}};
-  nlohmann::json meta = {{"format", "dq.quantizer"},
-                         {"version", 1},
-                         {"config", model.config().to_json()},
-                         {"normalization", norm.to_json()},
-                         {"joint_names", hs.joint_names},
-                         {"code_layout", "k = sum_l c_l * codes^(layers-1-l), layer 0 most significant"},
-                         {"training", training},
-                         {"input", input},
-                         {"files", {{"weights", "model.safetensors"}, {"codebook", "codebook.npy"}, {"codes", "codes.npy"}}}};
-  fs::atomic_write(out / "model.json", meta.dump(2) + "\n");
-
-  std::vector<double> cbv(codebook.size());
-  for (int k = 0; k < K; ++k)
-    for (int64_t j = 0; j < d; ++j) cbv[k * d + j] = codebook(k, j);
-  npy::save((out / "codebook.npy").string(), npy::from_doubles(cbv, {K, d}));
-  nlohmann::json cbj = {{"format", "dq.codebook"}, {"joint_names", hs.joint_names}, {"num_states", K}, {"codes", nlohmann::json::array()}};
-  for (int k = 0; k < K; ++k)
-    cbj["codes"].push_back({{"code", k},
-                            {"layer_codes", model.split(k)},
-                            {"hand_state", row_vec(codebook, k)},
-                            {"frames", usage[k]},
-                            {"fraction", static_cast<double>(usage[k]) / n}});
-  fs::atomic_write(out / "codebook.json", cbj.dump(2) + "\n");
-
-  std::vector<int32_t> c32(codes.begin(), codes.end());
-  npy::save((out / "codes.npy").string(), npy::from_int32(c32, {n}));
-  if (!hs.episode_dirs.empty()) {
-    nlohmann::json eps = nlohmann::json::array();
-    for (size_t e = 0; e < hs.episode_dirs.size(); ++e)
-      eps.push_back({{"episode", stdfs::path(hs.episode_dirs[e]).filename().string()},
-                     {"start", hs.episode_start[e]},
-                     {"end", hs.episode_start[e + 1]}});
-    fs::atomic_write(out / "codes_episodes.json", eps.dump(2) + "\n");
-  }
-
+  write_model_json(out, o, model, norm, hs, stats, n);
+  write_codebook(out, model, codebook, usage, hs, K, n, d);
+  write_codes(out, codes, hs, n);
   double ratio = km.mse > 0 ? mse / km.mse : (mse == 0 ? 1.0 : INFINITY);
-  nlohmann::json report = {
-      {"frames", n},
-      {"num_states", K},
-      {"codes_used", used},
-      {"usage", usage},
-      {"recon_mse", mse},
-      {"recon_mse_per_joint", std::vector<double>(mse_joint.data(), mse_joint.data() + d)},
-      {"joint_names", hs.joint_names},
-      {"kmeans_bound_mse", km.mse},
-      {"kmeans_restarts", o.kmeans_restarts},
-      {"recon_over_kmeans", std::isfinite(ratio) ? nlohmann::json(ratio) : nlohmann::json("inf")},
-      {"train_seconds", stats.seconds},
-      {"epoch_loss", stats.epoch_loss},
-      {"epoch_recon_loss", stats.epoch_recon}};
-  fs::atomic_write(out / "report.json", report.dump(2) + "\n");
-  std::string txt = fmt::format(
-      "dq quantize report\n"
-      "input            {} ({}, {} frames, {} joints)\n"
-      "model            {} layers x {} codes = K {} hand states, latent {}, hidden {} x {}, {}\n"
-      "training         {} epochs (+{} repair, kept epoch {}), batch {}, Adam lr {}, beta {}, gamma {}, {:.1f} s ({} steps), {} dead codes re-seeded\n"
-      "codes used       {} of {}\n"
-      "recon MSE        {:.6g} (through the codes, raw units squared)\n"
-      "k-means bound    {:.6g} (best of {} k-means++ runs, K = {})\n"
-      "ratio            {:.3f}\n"
-      "per joint MSE   ",
-      o.input, hs.kind, n, d, o.model.layers, o.model.codes, K, o.model.latent_dim, o.model.depth, o.model.hidden,
-      o.model.activation, o.train.epochs, stats.repair_epochs, stats.best_epoch, o.train.batch, o.train.lr, o.model.beta, o.model.gamma, stats.seconds,
-      stats.steps, stats.reseeded, used, K, mse, km.mse, o.kmeans_restarts, K, ratio);
-  for (int64_t j = 0; j < d; ++j) txt += fmt::format(" {}={:.4g}", hs.joint_names[j], mse_joint[j]);
-  txt += "\nusage            ";
-  for (int k = 0; k < K; ++k) txt += fmt::format(" {}", usage[k]);
-  txt += "\n";
-  fs::atomic_write(out / "report.txt", txt);
+  write_report(out, o, hs, stats, usage, used, mse, mse_joint, km, ratio, K, n, d);
 
   LinePanel lp{"training loss (log scale)", "epoch", {{"total", stats.epoch_loss}, {"recon", stats.epoch_recon}, {"vq", stats.epoch_vq}}, true};
   std::vector<double> uv(usage.begin(), usage.end());
