@@ -75,14 +75,8 @@ PngInfo png_header(const stdfs::path& p, uintmax_t size) {
   return info;
 }
 
-Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
-  Scan s;
-  s.report.dir = dir;
-  if (!stdfs::is_directory(dir)) {
-    add(s, dir.string(), "not a directory", Severity::kFatal);
-    return s;
-  }
-  // Temp files anywhere in the episode (a write that did not finish).
+// Temp files anywhere in the episode (a write that did not finish), outside recovered/.
+void scan_temp_files(Scan& s, const stdfs::path& dir) {
   std::error_code ec;
   for (auto it = stdfs::recursive_directory_iterator(dir, ec); it != stdfs::recursive_directory_iterator(); ++it) {
     if (it->is_directory() && it->path().filename() == "recovered") {
@@ -92,16 +86,18 @@ Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
     if (it->is_regular_file() && fs::is_temp_name(it->path().filename().string())) s.temp_files.push_back(it->path());
   }
   for (const auto& t : s.temp_files) add(s, t.string(), "orphan temp file (a write that did not finish)", Severity::kRecoverable);
+}
 
-  // meta.json
+// meta.json: the episode's metadata and record layout; false (a fatal problem added) when unusable.
+bool scan_meta(Scan& s, const stdfs::path& dir) {
   stdfs::path mp = dir / "meta.json";
   if (!stdfs::exists(mp)) {
     add(s, mp.string(), "missing: not an episode, or its writer died before creating it", Severity::kFatal);
-    return s;
+    return false;
   }
   if (stdfs::file_size(mp) == 0) {
     add(s, mp.string(), "zero-length file", Severity::kFatal);
-    return s;
+    return false;
   }
   json mj;
   try {
@@ -112,25 +108,32 @@ Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
     s.meta_ok = true;
   } catch (const json::parse_error& e) {
     add(s, fmt::format("{}:{}", mp.string(), e.byte), "invalid JSON", Severity::kFatal);
-    return s;
+    return false;
   } catch (const Error& e) {
     std::string what = e.what();
     add(s, mp.string(), what, Severity::kFatal);
-    return s;
+    return false;
   }
+  return true;
+}
 
-  // recovery.json
+// recovery.json: the records a previous recovery excluded; false (a fatal problem added) when unreadable.
+bool scan_recovery(Scan& s, const stdfs::path& dir) {
   stdfs::path rp = dir / "recovery.json";
   if (stdfs::exists(rp)) {
     try {
       for (auto v : json::parse(fs::read_file(rp)).value("excluded_seqs", std::vector<int64_t>{})) s.known_excluded.insert(v);
     } catch (const json::exception&) {
       add(s, rp.string(), "invalid JSON", Severity::kFatal);
-      return s;
+      return false;
     }
   }
+  return true;
+}
 
-  // lowdim.bin
+// lowdim.bin: every record checked (magic, CRC, sequence, finite, monotonic time, camera mask);
+// returns the good frames (the bad ones are in s.bad_seqs).
+std::vector<Frame> scan_records(Scan& s, const stdfs::path& dir) {
   stdfs::path lp = dir / "lowdim.bin";
   std::string raw;
   if (!stdfs::exists(lp)) {
@@ -171,8 +174,35 @@ Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
     last_t = f.t;
     frames.push_back(f);
   }
+  return frames;
+}
 
-  // Images of valid frames: present, PNG, right size and pixel format.
+// What is wrong with the image at p of camera ci (depth or colour): missing, empty, not a PNG,
+// the wrong size or pixel format, not decoding (with opt.decode_images); empty when nothing.
+std::string image_problem(const stdfs::path& p, const CameraInfo& ci, int depth, const ValidateOptions& opt) {
+  std::error_code e2;
+  auto sz = stdfs::file_size(p, e2);
+  std::string problem;
+  if (e2) problem = "missing image of a committed frame";
+  else if (sz == 0) problem = "zero-length image";
+  else {
+    PngInfo h = png_header(p, sz);
+    int want_depth = depth ? 16 : 8, want_type = depth ? 0 : 2;
+    if (!h.ok) problem = "not a PNG file";
+    else if (static_cast<int>(h.width) != ci.width || static_cast<int>(h.height) != ci.height)
+      problem = fmt::format("image is {}x{}, camera '{}' is {}x{}", h.width, h.height, ci.name, ci.width, ci.height);
+    else if (h.bit_depth != want_depth || h.color_type != want_type)
+      problem = fmt::format("PNG is {}-bit colour type {}, expected {}-bit type {}", h.bit_depth, h.color_type, want_depth, want_type);
+    else if (opt.decode_images && cv::imread(p.string(), cv::IMREAD_UNCHANGED).empty())
+      problem = "PNG does not decode";
+  }
+  return problem;
+}
+
+// Images of valid frames: present, PNG, right size and pixel format; a frame with a bad image
+// goes to s.bad_seqs, the others to s.valid_seqs. Returns the images referred to (relative paths).
+std::set<std::string> scan_frame_images(Scan& s, const stdfs::path& dir, const std::vector<Frame>& frames,
+                                        const ValidateOptions& opt) {
   std::set<std::string> referenced;
   for (const auto& f : frames) {
     bool ok = true;
@@ -184,22 +214,7 @@ Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
         std::string rel = internal::image_rel_path(ci.name, depth, f.seq);
         referenced.insert(rel);
         stdfs::path p = dir / rel;
-        std::error_code e2;
-        auto sz = stdfs::file_size(p, e2);
-        std::string problem;
-        if (e2) problem = "missing image of a committed frame";
-        else if (sz == 0) problem = "zero-length image";
-        else {
-          PngInfo h = png_header(p, sz);
-          int want_depth = depth ? 16 : 8, want_type = depth ? 0 : 2;
-          if (!h.ok) problem = "not a PNG file";
-          else if (static_cast<int>(h.width) != ci.width || static_cast<int>(h.height) != ci.height)
-            problem = fmt::format("image is {}x{}, camera '{}' is {}x{}", h.width, h.height, ci.name, ci.width, ci.height);
-          else if (h.bit_depth != want_depth || h.color_type != want_type)
-            problem = fmt::format("PNG is {}-bit colour type {}, expected {}-bit type {}", h.bit_depth, h.color_type, want_depth, want_type);
-          else if (opt.decode_images && cv::imread(p.string(), cv::IMREAD_UNCHANGED).empty())
-            problem = "PNG does not decode";
-        }
+        const std::string problem = image_problem(p, ci, depth, opt);
         if (!problem.empty()) {
           add(s, p.string(), fmt::format("{} (frame {})", problem, f.seq), Severity::kRecoverable);
           ok = false;
@@ -209,7 +224,12 @@ Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
     if (ok) s.valid_seqs.insert(f.seq);
     else s.bad_seqs.insert(f.seq);
   }
-  // Images no valid frame refers to: the frame being written, or frames excluded above.
+  return referenced;
+}
+
+// Images no valid frame refers to: the frame being written, or frames excluded above.
+void scan_orphan_images(Scan& s, const stdfs::path& dir, const std::set<std::string>& referenced) {
+  std::error_code ec;
   for (const auto& ci : s.meta.cameras) {
     for (const char* kind : {"color", "depth"}) {
       stdfs::path d = dir / "cameras" / ci.name / kind;
@@ -230,8 +250,10 @@ Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
       }
     }
   }
+}
 
-  // annotations.json
+// annotations.json: present, valid, its phases within the n records.
+void scan_annotations(Scan& s, const stdfs::path& dir, int64_t n) {
   stdfs::path ap = dir / "annotations.json";
   if (!stdfs::exists(ap)) {
     s.annotations_missing = true;
@@ -249,6 +271,22 @@ Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
       add(s, ap.string(), e.what(), Severity::kRecoverable);
     }
   }
+}
+
+Scan scan(const stdfs::path& dir, const ValidateOptions& opt) {
+  Scan s;
+  s.report.dir = dir;
+  if (!stdfs::is_directory(dir)) {
+    add(s, dir.string(), "not a directory", Severity::kFatal);
+    return s;
+  }
+  scan_temp_files(s, dir);
+  if (!scan_meta(s, dir)) return s;
+  if (!scan_recovery(s, dir)) return s;
+  const std::vector<Frame> frames = scan_records(s, dir);
+  const std::set<std::string> referenced = scan_frame_images(s, dir, frames, opt);
+  scan_orphan_images(s, dir, referenced);
+  scan_annotations(s, dir, s.report.records);
   s.report.frames_ok = static_cast<int64_t>(s.valid_seqs.size());
   return s;
 }
