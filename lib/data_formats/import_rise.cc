@@ -314,11 +314,8 @@ struct DemoResult {
   int64_t frames = 0;
 };
 
-DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path& out, const RiseImportOptions& opt,
-                       const Mat4& inhand_tcp, std::map<std::string, Calibration>& calibs, RiseImportReport& rep,
-                       Warnings& warn, std::vector<InputRecord>& inputs) {
-  const stdfs::path& demo = d.dir;
-  stdfs::path mp = demo / "metadata.json";
+// The demo's metadata.json, with its numeric finish_time.
+json read_demo_metadata(const stdfs::path& mp) {
   json md;
   try {
     md = json::parse(fs::read_file(mp));
@@ -326,12 +323,124 @@ DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path
     throw Error(mp.string(), fmt::format("invalid JSON at byte {}", e.byte));
   }
   if (!md.contains("finish_time") || !md["finish_time"].is_number()) throw Error(mp.string(), "no numeric 'finish_time'");
-  const int64_t finish = md["finish_time"].get<int64_t>();
+  return md;
+}
+
+// The calibration the demo names (its timestamp.txt's first line, as RISE reads it).
+std::string read_calibration_timestamp(const stdfs::path& demo) {
   stdfs::path tsp = demo / "timestamp.txt";
   if (!stdfs::exists(tsp)) throw Error(tsp.string(), "missing (it names the demo's calibration)");
   std::string calib_ts = fs::read_file(tsp);
   calib_ts = rstrip(calib_ts.substr(0, calib_ts.find('\n')));  // f.readline().rstrip()
   if (calib_ts.empty()) throw Error(tsp.string(), "empty calibration timestamp");
+  return calib_ts;
+}
+
+// Camera s of the demo: its size (from its first frame), intrinsics, depth scale and pose in the
+// base frame (through the calibration's chain); its colour frames' stamps up to finish in *stamps.
+CameraInfo demo_camera(const stdfs::path& demo, const std::string& s, int64_t finish, const Calibration& cal,
+                       const RiseImportOptions& opt, const Mat4& inhand_tcp, Warnings& warn, std::vector<int64_t>* stamps) {
+  stdfs::path cam = demo / ("cam_" + s);
+  auto st = png_stamps(cam / "color");
+  st.erase(std::remove_if(st.begin(), st.end(), [&](int64_t t) { return t > finish; }), st.end());
+  if (st.empty()) throw Error((cam / "color").string(), "no frames up to finish_time");
+  stdfs::path fp = cam / "color" / (std::to_string(st[0]) + ".png");
+  cv::Mat first = cv::imread(fp.string(), cv::IMREAD_COLOR);
+  if (first.empty()) throw Error(fp.string(), "unreadable PNG");
+  CameraInfo ci;
+  ci.name = "cam_" + s;
+  ci.serial = s;
+  ci.model = "realsense";
+  ci.width = first.cols;
+  ci.height = first.rows;
+  auto k = intrinsics_of(s, cal, opt, warn);
+  if (!(k[0] > 0 && k[1] > 0) || k[2] < 0 || k[2] > ci.width || k[3] < 0 || k[3] > ci.height)
+    throw Error(fp.string(), fmt::format("intrinsics of camera {} (fx fy cx cy {} {} {} {}) do not fit its {}x{} "
+                                         "images (give the intrinsics of camera {}: fx, fy, cx, cy)",
+                                         s, k[0], k[1], k[2], k[3], ci.width, ci.height, s));
+  ci.K = {k[0], 0, k[2], 0, k[1], k[3], 0, 0, 1};
+  ci.depth_scale = opt.depth_scale.count(s) ? opt.depth_scale.at(s) : rise_depth_scale(s);
+  Mat4 c_base = cal.cam_marker.at(s) * cal.cam_marker.at(opt.inhand_serial).inverse() * inhand_tcp * cal.tcp.inverse();
+  Mat4 base_c = c_base.inverse();
+  base_c.row(3) << 0, 0, 0, 1;  // rigid: the general inverse leaves rounding (0.9999999999999998) there
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) ci.base_T_cam[r * 4 + c] = base_c(r, c);
+  ci.has_depth = stdfs::is_directory(cam / "depth");
+  *stamps = st;
+  return ci;
+}
+
+// The TCP pose (and, with grip_dir, the gripper command in metres) at each reference stamp.
+void read_reference_streams(const std::vector<int64_t>& ref, const stdfs::path& tcp_dir, const stdfs::path& grip_dir,
+                            std::vector<std::array<double, 7>>* tcps, std::vector<double>* grip) {
+  for (int64_t t : ref) {
+    stdfs::path tp = tcp_dir / (std::to_string(t) + ".npy");
+    auto v = load_numbers(tp);
+    pose_to_mat(v, tp.string());  // validates
+    std::array<double, 7> a;
+    std::copy(v.begin(), v.begin() + 7, a.begin());
+    tcps->push_back(a);
+    if (!grip_dir.empty()) {
+      stdfs::path gp = grip_dir / (std::to_string(t) + ".npy");
+      auto g = load_numbers(gp);
+      if (g.empty() || !std::isfinite(g[0])) throw Error(gp.string(), "no finite gripper command");
+      grip->push_back(g[0] * kRiseGripperMetresPerCommand);
+    }
+  }
+}
+
+// Each camera's images nearest to the reference stamp t (within the sync tolerance; a camera
+// without one is counted in rep.unmatched_images and left empty).
+std::vector<CameraFrame> frame_images(const stdfs::path& demo, const std::vector<std::string>& serials,
+                                      const std::vector<std::vector<int64_t>>& stamps, const Meta& meta, int64_t t,
+                                      const RiseImportOptions& opt, RiseImportReport& rep) {
+  std::vector<CameraFrame> imgs(serials.size());
+  for (size_t c = 0; c < serials.size(); ++c) {
+    const auto& st = stamps[c];
+    auto it = std::lower_bound(st.begin(), st.end(), t);
+    int64_t best = -1;
+    double bd = 1e18;
+    for (auto j = (it == st.begin() ? it : it - 1); j != st.end() && j <= it; ++j)
+      if (std::abs(static_cast<double>(*j - t)) < bd) { bd = std::abs(static_cast<double>(*j - t)); best = *j; }
+    if (best < 0 || bd > opt.sync_tolerance_ms) { ++rep.unmatched_images; continue; }
+    stdfs::path cam = demo / ("cam_" + serials[c]);
+    stdfs::path cp = cam / "color" / (std::to_string(best) + ".png");
+    imgs[c].color = cv::imread(cp.string(), cv::IMREAD_COLOR);
+    if (imgs[c].color.empty()) throw Error(cp.string(), "unreadable PNG");
+    if (meta.cameras[c].has_depth) {
+      stdfs::path dp = cam / "depth" / (std::to_string(best) + ".png");
+      imgs[c].depth = cv::imread(dp.string(), cv::IMREAD_UNCHANGED);
+      if (imgs[c].depth.empty()) throw Error(dp.string(), "missing or unreadable depth PNG");
+      if (imgs[c].depth.type() != CV_16UC1) throw Error(dp.string(), "depth PNG is not 16-bit single channel");
+      if (imgs[c].depth.size() != imgs[c].color.size())
+        throw Error(dp.string(), fmt::format("depth is {}x{} but colour is {}x{}: depth must be aligned to colour",
+                                             imgs[c].depth.cols, imgs[c].depth.rows, imgs[c].color.cols,
+                                             imgs[c].color.rows));
+    }
+  }
+  return imgs;
+}
+
+// derived/action_gripper.npy, aligned with action_tcp: frame i's gripper action is the command at frame i+1.
+void write_gripper_action(const stdfs::path& epdir, const std::vector<double>& grip, const stdfs::path& grip_dir) {
+  std::vector<double> action(grip.size());
+  for (size_t i = 0; i < grip.size(); ++i) action[i] = grip[std::min(i + 1, grip.size() - 1)];
+  Episode ep = Episode::open(epdir);
+  write_derived(ep, "action_gripper",
+                npy::serialize(npy::from_doubles(action, {static_cast<int64_t>(action.size())})),
+                {{"source", grip_dir.string()},
+                 {"meaning", "gripper width action (m) of each frame, aligned with action_tcp: the command at the "
+                             "next frame, decoded as command / 1000 * 0.095"}});
+}
+
+DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path& out, const RiseImportOptions& opt,
+                       const Mat4& inhand_tcp, std::map<std::string, Calibration>& calibs, RiseImportReport& rep,
+                       Warnings& warn, std::vector<InputRecord>& inputs) {
+  const stdfs::path& demo = d.dir;
+  stdfs::path mp = demo / "metadata.json";
+  json md = read_demo_metadata(mp);
+  const int64_t finish = md["finish_time"].get<int64_t>();
+  const std::string calib_ts = read_calibration_timestamp(demo);
   stdfs::path cdir = root / "calib" / calib_ts;
   if (!stdfs::is_directory(cdir)) throw Error(cdir.string(), "calibration directory named by timestamp.txt not found");
   if (!calibs.count(calib_ts)) {
@@ -351,33 +460,8 @@ DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path
   meta.control_rate_hz = opt.control_rate_hz;
   std::vector<std::vector<int64_t>> stamps;
   for (const auto& s : serials) {
-    stdfs::path cam = demo / ("cam_" + s);
-    auto st = png_stamps(cam / "color");
-    st.erase(std::remove_if(st.begin(), st.end(), [&](int64_t t) { return t > finish; }), st.end());
-    if (st.empty()) throw Error((cam / "color").string(), "no frames up to finish_time");
-    stdfs::path fp = cam / "color" / (std::to_string(st[0]) + ".png");
-    cv::Mat first = cv::imread(fp.string(), cv::IMREAD_COLOR);
-    if (first.empty()) throw Error(fp.string(), "unreadable PNG");
-    CameraInfo ci;
-    ci.name = "cam_" + s;
-    ci.serial = s;
-    ci.model = "realsense";
-    ci.width = first.cols;
-    ci.height = first.rows;
-    auto k = intrinsics_of(s, cal, opt, warn);
-    if (!(k[0] > 0 && k[1] > 0) || k[2] < 0 || k[2] > ci.width || k[3] < 0 || k[3] > ci.height)
-      throw Error(fp.string(), fmt::format("intrinsics of camera {} (fx fy cx cy {} {} {} {}) do not fit its {}x{} "
-                                           "images (give the intrinsics of camera {}: fx, fy, cx, cy)",
-                                           s, k[0], k[1], k[2], k[3], ci.width, ci.height, s));
-    ci.K = {k[0], 0, k[2], 0, k[1], k[3], 0, 0, 1};
-    ci.depth_scale = opt.depth_scale.count(s) ? opt.depth_scale.at(s) : rise_depth_scale(s);
-    Mat4 c_base = cal.cam_marker.at(s) * cal.cam_marker.at(opt.inhand_serial).inverse() * inhand_tcp * cal.tcp.inverse();
-    Mat4 base_c = c_base.inverse();
-    base_c.row(3) << 0, 0, 0, 1;  // rigid: the general inverse leaves rounding (0.9999999999999998) there
-    for (int r = 0; r < 4; ++r)
-      for (int c = 0; c < 4; ++c) ci.base_T_cam[r * 4 + c] = base_c(r, c);
-    ci.has_depth = stdfs::is_directory(cam / "depth");
-    meta.cameras.push_back(ci);
+    std::vector<int64_t> st;
+    meta.cameras.push_back(demo_camera(demo, s, finish, cal, opt, inhand_tcp, warn, &st));
     stamps.push_back(st);
   }
   // The marker's pose in the base frame, the same through every camera of the chain.
@@ -392,20 +476,7 @@ DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path
 
   std::vector<std::array<double, 7>> tcps;
   std::vector<double> grip;
-  for (int64_t t : ref) {
-    stdfs::path tp = tcp_dir / (std::to_string(t) + ".npy");
-    auto v = load_numbers(tp);
-    pose_to_mat(v, tp.string());  // validates
-    std::array<double, 7> a;
-    std::copy(v.begin(), v.begin() + 7, a.begin());
-    tcps.push_back(a);
-    if (!grip_dir.empty()) {
-      stdfs::path gp = grip_dir / (std::to_string(t) + ".npy");
-      auto g = load_numbers(gp);
-      if (g.empty() || !std::isfinite(g[0])) throw Error(gp.string(), "no finite gripper command");
-      grip.push_back(g[0] * kRiseGripperMetresPerCommand);
-    }
-  }
+  read_reference_streams(ref, tcp_dir, grip_dir, &tcps, &grip);
   meta.hand = grip_dir.empty() ? "none" : "gripper";
   meta.extra = {{"rise_demo", demo.string()},
                 {"rise_part", d.part},
@@ -427,48 +498,14 @@ DemoResult import_demo(const Demo& d, const stdfs::path& root, const stdfs::path
     f.action_tcp = tcps[std::min(i + 1, tcps.size() - 1)];
     f.joints.assign(7, 0.0);
     f.clutch = 1;
-    std::vector<CameraFrame> imgs(serials.size());
-    for (size_t c = 0; c < serials.size(); ++c) {
-      const auto& st = stamps[c];
-      auto it = std::lower_bound(st.begin(), st.end(), ref[i]);
-      int64_t best = -1;
-      double bd = 1e18;
-      for (auto j = (it == st.begin() ? it : it - 1); j != st.end() && j <= it; ++j)
-        if (std::abs(static_cast<double>(*j - ref[i])) < bd) { bd = std::abs(static_cast<double>(*j - ref[i])); best = *j; }
-      if (best < 0 || bd > opt.sync_tolerance_ms) { ++rep.unmatched_images; continue; }
-      stdfs::path cam = demo / ("cam_" + serials[c]);
-      stdfs::path cp = cam / "color" / (std::to_string(best) + ".png");
-      imgs[c].color = cv::imread(cp.string(), cv::IMREAD_COLOR);
-      if (imgs[c].color.empty()) throw Error(cp.string(), "unreadable PNG");
-      if (meta.cameras[c].has_depth) {
-        stdfs::path dp = cam / "depth" / (std::to_string(best) + ".png");
-        imgs[c].depth = cv::imread(dp.string(), cv::IMREAD_UNCHANGED);
-        if (imgs[c].depth.empty()) throw Error(dp.string(), "missing or unreadable depth PNG");
-        if (imgs[c].depth.type() != CV_16UC1) throw Error(dp.string(), "depth PNG is not 16-bit single channel");
-        if (imgs[c].depth.size() != imgs[c].color.size())
-          throw Error(dp.string(), fmt::format("depth is {}x{} but colour is {}x{}: depth must be aligned to colour",
-                                               imgs[c].depth.cols, imgs[c].depth.rows, imgs[c].color.cols,
-                                               imgs[c].color.rows));
-      }
-    }
-    w.append(f, imgs);
+    w.append(f, frame_images(demo, serials, stamps, meta, ref[i], opt, rep));
   }
   Annotations ann;
   // RISE's datasets hold the demonstrations it trains on, every one of them: marked success.
   ann.outcome = "success";
   ann.notes = "imported from RISE: a demonstration of its training data (RISE records no outcome; finish_time ends it)";
   w.close(ann);
-  if (!grip.empty()) {
-    // Aligned with action_tcp: frame i's gripper action is the command at frame i+1.
-    std::vector<double> action(grip.size());
-    for (size_t i = 0; i < grip.size(); ++i) action[i] = grip[std::min(i + 1, grip.size() - 1)];
-    Episode ep = Episode::open(epdir);
-    write_derived(ep, "action_gripper",
-                  npy::serialize(npy::from_doubles(action, {static_cast<int64_t>(action.size())})),
-                  {{"source", grip_dir.string()},
-                   {"meaning", "gripper width action (m) of each frame, aligned with action_tcp: the command at the "
-                               "next frame, decoded as command / 1000 * 0.095"}});
-  }
+  if (!grip.empty()) write_gripper_action(epdir, grip, grip_dir);
   inputs.push_back({"rise_demo", demo.string(), sha256_file(mp.string())});
   return {epdir, static_cast<int64_t>(ref.size())};
 }
