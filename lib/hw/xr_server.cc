@@ -376,32 +376,47 @@ void XrServer::serve() {
   }
 }
 
+namespace {
+
+// One HTTP request from the socket (header and body limited).
+http::request<http::string_body> read_request(tcp::socket& sock) {
+  beast::flat_buffer buf;
+  http::request_parser<http::string_body> parser;
+  parser.header_limit(8192);
+  parser.body_limit(256);  // POST /pair's {"code": ...}; nothing else has a body
+  http::read(sock, buf, parser);
+  return parser.release();
+}
+
+// The answer to a request (HTTP `version`): not cached, not framed by other sites, and the
+// connection closed after it.
+void send_reply(tcp::socket& sock, unsigned version, http::status st, const std::string& body, const char* type) {
+  http::response<http::string_body> res{st, version};
+  res.set(http::field::content_type, type);
+  res.set(http::field::cache_control, "no-store");
+  res.set("X-Frame-Options", "DENY");  // no other site frames the page (and takes the slot)
+  res.set("Content-Security-Policy", "frame-ancestors 'none'");
+  res.set("X-Content-Type-Options", "nosniff");
+  res.set("Referrer-Policy", "no-referrer");
+  res.keep_alive(false);
+  res.body() = body;
+  res.prepare_payload();
+  http::write(sock, res);
+}
+
+}  // namespace
+
+void XrServer::count(int64_t XrServerStats::*field) {
+  std::lock_guard<std::mutex> lk(mu_);
+  ++(stats_.*field);
+}
+
 void XrServer::handle(void* p) {
   auto& sock = *static_cast<tcp::socket*>(p);
-  auto count = [&](int64_t XrServerStats::*field) {
-    std::lock_guard<std::mutex> lk(mu_);
-    ++(stats_.*field);
-  };
   try {
-    beast::flat_buffer buf;
-    http::request<http::string_body> req;
-    http::request_parser<http::string_body> parser;
-    parser.header_limit(8192);
-    parser.body_limit(256);  // POST /pair's {"code": ...}; nothing else has a body
-    http::read(sock, buf, parser);
-    req = parser.release();
+    const http::request<http::string_body> req = read_request(sock);
     auto reply = [&](http::status st, const std::string& body, const char* type) {
-      http::response<http::string_body> res{st, req.version()};
-      res.set(http::field::content_type, type);
-      res.set(http::field::cache_control, "no-store");
-      res.set("X-Frame-Options", "DENY");  // no other site frames the page (and takes the slot)
-      res.set("Content-Security-Policy", "frame-ancestors 'none'");
-      res.set("X-Content-Type-Options", "nosniff");
-      res.set("Referrer-Policy", "no-referrer");
-      res.keep_alive(false);
-      res.body() = body;
-      res.prepare_payload();
-      http::write(sock, res);
+      send_reply(sock, req.version(), st, body, type);
     };
     const std::string target(req.target());
     const std::string host(req[http::field::host]);
@@ -483,56 +498,62 @@ void XrServer::handle(void* p) {
     set_deadline(fd, xr_clock_s() + opt_.idle_timeout_s);  // the first valid message is due by then
     count(&XrServerStats::connections);
     log::info("teleop: controller connected");
-    double tokens = 1, last = xr_clock_s();
-    const double burst = std::max(1.0, opt_.max_rate_hz * 0.05);
-    while (!stop_) {
-      beast::flat_buffer msg;
-      beast::error_code ec;
-      bool oversized = false;
-      do {
-        ws.read_some(msg, opt_.max_message + 1 - std::min(msg.size(), opt_.max_message), ec);
-        if (ec) break;
-        oversized = msg.size() > opt_.max_message;
-      } while (!oversized && !ws.is_message_done());
-      if (oversized) {
-        count(&XrServerStats::closed_oversized);
-        log::warn("teleop: dropped the controller connection: a message over {} bytes", opt_.max_message);
-        beast::error_code ignored;
-        sock.shutdown(tcp::socket::shutdown_both, ignored);  // closed when the handler ends
-        return;
-      }
-      if (ec) return;  // closed
-      const double now = xr_clock_s();
-      tokens = std::min(burst, tokens + (now - last) * opt_.max_rate_hz);
-      last = now;
-      if (tokens < 1) {  // over the rate: not parsed now, but the newest is kept for the reaper
-        std::lock_guard<std::mutex> lk(mu_);
-        ++stats_.dropped_flood;
-        held_text_ = beast::buffers_to_string(msg.data());
-        held_s_ = now;
-        continue;
-      }
-      tokens -= 1;
-      const std::string text = beast::buffers_to_string(msg.data());
-      if (is_keepalive(text)) {  // the page waiting for the operator: the connection is alive
-        count(&XrServerStats::keepalives);
-        set_deadline(fd, now + opt_.idle_timeout_s);
-        continue;
-      }
-      try {
-        XrFrame f = parse_xr_message(text, opt_.max_message);
-        set_deadline(fd, now + opt_.idle_timeout_s);
-        std::lock_guard<std::mutex> lk(mu_);
-        latest_ = std::move(f);
-        latest_s_ = now;
-        held_text_.clear();  // older than this one
-        ++stats_.frames;
-      } catch (const Error&) {
-        count(&XrServerStats::dropped_malformed);  // does not keep the connection alive
-      }
-    }
+    stream_frames(&ws, fd);
   } catch (const std::exception&) {
     // a broken connection ends its handler; the arm sees a stale stream (xr_teleop.h)
+  }
+}
+
+void XrServer::stream_frames(void* stream, int fd) {
+  auto& ws = *static_cast<websocket::stream<tcp::socket&>*>(stream);
+  tcp::socket& sock = ws.next_layer();
+  double tokens = 1, last = xr_clock_s();
+  const double burst = std::max(1.0, opt_.max_rate_hz * 0.05);
+  while (!stop_) {
+    beast::flat_buffer msg;
+    beast::error_code ec;
+    bool oversized = false;
+    do {
+      ws.read_some(msg, opt_.max_message + 1 - std::min(msg.size(), opt_.max_message), ec);
+      if (ec) break;
+      oversized = msg.size() > opt_.max_message;
+    } while (!oversized && !ws.is_message_done());
+    if (oversized) {
+      count(&XrServerStats::closed_oversized);
+      log::warn("teleop: dropped the controller connection: a message over {} bytes", opt_.max_message);
+      beast::error_code ignored;
+      sock.shutdown(tcp::socket::shutdown_both, ignored);  // closed when the handler ends
+      return;
+    }
+    if (ec) return;  // closed
+    const double now = xr_clock_s();
+    tokens = std::min(burst, tokens + (now - last) * opt_.max_rate_hz);
+    last = now;
+    if (tokens < 1) {  // over the rate: not parsed now, but the newest is kept for the reaper
+      std::lock_guard<std::mutex> lk(mu_);
+      ++stats_.dropped_flood;
+      held_text_ = beast::buffers_to_string(msg.data());
+      held_s_ = now;
+      continue;
+    }
+    tokens -= 1;
+    const std::string text = beast::buffers_to_string(msg.data());
+    if (is_keepalive(text)) {  // the page waiting for the operator: the connection is alive
+      count(&XrServerStats::keepalives);
+      set_deadline(fd, now + opt_.idle_timeout_s);
+      continue;
+    }
+    try {
+      XrFrame f = parse_xr_message(text, opt_.max_message);
+      set_deadline(fd, now + opt_.idle_timeout_s);
+      std::lock_guard<std::mutex> lk(mu_);
+      latest_ = std::move(f);
+      latest_s_ = now;
+      held_text_.clear();  // older than this one
+      ++stats_.frames;
+    } catch (const Error&) {
+      count(&XrServerStats::dropped_malformed);  // does not keep the connection alive
+    }
   }
 }
 

@@ -114,6 +114,10 @@ class XrServer {
   void serve();
   void reap();
   void handle(void* socket);
+  // handle()'s controller part: reads its WebSocket (`stream`, on socket fd) until it closes or
+  // the server stops, rate-limited, keeping the newest valid frame.
+  void stream_frames(void* stream, int fd);
+  void count(int64_t XrServerStats::*field);  // one more of a stats_ counter (under mu_)
   void set_deadline(int fd, double t);
   bool host_ok(const std::string& host) const;
   bool origin_ok(const std::string& origin) const;
