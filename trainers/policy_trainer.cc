@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <optional>
 
 #include <fmt/format.h>
 
@@ -495,6 +496,199 @@ double validation_loss(policy::Policy& model, const PolicyDataset* val, const No
   return acc[0] / acc[1];
 }
 
+// ---- train_policy's parts -----------------------------------------------------------------------
+
+// The run's data pipeline: the dataset and task, clouds, horizon, hand scheme and action source.
+PolicyDataConfig policy_data_config(const TrainOptions& opt, const TrainConfig& tc, HandScheme scheme) {
+  PolicyDataConfig dc;
+  dc.dataset = opt.data;
+  dc.task = opt.task;
+  dc.cloud = cloud_config(tc.data);
+  dc.horizon = tc.data.horizon;
+  dc.hand = scheme;
+  dc.action_source = tc.data.action_source;
+  dc.successful_only = tc.data.successful_only;
+  return dc;
+}
+
+// The samples of the named episodes.
+PolicyDataset open_part(const PolicyDataConfig& dc, const std::vector<std::string>& names) {
+  PolicyDataConfig c = dc;
+  c.episodes = names;
+  return PolicyDataset::open(c);
+}
+
+// The validation samples; none (the writer warns) when the validation episodes have none.
+std::unique_ptr<PolicyDataset> open_validation(const PolicyDataConfig& dc, const std::vector<std::string>& val_eps,
+                                               bool writer) {
+  std::unique_ptr<PolicyDataset> val;
+  if (!val_eps.empty()) {
+    try {
+      val = std::make_unique<PolicyDataset>(open_part(dc, val_eps));
+    } catch (const Error& e) {
+      if (writer) log::warn("no validation samples ({}); training without a validation loss", e.what());
+    }
+  }
+  return val;
+}
+
+// The actions' normalisation (with the augmentation's margin); for code schemes, the
+// quantizer's number of codes.
+Normalization training_normalization(const PolicyDataset& train, const AugmentConfig& aug, const TrainConfig& tc,
+                                     HandScheme scheme, const TrainOptions& opt) {
+  Normalization norm = train.compute_normalization(aug.enabled ? tc.augment.norm_margin : 0.0);
+  if (uses_codes(scheme)) {
+    int k = quant::HandCodebook::load(opt.quant).num_states();
+    if (norm.num_codes > k) throw Error(opt.data, fmt::format("hand labels use {} codes, the quantizer has {}", norm.num_codes, k));
+    norm.num_codes = k;
+  }
+  return norm;
+}
+
+// run.json, with the SHA-256 of the deploy weights when they are there.
+void write_run_json(const stdfs::path& run, const RunFacts& facts) {
+  const stdfs::path w = run / "policy.safetensors";
+  fs::atomic_write(run / "run.json",
+                   run_json_text(facts, "policy.safetensors", stdfs::exists(w) ? sha256_file(w.string()) : "", "quant"));
+}
+
+// Warns when held-out actions fall outside the normalisation (training) range.
+void warn_validation_out_of_range(const PolicyDataset& val, const Normalization& norm, HandScheme scheme,
+                                  const PolicyDataConfig& dc) {
+  int oor = 0;
+  for (size_t i = 0; i < val.size(); ++i) {
+    bool o = false;
+    encode(val.sample(i), norm, scheme, dc.cloud.voxel_size, &o);
+    oor += o;
+  }
+  if (oor) log::warn("{} of {} validation samples have actions outside the normalisation range", oor, val.size());
+}
+
+// What an epoch's steps use (train_policy's model, optimiser, data and schedule), and what they
+// count across epochs.
+struct StepLoop {
+  const TrainOptions& opt;
+  const Comm& comm;
+  DataParallel& dp;
+  const bool writer;
+  policy::Policy& model;
+  const std::vector<ag::Var>& params;
+  optim::AdamW& adam;
+  optim::Ema* ema;
+  const PolicyDataset& train;
+  const Normalization& norm;
+  const HandScheme scheme;
+  const PolicyDataConfig& dc;
+  const AugmentConfig& aug;
+  const uint64_t seed;
+  const int epochs;
+  const int64_t batch_size, steps_per_epoch;
+  const optim::LrSchedule& sched;
+  const double clip;
+  const stdfs::path& run;
+  Progress& prog;
+  bool batch_hook;  // opt.on_batch still wants batches
+  bool warned_tokens = false, warned_range = false;
+  int64_t samples_seen = 0, profiled_steps = 0;
+};
+
+// An epoch's loss terms summed over its global batches, each weighted by its size.
+struct EpochSums {
+  double loss = 0, arm = 0, hand = 0;
+};
+
+// One epoch's steps (`step` counts on): the samples shuffled, each step's batch built one step
+// ahead on the data thread, one distributed step per batch.
+EpochSums train_epoch(StepLoop& L, int epoch, int64_t& step) {
+  std::vector<size_t> order(L.train.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  Rng sh = stream(L.seed, kShuffle, static_cast<uint64_t>(epoch));
+  for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[sh.below(i)]);
+  double loss_sum = 0, arm_sum = 0, hand_sum = 0;
+  // Step s's batch (this rank's share, read, augmented and encoded). Every draw comes from
+  // per-sample streams, so the batch is the same whichever thread builds it.
+  auto prepare = [&, epoch](int64_t s) {
+    PreparedBatch pb;
+    const size_t b = static_cast<size_t>(s * L.batch_size), e = std::min(order.size(), b + static_cast<size_t>(L.batch_size));
+    std::vector<size_t> mine;
+    pb.real = L.dp.share(order, b, e, mine);
+    // This rank's samples count for their share of the global batch's mean loss.
+    pb.weight = pb.real ? static_cast<double>(mine.size()) / static_cast<double>(e - b) : 0.0;
+    pb.global = e - b;
+    pb.batch = make_batch(L.train, mine, 0, mine.size(), L.norm, L.scheme, L.dc.cloud.voxel_size, L.aug.enabled ? &L.aug : nullptr,
+                          L.seed, kStep, static_cast<uint64_t>(epoch), &pb.out_of_range);
+    return pb;
+  };
+  // The data path runs one step ahead on its own thread (serially, leaving the thread pool to
+  // the step): batch s + 1 is built while step s computes.
+  std::future<PreparedBatch> next;
+  for (int64_t s = 0; s < L.steps_per_epoch; ++s, ++step) {
+    PreparedBatch cur;
+    {
+      // With the data thread ahead this is only the wait for it (all of the batch on step 0).
+      ag::ProfileStage st(s == 0 ? "data (first batch of the epoch)" : "data (waiting for the data thread)");
+      cur = s == 0 ? prepare(0) : next.get();
+    }
+    if (s + 1 < L.steps_per_epoch)
+      next = std::async(std::launch::async, [&prepare, s] {
+        SerialScope serial;
+        return prepare(s + 1);
+      });
+    if (L.writer && L.batch_hook) {
+      ag::ProfileStage st("cloud dump (--dump-clouds)");
+      L.batch_hook = L.opt.on_batch(cur.batch, epoch);
+    }
+    const StepTerms t = distributed_step(L.model, cur.batch, cur.weight, cur.real, cur.out_of_range, L.comm, L.dp, L.adam,
+                                         L.sched.at(step), L.clip, L.params, L.ema);
+    if (L.writer && t.out_of_range > 0 && !L.warned_range) {
+      log::warn("training actions fall outside the normalisation range (augmentation beyond norm_margin?)");
+      L.warned_range = true;
+    }
+    if (L.writer && t.dropped_sites > 0 && !L.warned_tokens) {
+      log::warn("clouds exceed the token cap: {} coarsest sites dropped in one batch (coarser voxels or a bigger cap?)",
+                t.dropped_sites);
+      L.warned_tokens = true;
+    }
+    const double lv = t.loss;
+    if (!std::isfinite(lv)) throw Error(L.run.string(), fmt::format("loss is not finite at epoch {} step {}", epoch, step));
+    loss_sum += lv * static_cast<double>(cur.global);
+    arm_sum += t.arm * static_cast<double>(cur.global);
+    hand_sum += t.hand * static_cast<double>(cur.global);
+    L.samples_seen += static_cast<int64_t>(cur.global);
+    ++L.profiled_steps;
+    L.prog.set_status(fmt::format("epoch {}/{} loss {:.4f}", epoch + 1, L.epochs, lv));
+    L.prog.advance();
+  }
+  return {loss_sum, arm_sum, hand_sum};
+}
+
+// The epoch's row of the history: the losses per sample, the learning rate, the validation loss
+// (when computed), and the wall-clock seconds of training so far, summed over resumed processes
+// (timing.csv; kept out of loss.csv, which a resumed run reproduces byte for byte).
+json epoch_row(int epoch, int64_t step, double lr, const EpochSums& sums, double n, const std::optional<double>& val,
+               const json& history, std::chrono::steady_clock::time_point& epoch_start) {
+  json row = {{"epoch", epoch}, {"step", step}, {"lr", lr}, {"loss", sums.loss / n},
+              {"arm", sums.arm / n}, {"hand", sums.hand / n}};
+  if (val) row["val"] = *val;
+  const double before = history.empty() ? 0.0 : history.back().value("seconds", 0.0);
+  const auto now = std::chrono::steady_clock::now();
+  row["seconds"] = before + std::chrono::duration<double>(now - epoch_start).count();
+  epoch_start = now;
+  return row;
+}
+
+// profile.md: the profiled steps' stages, with the wall time and throughput.
+void write_profile(const stdfs::path& run, const ag::Profile& profile, int64_t profiled_steps, int64_t batch_size,
+                   double secs, double samples_per_second, int nproc) {
+  const std::string md = fmt::format(
+      "# dq train --profile\n\n{} steps of {} samples in {:.1f} s ({:.1f} samples/s, {} threads{}), validation and "
+      "checkpoints included in the wall time, not in the stages.\n\n{}",
+      profiled_steps, batch_size, secs, samples_per_second, num_threads(),
+      nproc > 1 ? fmt::format(", rank 0 of {}", nproc) : "", profile.markdown(profiled_steps));
+  fs::atomic_write(run / "profile.md", md);
+  log::info("profile: {}", (run / "profile.md").string());
+}
+
 }  // namespace
 
 json resolve_train_config(const TrainOptions& opt) {
@@ -550,43 +744,19 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   // ---- data ----
   const TrainConfig tc = parse_train_config(cfg);
   const uint64_t seed = tc.train.seed;
-  PolicyDataConfig dc;
-  dc.dataset = opt.data;
-  dc.task = opt.task;
-  dc.cloud = cloud_config(tc.data);
-  dc.horizon = tc.data.horizon;
-  dc.hand = scheme;
-  dc.action_source = tc.data.action_source;
-  dc.successful_only = tc.data.successful_only;
+  const PolicyDataConfig dc = policy_data_config(opt, tc, scheme);
   auto ds = episode::Dataset::open(opt.data);
   const auto [train_eps, val_eps] = split_episodes(ds, rs, seed);
-  auto open_part = [&](const std::vector<std::string>& names) {
-    PolicyDataConfig c = dc;
-    c.episodes = names;
-    return PolicyDataset::open(c);
-  };
   // Rank 0 opens first, building any missing cloud caches (derived data); the others then read them.
   if (!writer) comm.barrier();
-  PolicyDataset train = open_part(train_eps);
-  std::unique_ptr<PolicyDataset> val;
-  if (!val_eps.empty()) {
-    try {
-      val = std::make_unique<PolicyDataset>(open_part(val_eps));
-    } catch (const Error& e) {
-      if (writer) log::warn("no validation samples ({}); training without a validation loss", e.what());
-    }
-  }
+  PolicyDataset train = open_part(dc, train_eps);
+  std::unique_ptr<PolicyDataset> val = open_validation(dc, val_eps, writer);
   if (writer) comm.barrier();
   if (val && val->hand_dim() != train.hand_dim())
     throw Error(opt.data, fmt::format("validation episodes have a {}-D hand action, training episodes {}-D",
                                       val->hand_dim(), train.hand_dim()));
   const AugmentConfig aug = augment_config(tc.augment);
-  Normalization norm = train.compute_normalization(aug.enabled ? tc.augment.norm_margin : 0.0);
-  if (uses_codes(scheme)) {
-    int k = quant::HandCodebook::load(opt.quant).num_states();
-    if (norm.num_codes > k) throw Error(opt.data, fmt::format("hand labels use {} codes, the quantizer has {}", norm.num_codes, k));
-    norm.num_codes = k;
-  }
+  const Normalization norm = training_normalization(train, aug, tc, scheme, opt);
 
   // ---- model ----
   policy::PolicyConfig pc = policy_config(tc, scheme);
@@ -630,118 +800,38 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
     fs::atomic_write(run / "quant" / "reindex.json", fs::read_file(stdfs::path(opt.quant) / "reindex.json"));
   }
   const RunFacts facts{opt, norm, dc, cameras, quant_hash, cfg.value("deploy", json::object())};
-  if (writer) {
-    const stdfs::path w = run / "policy.safetensors";
-    fs::atomic_write(run / "run.json",
-                     run_json_text(facts, "policy.safetensors", stdfs::exists(w) ? sha256_file(w.string()) : "", "quant"));
-  }
+  if (writer) write_run_json(run, facts);
 
   // Range checks: held-out actions outside the training range, clouds beyond the token cap.
-  if (val && writer) {
-    int oor = 0;
-    for (size_t i = 0; i < val->size(); ++i) {
-      bool o = false;
-      encode(val->sample(i), norm, scheme, dc.cloud.voxel_size, &o);
-      oor += o;
-    }
-    if (oor) log::warn("{} of {} validation samples have actions outside the normalisation range", oor, val->size());
-  }
+  if (val && writer) warn_validation_out_of_range(*val, norm, scheme, dc);
   log::info("training {} ({} parameters) on {} samples from {} episodes; {} validation samples; {} steps/epoch{}",
             policy::hand_scheme_name(scheme), model.num_parameters(), train.size(), train.num_episodes(),
             val ? val->size() : 0, steps_per_epoch, nproc > 1 ? fmt::format(" on {} processes", nproc) : "");
 
   DataParallel dp(comm, params);
-  auto val_loss = [&] {
-    return validation_loss(model, val.get(), norm, scheme, dc.cloud.voxel_size, batch_size, seed, comm);
-  };
 
   TrainSummary summary;
   std::unique_ptr<ag::Profile> profile;
   if (opt.profile && writer) profile = std::make_unique<ag::Profile>();
-  int64_t profiled_steps = 0;
   Progress prog("train", static_cast<int64_t>(epochs - start_epoch) * steps_per_epoch, "steps");
-  bool warned_tokens = false, warned_range = false;
-  bool batch_hook = static_cast<bool>(opt.on_batch);
+  StepLoop loop{.opt = opt, .comm = comm, .dp = dp, .writer = writer, .model = model, .params = params, .adam = adam,
+                .ema = ema.get(), .train = train, .norm = norm, .scheme = scheme, .dc = dc, .aug = aug, .seed = seed,
+                .epochs = epochs, .batch_size = batch_size, .steps_per_epoch = steps_per_epoch, .sched = sched,
+                .clip = clip, .run = run, .prog = prog, .batch_hook = static_cast<bool>(opt.on_batch)};
   auto t_start = std::chrono::steady_clock::now();
   auto epoch_start = t_start;
-  int64_t samples_seen = 0;
   model.train();
   for (int epoch = start_epoch; epoch < epochs; ++epoch) {
-    std::vector<size_t> order(train.size());
-    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-    Rng sh = stream(seed, kShuffle, static_cast<uint64_t>(epoch));
-    for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[sh.below(i)]);
-    double loss_sum = 0, arm_sum = 0, hand_sum = 0;
-    // Step s's batch (this rank's share, read, augmented and encoded). Every draw comes from
-    // per-sample streams, so the batch is the same whichever thread builds it.
-    auto prepare = [&, epoch](int64_t s) {
-      PreparedBatch pb;
-      const size_t b = static_cast<size_t>(s * batch_size), e = std::min(order.size(), b + static_cast<size_t>(batch_size));
-      std::vector<size_t> mine;
-      pb.real = dp.share(order, b, e, mine);
-      // This rank's samples count for their share of the global batch's mean loss.
-      pb.weight = pb.real ? static_cast<double>(mine.size()) / static_cast<double>(e - b) : 0.0;
-      pb.global = e - b;
-      pb.batch = make_batch(train, mine, 0, mine.size(), norm, scheme, dc.cloud.voxel_size, aug.enabled ? &aug : nullptr, seed,
-                            kStep, static_cast<uint64_t>(epoch), &pb.out_of_range);
-      return pb;
-    };
-    // The data path runs one step ahead on its own thread (serially, leaving the thread pool to
-    // the step): batch s + 1 is built while step s computes.
-    std::future<PreparedBatch> next;
-    for (int64_t s = 0; s < steps_per_epoch; ++s, ++step) {
-      PreparedBatch cur;
-      {
-        // With the data thread ahead this is only the wait for it (all of the batch on step 0).
-        ag::ProfileStage st(s == 0 ? "data (first batch of the epoch)" : "data (waiting for the data thread)");
-        cur = s == 0 ? prepare(0) : next.get();
-      }
-      if (s + 1 < steps_per_epoch)
-        next = std::async(std::launch::async, [&prepare, s] {
-          SerialScope serial;
-          return prepare(s + 1);
-        });
-      if (writer && batch_hook) {
-        ag::ProfileStage st("cloud dump (--dump-clouds)");
-        batch_hook = opt.on_batch(cur.batch, epoch);
-      }
-      const StepTerms t = distributed_step(model, cur.batch, cur.weight, cur.real, cur.out_of_range, comm, dp, adam,
-                                           sched.at(step), clip, params, ema.get());
-      if (writer && t.out_of_range > 0 && !warned_range) {
-        log::warn("training actions fall outside the normalisation range (augmentation beyond norm_margin?)");
-        warned_range = true;
-      }
-      if (writer && t.dropped_sites > 0 && !warned_tokens) {
-        log::warn("clouds exceed the token cap: {} coarsest sites dropped in one batch (coarser voxels or a bigger cap?)",
-                  t.dropped_sites);
-        warned_tokens = true;
-      }
-      const double lv = t.loss;
-      if (!std::isfinite(lv)) throw Error(run.string(), fmt::format("loss is not finite at epoch {} step {}", epoch, step));
-      loss_sum += lv * static_cast<double>(cur.global);
-      arm_sum += t.arm * static_cast<double>(cur.global);
-      hand_sum += t.hand * static_cast<double>(cur.global);
-      samples_seen += static_cast<int64_t>(cur.global);
-      ++profiled_steps;
-      prog.set_status(fmt::format("epoch {}/{} loss {:.4f}", epoch + 1, epochs, lv));
-      prog.advance();
-    }
+    const EpochSums sums = train_epoch(loop, epoch, step);
     double n = static_cast<double>(train.size());
-    json row = {{"epoch", epoch}, {"step", step}, {"lr", sched.at(step)}, {"loss", loss_sum / n},
-                {"arm", arm_sum / n}, {"hand", hand_sum / n}};
-    if ((epoch + 1) % val_every == 0 || epoch + 1 == epochs) row["val"] = val_loss();
-    // Wall-clock seconds of training so far, summed over resumed processes (timing.csv; kept
-    // out of loss.csv, which a resumed run reproduces byte for byte).
-    {
-      const double before = history.empty() ? 0.0 : history.back().value("seconds", 0.0);
-      const auto now = std::chrono::steady_clock::now();
-      row["seconds"] = before + std::chrono::duration<double>(now - epoch_start).count();
-      epoch_start = now;
-    }
+    std::optional<double> val_now;
+    if ((epoch + 1) % val_every == 0 || epoch + 1 == epochs)
+      val_now = validation_loss(model, val.get(), norm, scheme, dc.cloud.voxel_size, batch_size, seed, comm);
+    json row = epoch_row(epoch, step, sched.at(step), sums, n, val_now, history, epoch_start);
     history.push_back(row);
-    if (summary.epochs_run == 0 && start_epoch == 0) summary.first_loss = loss_sum / n;
+    if (summary.epochs_run == 0 && start_epoch == 0) summary.first_loss = sums.loss / n;
     summary.epochs_run++;
-    summary.last_loss = loss_sum / n;
+    summary.last_loss = sums.loss / n;
     if (row.contains("val") && row["val"].is_number()) summary.last_val = row["val"].get<double>();
 
     // Loss curves (CSV + PNG) every epoch; checkpoints every save_every epochs and at the end.
@@ -757,16 +847,8 @@ TrainSummary train_policy(const TrainOptions& opt_in) {
   }
   prog.finish();
   double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  summary.samples_per_second = secs > 0 ? samples_seen / secs : 0;
-  if (profile) {
-    const std::string md = fmt::format(
-        "# dq train --profile\n\n{} steps of {} samples in {:.1f} s ({:.1f} samples/s, {} threads{}), validation and "
-        "checkpoints included in the wall time, not in the stages.\n\n{}",
-        profiled_steps, batch_size, secs, summary.samples_per_second, num_threads(),
-        nproc > 1 ? fmt::format(", rank 0 of {}", nproc) : "", profile->markdown(profiled_steps));
-    fs::atomic_write(run / "profile.md", md);
-    log::info("profile: {}", (run / "profile.md").string());
-  }
+  summary.samples_per_second = secs > 0 ? loop.samples_seen / secs : 0;
+  if (profile) write_profile(run, *profile, loop.profiled_steps, batch_size, secs, summary.samples_per_second, nproc);
   return summary;
 }
 
