@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <optional>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -343,9 +344,8 @@ bool board_faces(const Iso& base_T_cam, const Iso& base_T_plane) {
   return to_cam.dot(base_T_plane.linear().col(2)) > std::cos(70.0 * M_PI / 180);
 }
 
-}  // namespace
-
-SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
+// The options checked; the output folder made (its views/ of an earlier capture removed).
+void check_options_and_prepare(const SimCaptureOptions& opt) {
   if (opt.out.empty()) throw dq::UsageError("calibration capture: an output folder is required");
   if (opt.views < 1) throw dq::UsageError(fmt::format("calibration capture: views {} must be >= 1", opt.views));
   if (opt.noise_px < 0 || opt.noise_depth_m < 0)
@@ -356,10 +356,11 @@ SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
     throw dq::Error(opt.out, "already holds a capture (capture.json); it is replaced only when asked (force)");
   if (stdfs::exists(stdfs::path(opt.out) / "views")) stdfs::remove_all(stdfs::path(opt.out) / "views");
   fs::make_dirs(opt.out);
+}
 
-  const bool in_hand = opt.board_mount == "hand";
-  const BoardSpec board = in_hand ? hand_board() : BoardSpec{};
-  if (in_hand && opt.wrist) log::info("sim capture: board in the hand: the wrist camera (rigid with it) is not captured");
+// The cell's cameras: the default ones (the wrist camera unless the board is in the hand), fixed
+// ones displaced by opt.camera_offsets, the wrist camera at its own resolution.
+sim::CellOptions capture_cell_options(const SimCaptureOptions& opt, bool in_hand) {
   sim::CellOptions co;
   co.cameras = sim::default_cameras(opt.width, opt.height, opt.wrist && !in_hand);
   for (const auto& [name, d] : opt.camera_offsets) {
@@ -378,6 +379,145 @@ SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
       c.height = opt.wrist_height;
     }
   co.allow_egl = opt.allow_egl;
+  return co;
+}
+
+// The cell's cameras as the capture's; returns the index of the wrist camera (-1: none).
+int add_capture_cameras(Capture& cap, const std::vector<episode::CameraInfo>& infos, const sim::CellOptions& co) {
+  int wrist_idx = -1;
+  for (size_t i = 0; i < infos.size(); ++i) {
+    CaptureCamera c;
+    c.name = infos[i].name;
+    c.serial = infos[i].serial;
+    c.model = infos[i].model;
+    c.width = infos[i].width;
+    c.height = infos[i].height;
+    c.K = infos[i].K;
+    c.distortion = infos[i].distortion;
+    c.depth_scale = infos[i].depth_scale;
+    c.on_tcp = co.cameras[i].wrist;
+    if (c.on_tcp) wrist_idx = static_cast<int>(i);
+    cap.cameras.push_back(c);
+  }
+  return wrist_idx;
+}
+
+// The ground truth the solve is checked against: the fixed cameras' poses, the wrist camera's
+// mount, the board's pose (on the table or in the hand).
+Truth sim_truth(const std::vector<episode::CameraInfo>& infos, const Capture& cap, int wrist_idx,
+                const Iso& tcp_T_cam_nominal, bool in_hand, const Iso& tcp_T_board) {
+  Truth truth;
+  for (size_t i = 0; i < infos.size(); ++i)
+    if (!cap.cameras[i].on_tcp) truth.base_T_cam[infos[i].name] = infos[i].base_T_cam;
+  if (wrist_idx >= 0) truth.tcp_T_cam[infos[wrist_idx].name] = internal::to_array(tcp_T_cam_nominal);
+  truth.base_T_board = internal::to_array(in_hand ? Iso::Identity() : table_board_plane());
+  truth.tcp_T_board = internal::to_array(in_hand ? tcp_T_board : Iso::Identity());
+  return truth;
+}
+
+// Board in the hand: a random TCP pose that shows the board to every fixed camera (nullopt: a
+// pose that does not). The board plane: somewhere in the workspace, its normal towards the
+// cameras within 35 deg, rolled about it; with pure translation, the orientation of the first
+// reachable view, kept.
+std::optional<Iso> board_in_hand_target(Rng& rng, const SimCaptureOptions& opt, const Capture& cap,
+                                        const std::vector<episode::CameraInfo>& infos, const std::vector<Iso>& fixed_cams,
+                                        const Eigen::Vector3d& cams_mid, const BoardSpec& board, const Iso& tcp_T_board) {
+  Eigen::Vector3d c(rng.uniform(0.35, 0.60), rng.uniform(-0.15, 0.15), rng.uniform(0.10, 0.32));
+  Eigen::Vector3d look = cams_mid + Eigen::Vector3d(0, rng.uniform(-0.5, 0.5), rng.uniform(-0.4, 0.3));
+  Iso base_T_plane = cam_pose_looking_at(c, look, Eigen::Matrix3d::Identity(), rng.uniform(-0.8, 0.8));
+  if (opt.motion == Motion::kTranslation && !cap.views.empty())
+    base_T_plane.linear() = (internal::pose_iso(cap.views[0].tcp) * tcp_T_board).linear();
+  bool seen = !fixed_cams.empty();
+  for (size_t i = 0; i < infos.size(); ++i) {
+    if (cap.cameras[i].on_tcp) continue;
+    const Iso bc = internal::to_iso(infos[i].base_T_cam);
+    seen = seen && board_faces(bc, base_T_plane) &&
+           board_in_view(bc, infos[i].K, infos[i].width, infos[i].height, board, base_T_plane);
+  }
+  if (!seen) return std::nullopt;
+  return base_T_plane * tcp_T_board.inverse();
+}
+
+// Board on the table: a random TCP pose whose wrist camera (at its nominal mount) sees the whole
+// board (nullopt: a pose whose does not); with pure translation, one orientation (fixed_pose) moved.
+std::optional<Iso> wrist_camera_target(Rng& rng, const SimCaptureOptions& opt, const Iso& fixed_pose,
+                                       const Eigen::Vector3d& centre, const Eigen::Matrix3d& R_ref, int wrist_idx,
+                                       const std::vector<episode::CameraInfo>& infos, const BoardSpec& board,
+                                       const Iso& tcp_T_cam_nominal) {
+  Iso base_T_cam;
+  if (opt.motion == Motion::kTranslation) {
+    base_T_cam = fixed_pose;
+    base_T_cam.translation() += Eigen::Vector3d(rng.uniform(-0.08, 0.08), rng.uniform(-0.10, 0.10), rng.uniform(-0.05, 0.08));
+  } else {
+    double tilt = rng.uniform(5, 38) * M_PI / 180, az = rng.uniform(0, 2 * M_PI), dist = rng.uniform(0.32, 0.50);
+    Eigen::Vector3d dir(std::sin(tilt) * std::cos(az), std::sin(tilt) * std::sin(az), std::cos(tilt));
+    Eigen::Vector3d tgt = centre + Eigen::Vector3d(rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), 0);
+    base_T_cam = cam_pose_looking_at(centre + dist * dir, tgt, R_ref, rng.uniform(-0.6, 0.6));
+  }
+  if (wrist_idx >= 0 && !board_in_view(base_T_cam, infos[wrist_idx].K, infos[wrist_idx].width,
+                                        infos[wrist_idx].height, board, table_board_plane()))
+    return std::nullopt;
+  return base_T_cam * tcp_T_cam_nominal.inverse();
+}
+
+// Moves the arm to the TCP pose `target` (IK from home) and lets it settle with the hand in
+// `hand`; false when the IK does not reach it or the arm cannot hold it (in contact with the
+// table, say).
+bool reach_and_hold(sim::Cell& cell, const Iso& target, const std::array<double, sim::kArmDof>& home,
+                    const std::array<double, sim::kHandDof>& hand) {
+  sim::Pose tp;
+  tp.p = target.translation();
+  tp.q = Eigen::Quaterniond(target.linear()).normalized();
+  sim::IkResult ik = cell.ik().solve(tp, home, home);
+  if (!ik.converged || ik.pos_error > 5e-4 || ik.rot_error > 2e-3) return false;
+  cell.reset(ik.q, hand, 0.05);  // the arm settles at the pose (servos holding it against gravity)
+  // A pose the arm cannot hold (in contact with the table, say) is not a view.
+  const Iso got = internal::pose_iso(cell.tcp().to_array());
+  if ((got.translation() - target.translation()).norm() > 0.003 ||
+      internal::angle_deg(got.linear().transpose() * target.linear()) > 1.0)
+    return false;
+  return true;
+}
+
+// The board in the hand moves with the TCP: its mocap body at the measured TCP pose times tcp_T_board.
+void place_hand_board(sim::Cell& cell, int board_mocap, const Iso& base_T_tcp, const Iso& tcp_T_board) {
+  const Iso P = base_T_tcp * tcp_T_board;
+  const Eigen::Quaterniond q(P.linear());
+  mjData* d = cell.data();
+  for (int k = 0; k < 3; ++k) d->mocap_pos[3 * board_mocap + k] = P.translation()(k);
+  d->mocap_quat[4 * board_mocap + 0] = q.w();
+  d->mocap_quat[4 * board_mocap + 1] = q.x();
+  d->mocap_quat[4 * board_mocap + 2] = q.y();
+  d->mocap_quat[4 * board_mocap + 3] = q.z();
+  mj_kinematics(cell.model(), d);
+}
+
+// Every camera rendered (noise added as asked) and written into view `index`'s folder.
+void write_view_images(sim::Cell& cell, const Capture& cap, int index, const std::vector<episode::CameraInfo>& infos,
+                       const SimCaptureOptions& opt, Rng& noise_rng, std::vector<cv::Mat>& color,
+                       std::vector<cv::Mat>& depth) {
+  const stdfs::path vdir = stdfs::path(opt.out) / "views" / fmt::format("{:03d}", index);
+  fs::make_dirs(vdir);
+  for (size_t i = 0; i < infos.size(); ++i) {
+    cell.render_into(static_cast<int>(i), color[i], depth[i]);
+    if (opt.noise_px > 0) warp_noise(color[i], opt.noise_px, noise_rng);
+    if (opt.noise_depth_m > 0) depth_noise(depth[i], opt.noise_depth_m, infos[i].depth_scale, noise_rng);
+    if (!cv::imwrite(cap.color_path(index, infos[i].name), color[i]))
+      throw dq::Error(cap.color_path(index, infos[i].name), "cannot write the image");
+    if (!cv::imwrite(cap.depth_path(index, infos[i].name), depth[i]))
+      throw dq::Error(cap.depth_path(index, infos[i].name), "cannot write the image");
+  }
+}
+
+}  // namespace
+
+SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
+  check_options_and_prepare(opt);
+
+  const bool in_hand = opt.board_mount == "hand";
+  const BoardSpec board = in_hand ? hand_board() : BoardSpec{};
+  if (in_hand && opt.wrist) log::info("sim capture: board in the hand: the wrist camera (rigid with it) is not captured");
+  const sim::CellOptions co = capture_cell_options(opt, in_hand);
   sim::Cell cell(board_scene(board, opt.board, in_hand), co);
   if (opt.board) {
     cv::Mat grey = board_image(board, kPxPerSquare, kMarginPx), rgb;
@@ -397,21 +537,7 @@ SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
   cap.noise_depth_m = opt.noise_depth_m;
   cap.seed = opt.seed;
   auto infos = cell.camera_infos();
-  int wrist_idx = -1;
-  for (size_t i = 0; i < infos.size(); ++i) {
-    CaptureCamera c;
-    c.name = infos[i].name;
-    c.serial = infos[i].serial;
-    c.model = infos[i].model;
-    c.width = infos[i].width;
-    c.height = infos[i].height;
-    c.K = infos[i].K;
-    c.distortion = infos[i].distortion;
-    c.depth_scale = infos[i].depth_scale;
-    c.on_tcp = co.cameras[i].wrist;
-    if (c.on_tcp) wrist_idx = static_cast<int>(i);
-    cap.cameras.push_back(c);
-  }
+  const int wrist_idx = add_capture_cameras(cap, infos, co);
 
   // Nominal mount of the wrist camera (the sim's own; a real rig would give it from the CAD) to plan
   // views; the solve does not use it.
@@ -424,13 +550,7 @@ SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
     R_ref = internal::to_iso(infos[wrist_idx].base_T_cam).linear();
   }
   const Iso tcp_T_board = tcp_T_hand_board();
-
-  Truth truth;
-  for (size_t i = 0; i < infos.size(); ++i)
-    if (!cap.cameras[i].on_tcp) truth.base_T_cam[infos[i].name] = infos[i].base_T_cam;
-  if (wrist_idx >= 0) truth.tcp_T_cam[infos[wrist_idx].name] = internal::to_array(tcp_T_cam_nominal);
-  truth.base_T_board = internal::to_array(in_hand ? Iso::Identity() : table_board_plane());
-  truth.tcp_T_board = internal::to_array(in_hand ? tcp_T_board : Iso::Identity());
+  Truth truth = sim_truth(infos, cap, wrist_idx, tcp_T_cam_nominal, in_hand, tcp_T_board);
 
   // The hand's posture during the capture. Board on the table: fingers straight, thumb flexed and
   // rotated across the palm, which keeps most of the board in the wrist camera's view (closed
@@ -462,98 +582,27 @@ SimCaptureResult capture_sim(const SimCaptureOptions& opt) {
       throw dq::Error(fmt::format("sim capture: found only {} reachable views looking at the board in {} attempts "
                                   "({} wanted)",
                                   res.views, max_attempts, opt.views));
-    Iso target;  // the TCP pose to reach
-    if (in_hand) {
-      // The board plane: somewhere in the workspace, its normal towards the cameras within 35 deg,
-      // rolled about it.
-      // Pure translation: the orientation of the first reachable view, kept.
-      Eigen::Vector3d c(rng.uniform(0.35, 0.60), rng.uniform(-0.15, 0.15), rng.uniform(0.10, 0.32));
-      Eigen::Vector3d look = cams_mid + Eigen::Vector3d(0, rng.uniform(-0.5, 0.5), rng.uniform(-0.4, 0.3));
-      Iso base_T_plane = cam_pose_looking_at(c, look, Eigen::Matrix3d::Identity(), rng.uniform(-0.8, 0.8));
-      if (opt.motion == Motion::kTranslation && !cap.views.empty())
-        base_T_plane.linear() = (internal::pose_iso(cap.views[0].tcp) * tcp_T_board).linear();
-      bool seen = !fixed_cams.empty();
-      for (size_t i = 0; i < infos.size(); ++i) {
-        if (cap.cameras[i].on_tcp) continue;
-        const Iso bc = internal::to_iso(infos[i].base_T_cam);
-        seen = seen && board_faces(bc, base_T_plane) &&
-               board_in_view(bc, infos[i].K, infos[i].width, infos[i].height, board, base_T_plane);
-      }
-      if (!seen) {
-        ++res.rejected_poses;
-        continue;
-      }
-      target = base_T_plane * tcp_T_board.inverse();
-    } else {
-      Iso base_T_cam;
-      if (opt.motion == Motion::kTranslation) {
-        base_T_cam = fixed_pose;
-        base_T_cam.translation() += Eigen::Vector3d(rng.uniform(-0.08, 0.08), rng.uniform(-0.10, 0.10), rng.uniform(-0.05, 0.08));
-      } else {
-        double tilt = rng.uniform(5, 38) * M_PI / 180, az = rng.uniform(0, 2 * M_PI), dist = rng.uniform(0.32, 0.50);
-        Eigen::Vector3d dir(std::sin(tilt) * std::cos(az), std::sin(tilt) * std::sin(az), std::cos(tilt));
-        Eigen::Vector3d tgt = centre + Eigen::Vector3d(rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), 0);
-        base_T_cam = cam_pose_looking_at(centre + dist * dir, tgt, R_ref, rng.uniform(-0.6, 0.6));
-      }
-      if (wrist_idx >= 0 && !board_in_view(base_T_cam, infos[wrist_idx].K, infos[wrist_idx].width,
-                                            infos[wrist_idx].height, board, table_board_plane())) {
-        ++res.rejected_poses;
-        continue;
-      }
-      target = base_T_cam * tcp_T_cam_nominal.inverse();
-    }
-    sim::Pose tp;
-    tp.p = target.translation();
-    tp.q = Eigen::Quaterniond(target.linear()).normalized();
-    sim::IkResult ik = cell.ik().solve(tp, home, home);
-    if (!ik.converged || ik.pos_error > 5e-4 || ik.rot_error > 2e-3) {
+    // The TCP pose to reach.
+    const std::optional<Iso> target =
+        in_hand ? board_in_hand_target(rng, opt, cap, infos, fixed_cams, cams_mid, board, tcp_T_board)
+                : wrist_camera_target(rng, opt, fixed_pose, centre, R_ref, wrist_idx, infos, board, tcp_T_cam_nominal);
+    if (!target || !reach_and_hold(cell, *target, home, hand)) {
       ++res.rejected_poses;
       continue;
-    }
-    cell.reset(ik.q, hand, 0.05);  // the arm settles at the pose (servos holding it against gravity)
-    {
-      // A pose the arm cannot hold (in contact with the table, say) is not a view.
-      const Iso got = internal::pose_iso(cell.tcp().to_array());
-      if ((got.translation() - target.translation()).norm() > 0.003 ||
-          internal::angle_deg(got.linear().transpose() * target.linear()) > 1.0) {
-        ++res.rejected_poses;
-        continue;
-      }
     }
     CaptureView v;
     v.index = res.views;
     v.stamp = res.views * 1.0;
     v.tcp = cell.tcp().to_array();
     v.base_T_tcp = internal::to_array(internal::pose_iso(v.tcp));
-    if (board_mocap >= 0) {
-      // The board moves with the TCP: at the measured TCP pose times tcp_T_board.
-      const Iso P = internal::pose_iso(v.tcp) * tcp_T_board;
-      const Eigen::Quaterniond q(P.linear());
-      mjData* d = cell.data();
-      for (int k = 0; k < 3; ++k) d->mocap_pos[3 * board_mocap + k] = P.translation()(k);
-      d->mocap_quat[4 * board_mocap + 0] = q.w();
-      d->mocap_quat[4 * board_mocap + 1] = q.x();
-      d->mocap_quat[4 * board_mocap + 2] = q.y();
-      d->mocap_quat[4 * board_mocap + 3] = q.z();
-      mj_kinematics(cell.model(), d);
-    }
+    if (board_mocap >= 0) place_hand_board(cell, board_mocap, internal::pose_iso(v.tcp), tcp_T_board);
     if (wrist_idx >= 0) {
       // The true mount, from the simulated state (identical for every view: the camera is rigid).
       Iso t = internal::pose_iso(v.tcp).inverse() * internal::to_iso(cell.camera_infos()[wrist_idx].base_T_cam);
       Iso prev = internal::to_iso(truth.tcp_T_cam[infos[wrist_idx].name]);
       DQ_CHECK((t.matrix() - prev.matrix()).norm() < 1e-6);
     }
-    const stdfs::path vdir = stdfs::path(opt.out) / "views" / fmt::format("{:03d}", v.index);
-    fs::make_dirs(vdir);
-    for (size_t i = 0; i < infos.size(); ++i) {
-      cell.render_into(static_cast<int>(i), color[i], depth[i]);
-      if (opt.noise_px > 0) warp_noise(color[i], opt.noise_px, noise_rng);
-      if (opt.noise_depth_m > 0) depth_noise(depth[i], opt.noise_depth_m, infos[i].depth_scale, noise_rng);
-      if (!cv::imwrite(cap.color_path(v.index, infos[i].name), color[i]))
-        throw dq::Error(cap.color_path(v.index, infos[i].name), "cannot write the image");
-      if (!cv::imwrite(cap.depth_path(v.index, infos[i].name), depth[i]))
-        throw dq::Error(cap.depth_path(v.index, infos[i].name), "cannot write the image");
-    }
+    write_view_images(cell, cap, v.index, infos, opt, noise_rng, color, depth);
     cap.views.push_back(v);
     ++res.views;
     progress.advance();
