@@ -101,7 +101,8 @@ class CommittedTrials(unittest.TestCase):
     RESULTS = os.path.join(ROOT, "docs", "results", "table1")
 
     def test_recounts_the_committed_cells(self):
-        cells, rows = ts.build(self.RESULTS)
+        # The validation cells (the test placements' cells are counted in the next test).
+        cells, rows = ts.build(self.RESULTS, placements="validation")
         self.assertEqual(cells[("pick_place", "code")].counts("place"), (13, 20))
         self.assertEqual(cells[("pick_place", "raw")].counts("place"), (4, 20))
         self.assertEqual(cells[("open_jar-human", "raw")].counts("open"), (17, 20))
@@ -115,6 +116,14 @@ class CommittedTrials(unittest.TestCase):
         self.assertTrue(all(r["holm"] >= r["p"] for r in rows))
         md = ts.markdown(cells, rows)
         self.assertIn("| DQ-RISE | 1 (233) | 70% (14/20) [48–85%] | 65% (13/20) [43–82%] |", md)
+
+    def test_recounts_the_committed_test_cells(self):
+        cells, _ = ts.build(self.RESULTS, placements="test")
+        c = cells[("pick_place", "code")]
+        self.assertEqual(c.counts("place"), (28, 50))  # seed 233, test placements 300000-300049
+        self.assertEqual(c.counts("grasp"), (37, 50))
+        self.assertEqual(len(c.runs), 1)
+        self.assertEqual(sorted(set(c.seeds)), list(range(300000, 300050)))
 
     def test_several_training_seeds_pool_and_spread(self):
         with tempfile.TemporaryDirectory() as d:

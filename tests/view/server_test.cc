@@ -152,8 +152,20 @@ TEST(ViewServer, ASlowClientIsCutOffAndConnectionsAreBounded) {
   tcp::socket a(io), b(io);
   for (auto* k : {&a, &b}) k->connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(s.port())));
   ASSERT_TRUE(testing::wait_for([&] { return s.server->stats().timed_out == 2; }, 5.0)) << "idle clients not cut off";
-  // Both slots are free again: a request is answered.
-  EXPECT_EQ(request(s.port(), "/api/summary").status, 200);
+  // Both slots are free again: a request is answered. (A slot is released just after its timeout is
+  // counted, so a request in between can still find the server full and be reset: retry briefly.)
+  int status = 0;
+  EXPECT_TRUE(testing::wait_for(
+      [&] {
+        try {
+          status = request(s.port(), "/api/summary").status;
+        } catch (const std::exception&) {
+          status = 0;
+        }
+        return status == 200;
+      },
+      5.0))
+      << status;
 }
 
 TEST(ViewServer, DatasetEndpointsDescribeSampleData) {
