@@ -54,9 +54,10 @@ add_test(NAME scripts.table1_stats COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURC
 set_tests_properties(scripts.table1_stats PROPERTIES LABELS scripts TIMEOUT 120)
 
 # scripts/function_lengths.py against C++ whose function lengths are known; then the report on
-# the library and app code (warn-only: it lists the functions over 150 lines and passes).
+# the library and app code: it lists the longest functions and fails when one is over 150 lines
+# (issue 31: none is).
 add_test(NAME scripts.function_lengths COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/scripts/function_lengths_test.py)
 set_tests_properties(scripts.function_lengths PROPERTIES LABELS scripts TIMEOUT 60)
-add_test(NAME structure.function_lengths COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/function_lengths.py --limit 150 --top 15)
+add_test(NAME structure.function_lengths COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/function_lengths.py --limit 150 --top 15 --fail)
 set_tests_properties(structure.function_lengths PROPERTIES LABELS structure TIMEOUT 60)
 add_subdirectory(fuzz)
