@@ -82,6 +82,7 @@ struct Move {
 // arm moving 3 cm) and returns the fault's time (steady clock); then the controller streams the
 // hand still for `after_s`, pressing A (success) at the end unless the session has ended.
 struct Scenario {
+  Scenario(std::string f, std::string e, bool s = true) : fault(std::move(f)), expected(std::move(e)), stops(s) {}
   std::string fault, expected;
   bool stops = true;
   double after_s = 2.0;
@@ -200,8 +201,6 @@ std::string write_camera(const std::filesystem::path& dir, int frames) {
   w.close(episode::Annotations{});
   return dir.string();
 }
-
-double nothing(Rig&, std::unique_ptr<testing::XrClient>&) { return now_s(); }
 
 // The camera's 5 s recording is played once (loop: false): it freezes, its last image handed
 // again, while the episode records. The fault's moment is when that image became too old to use

@@ -75,7 +75,7 @@ TEST(Config, ScalarsAreTypedAsBefore) {
 // is not UTF-8 was read into the JSON, and writing that JSON out later threw nlohmann's type_error
 // (dq eval writes the policy name into every trial file).
 TEST(Config, AStringThatIsNotUtf8IsRefusedNamingTheLine) {
-  for (const std::string y : {std::string("task: t\npolicies:\n  - {name: A, ckpt: run\xf3/a}\n"),
+  for (const std::string& y : {std::string("task: t\npolicies:\n  - {name: A, ckpt: run\xf3/a}\n"),
                               std::string("task: t\n\"k\xc0\xaf\": 1\n"), std::string("s: \xed\xa0\x80\n")}) {
     try {
       parse_yaml(y, "protocol.yaml");
