@@ -33,7 +33,7 @@ PolicyDataset PolicyDataset::open(const PolicyDataConfig& cfg) {
     for (const auto& e : ds.episodes()) names.push_back(e.name);
   PolicyDataset out;
   out.cfg_ = cfg;
-  out.target_ = cfg.action_source == "command" ? policy::ActionTarget::kCommand : policy::ActionTarget::kState;
+  out.target_ = policy::parse_action_target(cfg.action_source, "data.action_source");  // checked above
   Sha256 fp;
   Progress prog("clouds", static_cast<int64_t>(names.size()), "episodes");
   int64_t built = 0;
